@@ -1,0 +1,202 @@
+"""Point evaluation and the grid scan (the paper's Step 1–3 over a parameter grid).
+
+``evaluate`` and ``scan`` share one code path
+(:meth:`robust_phri.metrics.DesignEvaluator.evaluate`), so a scan row equals
+the evaluation of its parameters exactly.
+
+Columns of a scan table (one row per grid point)
+-------------------------------------------------
+<parameter names>
+    Parameter values, in the structure's units.
+stable : bool
+    Closed-loop stable at every corner of the problem's stability scenarios.
+vector_margin : float
+    Conservative ρ [-]; NaN where not stable.
+transparency_cost : float
+    C [-].
+marginal : bool
+    The stability test could not decide even on its dense grid (the design
+    is on or next to the stability boundary); such rows are not stable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from .problem import Problem, ProblemError, StructureSpec
+
+__all__ = ["Evaluation", "evaluate", "evaluate_table", "parameter_grid", "scan", "SCAN_COLUMNS"]
+
+SCAN_COLUMNS = ("stable", "vector_margin", "transparency_cost", "marginal")
+
+ProgressCallback = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Metrics of one design.
+
+    Attributes
+    ----------
+    structure : str
+        Structure id.
+    params : dict
+        Parameter name → value.
+    stable : bool
+    vector_margin : float
+        Conservative ρ [-], NaN when unstable.
+    transparency_cost : float
+        C [-].
+    cutoff_hz : float
+        ω_c of T_disp at the problem's selection stiffness [Hz].
+    marginal : bool
+    """
+
+    structure: str
+    params: dict
+    stable: bool
+    vector_margin: float
+    transparency_cost: float
+    cutoff_hz: float
+    marginal: bool
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (NaN → None)."""
+        def clean(x):
+            return None if isinstance(x, float) and not np.isfinite(x) else x
+
+        return {
+            "structure": self.structure,
+            "params": {k: float(v) for k, v in self.params.items()},
+            "stable": bool(self.stable),
+            "vector_margin": clean(float(self.vector_margin)),
+            "transparency_cost": clean(float(self.transparency_cost)),
+            "cutoff_hz": clean(float(self.cutoff_hz)),
+            "marginal": bool(self.marginal),
+        }
+
+
+def _theta_from_params(spec: StructureSpec, params: Mapping[str, float]) -> np.ndarray:
+    names = spec.param_names
+    unknown = set(params) - set(names)
+    if unknown:
+        k = sorted(unknown)[0]
+        raise ProblemError(f"parameter {k!r} is not a parameter of structure {spec.id!r} ({', '.join(names)})")
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise ProblemError(f"structure {spec.id!r} needs parameter {missing[0]!r} ({', '.join(names)})")
+    theta = np.array([float(params[n]) for n in names])
+    for n, v in zip(names, theta):
+        if not np.isfinite(v):
+            raise ProblemError(f"parameter {n} must be finite (got {v!r})")
+    return theta
+
+
+def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> Evaluation:
+    """Stability, ρ, C and ω_c of one design.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure : str
+        Structure id of the problem (or a registered name).
+    params : mapping
+        Parameter name → value, e.g. ``{"m_F": 6.0, "b_F": 74.0}``.
+
+    >>> from robust_phri import load_problem
+    >>> e = evaluate(load_problem("problems/aydin2020.toml"), "ioac", {"m_F": 3.2, "b_F": 90})
+    >>> round(e.vector_margin, 3), round(e.transparency_cost, 2)
+    (0.552, 16.77)
+    """
+    spec = problem.structure(structure)
+    theta = _theta_from_params(spec, params)
+    ev = problem.evaluator(structure)
+    r = ev.evaluate(theta[None, :])
+    wc = ev.cutoff_hz(theta[None, :], problem.selection_stiffness)
+    return Evaluation(
+        structure=spec.id,
+        params=dict(zip(spec.param_names, theta.tolist())),
+        stable=bool(r["stable"][0]),
+        vector_margin=float(r["vector_margin"][0]),
+        transparency_cost=float(r["transparency_cost"][0]),
+        cutoff_hz=float(wc[0]),
+        marginal=bool(r["marginal"][0]),
+    )
+
+
+def evaluate_table(problem: Problem, structure: str, theta, cutoff: bool = False) -> pd.DataFrame:
+    """Metrics of many designs as a table (scan columns, plus ``cutoff_hz`` if asked).
+
+    Parameters
+    ----------
+    theta : array_like, shape (n, n_params)
+    cutoff : bool
+        Also compute ω_c at the problem's selection stiffness [Hz].
+    """
+    spec = problem.structure(structure)
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    ev = problem.evaluator(structure)
+    r = ev.evaluate(theta)
+    out = pd.DataFrame(theta, columns=list(spec.param_names))
+    for k in SCAN_COLUMNS:
+        out[k] = r[k]
+    if cutoff:
+        out["cutoff_hz"] = ev.cutoff_hz(theta, problem.selection_stiffness)
+    return out
+
+
+def parameter_grid(spec: StructureSpec) -> np.ndarray:
+    """Cartesian grid of a structure's parameters, shape (n_points, n_params).
+
+    The first parameter varies slowest (``indexing="ij"``, C order).
+    """
+    axes = spec.grid_axes()
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.column_stack([m.ravel() for m in mesh])
+
+
+def scan(
+    problem: Problem,
+    structure: str,
+    *,
+    chunk_size: int = 50_000,
+    progress: ProgressCallback | None = None,
+) -> pd.DataFrame:
+    """Evaluate the structure's whole parameter grid.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure : str
+        Structure id.
+    chunk_size : int
+        Parameter sets per evaluation chunk (bounds memory).
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each chunk.
+
+    Returns
+    -------
+    DataFrame
+        Parameters and :data:`SCAN_COLUMNS`, one row per grid point.
+    """
+    spec = problem.structure(structure)
+    theta = parameter_grid(spec)
+    ev = problem.evaluator(structure)
+    n = theta.shape[0]
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in SCAN_COLUMNS}
+    if progress:
+        progress(0, n)
+    for i in range(0, n, chunk_size):
+        r = ev.evaluate(theta[i : i + chunk_size])
+        for k in SCAN_COLUMNS:
+            parts[k].append(r[k])
+        if progress:
+            progress(min(i + chunk_size, n), n)
+    out = pd.DataFrame(theta, columns=list(spec.param_names))
+    for k in SCAN_COLUMNS:
+        out[k] = np.concatenate(parts[k]) if parts[k] else np.array([], dtype=float)
+    return out

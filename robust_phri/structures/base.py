@@ -1,0 +1,247 @@
+"""The controller-structure interface.
+
+A *structure* is a family of admittance controllers Y(s; θ) = 1 / Z_c(s; θ)
+with a few real design parameters θ.  Everything in robust_phri (evaluation,
+grid scans, ε-constraint fronts, reports) talks to a structure only through
+this interface, so a third-party package can add one without touching the
+core: subclass :class:`Structure`, implement :meth:`Structure._impedance`
+and declare it under the entry-point group ``robust_phri.structures``.
+
+Shape conventions
+-----------------
+``s``
+    complex array of shape ``(n_s,)`` (any point of the closed right
+    half-plane; the metrics use ``s = jω``).
+``theta``
+    real array of shape ``(n_sets, n_params)``, columns in the order of
+    :attr:`Structure.param_names`.  A 1-D ``theta`` of shape ``(n_params,)``
+    is one parameter set.
+result
+    complex array of shape ``(n_sets, n_s)`` (``(n_s,)`` for a 1-D theta).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import ClassVar, Mapping
+
+import numpy as np
+
+__all__ = ["Parameter", "Structure", "AffineBasis"]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One design parameter of a structure and its search range.
+
+    Parameters
+    ----------
+    name : str
+        Name used in problem files and DataFrame columns (``m_F``, ``b_F``).
+    unit : str
+        Physical unit, e.g. ``"N s/m"``.
+    lower, upper : float
+        Bounds of the search range [unit].
+    step : float
+        Grid step [unit] for ``spacing="linear"``; ratio between neighbours
+        (> 1) for ``spacing="log"``.
+    spacing : {"linear", "log"}
+        How the grid scan discretises the range.
+    """
+
+    name: str
+    unit: str
+    lower: float
+    upper: float
+    step: float
+    spacing: str = "linear"
+
+    def grid(self) -> np.ndarray:
+        """Grid values of this parameter, ``lower`` first, never above ``upper``."""
+        if self.spacing == "log":
+            n = int(math.floor(math.log(self.upper / self.lower) / math.log(self.step) + 1e-9)) + 1
+            return self.lower * self.step ** np.arange(n)
+        n = int(math.floor((self.upper - self.lower) / self.step + 1e-9)) + 1
+        # rounding removes the representation noise of lower + k*step (0.30000000000000004)
+        return np.round(self.lower + self.step * np.arange(n), 12)
+
+    def with_range(self, **changes) -> "Parameter":
+        """A copy with some of ``lower``, ``upper``, ``step``, ``spacing`` replaced."""
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class AffineBasis:
+    """Z_c(s; θ) = phi0(s) + Σ_i θ_i phi[i](s).
+
+    Attributes
+    ----------
+    phi0 : ndarray, shape (n_s,)
+        Constant part [N s/m].
+    phi : ndarray, shape (n_params, n_s)
+        Basis functions, one row per parameter [N s/m per parameter unit].
+    """
+
+    phi0: np.ndarray
+    phi: np.ndarray
+
+    def impedance(self, theta: np.ndarray) -> np.ndarray:
+        """Evaluate the affine form for ``theta`` of shape (n_sets, n_params)."""
+        return self.phi0[None, :] + np.asarray(theta, dtype=float) @ self.phi
+
+
+class Structure:
+    """Base class of controller structures (template method).
+
+    Subclasses set the class attributes and implement :meth:`_impedance`;
+    they may also implement :meth:`_affine_basis` (exact convex-concave
+    ε-constraint formulation), :meth:`_jacobian` and
+    :meth:`rhp_impedance_zeros` (open-loop RHP poles of Y).
+
+    Attributes
+    ----------
+    name : str
+        Registry name (``"ioac"``, ``"foac"``).
+    parameters : tuple of Parameter
+        Design parameters with their default search ranges.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    parameters: tuple[Parameter, ...] = ()
+
+    def __init__(self, **settings: float) -> None:
+        if settings:
+            raise TypeError(f"structure {self.name!r} takes no settings, got {sorted(settings)}")
+        self.settings: Mapping[str, float] = {}
+
+    # ------------------------------------------------------------------ public
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the design parameters, in column order."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def is_affine(self) -> bool:
+        """True when the structure declares the affine form of Z_c."""
+        return type(self)._affine_basis is not Structure._affine_basis
+
+    def label(self) -> str:
+        """Short human-readable name with the fixed settings, for plots and tables."""
+        if not self.settings:
+            return self.name
+        extra = ", ".join(f"{k}={v:g}" for k, v in self.settings.items())
+        return f"{self.name} ({extra})"
+
+    def impedance(self, s, theta) -> np.ndarray:
+        """Controller impedance Z_c(s; θ) = 1 / Y(s; θ) [N s/m].
+
+        Parameters
+        ----------
+        s : array_like of complex, shape (n_s,)
+            Laplace variable [rad/s].
+        theta : array_like, shape (n_sets, n_params) or (n_params,)
+            Parameter sets, columns as :attr:`param_names`.
+
+        Returns
+        -------
+        ndarray of complex, shape (n_sets, n_s) or (n_s,)
+        """
+        s, theta2, squeeze = self._check(s, theta)
+        out = np.asarray(self._impedance(s, theta2), dtype=complex)
+        if out.shape != (theta2.shape[0], s.shape[0]):
+            raise ValueError(
+                f"structure {self.name!r}: _impedance returned shape {out.shape}, "
+                f"expected {(theta2.shape[0], s.shape[0])}"
+            )
+        return out[0] if squeeze else out
+
+    def affine_basis(self, s) -> AffineBasis | None:
+        """Basis functions of the affine form at ``s``, or None when not affine."""
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        basis = self._affine_basis(s)
+        if basis is None:
+            return None
+        phi0 = np.broadcast_to(np.asarray(basis[0], dtype=complex), s.shape).copy()
+        phi = np.asarray(basis[1], dtype=complex).reshape(len(self.parameters), s.shape[0])
+        return AffineBasis(phi0, phi)
+
+    def jacobian(self, s, theta) -> np.ndarray:
+        """∂Z_c/∂θ at ``theta`` [N s/m per parameter unit].
+
+        Returns
+        -------
+        ndarray of complex, shape (n_sets, n_params, n_s)
+            Exact for affine structures and for structures that implement
+            :meth:`_jacobian`; central finite differences otherwise.
+        """
+        s, theta2, squeeze = self._check(s, theta)
+        basis = self._affine_basis(s)
+        if basis is not None:
+            phi = np.asarray(basis[1], dtype=complex).reshape(len(self.parameters), s.shape[0])
+            jac = np.broadcast_to(phi, (theta2.shape[0],) + phi.shape).copy()
+        else:
+            jac = self._jacobian(s, theta2)
+            if jac is None:
+                jac = self._finite_difference_jacobian(s, theta2)
+        return jac[0] if squeeze else jac
+
+    def rhp_impedance_zeros(self, theta) -> np.ndarray:
+        """Number of zeros of Z_c (poles of Y) in the open right half-plane.
+
+        The argument-principle stability test adds these to the plant's
+        unstable poles.  The default, 0, is right for controllers that are
+        open-loop stable; structures that are not must override it.
+
+        Returns
+        -------
+        ndarray of int, shape (n_sets,)
+        """
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return np.zeros(theta.shape[0], dtype=int)
+
+    # ------------------------------------------------------- for subclasses
+    def _impedance(self, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        basis = self._affine_basis(s)
+        if basis is None:
+            raise NotImplementedError(f"structure {self.name!r} implements neither _impedance nor _affine_basis")
+        phi = np.asarray(basis[1], dtype=complex).reshape(len(self.parameters), s.shape[0])
+        return np.asarray(basis[0], dtype=complex)[None, :] + theta @ phi
+
+    def _affine_basis(self, s: np.ndarray):
+        """Return ``(phi0, phi)`` with shapes (n_s,) and (n_params, n_s), or None."""
+        return None
+
+    def _jacobian(self, s: np.ndarray, theta: np.ndarray):
+        """Return ∂Z_c/∂θ with shape (n_sets, n_params, n_s), or None for finite differences."""
+        return None
+
+    # --------------------------------------------------------------- helpers
+    def _finite_difference_jacobian(self, s, theta):
+        jac = np.empty((theta.shape[0], theta.shape[1], s.shape[0]), dtype=complex)
+        for i in range(theta.shape[1]):
+            h = 1e-6 * np.maximum(np.abs(theta[:, i]), 1e-3)
+            tp, tm = theta.copy(), theta.copy()
+            tp[:, i] += h
+            tm[:, i] -= h
+            jac[:, i, :] = (self._impedance(s, tp) - self._impedance(s, tm)) / (2 * h[:, None])
+        return jac
+
+    def _check(self, s, theta):
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        if s.ndim != 1:
+            raise ValueError(f"s must be 1-D, got shape {s.shape}")
+        theta = np.asarray(theta, dtype=float)
+        squeeze = theta.ndim == 1
+        theta2 = np.atleast_2d(theta)
+        if theta2.ndim != 2 or theta2.shape[1] != len(self.parameters):
+            raise ValueError(
+                f"structure {self.name!r}: theta must have {len(self.parameters)} columns "
+                f"{self.param_names}, got shape {theta.shape}"
+            )
+        return s, theta2, squeeze
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.settings.items())
+        return f"{type(self).__name__}({args})"

@@ -1,0 +1,30 @@
+"""Integer-order admittance controller (IOAC), Y(s) = 1 / (m_F s + b_F)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Parameter, Structure
+
+__all__ = ["IOAC"]
+
+
+class IOAC(Structure):
+    """Integer-order admittance: a virtual mass m_F and damper b_F.
+
+    Z_c(s) = m_F s + b_F, affine in θ = (m_F, b_F) with basis (s, 1).
+    Default ranges are the paper's (Aydin et al., 2020, Sec. III-E).
+
+    >>> IOAC().impedance([1j], [2.0, 3.0])
+    array([3.+2.j])
+    """
+
+    name = "ioac"
+    description = "integer-order admittance 1/(m_F s + b_F)"
+    parameters = (
+        Parameter("m_F", "kg", 0.2, 100.0, 0.1),
+        Parameter("b_F", "N s/m", 0.001, 500.0, 1.0),
+    )
+
+    def _affine_basis(self, s):
+        return np.zeros_like(s), np.vstack([s, np.ones_like(s)])
