@@ -14,7 +14,9 @@ from importlib.metadata import entry_points
 
 from .base import AffineBasis, Parameter, Structure
 from .foac import FOAC
+from .foac_free_alpha import FOACFreeAlpha
 from .ioac import IOAC
+from .msd import MassSpringDamper
 
 __all__ = [
     "AffineBasis",
@@ -22,6 +24,8 @@ __all__ = [
     "Structure",
     "IOAC",
     "FOAC",
+    "FOACFreeAlpha",
+    "MassSpringDamper",
     "ENTRY_POINT_GROUP",
     "available_structures",
     "get_structure_class",
@@ -30,7 +34,15 @@ __all__ = [
 ]
 
 ENTRY_POINT_GROUP = "robust_phri.structures"
-_BUILTIN = {"ioac": IOAC, "foac": FOAC}
+#: Built-ins by name.  They are also registered as entry points (so that
+#: ``importlib.metadata`` lists them), but are resolved here first: a plugin
+#: cannot shadow a built-in name.
+_BUILTIN: dict[str, type[Structure]] = {
+    "ioac": IOAC,
+    "foac": FOAC,
+    "foac-free-alpha": FOACFreeAlpha,
+    "msd": MassSpringDamper,
+}
 
 
 class StructureLoadError(LookupError):
@@ -39,11 +51,36 @@ class StructureLoadError(LookupError):
 
 @lru_cache(maxsize=1)
 def _discover() -> dict[str, object]:
-    """Entry points of the group by name (cached; ``_discover.cache_clear()`` rescans)."""
+    """Entry points of the group by name (cached; ``_discover.cache_clear()`` rescans).
+
+    Only metadata is read here, no plugin is imported, so a broken plugin
+    cannot break discovery.  When two distributions register one name, the
+    first found wins and a warning names both.
+    """
     found: dict[str, object] = {}
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
+    try:
+        eps = entry_points(group=ENTRY_POINT_GROUP)
+    except Exception as exc:  # corrupt metadata of some distribution: keep the built-ins usable
+        warnings.warn(f"robust_phri: structure plugin discovery failed: {type(exc).__name__}: {exc}",
+                      RuntimeWarning, stacklevel=3)
+        return found
+    for ep in eps:
+        if ep.name in found and found[ep.name].value != ep.value:
+            warnings.warn(
+                f"structure plugin {ep.name!r} is registered twice ({found[ep.name].value} and {ep.value}); "
+                f"using {found[ep.name].value}",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            continue
         found.setdefault(ep.name, ep)
     return found
+
+
+def _check_class(cls, what: str) -> type[Structure]:
+    if not (isinstance(cls, type) and issubclass(cls, Structure)):
+        raise StructureLoadError(f"{what} is not a robust_phri Structure subclass (got {cls!r})")
+    return cls
 
 
 def _load_entry_point(name: str, ep) -> type[Structure]:
@@ -51,22 +88,33 @@ def _load_entry_point(name: str, ep) -> type[Structure]:
         cls = ep.load()
     except Exception as exc:  # a broken plugin must not break the others
         raise StructureLoadError(f"structure plugin {name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}") from exc
-    if not (isinstance(cls, type) and issubclass(cls, Structure)):
-        raise StructureLoadError(f"structure plugin {name!r} ({ep.value}) is not a robust_phri Structure subclass")
-    return cls
+    return _check_class(cls, f"structure plugin {name!r} ({ep.value})")
+
+
+def _plugin_entry_points() -> dict[str, object]:
+    """Discovered entry points that are not built-ins, warning about shadowing attempts."""
+    out = {}
+    for name, ep in _discover().items():
+        if name in _BUILTIN:
+            if not ep.value.startswith("robust_phri."):
+                warnings.warn(
+                    f"structure plugin {name!r} ({ep.value}) is ignored: {name!r} is a built-in structure",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            continue
+        out[name] = ep
+    return out
 
 
 def available_structures() -> dict[str, type[Structure] | StructureLoadError]:
     """All registered structures by name; a broken plugin maps to its load error.
 
     A plugin that fails to load is reported with a warning, and the others
-    stay usable.
+    stay usable.  Built-in names cannot be taken over by a plugin.
     """
     out: dict[str, type[Structure] | StructureLoadError] = dict(_BUILTIN)
-    eps = _discover()
-    for name, ep in sorted(eps.items()):
-        if name in _BUILTIN and ep.value.startswith("robust_phri."):
-            continue
+    for name, ep in sorted(_plugin_entry_points().items()):
         try:
             out[name] = _load_entry_point(name, ep)
         except StructureLoadError as exc:
@@ -86,15 +134,16 @@ def get_structure_class(name: str) -> type[Structure]:
     if ":" in name:
         module, _, attr = name.partition(":")
         try:
-            cls = getattr(importlib.import_module(module), attr)
+            obj = importlib.import_module(module)
+            # "pkg.mod:Outer.Inner", as in entry-point values
+            for part in attr.split("."):
+                obj = getattr(obj, part)
         except Exception as exc:
             raise StructureLoadError(f"structure {name!r} could not be imported: {type(exc).__name__}: {exc}") from exc
-        if not (isinstance(cls, type) and issubclass(cls, Structure)):
-            raise StructureLoadError(f"structure {name!r} is not a robust_phri Structure subclass")
-        return cls
+        return _check_class(obj, f"structure {name!r}")
     if name in _BUILTIN:
         return _BUILTIN[name]
-    eps = _discover()
+    eps = _plugin_entry_points()
     if name in eps:
         return _load_entry_point(name, eps[name])
     known = sorted(set(_BUILTIN) | set(eps))

@@ -1,0 +1,88 @@
+"""FOAC with a free integration order, Y(s) = 1 / (m_F s^α + b_F), α a design variable."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Parameter, Structure
+from .foac import ALPHA_RANGE, fractional_power
+
+__all__ = ["FOACFreeAlpha"]
+
+
+class FOACFreeAlpha(Structure):
+    """Fractional-order admittance with the order α as a third design variable.
+
+    Z_c(s; m_F, b_F, α) = m_F s^α + b_F on the principal branch of s^α
+    (arg s in (-π, π]).  Z_c is not affine in θ = (m_F, b_F, α), so the
+    metrics use the numpy path and the ε-constraint solver its generic
+    (non-convex) formulation; :meth:`_jacobian` is analytic.
+
+    Parameters (columns of θ)
+    -------------------------
+    m_F : kg s^(α-1)
+        Virtual fractional mass.  Its unit depends on α: kg for α = 1,
+        N s/m (a damper) for α → 0.
+    b_F : N s/m
+        Virtual damper.
+    alpha : -
+        Integration order, strictly inside ``ALPHA_RANGE`` = (0, 2).  There,
+        for m_F, b_F > 0, m_F s^α + b_F has no zero on the principal sheet
+        in the closed right half-plane (|arg s^α| < π only for
+        |arg s| < π/α, and the zero needs arg s^α = π) and |Z_c| → ∞ along
+        the imaginary axis, which the argument-principle test of
+        :mod:`robust_phri.stability` assumes.  :meth:`impedance` rejects
+        α outside that interval instead of returning a silently wrong
+        stability verdict.
+
+    Notes
+    -----
+    The default grid is coarser in m_F and b_F than the paper's FOAC grid
+    (Sec. III-E, steps 0.1 and 1) because the third axis multiplies the
+    number of points and this structure has no compiled kernel: 100 × 100
+    × 20 = 2·10⁵ points by default.  A problem file can refine any range.
+
+    >>> z = FOACFreeAlpha().impedance([1j], [2.0, 3.0, 1.0])
+    >>> np.allclose(z, [3.0 + 2.0j])
+    True
+    """
+
+    name = "foac-free-alpha"
+    description = "fractional-order admittance 1/(m_F s^alpha + b_F), alpha a design variable"
+    parameters = (
+        Parameter("m_F", "kg s^(alpha-1)", 0.2, 100.0, 1.0),
+        Parameter("b_F", "N s/m", 0.001, 500.0, 5.0),
+        Parameter("alpha", "-", 0.05, 1.0, 0.05),
+    )
+
+    def label(self) -> str:
+        return "FOAC free α"
+
+    @staticmethod
+    def _check_alpha(alpha: np.ndarray) -> None:
+        lo, hi = ALPHA_RANGE
+        bad = ~((alpha > lo) & (alpha < hi))
+        if np.any(bad):
+            raise ValueError(
+                f"structure 'foac-free-alpha': alpha = {alpha[bad][0]!r} is outside "
+                f"({lo:g}, {hi:g}), where the stability test holds"
+            )
+
+    def _impedance(self, s, theta):
+        m, b, alpha = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]
+        self._check_alpha(alpha)
+        # s[None, :] ** alpha[:, None] broadcasts one α per parameter set
+        return m * fractional_power(s[None, :], alpha) + b
+
+    def _jacobian(self, s, theta):
+        m, alpha = theta[:, 0:1], theta[:, 2:3]
+        self._check_alpha(alpha)
+        s_a = fractional_power(s[None, :], alpha)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # d s^α / dα = s^α log s (principal log); its limit at s = 0 is 0 for α > 0
+            d_alpha = np.where(s[None, :] == 0, 0.0, m * s_a * np.log(np.where(s == 0, 1.0, s))[None, :])
+        jac = np.empty((theta.shape[0], 3, s.shape[0]), dtype=complex)
+        jac[:, 0, :] = s_a
+        jac[:, 1, :] = 1.0
+        jac[:, 2, :] = d_alpha
+        return jac
