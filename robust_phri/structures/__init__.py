@@ -51,29 +51,40 @@ class StructureLoadError(LookupError):
 
 @lru_cache(maxsize=1)
 def _discover() -> dict[str, object]:
-    """Entry points of the group by name (cached; ``_discover.cache_clear()`` rescans).
+    """Plugin entry points of the group by name (cached; ``_discover.cache_clear()`` rescans).
 
     Only metadata is read here, no plugin is imported, so a broken plugin
-    cannot break discovery.  When two distributions register one name, the
-    first found wins and a warning names both.
+    cannot break discovery.  The built-ins' own entry points are left out
+    (they resolve through ``_BUILTIN``); a foreign entry point that uses a
+    built-in name is ignored, and when two distributions register one
+    plugin name the first found wins.  Both cases warn, once per discovery.
     """
     found: dict[str, object] = {}
     try:
         eps = entry_points(group=ENTRY_POINT_GROUP)
     except Exception as exc:  # corrupt metadata of some distribution: keep the built-ins usable
         warnings.warn(f"robust_phri: structure plugin discovery failed: {type(exc).__name__}: {exc}",
-                      RuntimeWarning, stacklevel=3)
+                      RuntimeWarning, stacklevel=2)
         return found
     for ep in eps:
-        if ep.name in found and found[ep.name].value != ep.value:
-            warnings.warn(
-                f"structure plugin {ep.name!r} is registered twice ({found[ep.name].value} and {ep.value}); "
-                f"using {found[ep.name].value}",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+        if ep.name in _BUILTIN:
+            if not ep.value.startswith("robust_phri."):
+                warnings.warn(
+                    f"structure plugin {ep.name!r} ({ep.value}) is ignored: {ep.name!r} is a built-in structure",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
             continue
-        found.setdefault(ep.name, ep)
+        if ep.name in found:
+            if found[ep.name].value != ep.value:
+                warnings.warn(
+                    f"structure plugin {ep.name!r} is registered twice ({found[ep.name].value} and {ep.value}); "
+                    f"using {found[ep.name].value}",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            continue
+        found[ep.name] = ep
     return found
 
 
@@ -91,22 +102,6 @@ def _load_entry_point(name: str, ep) -> type[Structure]:
     return _check_class(cls, f"structure plugin {name!r} ({ep.value})")
 
 
-def _plugin_entry_points() -> dict[str, object]:
-    """Discovered entry points that are not built-ins, warning about shadowing attempts."""
-    out = {}
-    for name, ep in _discover().items():
-        if name in _BUILTIN:
-            if not ep.value.startswith("robust_phri."):
-                warnings.warn(
-                    f"structure plugin {name!r} ({ep.value}) is ignored: {name!r} is a built-in structure",
-                    RuntimeWarning,
-                    stacklevel=3,
-                )
-            continue
-        out[name] = ep
-    return out
-
-
 def available_structures() -> dict[str, type[Structure] | StructureLoadError]:
     """All registered structures by name; a broken plugin maps to its load error.
 
@@ -114,7 +109,7 @@ def available_structures() -> dict[str, type[Structure] | StructureLoadError]:
     stay usable.  Built-in names cannot be taken over by a plugin.
     """
     out: dict[str, type[Structure] | StructureLoadError] = dict(_BUILTIN)
-    for name, ep in sorted(_plugin_entry_points().items()):
+    for name, ep in sorted(_discover().items()):
         try:
             out[name] = _load_entry_point(name, ep)
         except StructureLoadError as exc:
@@ -143,7 +138,7 @@ def get_structure_class(name: str) -> type[Structure]:
         return _check_class(obj, f"structure {name!r}")
     if name in _BUILTIN:
         return _BUILTIN[name]
-    eps = _plugin_entry_points()
+    eps = _discover()
     if name in eps:
         return _load_entry_point(name, eps[name])
     known = sorted(set(_BUILTIN) | set(eps))

@@ -1,0 +1,392 @@
+"""Controller-structure interface: built-ins, shape conventions and plugin discovery (issue 3)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import robust_phri as rp
+from robust_phri import structures as S
+from robust_phri.problem import ProblemError, parse_problem
+from robust_phri.structures import (
+    FOAC,
+    IOAC,
+    FOACFreeAlpha,
+    MassSpringDamper,
+    StructureLoadError,
+    get_structure_class,
+    make_structure,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+PLUGIN_DIR = Path(__file__).resolve().parent / "plugin_example"
+
+#: every built-in with the settings it needs
+BUILTINS = {
+    "ioac": {},
+    "foac": {"alpha": 0.7},
+    "foac-free-alpha": {},
+    "msd": {},
+}
+
+
+def _direct(name: str, settings: dict, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Z_c written out by hand, independently of the structure classes."""
+    m, b = theta[:, 0:1], theta[:, 1:2]
+    if name == "ioac":
+        return m * s + b
+    if name == "foac":
+        return m * np.exp(settings["alpha"] * np.log(s)) + b
+    if name == "foac-free-alpha":
+        return m * np.exp(theta[:, 2:3] * np.log(s)) + b
+    if name == "msd":
+        return m * s + b + theta[:, 2:3] / s
+    raise AssertionError(name)
+
+
+def _random_theta(struct, n: int, rng) -> np.ndarray:
+    lo = np.array([p.lower for p in struct.parameters])
+    hi = np.array([p.upper for p in struct.parameters])
+    return lo + (hi - lo) * rng.random((n, lo.size))
+
+
+def _s_points() -> np.ndarray:
+    # the contour's shape: an arc near 0 (incl. the real point) and the imaginary axis
+    return np.concatenate([[1e-2, 1e-2 * np.exp(0.5j)], 1j * np.logspace(-2, 3, 7), [2.0 + 3.0j]])
+
+
+def _problem_dict(structures: dict) -> dict:
+    data = tomllib.loads((ROOT / "problems" / "aydin2020.toml").read_text(encoding="utf-8"))
+    data["structures"] = structures
+    return data
+
+
+# ---------------------------------------------------------------- built-ins
+def test_builtins_are_registered_as_entry_points():
+    from importlib.metadata import entry_points
+
+    names = {ep.name for ep in entry_points(group=S.ENTRY_POINT_GROUP)}
+    assert set(BUILTINS) <= names
+    assert set(BUILTINS) <= set(S.available_structures())
+    for name in BUILTINS:
+        ep = next(ep for ep in entry_points(group=S.ENTRY_POINT_GROUP) if ep.name == name)
+        assert ep.load() is get_structure_class(name)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_shape_conventions(name):
+    struct = make_structure(name, **BUILTINS[name])
+    assert struct.name == name
+    p = len(struct.parameters)
+    assert all(par.unit for par in struct.parameters)
+    s = _s_points()
+    theta = _random_theta(struct, 5, np.random.default_rng(1))
+
+    z = struct.impedance(s, theta)
+    assert z.shape == (5, s.size) and z.dtype == complex
+    z1 = struct.impedance(s, theta[2])
+    assert z1.shape == (s.size,)
+    np.testing.assert_allclose(z1, z[2], rtol=1e-14)  # BLAS may sum in another order
+
+    jac = struct.jacobian(s, theta)
+    assert jac.shape == (5, p, s.size)
+    assert struct.jacobian(s, theta[2]).shape == (p, s.size)
+
+    basis = struct.affine_basis(s)
+    if struct.is_affine:
+        assert basis.phi0.shape == (s.size,) and basis.phi.shape == (p, s.size)
+    else:
+        assert basis is None
+    assert struct.rhp_impedance_zeros(theta).shape == (5,)
+    np.testing.assert_array_equal(struct.rhp_impedance_zeros(theta), 0)
+
+    with pytest.raises(ValueError, match="columns"):
+        struct.impedance(s, np.ones((2, p + 1)))
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_affine_form_and_impedance_match_direct_formula(name):
+    settings = BUILTINS[name]
+    struct = make_structure(name, **settings)
+    s = _s_points()
+    theta = _random_theta(struct, 50, np.random.default_rng(2))
+    expected = _direct(name, settings, s, theta)
+    np.testing.assert_allclose(struct.impedance(s, theta), expected, rtol=1e-12)
+    if struct.is_affine:
+        np.testing.assert_allclose(struct.affine_basis(s).impedance(theta), expected, rtol=1e-12)
+        # the exact Jacobian of an affine structure is its basis
+        np.testing.assert_array_equal(struct.jacobian(s, theta)[0], struct.affine_basis(s).phi)
+
+
+def test_foac_free_alpha_jacobian_matches_finite_differences():
+    struct = FOACFreeAlpha()
+    s = _s_points()
+    theta = _random_theta(struct, 20, np.random.default_rng(3))
+    jac = struct.jacobian(s, theta)
+    h = 1e-6
+    for i in range(3):
+        tp, tm = theta.copy(), theta.copy()
+        tp[:, i] += h
+        tm[:, i] -= h
+        fd = (struct.impedance(s, tp) - struct.impedance(s, tm)) / (2 * h)
+        np.testing.assert_allclose(jac[:, i, :], fd, rtol=1e-6, atol=1e-8 * np.abs(jac[:, i, :]).max())
+    # ∂/∂α of m s^α at s = 0 is the limit 0, not NaN
+    assert np.all(struct.jacobian(np.array([0.0]), theta)[:, 2, 0] == 0)
+
+
+def test_foac_free_alpha_agrees_with_foac_at_fixed_alpha():
+    s = _s_points()
+    theta = _random_theta(FOAC(alpha=0.4), 10, np.random.default_rng(4))
+    z_free = FOACFreeAlpha().impedance(s, np.column_stack([theta, np.full(10, 0.4)]))
+    np.testing.assert_allclose(z_free, FOAC(alpha=0.4).impedance(s, theta), rtol=1e-14)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 2.0, -0.1, 2.5])
+def test_foac_free_alpha_rejects_alpha_outside_the_valid_range(alpha):
+    with pytest.raises(ValueError, match="outside"):
+        FOACFreeAlpha().impedance([1j], [1.0, 1.0, alpha])
+
+
+def test_msd_with_zero_spring_is_the_ioac():
+    s = _s_points()
+    theta = _random_theta(IOAC(), 10, np.random.default_rng(5))
+    z = MassSpringDamper().impedance(s, np.column_stack([theta, np.zeros(10)]))
+    np.testing.assert_array_equal(z, IOAC().impedance(s, theta))
+
+
+def test_msd_rhp_impedance_zeros_routh():
+    # roots of m s² + b s + k: (1, 3, 2) → −1, −2; (1, −3, 2) → 1, 2; (1, 1, −2) → 1, −2
+    n = MassSpringDamper().rhp_impedance_zeros([[1, 3, 2], [1, -3, 2], [1, 1, -2], [-1, 1, 2]])
+    np.testing.assert_array_equal(n, [0, 2, 1, 1])
+
+
+# ------------------------------------------------- metrics of the new structures
+@pytest.fixture(scope="module")
+def paper_problem():
+    return parse_problem(
+        _problem_dict(
+            {
+                "ioac": {"type": "ioac"},
+                "msd": {"type": "msd"},
+                "ffa": {"type": "foac-free-alpha"},
+                "foac-0.4": {"type": "foac", "alpha": 0.4},
+            }
+        ),
+        source="test",
+    )
+
+
+def _pade_max_real_pole(m, b, k, corners, plant, order):
+    """Largest real part of the closed-loop poles of the msd loop, delay by a Padé approximant.
+
+    1 + P Z_eq / Z_c = 0 with Z_c = (m s² + b s + k)/s, Z_eq = (m_e s² + b_e s + k_e)/s
+    ⇔ (m s² + b s + k) den_P + num_P (m_e s² + b_e s + k_e) = 0.
+    """
+    import control
+
+    num = np.polymul(plant.G.num, plant.H.num)
+    den = np.polymul(plant.G.den, plant.H.den)
+    delay = plant.G.delay + plant.H.delay
+    if delay:
+        pn, pd = control.pade(delay, order)
+        num, den = np.polymul(num, pn), np.polymul(den, pd)
+    worst = -np.inf
+    for me, be, ke in corners:
+        if me == 0 and be == 0 and ke == 0:
+            continue
+        char = np.polyadd(np.polymul([m, b, k], den), np.polymul(num, [me, be, ke]))
+        worst = max(worst, np.roots(char).real.max())
+    return worst
+
+
+def test_msd_stability_against_closed_loop_poles(paper_problem):
+    """Argument principle (kernel and numpy paths) vs. roots of the Padé-approximated loop."""
+    ev = paper_problem.evaluator("msd")
+    ev_np = rp.DesignEvaluator(
+        ev.structure, paper_problem.plant, paper_problem.robustness_corners(), paper_problem.stability_corners(),
+        paper_problem.robustness.grid, paper_problem.transparency, use_kernel=False,
+    )
+    rng = np.random.default_rng(6)
+    theta = np.vstack([
+        [[5.0, 100.0, 100.0], [0.2, 0.001, 2000.0], [0.5, 5.0, 300.0], [10.0, 50.0, 1500.0]],
+        np.column_stack([rng.uniform(0.2, 20, 60), rng.uniform(0.001, 200, 60), rng.uniform(0, 2000, 60)]),
+    ])
+    r, r_np = ev.evaluate(theta), ev_np.evaluate(theta)
+    np.testing.assert_array_equal(r["stable"], r_np["stable"])
+    np.testing.assert_allclose(r["vector_margin"], r_np["vector_margin"], rtol=1e-12, equal_nan=True)
+
+    corners = paper_problem.stability_corners()
+    checked = {True: 0, False: 0}
+    for i, (m, b, k) in enumerate(theta):
+        p8 = _pade_max_real_pole(m, b, k, corners, paper_problem.plant, 8)
+        p12 = _pade_max_real_pole(m, b, k, corners, paper_problem.plant, 12)
+        if np.sign(p8) != np.sign(p12) or abs(p12) < 0.05:
+            continue  # too close to the boundary for the Padé reference to be trusted
+        truth = bool(p12 < 0)
+        assert r["stable"][i] == truth, (theta[i], p12, r["marginal"][i])
+        checked[truth] += 1
+    assert checked[True] >= 10 and checked[False] >= 5, checked
+    assert r["stable"][0] and not r["stable"][1]
+
+
+def test_msd_with_zero_spring_evaluates_like_the_ioac(paper_problem):
+    theta = np.array([[3.2, 90.0], [1.0, 10.0], [20.0, 300.0], [0.2, 0.001]])
+    a = paper_problem.evaluator("ioac").evaluate(theta)
+    b = paper_problem.evaluator("msd").evaluate(np.column_stack([theta, np.zeros(4)]))
+    for key in ("stable", "vector_margin", "transparency_cost"):
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-12, equal_nan=True)
+
+
+def test_foac_free_alpha_evaluates_like_foac(paper_problem):
+    theta = np.array([[3.0, 60.0], [10.0, 200.0], [0.5, 1.0], [30.0, 5.0]])
+    a = paper_problem.evaluator("foac-0.4").evaluate(theta)
+    b = paper_problem.evaluator("ffa").evaluate(np.column_stack([theta, np.full(4, 0.4)]))
+    np.testing.assert_array_equal(a["stable"], b["stable"])
+    for key in ("vector_margin", "transparency_cost"):
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-10, equal_nan=True)
+
+
+# ------------------------------------------------------------- plugin discovery
+def _fake_distribution(tmp_path: Path, entry_points_txt: str) -> Path:
+    """A minimal installed-distribution record: what pip would write, minus the files."""
+    site = tmp_path / "site"
+    info = site / "robust_phri_example_plugin-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: robust_phri_example_plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(entry_points_txt)
+    return site
+
+
+@pytest.fixture
+def plugin_env(tmp_path, monkeypatch):
+    """The example plugin 'installed' through a temporary dist-info on sys.path.
+
+    Also declares a broken plugin (missing module) and one that tries to
+    shadow a built-in name.
+    """
+    site = _fake_distribution(
+        tmp_path,
+        "[robust_phri.structures]\n"
+        "example-ioac = robust_phri_example_plugin:ExampleIOAC\n"
+        "example-broken = robust_phri_no_such_module:Nope\n"
+        "ioac = robust_phri_example_plugin:ExampleIOAC\n",
+    )
+    monkeypatch.syspath_prepend(str(PLUGIN_DIR))
+    monkeypatch.syspath_prepend(str(site))
+    importlib.invalidate_caches()
+    S._discover.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the shadowing warning, tested separately
+        S._discover()
+    yield
+    S._discover.cache_clear()
+    sys.modules.pop("robust_phri_example_plugin", None)
+    monkeypatch.undo()
+    importlib.invalidate_caches()
+    S._discover.cache_clear()
+
+
+def _plugin_problem(structures: dict):
+    data = _problem_dict(structures)
+    # a coarse ρ / argument-principle grid keeps the end-to-end runs fast
+    data["robustness"]["points_per_decade"] = 40
+    return parse_problem(data, source="plugin-test")
+
+
+def test_plugin_is_discovered_without_installation(plugin_env):
+    S._discover.cache_clear()
+    with pytest.warns(RuntimeWarning) as rec:
+        S._discover()  # warns about the shadowing attempt, once
+        avail = S.available_structures()
+    cls = avail["example-ioac"]
+    assert cls.__module__ == "robust_phri_example_plugin" and cls.name == "example-ioac"
+    assert get_structure_class("example-ioac") is cls
+    # the broken plugin is reported with its name and error, and nothing else breaks
+    assert isinstance(avail["example-broken"], StructureLoadError)
+    msgs = [str(w.message) for w in rec]
+    assert any("example-broken" in m and "ModuleNotFoundError" in m for m in msgs)
+    # a plugin cannot take over a built-in name
+    assert avail["ioac"] is IOAC and get_structure_class("ioac") is IOAC
+    assert any("'ioac'" in m and "ignored" in m for m in msgs)
+    for name, settings in BUILTINS.items():
+        make_structure(name, **settings).impedance([1j], np.ones(len(get_structure_class(name).parameters)))
+
+
+def test_broken_plugin_error_names_the_plugin(plugin_env):
+    with pytest.raises(StructureLoadError, match=r"'example-broken'.*robust_phri_no_such_module.*ModuleNotFoundError"):
+        get_structure_class("example-broken")
+    with pytest.raises(ProblemError, match=r"structures\.bad\.type.*example-broken"):
+        _plugin_problem({"bad": {"type": "example-broken"}})
+    # the other structures of the same problem file still load
+    pr = _plugin_problem({"ok": {"type": "example-ioac"}, "ioac": {"type": "ioac"}})
+    assert set(pr.structures) == {"ok", "ioac"}
+
+
+def test_unknown_structure_lists_known_names(plugin_env):
+    with pytest.raises(StructureLoadError) as exc:
+        get_structure_class("no-such-structure")
+    msg = str(exc.value)
+    assert "'no-such-structure'" in msg
+    for name in [*BUILTINS, "example-ioac", "example-broken"]:
+        assert name in msg
+    with pytest.raises(ProblemError, match=r"structures\.x\.type.*known structures: .*msd"):
+        _plugin_problem({"x": {"type": "no-such-structure"}})
+
+
+def test_plugin_end_to_end_evaluate_and_scan(plugin_env):
+    """evaluate and scan on the plugin (numpy path) equal the built-in IOAC (compiled kernel)."""
+    rng_m = {"lower": 1.0, "upper": 21.0, "step": 5.0}
+    rng_b = {"lower": 10.0, "upper": 210.0, "step": 50.0}
+    pr = _plugin_problem({
+        "plug": {"type": "example-ioac", "m_F": rng_m, "b_F": rng_b},
+        "ioac": {"type": "ioac", "m_F": rng_m, "b_F": rng_b},
+    })
+    assert not pr.structures["plug"].structure.is_affine
+    e_plug = rp.evaluate(pr, "plug", {"m_F": 3.2, "b_F": 90.0})
+    e_ref = rp.evaluate(pr, "ioac", {"m_F": 3.2, "b_F": 90.0})
+    assert e_plug.structure == "plug" and e_plug.stable
+    for key in ("vector_margin", "transparency_cost", "cutoff_hz"):
+        assert getattr(e_plug, key) == pytest.approx(getattr(e_ref, key), rel=1e-12)
+
+    table = rp.scan(pr, "plug")
+    ref = rp.scan(pr, "ioac")
+    assert len(table) == 25 and list(table.columns[:2]) == ["m_F", "b_F"]
+    assert table["stable"].any()
+    np.testing.assert_array_equal(table["stable"], ref["stable"])
+    np.testing.assert_allclose(table["vector_margin"], ref["vector_margin"], rtol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(table["transparency_cost"], ref["transparency_cost"], rtol=1e-12)
+    # a scan row is the point evaluation of its parameters
+    row = table.iloc[7]
+    e = rp.evaluate(pr, "plug", {"m_F": row["m_F"], "b_F": row["b_F"]})
+    assert e.transparency_cost == pytest.approx(row["transparency_cost"], rel=1e-12)
+
+
+def test_module_class_naming_in_a_problem_file(plugin_env):
+    pr = _plugin_problem({
+        "direct": {"type": "robust_phri_example_plugin:ExampleIOAC"},
+        "msd-by-path": {"type": "robust_phri.structures.msd:MassSpringDamper", "k_F": {"upper": 100.0, "step": 50.0}},
+    })
+    assert type(pr.structures["direct"].structure).__name__ == "ExampleIOAC"
+    assert isinstance(pr.structures["msd-by-path"].structure, MassSpringDamper)
+    assert pr.structures["msd-by-path"].parameters[2].grid().tolist() == [0.0, 50.0, 100.0]
+    assert rp.evaluate(pr, "direct", {"m_F": 3.2, "b_F": 90.0}).stable
+    with pytest.raises(ProblemError, match="could not be imported"):
+        _plugin_problem({"x": {"type": "robust_phri_example_plugin:Missing"}})
+    with pytest.raises(ProblemError, match="not a robust_phri Structure subclass"):
+        _plugin_problem({"x": {"type": "numpy:ndarray"}})
+
+
+def test_discovery_is_cached(plugin_env, monkeypatch):
+    S._discover()
+    calls = []
+    monkeypatch.setattr(S, "entry_points", lambda **kw: calls.append(kw) or [])
+    S._discover()
+    assert calls == []
+    S._discover.cache_clear()
+    assert S._discover() == {} and len(calls) == 1
