@@ -1,0 +1,655 @@
+"""ε-constraint Pareto front: min C subject to ρ ≥ ε, traced downwards in ε.
+
+For each level ε the design problem
+
+    minimise   C(θ) = Σ_k W_k log_b(|Z_c(jω_k; θ)| / (|P(jω_k)| z_ref))
+    subject to |Z_c(jω_j; θ) + g_ij| ≥ ε |Z_c(jω_j; θ)|   for every ω_j, corner i,
+               lower ≤ θ ≤ upper,
+
+(g_ij = P(jω_j) Z_eq,i(jω_j); the constraint is |1 + L| ≥ ε multiplied by
+|Z_c|) is solved by a convex-concave procedure (CCP).  At an anchor θ0:
+
+* the left side |Z_c + g| is convex in θ for an affine structure, so its
+  tangent Re(conj(u0)(Z_c + g))/|u0|, u0 = Z_c(θ0) + g, is a global lower
+  bound: replacing it gives an inner (conservative) second-order-cone
+  constraint;
+* log is concave, so C is majorised by Σ_k W_k |Z_c(jω_k; θ)| / |Z_c(jω_k; θ0)|
+  / ln b + const, a sum of norms.
+
+Each subproblem is an SOCP solved by Clarabel (called directly: the matrices
+are assembled with numpy, which is several times faster than a cvxpy
+round trip for these tiny problems).  The true C can only decrease from one
+CCP iterate to the next; iterations stop when its relative change falls
+below ``tol``.  Structures without an affine form (and, on request, affine
+ones: ``method="scp"``) are handled by sequential convex programming: Z_c is
+linearised with :meth:`Structure.jacobian`, a box trust region bounds the
+step, and a step is accepted only when the true C decreases and the true
+constraint holds on the constraint grid.
+
+The constraint grid is a subset of the evaluator's robustness grid; every
+accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense
+grid, argument-principle stability), and when the verified ρ falls short of
+ε by more than ``rho_tol`` the offending frequencies are added and the level
+is solved again.  Everything here is numerical: no printing, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import clarabel
+import numpy as np
+import pandas as pd
+import scipy.sparse as sp
+
+from .loop import equivalent_impedance
+from .metrics import DesignEvaluator
+from .problem import Problem, StructureSpec
+
+__all__ = [
+    "EPSILON_COLUMNS",
+    "LevelResult",
+    "SubproblemError",
+    "EpsilonSolver",
+    "epsilon_front",
+    "solve_level",
+    "most_robust_design",
+]
+
+#: Columns of :func:`epsilon_front`, parameters inserted after ``epsilon``.
+EPSILON_COLUMNS = ("structure", "epsilon", "transparency_cost", "vector_margin", "stable",
+                   "iterations", "solve_time_s", "status")
+
+ProgressCallback = Callable[[int, int], None]
+
+#: Allowed violation of |1 + L| ≥ ε at a constraint point by a returned
+#: subproblem solution (Clarabel's default feasibility tolerance is 1e-8) [-].
+FEAS_TOL = 1e-7
+
+_OK = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
+_INFEASIBLE = {clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible}
+
+
+class SubproblemError(RuntimeError):
+    """A convex subproblem that the solver did not solve; ``status`` is the table status."""
+
+    def __init__(self, status: str) -> None:
+        super().__init__(status)
+        self.status = status
+
+
+@dataclass
+class ConicProblem:
+    """Clarabel data: min qᵀx s.t. b − A x ∈ K (``cones`` as Clarabel cone objects)."""
+
+    q: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
+    cones: list
+
+
+def _solve(problem: ConicProblem) -> np.ndarray:
+    """Solve one SOCP with Clarabel and return x.
+
+    Module level so that tests can monkeypatch it to inject failures.
+
+    Raises
+    ------
+    SubproblemError
+        ``"infeasible"`` or ``"solver_error: <Clarabel status>"``.
+    """
+    n = problem.q.size
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), problem.q, problem.A, problem.b,
+                                    problem.cones, settings)
+    sol = solver.solve()
+    if sol.status in _OK:
+        return np.asarray(sol.x, dtype=float)
+    if sol.status in _INFEASIBLE:
+        raise SubproblemError("infeasible")
+    raise SubproblemError(f"solver_error: {sol.status}")
+
+
+@dataclass
+class LevelResult:
+    """Outcome of one ε level.
+
+    Attributes
+    ----------
+    epsilon : float
+        Required vector margin ε [-].
+    theta : ndarray, shape (n_params,)
+        Design (NaN when the level failed), in the structure's units.
+    cost_history : list of float
+        True C [-] of the accepted iterates of the last solve, anchor first;
+        non-increasing.
+    status : str
+        ``"optimal"``, ``"refined"`` (constraint grid was refined),
+        ``"max_iterations"`` (verified, but CCP/SCP hit ``max_iter``),
+        ``"short"`` (verified ρ < ε − rho_tol even after refinement),
+        ``"unstable"`` (verification found the loop unstable),
+        ``"infeasible"`` or ``"solver_error: ..."`` (subproblem failed).
+    iterations : int
+        Convex subproblems solved for this level (all refinements).
+    solve_time_s : float
+        Time spent inside the solver for this level [s].
+    transparency_cost, vector_margin : float
+        Verified C and ρ [-] (NaN when failed; ρ NaN when unstable).
+    stable : bool
+        Verified closed-loop stability.
+    refinements : int
+        Times the constraint grid was refined for this level.
+    """
+
+    epsilon: float
+    theta: np.ndarray
+    cost_history: list = field(default_factory=list)
+    status: str = "optimal"
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    transparency_cost: float = math.nan
+    vector_margin: float = math.nan
+    stable: bool = False
+    refinements: int = 0
+
+    @property
+    def ok(self) -> bool:
+        """True for a verified point that satisfies ρ ≥ ε − rho_tol."""
+        return self.status in ("optimal", "refined", "max_iterations")
+
+
+class EpsilonSolver:
+    """Solver state for one structure of a problem: evaluator, grids, constraint set.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure_id : str
+    method : {"auto", "ccp", "scp"}
+        ``"ccp"`` uses the exact affine form (affine structures only),
+        ``"scp"`` the Jacobian linearisation with a trust region (any
+        structure); ``"auto"`` picks ``"ccp"`` when the structure is affine.
+    tol : float
+        CCP/SCP stop when |ΔC| ≤ tol · max(1, |C|) [-].
+    rho_tol : float
+        Allowed shortfall of the verified ρ below ε [-].
+    max_iter : int
+        Subproblems per solve of a level.
+    max_refine : int
+        Constraint-grid refinements per level.
+    stride : int
+        The initial constraint grid is every ``stride``-th point of the
+        robustness grid (plus the neighbourhood of each corner's minimum of
+        |1 + L| at the first anchor).
+    trust_radius : float
+        Initial SCP trust-region half-width, as a fraction of each
+        parameter's range [-].
+    screen : float
+        A constraint point enters a subproblem when its |1 + L| at the
+        anchor is below ``screen`` · ε; the others are checked afterwards
+        and added if violated (so this only affects speed).
+    """
+
+    def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
+                 rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
+                 trust_radius: float = 0.05, screen: float = 1.5) -> None:
+        self.problem = problem
+        self.spec: StructureSpec = problem.structure(structure_id)
+        self.structure = self.spec.structure
+        self.ev: DesignEvaluator = problem.evaluator(structure_id)
+        if method == "auto":
+            method = "ccp" if self.structure.is_affine else "scp"
+        if method not in ("ccp", "scp"):
+            raise ValueError(f"method must be 'auto', 'ccp' or 'scp', got {method!r}")
+        if method == "ccp" and not self.structure.is_affine:
+            raise ValueError(f"structure {structure_id!r} has no affine form: use method='scp'")
+        self.method = method
+        self.tol, self.rho_tol, self.max_iter, self.max_refine = tol, rho_tol, max_iter, max_refine
+        self.stride, self.trust_radius, self.screen = stride, trust_radius, screen
+        self.bounds = self.spec.bounds()
+        self.n_p = self.bounds.shape[0]
+
+        ev = self.ev
+        rob = ev.corners[ev.rob_idx]
+        # a corner with Z_eq ≡ 0 has |1 + L| ≡ 1: no constraint for ε ≤ 1
+        self.rob = rob[np.any(rob != 0, axis=1)]
+        self.omega_dense = ev.omega
+        self.g_dense = self._g(1j * self.omega_dense)
+        tr = problem.transparency
+        self.cost_scale = tr.weights() / math.log(tr.log_base)
+        self.s_cost = ev.s_cost
+        self.omega_con = np.empty(0)
+        self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+
+    # ------------------------------------------------------------- helpers
+    def _g(self, s: np.ndarray) -> np.ndarray:
+        """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s)."""
+        c = self.rob
+        return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
+
+    def cost(self, theta) -> float:
+        """True C of one design [-], exactly as the evaluator computes it."""
+        return float(self.ev.transparency_cost(np.asarray(theta, dtype=float)[None, :])[0])
+
+    def add_frequencies(self, omega) -> int:
+        """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
+        omega = np.asarray(omega, dtype=float).ravel()
+        new = np.setdiff1d(omega, self.omega_con)
+        if new.size:
+            self.omega_con = np.concatenate([self.omega_con, new])
+            self.g_con = np.concatenate([self.g_con, self._g(1j * new)], axis=1)
+        return int(new.size)
+
+    def init_constraint_grid(self, theta) -> None:
+        """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
+        self.omega_con = np.empty(0)
+        self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+        self.add_frequencies(self.omega_dense[:: self.stride])
+        self.add_frequencies(self.offending_frequencies(theta, np.inf))
+
+    def ratio(self, theta) -> np.ndarray:
+        """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con)."""
+        z = self.structure.impedance(1j * self.omega_con, np.asarray(theta, dtype=float))
+        return np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
+
+    def dense_ratio(self, theta) -> np.ndarray:
+        """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega)."""
+        z = self.structure.impedance(1j * self.omega_dense, np.asarray(theta, dtype=float))
+        return np.abs(1.0 + self.g_dense / z[None, :])
+
+    def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
+        """Dense-grid frequencies near each local minimum of |1 + L| below ``epsilon`` [rad/s].
+
+        For each such minimum the sample, its two neighbours and the vertex of
+        the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
+        With ``epsilon = inf`` the global minimum of each corner is used.
+        """
+        w = self.omega_dense
+        y = self.dense_ratio(theta) ** 2
+        if np.isinf(epsilon):
+            idx = np.zeros_like(y, dtype=bool)
+            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
+        else:
+            pad = np.pad(y, ((0, 0), (1, 1)), constant_values=np.inf)
+            local = (y <= pad[:, :-2]) & (y <= pad[:, 2:])
+            idx = local & (y < epsilon**2)
+        rows, cols = np.nonzero(idx)
+        inner = (cols > 0) & (cols < w.size - 1)
+        r, c = rows[inner], cols[inner]
+        y0, y1, y2 = y[r, c - 1], y[r, c], y[r, c + 1]
+        curv = y0 - 2 * y1 + y2
+        lw = np.log(w)
+        h = lw[1] - lw[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
+        vertex = np.exp(lw[c] + np.clip(off, -h, h))
+        near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
+        return np.unique(np.concatenate([w[near], vertex]))
+
+    # --------------------------------------------------------- subproblem
+    def _model(self, s: np.ndarray, theta0: np.ndarray):
+        """Z_c(s; θ) ≈ c + B θ: exact (affine basis) for CCP, Jacobian linearisation for SCP."""
+        if self.method == "ccp":
+            basis = self.structure.affine_basis(s)
+            return basis.phi0, basis.phi.T
+        z0 = self.structure.impedance(s, theta0)
+        B = self.structure.jacobian(s, theta0).T
+        return z0 - B @ theta0, B
+
+    def build(self, theta0: np.ndarray, epsilon: float, lower: np.ndarray, upper: np.ndarray,
+              active: np.ndarray | None = None) -> ConicProblem:
+        """The convexified subproblem at anchor ``theta0`` for level ``epsilon``.
+
+        Variables x = (ξ, t_1..t_K) with θ = lower + D ξ, D = diag(upper −
+        lower), so that 0 ≤ ξ ≤ 1; t_k ≥ |Z_c(jω_k; θ)| / |Z_c(jω_k; θ0)| are
+        the epigraph variables of the majorised cost.  Every cone is divided
+        by |Z_c(θ0)| at its frequency, which leaves it unchanged but makes all
+        entries O(1) (Clarabel then needs about half the iterations).
+
+        Parameters
+        ----------
+        active : ndarray of bool, shape (n_corners, n_con), optional
+            Constraint points to include (default: all).
+        """
+        n_p = self.n_p
+        D = np.maximum(upper - lower, 1e-12)
+        cc, Bc = self._model(self.s_cost, theta0)                 # (K,), (K, n_p)
+        K = cc.size
+        z0c = cc + Bc @ theta0
+        cs, Bs = self._model(1j * self.omega_con, theta0)          # (M,), (M, n_p)
+        z0s = cs + Bs @ theta0
+        if active is None:
+            active = np.ones(self.g_con.shape, dtype=bool)
+        ci, fi = np.nonzero(active)
+        g = self.g_con[ci, fi]
+        u = z0s[fi] + g
+        uh = np.conj(u) / np.abs(u)
+        w = 1.0 / np.abs(z0s[fi])                                  # row scaling of each cone
+        # Z_c = c + B θ = (c + B lower) + (B D) ξ
+        c_s = (cs[fi] + Bs[fi] @ lower) * w
+        B_s = Bs[fi] * D[None, :] * w[:, None]
+        # tangent of |Z_c + g| at θ0, scaled: ℓ(ξ) = lc + lB ξ
+        lc = np.real(uh * (c_s + g * w))
+        lB = np.real(uh[:, None] * B_s)
+        wc = 1.0 / np.abs(z0c)
+        c_c = (cc + Bc @ lower) * wc
+        B_c = Bc * D[None, :] * wc[:, None]
+
+        # rows: 2 n_p box rows, K cost cones, n_con constraint cones (3 rows each)
+        box_A = np.vstack([-np.eye(n_p), np.eye(n_p)])
+        box_b = np.concatenate([np.zeros(n_p), np.ones(n_p)])
+        cost_A = np.zeros((K, 3, n_p))
+        cost_A[:, 1] = -B_c.real
+        cost_A[:, 2] = -B_c.imag
+        cost_b = np.stack([np.zeros(K), c_c.real, c_c.imag], axis=1)
+        con_A = np.stack([-lB, -epsilon * B_s.real, -epsilon * B_s.imag], axis=1)
+        con_b = np.stack([lc, epsilon * c_s.real, epsilon * c_s.imag], axis=1)
+        A_theta = np.vstack([box_A, cost_A.reshape(-1, n_p), con_A.reshape(-1, n_p)])
+        b = np.concatenate([box_b, cost_b.ravel(), con_b.ravel()])
+        n_rows = A_theta.shape[0]
+        t_rows = 2 * n_p + 3 * np.arange(K)
+        A_t = sp.csc_matrix((-np.ones(K), (t_rows, np.arange(K))), shape=(n_rows, K))
+        A = sp.hstack([sp.csc_matrix(A_theta), A_t], format="csc")
+        q = np.concatenate([np.zeros(n_p), self.cost_scale])
+        cones = [clarabel.NonnegativeConeT(2 * n_p)] + [clarabel.SecondOrderConeT(3)] * (K + ci.size)
+        return ConicProblem(q, A, b, cones)
+
+    def _step(self, theta0, epsilon, lower, upper, active):
+        """One convex subproblem; returns the new θ (clipped to the box against solver round-off)."""
+        t = time.perf_counter()
+        try:
+            x = _solve(self.build(theta0, epsilon, lower, upper, active))
+        except SubproblemError:
+            raise
+        except Exception as exc:  # a solver crash is a recorded failure, never a lost level
+            raise SubproblemError(f"solver_error: {type(exc).__name__}: {exc}") from exc
+        finally:
+            self._solve_time += time.perf_counter() - t
+            self._iters += 1
+        xi = x[: self.n_p]
+        if not np.all(np.isfinite(xi)):
+            raise SubproblemError("solver_error: non-finite solution")
+        return np.clip(lower + np.maximum(upper - lower, 1e-12) * xi, lower, upper)
+
+    def _screened_step(self, theta, eps_it, lower, upper, r0):
+        """Subproblem with only the near-active constraint points (ratio < screen·ε).
+
+        At the solution, the left-out points are checked against their
+        *tangent* (convexified) constraint; violated ones are added and the
+        subproblem is solved again from the same anchor.  The tangent
+        constraints of all points define a convex set containing the anchor,
+        so the returned θ is the solution of the full subproblem and the
+        whole segment anchor → θ satisfies |1 + L| ≥ ε on the constraint grid
+        (checking only the end point would let a step jump over an
+        instability).
+        """
+        active = r0 < self.screen * eps_it
+        cs, Bs = self._model(1j * self.omega_con, theta)
+        z0 = cs + Bs @ theta
+        u = z0[None, :] + self.g_con
+        uh = np.conj(u) / np.abs(u)
+        while True:
+            new = self._step(theta, eps_it, lower, upper, active)
+            z = cs + Bs @ new
+            tangent = np.real(uh * (z[None, :] + self.g_con))
+            viol = ((tangent - eps_it * np.abs(z)[None, :]) / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
+            if not viol.any():
+                return new, self.ratio(new)
+            active |= viol | (self.ratio(new) < self.screen * eps_it)
+
+    def _iterate(self, theta0, epsilon):
+        """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter)."""
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        theta = np.asarray(theta0, dtype=float).copy()
+        c_old = self.cost(theta)
+        hist = [c_old]
+        r_theta = self.ratio(theta)
+        # never ask for more margin than the anchor has on the grid: the anchor
+        # must be feasible for the subproblem
+        eps_level = min(epsilon, float(r_theta.min(initial=np.inf)))
+        radius = self.trust_radius * (up - lo)
+        for _ in range(self.max_iter):
+            eps_it = min(eps_level, float(r_theta.min(initial=np.inf)))
+            if self.method == "ccp":
+                new, r_new = self._screened_step(theta, eps_it, lo, up, r_theta)
+                c_new = self.cost(new)
+                if not c_new <= c_old:  # the majoriser guarantees descent; a rise is solver noise
+                    return theta, hist, False
+            else:
+                box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)
+                new, r_new = self._screened_step(theta, eps_it, box_lo, box_up, r_theta)
+                c_new = self.cost(new)
+                feasible = float(r_new.min(initial=np.inf)) >= eps_it - FEAS_TOL
+                if not (c_new <= c_old and feasible):
+                    radius = radius * 0.25
+                    if np.all(radius <= 1e-10 * (up - lo)):
+                        return theta, hist, False
+                    continue
+                if np.any(np.isclose(np.abs(new - theta), radius, rtol=1e-3)):
+                    # the step was limited by the trust region: not converged, enlarge
+                    radius = radius * 2.0
+                    theta, r_theta, c_old = new, r_new, c_new
+                    hist.append(c_new)
+                    continue
+            theta, r_theta = new, r_new
+            hist.append(c_new)
+            done = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            c_old = c_new
+            if done:
+                return theta, hist, False
+        return theta, hist, True
+
+    def solve_level(self, epsilon: float, theta0) -> LevelResult:
+        """Solve one level from the anchor ``theta0`` (feasible: ρ(θ0) ≥ ε), verify, refine.
+
+        Returns
+        -------
+        LevelResult
+        """
+        self._solve_time, self._iters = 0.0, 0
+        theta0 = np.asarray(theta0, dtype=float)
+        if self.omega_con.size == 0:
+            self.init_constraint_grid(theta0)
+        res = LevelResult(float(epsilon), np.full(self.n_p, np.nan))
+        eps_solve = float(epsilon)
+        for attempt in range(self.max_refine + 1):
+            try:
+                theta, hist, maxed = self._iterate(theta0, eps_solve)
+            except SubproblemError as exc:
+                res.status = exc.status
+                break
+            r = self.ev.evaluate(theta[None, :])
+            res.theta, res.cost_history = theta, hist
+            res.transparency_cost = float(r["transparency_cost"][0])
+            res.vector_margin = float(r["vector_margin"][0])
+            res.stable = bool(r["stable"][0])
+            res.refinements = attempt
+            if res.stable and res.vector_margin >= epsilon - self.rho_tol:
+                res.status = "max_iterations" if maxed else ("refined" if attempt else "optimal")
+                break
+            res.status = "short" if res.stable else "unstable"
+            w_bad = self.offending_frequencies(theta, epsilon)
+            z = self.structure.impedance(1j * w_bad, theta)
+            exact = float(np.abs(1.0 + self._g(1j * w_bad) / z[None, :]).min(initial=np.inf))
+            if res.stable and exact >= epsilon - self.rho_tol:
+                # |1 + L| meets ε at the minimum's samples and at the parabola's
+                # vertex: only the evaluator's parabolic estimate falls short,
+                # so demand that much more margin
+                eps_solve += 1.5 * (epsilon - res.vector_margin)
+            self.add_frequencies(w_bad)
+        res.iterations, res.solve_time_s = self._iters, self._solve_time
+        return res
+
+
+def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 41, zooms: int = 4):
+    """The stable design of largest ρ on a coarse grid, refined by zooming in.
+
+    The first grid is log-spaced over each positive range (linear when the
+    lower bound is ≤ 0), ``n`` points per parameter; each zoom re-grids
+    ±2 cells around the best point.
+
+    Returns
+    -------
+    theta : ndarray, shape (n_params,)
+    rho : float
+        Its verified ρ [-] (NaN when no grid point is stable).
+    table : dict of ndarray
+        ``theta``, ``stable``, ``vector_margin``, ``transparency_cost`` of the
+        first (coarse) grid.
+    """
+    bounds = np.asarray(bounds, dtype=float)
+    axes = [np.geomspace(lo, up, n) if lo > 0 else np.linspace(lo, up, n) for lo, up in bounds]
+    coarse = None
+    best_t, best_r = None, -np.inf
+    for z in range(zooms + 1):
+        mesh = np.meshgrid(*axes, indexing="ij")
+        theta = np.column_stack([m.ravel() for m in mesh])
+        r = evaluator.evaluate(theta)
+        rho = np.where(r["stable"], r["vector_margin"], -np.inf)
+        if coarse is None:
+            coarse = {"theta": theta, **{k: r[k] for k in ("stable", "vector_margin", "transparency_cost")}}
+        i = int(np.argmax(rho))
+        if rho[i] > best_r:
+            best_t, best_r = theta[i], float(rho[i])
+        if not np.isfinite(best_r):
+            return np.full(bounds.shape[0], np.nan), math.nan, coarse
+        idx = np.unravel_index(i, mesh[0].shape)
+        axes = [np.linspace(a[max(k - 2, 0)], a[min(k + 2, a.size - 1)], n) for a, k in zip(axes, idx)]
+    return np.asarray(best_t, dtype=float), best_r, coarse
+
+
+def _start_theta(spec: StructureSpec, start) -> np.ndarray:
+    if isinstance(start, dict):
+        return np.array([float(start[n]) for n in spec.param_names])
+    return np.asarray(start, dtype=float).reshape(len(spec.param_names))
+
+
+def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None, *, method: str = "auto",
+                **options) -> LevelResult:
+    """Solve one ε level: min C subject to ρ ≥ ε, from ``start``.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure_id : str
+    epsilon : float
+        Required vector margin ε [-].
+    start : dict or array_like, optional
+        Anchor design with ρ ≥ ε (parameter name → value, or values in
+        column order).  Default: :func:`most_robust_design`.
+    method : {"auto", "ccp", "scp"}
+    **options
+        Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ...).
+
+    Returns
+    -------
+    LevelResult
+    """
+    solver = EpsilonSolver(problem, structure_id, method=method, **options)
+    if start is None:
+        theta0, _, _ = most_robust_design(solver.ev, solver.bounds)
+    else:
+        theta0 = _start_theta(solver.spec, start)
+    return solver.solve_level(epsilon, theta0)
+
+
+def epsilon_front(
+    problem: Problem,
+    structure_id: str,
+    levels: Sequence[float] | None = None,
+    n_levels: int = 100,
+    rho_min: float | None = None,
+    start=None,
+    progress: ProgressCallback | None = None,
+    method: str = "auto",
+    **options,
+) -> pd.DataFrame:
+    """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
+
+    The trace starts at the most robust stable design (``start``, or
+    :func:`most_robust_design`: coarse grid plus zooming) and goes down in
+    ε; each level is warm-started from the last verified point, which is
+    feasible for every lower ε.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure_id : str
+    levels : sequence of float, optional
+        ε levels [-]; solved in decreasing order.  Default: ``n_levels``
+        evenly spaced from ρ(start) down to ``rho_min``.
+    n_levels : int
+        Number of default levels.
+    rho_min : float, optional
+        Lowest default level [-].  Default: the lowest ρ of the front of
+        the coarse start grid, i.e. the ρ of its lowest-C stable design
+        (below it the grid has nothing to compare with).
+    start : dict or array_like, optional
+        Most robust design to start from (name → value or column order).
+    progress : callable, optional
+        ``progress(done, total)`` after each level.
+    method : {"auto", "ccp", "scp"}
+        See :class:`EpsilonSolver`.
+    **options
+        Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
+        ``max_refine``, ``stride``, ``trust_radius``).
+
+    Returns
+    -------
+    DataFrame
+        One row per level, ε decreasing:
+
+        ``structure`` (str), ``epsilon`` (ε [-]), each parameter by name
+        (structure units; NaN when the level failed), ``transparency_cost``
+        (verified C [-]), ``vector_margin`` (verified ρ [-], NaN if
+        unstable), ``stable`` (bool), ``iterations`` (convex subproblems
+        solved), ``solve_time_s`` (time in the solver [s]), ``status``
+        (see :class:`LevelResult`).
+    """
+    solver = EpsilonSolver(problem, structure_id, method=method, **options)
+    coarse = None
+    if start is None:
+        theta_start, rho_start, coarse = most_robust_design(solver.ev, solver.bounds)
+        if not np.isfinite(rho_start):
+            raise ValueError(f"structure {structure_id!r}: no stable design on the start grid")
+    else:
+        theta_start = _start_theta(solver.spec, start)
+        r = solver.ev.evaluate(theta_start[None, :])
+        rho_start = float(r["vector_margin"][0])
+        if not r["stable"][0]:
+            raise ValueError(f"structure {structure_id!r}: the start design is not stable")
+    if levels is None:
+        if rho_min is None:
+            if coarse is None:
+                _, _, coarse = most_robust_design(solver.ev, solver.bounds, zooms=0)
+            ok = coarse["stable"]
+            rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
+        levels = np.linspace(rho_start, rho_min, n_levels)
+    levels = np.sort(np.asarray(levels, dtype=float))[::-1]
+
+    solver.init_constraint_grid(theta_start)
+    anchor = theta_start
+    results = []
+    for i, eps in enumerate(levels):
+        res = solver.solve_level(float(eps), anchor)
+        results.append(res)
+        if res.ok:
+            anchor = res.theta
+        if progress:
+            progress(i + 1, levels.size)
+
+    out = pd.DataFrame({"structure": solver.spec.id, "epsilon": levels})
+    thetas = np.array([r.theta for r in results]).reshape(levels.size, solver.n_p)
+    for j, name in enumerate(solver.spec.param_names):
+        out[name] = thetas[:, j]
+    out["transparency_cost"] = [r.transparency_cost for r in results]
+    out["vector_margin"] = [r.vector_margin for r in results]
+    out["stable"] = np.array([r.stable for r in results], dtype=bool)
+    out["iterations"] = np.array([r.iterations for r in results], dtype=int)
+    out["solve_time_s"] = [r.solve_time_s for r in results]
+    out["status"] = [r.status for r in results]
+    return out
