@@ -367,6 +367,22 @@ def test_plugin_end_to_end_evaluate_and_scan(plugin_env):
     assert e.transparency_cost == pytest.approx(row["transparency_cost"], rel=1e-12)
 
 
+def test_plugin_end_to_end_epsilon_front(plugin_env):
+    """The ε-constraint front runs on a plugin structure (generic SCP path, no affine form)."""
+    epsilon = pytest.importorskip("robust_phri.epsilon")
+    pr = _plugin_problem({"plug": {"type": "example-ioac"}})
+    front = epsilon.epsilon_front(pr, "plug", n_levels=3)
+    assert len(front) == 3 and list(front["epsilon"]) == sorted(front["epsilon"], reverse=True)
+    assert {"m_F", "b_F", "transparency_cost", "vector_margin", "stable", "status"} <= set(front.columns)
+    ok = front[front["stable"]]
+    assert len(ok) >= 1
+    # verified points: ρ near or above its level, and each is the evaluation of its parameters
+    assert np.all(ok["vector_margin"] >= ok["epsilon"] - 1e-2)
+    row = ok.iloc[0]
+    e = rp.evaluate(pr, "plug", {"m_F": row["m_F"], "b_F": row["b_F"]})
+    assert e.transparency_cost == pytest.approx(row["transparency_cost"], rel=1e-9)
+
+
 def test_module_class_naming_in_a_problem_file(plugin_env):
     pr = _plugin_problem({
         "direct": {"type": "robust_phri_example_plugin:ExampleIOAC"},
@@ -390,3 +406,20 @@ def test_discovery_is_cached(plugin_env, monkeypatch):
     assert calls == []
     S._discover.cache_clear()
     assert S._discover() == {} and len(calls) == 1
+
+
+@pytest.mark.skipif(not hasattr(S.Structure, "impedance_pairwise"), reason="no pairwise evaluation in this core")
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_pairwise_impedance_is_the_diagonal(name):
+    struct = make_structure(name, **BUILTINS[name])
+    s = _s_points()
+    theta = _random_theta(struct, s.size, np.random.default_rng(7))
+    np.testing.assert_allclose(struct.impedance_pairwise(s, theta), np.diagonal(struct.impedance(s, theta)), rtol=1e-13)
+
+
+@pytest.mark.xfail(reason="DesignEvaluator.cutoff_hz assumes DC gain 1/k_e, i.e. s Z_c(s) → 0 at s = 0; "
+                          "with a virtual spring the DC gain is 1/(k_F/P(0) + k_e)", strict=False)
+def test_msd_cutoff_with_a_spring_is_finite(paper_problem):
+    ev = paper_problem.evaluator("msd")
+    wc = ev.cutoff_hz(np.array([[3.2, 90.0, 300.0]]), paper_problem.selection_stiffness)
+    assert np.isfinite(wc).all()

@@ -74,6 +74,11 @@ class FOACFreeAlpha(Structure):
         # s[None, :] ** alpha[:, None] broadcasts one α per parameter set
         return m * fractional_power(s[None, :], alpha) + b
 
+    def _impedance_pairwise(self, s, theta):
+        # Z_c(s_i; θ_i), one frequency per parameter set (ρ refinement), without the n × n block
+        self._check_alpha(theta[:, 2])
+        return theta[:, 0] * fractional_power(s, theta[:, 2]) + theta[:, 1]
+
     def _jacobian(self, s, theta):
         m, alpha = theta[:, 0:1], theta[:, 2:3]
         self._check_alpha(alpha)
