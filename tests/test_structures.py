@@ -215,6 +215,8 @@ def test_msd_stability_against_closed_loop_poles(paper_problem):
     rng = np.random.default_rng(6)
     theta = np.vstack([
         [[5.0, 100.0, 100.0], [0.2, 0.001, 2000.0], [0.5, 5.0, 300.0], [10.0, 50.0, 1500.0]],
+        # k_F < 0: Y has an open-loop RHP pole (rhp_impedance_zeros = 1)
+        [[5.0, 100.0, -50.0], [5.0, 100.0, -1000.0]],
         np.column_stack([rng.uniform(0.2, 20, 60), rng.uniform(0.001, 200, 60), rng.uniform(0, 2000, 60)]),
     ])
     r, r_np = ev.evaluate(theta), ev_np.evaluate(theta)
