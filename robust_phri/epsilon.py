@@ -192,11 +192,13 @@ class EpsilonSolver:
         A constraint point enters a subproblem when its |1 + L| at the
         anchor is below ``screen`` · ε; the others are checked afterwards
         and added if violated (so this only affects speed).
+    extrapolate : bool
+        Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
     """
 
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
-                 trust_radius: float = 0.05, screen: float = 1.5) -> None:
+                 trust_radius: float = 0.05, screen: float = 1.5, extrapolate: bool = True) -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
         self.structure = self.spec.structure
@@ -210,6 +212,7 @@ class EpsilonSolver:
         self.method = method
         self.tol, self.rho_tol, self.max_iter, self.max_refine = tol, rho_tol, max_iter, max_refine
         self.stride, self.trust_radius, self.screen = stride, trust_radius, screen
+        self.extrapolate = extrapolate
         self.bounds = self.spec.bounds()
         self.n_p = self.bounds.shape[0]
 
@@ -286,7 +289,9 @@ class EpsilonSolver:
         h = lw[1] - lw[0]
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
-        vertex = np.exp(lw[c] + np.clip(off, -h, h))
+        # quantised to h/32 so that the vertices of successive iterates mostly
+        # coincide and the constraint grid grows slowly
+        vertex = np.exp(lw[c] + np.round(np.clip(off, -h, h) * 32 / h) * h / 32)
         near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
         return np.unique(np.concatenate([w[near], vertex]))
 
@@ -401,6 +406,33 @@ class EpsilonSolver:
                 return new, self.ratio(new)
             active |= viol | (self.ratio(new) < self.screen * eps_it)
 
+    def _extrapolate(self, theta, new, r_new, c_new, eps_it, epsilon):
+        """Safeguarded extrapolation of a CCP step along new − theta (speeds up slow CCP).
+
+        Tries theta + 2^k (new − theta), k = 1, 2, ...; a trial is taken only
+        if its true C is lower, the true constraint holds on the constraint
+        grid and the evaluator verifies it stable with ρ ≥ ε − rho_tol (an
+        extrapolated step is not covered by the convex inner approximation,
+        so it might jump over an instability; the argument principle rules
+        that out).  The iterate stays a verified, feasible design and C still
+        decreases monotonically.
+        """
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        d = new - theta
+        for k in range(1, 8):
+            trial = np.clip(theta + 2.0**k * d, lo, up)
+            c_t = self.cost(trial)
+            if not c_t < c_new:
+                break
+            r_t = self.ratio(trial)
+            if float(r_t.min(initial=np.inf)) < eps_it - FEAS_TOL:
+                break
+            v = self.ev.evaluate(trial[None, :])
+            if not (v["stable"][0] and v["vector_margin"][0] >= min(epsilon, eps_it) - self.rho_tol):
+                break
+            new, r_new, c_new = trial, r_t, c_t
+        return new, r_new, c_new
+
     def _iterate(self, theta0, epsilon):
         """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter)."""
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
@@ -435,7 +467,14 @@ class EpsilonSolver:
                     theta, r_theta, c_old = new, r_new, c_new
                     hist.append(c_new)
                     continue
-            theta, r_theta = new, r_new
+            if self.method == "ccp" and self.extrapolate:
+                new, r_new, c_new = self._extrapolate(theta, new, r_new, c_new, eps_it, epsilon)
+            theta = new
+            # follow the minimum of |1 + L| between grid samples, where the
+            # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
+            if self.add_frequencies(self.offending_frequencies(theta, self.screen * eps_it)):
+                r_new = self.ratio(theta)
+            r_theta = r_new
             hist.append(c_new)
             done = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
             c_old = c_new
@@ -485,7 +524,7 @@ class EpsilonSolver:
         return res
 
 
-def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 41, zooms: int = 4):
+def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 8):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
 
     The first grid is log-spaced over each positive range (linear when the

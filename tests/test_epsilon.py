@@ -1,0 +1,221 @@
+"""ε-constraint front (robust_phri.epsilon): optimality against the grid, verification,
+monotone CCP, dominance, weighted-sum gap, paper designs, failures, CCP vs SCP."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import robust_phri.epsilon as eps_mod
+from robust_phri import evaluate, parse_problem, scan
+from robust_phri.epsilon import EpsilonSolver, epsilon_front, most_robust_design, solve_level
+from robust_phri.pareto import grid_front, hypervolume, min_cost_at_margin, weighted_sum_front
+
+PAPER = Path(__file__).resolve().parents[1] / "problems" / "aydin2020.toml"
+SID = "foac-0.4"
+COLUMNS = ["structure", "epsilon", "m_F", "b_F", "transparency_cost", "vector_margin", "stable",
+           "iterations", "solve_time_s", "status"]
+
+
+def _paper_dict() -> dict:
+    with open(PAPER, "rb") as fh:
+        return tomllib.load(fh)
+
+
+def _coarse():
+    """The paper problem with grid steps m_F 1.0, b_F 10 and 50 points/decade for ρ."""
+    d = copy.deepcopy(_paper_dict())
+    for st in d["structures"].values():
+        st["m_F"]["step"] = 1.0
+        st["b_F"]["step"] = 10.0
+    d["robustness"]["points_per_decade"] = 50
+    return parse_problem(d, source="coarse-aydin2020")
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return parse_problem(_paper_dict(), source=str(PAPER))
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    return _coarse()
+
+
+@pytest.fixture(scope="module")
+def grid(coarse):
+    table = scan(coarse, SID)
+    return table, grid_front(table)
+
+
+@pytest.fixture(scope="module")
+def front(coarse, grid):
+    """ε-front at the grid front's own ρ values (≥ 0.3, at most 24 of them)."""
+    _, gf = grid
+    rho = gf["vector_margin"].to_numpy()
+    rho = rho[rho >= 0.3]
+    rho = rho[np.unique(np.linspace(0, rho.size - 1, min(24, rho.size)).round().astype(int))]
+    return epsilon_front(coarse, SID, levels=rho)
+
+
+def test_columns_and_statuses(front):
+    assert list(front.columns) == COLUMNS
+    assert np.all(np.diff(front["epsilon"]) < 0)
+    # every level is a verified point meeting its ε (no failure, nothing short)
+    assert set(front["status"]) <= {"optimal", "refined"}
+    assert front["stable"].all()
+    assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
+
+
+def test_not_worse_than_grid(front, grid):
+    """C_ε(ε) ≤ min C over stable grid points with ρ ≥ ε, plus tol.
+
+    Grid points with ρ ≥ ε are feasible for the continuous problem, so no
+    allowance for the grid step is needed; tol = 1e-4 · max(1, |C|) covers
+    only the CCP stopping rule (relative change of C < 1e-6 per iteration of
+    a linearly convergent method).  The observed gap is far larger: the grid
+    step (1 in m_F, 10 in b_F) costs the grid designs C.
+    """
+    table, _ = grid
+    best = min_cost_at_margin(table[table["stable"]], front["epsilon"].to_numpy())
+    c = front["transparency_cost"].to_numpy()
+    tol = 1e-4 * np.maximum(1.0, np.abs(best))
+    assert np.all(c <= best + tol), np.c_[front["epsilon"], c, best]
+    assert np.median(best - c) > 0.01  # the continuous optimum beats the grid
+
+
+def test_reported_metrics_equal_evaluate(coarse, front):
+    for _, row in front.iterrows():
+        e = evaluate(coarse, SID, {"m_F": row["m_F"], "b_F": row["b_F"]})
+        assert e.stable
+        np.testing.assert_allclose(row["transparency_cost"], e.transparency_cost, rtol=1e-9)
+        np.testing.assert_allclose(row["vector_margin"], e.vector_margin, rtol=1e-9)
+
+
+def test_dominates_grid_front_and_hypervolume(front, grid):
+    _, gf = grid
+    lo = front["epsilon"].min()
+    g = gf[gf["vector_margin"] >= lo]
+    c_e, r_e = front["transparency_cost"].to_numpy(), front["vector_margin"].to_numpy()
+    # every grid-front point in the overlap is weakly dominated by an ε-front point
+    for c, r in zip(g["transparency_cost"], g["vector_margin"]):
+        assert np.any((c_e <= c + 1e-9) & (r_e >= r - 1e-6)), (c, r)
+    # reference: worst C of both fronts + 1, lowest level − 0.01
+    ref = (max(c_e.max(), g["transparency_cost"].max()) + 1.0, lo - 0.01)
+    hv_e = hypervolume(c_e, r_e, ref)
+    hv_g = hypervolume(g["transparency_cost"], g["vector_margin"], ref)
+    assert hv_e >= hv_g
+
+
+def test_weighted_sum_misses_nonconvex_part(front):
+    """The paper's weighted sum (eq. 9) reaches only convex-hull points of a front.
+
+    Applied to the ε-front itself, some non-dominated ε-front points are
+    reached by no weight in [0, 1] (step 0.001): the front is not convex
+    there (for foac-0.4 around ρ ≈ 0.4–0.55, where b_F drops to its bound).
+    """
+    ws = weighted_sum_front(front, ["m_F", "b_F"], w_step=0.001)
+    reached = {(round(m, 9), round(b, 9)) for m, b in zip(ws["m_F"], ws["b_F"])}
+    missed = [i for i, (m, b) in enumerate(zip(front["m_F"], front["b_F"])) if (round(m, 9), round(b, 9)) not in reached]
+    assert len(missed) >= 2, missed
+    # each missed point lies above the chord of its reached neighbours (non-convex part)
+    c, r = front["transparency_cost"].to_numpy(), front["vector_margin"].to_numpy()
+    hit = np.setdiff1d(np.arange(len(front)), missed)
+    for i in missed:
+        above, below = hit[r[hit] > r[i]], hit[r[hit] < r[i]]
+        if above.size and below.size:
+            a, b = above[np.argmin(r[above])], below[np.argmax(r[below])]
+            chord = c[b] + (c[a] - c[b]) * (r[i] - r[b]) / (r[a] - r[b])
+            assert c[i] >= chord - 1e-9
+
+
+def test_ccp_cost_decreases_monotonically(coarse):
+    solver = EpsilonSolver(coarse, SID)
+    theta0, rho0, _ = most_robust_design(solver.ev, solver.bounds)
+    res = solver.solve_level(0.6, theta0)
+    h = np.asarray(res.cost_history)
+    assert h.size >= 3 and res.ok
+    assert np.all(np.diff(h) <= 0.0)
+    assert h[-1] == pytest.approx(res.transparency_cost, rel=1e-12)
+
+
+# the published designs (Aydin et al. 2020, Table/Sec. III-F) at ρ = 0.553
+PUBLISHED = [("ioac", 3.2, 90.0, 16.77, 0.3), ("foac-0.7", 5.8, 71.0, 13.95, 0.3), ("foac-0.4", 15.4, 49.0, 11.30, None)]
+
+
+@pytest.mark.parametrize("sid,m_F,b_F,cost,dm", PUBLISHED)
+def test_paper_designs(paper, sid, m_F, b_F, cost, dm):
+    res = solve_level(paper, sid, 0.553)
+    assert res.ok and res.stable
+    assert res.vector_margin >= 0.553 - 1e-6
+    e = evaluate(paper, sid, {"m_F": res.theta[0], "b_F": res.theta[1]})
+    assert e.transparency_cost == pytest.approx(res.transparency_cost, rel=1e-9)
+    # within the published design's tolerance, or better: lower C at ρ ≥ 0.553
+    assert res.transparency_cost <= cost + 0.3
+    assert abs(res.theta[1] - b_F) <= 3.0
+    if dm is not None:
+        assert abs(res.theta[0] - m_F) <= dm
+    else:  # FOAC 0.4: the C criterion above decides
+        assert abs(res.theta[0] - m_F) <= 1.0
+
+
+def test_failure_is_recorded_and_trace_continues(coarse, monkeypatch):
+    real = eps_mod._solve
+    levels = [0.85, 0.8, 0.75, 0.7]
+    calls = {"level": None}
+
+    def flaky(problem):
+        if calls["level"] == 0.8:
+            raise eps_mod.SubproblemError("solver_error: injected")
+        return real(problem)
+
+    orig = EpsilonSolver.solve_level
+
+    def tagged(self, epsilon, theta0):
+        calls["level"] = epsilon
+        return orig(self, epsilon, theta0)
+
+    monkeypatch.setattr(eps_mod, "_solve", flaky)
+    monkeypatch.setattr(EpsilonSolver, "solve_level", tagged)
+    df = epsilon_front(coarse, "ioac", levels=levels)
+    assert len(df) == 4
+    st = dict(zip(df["epsilon"], df["status"]))
+    assert st[0.8] == "solver_error: injected"
+    assert df.loc[df["epsilon"] == 0.8, ["m_F", "b_F"]].isna().all(axis=None)
+    for e in (0.85, 0.75, 0.7):
+        assert st[e] in ("optimal", "refined")
+    assert df["transparency_cost"].dropna().is_monotonic_decreasing
+
+
+def test_infeasible_status_from_solver(coarse, monkeypatch):
+    def infeasible(problem):
+        raise eps_mod.SubproblemError("infeasible")
+
+    monkeypatch.setattr(eps_mod, "_solve", infeasible)
+    df = epsilon_front(coarse, "ioac", levels=[0.8, 0.7])
+    assert list(df["status"]) == ["infeasible", "infeasible"]
+    assert not df["stable"].any()
+
+
+def test_scp_matches_ccp_for_ioac(coarse):
+    """The Jacobian/trust-region path (method="scp") and the affine CCP give the
+    same front for IOAC: C within 1e-4 relative, θ within 1 % (both stop on a
+    relative change of C below 1e-6, on a flat valley of C along ρ = ε)."""
+    levels = [0.8, 0.65, 0.553]
+    a = epsilon_front(coarse, "ioac", levels=levels, method="ccp")
+    b = epsilon_front(coarse, "ioac", levels=levels, method="scp")
+    assert set(a["status"]) <= {"optimal", "refined"} and set(b["status"]) <= {"optimal", "refined"}
+    np.testing.assert_allclose(b["transparency_cost"], a["transparency_cost"], rtol=1e-4)
+    np.testing.assert_allclose(b[["m_F", "b_F"]].to_numpy(), a[["m_F", "b_F"]].to_numpy(), rtol=1e-2)
+
+
+def test_progress_and_default_levels(coarse):
+    seen = []
+    df = epsilon_front(coarse, "ioac", n_levels=3, rho_min=0.7, progress=lambda d, t: seen.append((d, t)))
+    assert seen == [(1, 3), (2, 3), (3, 3)]
+    assert df["epsilon"].iloc[-1] == pytest.approx(0.7)
+    assert np.all(df["vector_margin"] >= df["epsilon"] - 1e-6)
