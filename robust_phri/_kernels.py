@@ -2,8 +2,8 @@
 
 One pass over the sampled contour per (parameter set, corner) gives what
 :class:`robust_phri.metrics.DesignEvaluator` otherwise computes with numpy
-temporaries: the minimum of |1 + L|² on the imaginary axis with its two
-neighbours (for the parabolic refinement), the signed crossings of the
+temporaries: the smallest sample of |1 + L|² on the imaginary axis and
+where it is (for the refinement), the signed crossings of the
 negative real axis (winding number) and the step-length trust test.  The
 arithmetic is the same as the numpy path (no fastmath), so both agree to
 rounding; ``tests/test_kernels.py`` checks it.
@@ -39,8 +39,10 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
 
     Returns
     -------
-    rho2 : float64 (n,)
-        Refined minimum of |1 + L|² over robustness corners and axis samples.
+    ymin : float64 (n, n_c)
+        Smallest sampled |1 + L|² on the imaginary axis (inf for corners not in ``rob``).
+    jmin : int64 (n, n_c)
+        Its index into the axis samples (path index − n_arc).
     winding : int64 (n, n_c)
         Winding number W (0 for corners not in ``stab``).
     trusted : bool (n, n_c)
@@ -49,12 +51,12 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
     p = theta.shape[1]
     n_c = g.shape[0]
     n_path = phi0.shape[0]
-    rho2 = np.empty(n)
+    ymin_out = np.full((n, n_c), np.inf)
+    jmin_out = np.zeros((n, n_c), dtype=np.int64)
     winding = np.zeros((n, n_c), dtype=np.int64)
     trusted = np.ones((n, n_c), dtype=np.bool_)
     k2 = trust_ratio * trust_ratio
     for i in prange(n):
-        best = np.inf
         for c in range(n_c):
             if not (rob[c] or stab[c]):
                 continue
@@ -67,10 +69,7 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
             pm2 = 0.0
             cl_prev = 0.0
             ymin = np.inf
-            y_before = np.inf
-            y_after = np.inf
-            jmin = -1
-            want_after = False
+            jmin = 0
             for j in range(n_path):
                 zc = phi0[j]
                 for k in range(p):
@@ -89,13 +88,16 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
                         if x < 0:
                             w += 1 if up0 else -1
                     d2 = dre * dre + dim * dim
-                    t = 0.0
-                    if d2 > 0:
+                    near = m2 if m2 < pm2 else pm2
+                    if d2 <= near:
+                        # every chord point is within |d|/2 of an end: clearance ≥ min|f|/2
+                        cl = 0.25 * near
+                    else:
                         t = -(pre * dre + pim * dim) / d2
                         t = min(max(t, 0.0), 1.0)
-                    cx = pre + t * dre
-                    cy = pim + t * dim
-                    cl = cx * cx + cy * cy
+                        cx = pre + t * dre
+                        cy = pim + t * dim
+                        cl = cx * cx + cy * cy
                     if not (cl > 0):
                         ok = False
                     if j > 1:
@@ -105,15 +107,9 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
                         if sre * sre + sim * sim > k2 * lim:
                             ok = False
                     cl_prev = cl
-                if j >= n_arc and rob[c]:
-                    if want_after:
-                        y_after = m2
-                        want_after = False
-                    if m2 < ymin:
-                        ymin = m2
-                        y_before = pm2 if j > n_arc else np.inf
-                        jmin = j
-                        want_after = True
+                if j >= n_arc and rob[c] and m2 < ymin:
+                    ymin = m2
+                    jmin = j - n_arc
                 ppre = pre
                 ppim = pim
                 pre = re
@@ -130,19 +126,9 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
                     ok = False
                 trusted[i, c] = ok
             if rob[c]:
-                y = ymin
-                if jmin > n_arc and jmin < n_path - 1 and y_before < np.inf and y_after < np.inf:
-                    curv = y_before - 2.0 * ymin + y_after
-                    if curv > 0:
-                        v = ymin - (y_before - y_after) ** 2 / (8.0 * curv)
-                        if v < 0.0:
-                            v = 0.0
-                        if v < y:
-                            y = v
-                if y < best:
-                    best = y
-        rho2[i] = best
-    return rho2, winding, trusted
+                ymin_out[i, c] = ymin
+                jmin_out[i, c] = jmin
+    return ymin_out, jmin_out, winding, trusted
 
 
 @njit(cache=True)

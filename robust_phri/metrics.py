@@ -32,7 +32,6 @@ __all__ = [
     "DesignEvaluator",
     "butterworth_weight",
     "transparency_cost",
-    "refined_minimum",
 ]
 
 
@@ -125,33 +124,6 @@ def transparency_cost(z_c_abs: np.ndarray, p_abs: np.ndarray, settings: Transpar
     return (np.log(dz) @ settings.weights()) / math.log(settings.log_base)
 
 
-def refined_minimum(y: np.ndarray) -> np.ndarray:
-    """Minimum over the last axis of samples on a uniform grid, refined by a parabola.
-
-    The parabola through the smallest sample and its two neighbours gives the
-    vertex value; it is clipped to [0, smallest sample] so that refinement can
-    only lower a sampled value, never raise it.
-
-    Parameters
-    ----------
-    y : ndarray, shape (..., n)
-        Samples on a uniform grid (here |1 + L|² over ln ω).
-    """
-    idx = np.argmin(y, axis=-1)
-    n = y.shape[-1]
-    ymin = np.take_along_axis(y, idx[..., None], -1)[..., 0]
-    inner = (idx > 0) & (idx < n - 1)
-    i = np.clip(idx, 1, n - 2)
-    y0 = np.take_along_axis(y, (i - 1)[..., None], -1)[..., 0]
-    y1 = np.take_along_axis(y, i[..., None], -1)[..., 0]
-    y2 = np.take_along_axis(y, (i + 1)[..., None], -1)[..., 0]
-    curv = y0 - 2 * y1 + y2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = y1 - (y0 - y2) ** 2 / (8 * curv)
-    vertex = np.where(inner & (curv > 0), np.clip(vertex, 0.0, ymin), ymin)
-    return vertex
-
-
 class DesignEvaluator:
     """Evaluates stability, ρ and C of one structure for arrays of parameter sets.
 
@@ -169,8 +141,8 @@ class DesignEvaluator:
     stability_corners : ndarray, shape (n_s, 3)
         Corners at which the loop must be stable for ``stable``.
     robustness_grid : FrequencyGrid
-        Grid for ρ (refined by a parabola at each minimum) and for the
-        argument principle.
+        Grid for ρ (refined around each sampled minimum, see
+        :meth:`_refine_margin`) and for the argument principle.
     transparency : TransparencySettings
         Settings of C.
     dense_factor : int
@@ -256,11 +228,12 @@ class DesignEvaluator:
         stab = np.zeros(n_c, dtype=bool)
         stab[self.stab_idx] = True
         if self._basis is not None:
-            rho2, wind, ok = affine_contour_metrics(
+            ymin, jmin, wind, ok = affine_contour_metrics(
                 theta, self._basis.phi0, self._basis.phi, self.g_path, self.n_arc, rob, stab, TRUST_RATIO
             )
         else:
-            rho2, wind, ok = self._contour_metrics_numpy(theta, rob, stab)
+            ymin, jmin, wind, ok = self._contour_metrics_numpy(theta, rob, stab)
+        rho2 = self._refine_margin(theta, ymin, jmin, rob)
         if self.rob_trivial:
             rho2 = np.minimum(rho2, 1.0)
         for c in np.flatnonzero(stab):
@@ -289,17 +262,63 @@ class DesignEvaluator:
         """The same as the compiled kernel, with numpy arrays (any structure)."""
         n, n_c = theta.shape[0], self.corners.shape[0]
         zc = self.structure.impedance(self.path, theta)
-        rho2 = np.full(n, np.inf)
+        ymin = np.full((n, n_c), np.inf)
+        jmin = np.zeros((n, n_c), dtype=int)
         wind = np.zeros((n, n_c), dtype=int)
         ok = np.ones((n, n_c), dtype=bool)
         for c in np.flatnonzero(rob | stab):
             f = 1.0 + self.g_path[c][None, :] / zc
             if rob[c]:
                 axis = f[:, self.n_arc :]
-                rho2 = np.minimum(rho2, refined_minimum(axis.real**2 + axis.imag**2))
+                y = axis.real**2 + axis.imag**2
+                jmin[:, c] = np.argmin(y, axis=1)
+                ymin[:, c] = y[np.arange(n), jmin[:, c]]
             if stab[c]:
                 wind[:, c], ok[:, c] = winding_from_samples(f)
-        return rho2, wind, ok
+        return ymin, jmin, wind, ok
+
+    def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_zoom: int = 6):
+        """Refine min |1 + L|² around the sampled minima (ternary zoom, then a parabola).
+
+        Every (set, corner) whose sampled minimum is within ``candidate_ratio``
+        of the set's best is refined: the bracket ±h around the best sample
+        (h the grid step in ln ω) is halved ``n_zoom`` times, keeping the
+        best of three points, and a parabola through the last three gives
+        the vertex.  The result never exceeds a value that was evaluated.
+        """
+        best = ymin.min(axis=1)
+        cand = rob[None, :] & (ymin <= candidate_ratio * best[:, None] + 1e-300)
+        sets, corners = np.nonzero(cand)
+        if sets.size == 0:
+            return best
+        x_lo, x_hi = np.log(self.omega[0]), np.log(self.omega[-1])
+        x = np.log(self.omega[jmin[sets, corners]])
+        y = ymin[sets, corners]
+        h = float(np.log(self.omega[1] / self.omega[0]))
+        th = theta[sets]
+        cm = self.corners[corners]
+
+        def mag2(xx):
+            s = 1j * np.exp(np.clip(xx, x_lo, x_hi))
+            f = 1.0 + self.plant(s) * (cm[:, 0] * s + cm[:, 1] + cm[:, 2] / s) / self.structure.impedance_pairwise(s, th)
+            return f.real**2 + f.imag**2
+
+        for _ in range(n_zoom):
+            h *= 0.5
+            yl, yr = mag2(x - h), mag2(x + h)
+            left = (yl < y) & (yl <= yr)
+            right = (yr < y) & ~left
+            x = np.where(left, x - h, np.where(right, x + h, x))
+            y = np.where(left, yl, np.where(right, yr, y))
+        yl, yr = mag2(x - h), mag2(x + h)
+        curv = yl - 2 * y + yr
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = y - (yl - yr) ** 2 / (8 * curv)
+        y = np.minimum(y, np.where(curv > 0, np.clip(vertex, 0.0, None), np.inf))
+        y = np.minimum(y, np.minimum(yl, yr))
+        out = best.copy()
+        np.minimum.at(out, sets, y)
+        return out
 
     def _dense_winding(self, theta: np.ndarray, corner: int, chunk: int = 4096):
         """Winding numbers on the dense fallback grid for a subset of sets."""
@@ -313,7 +332,7 @@ class DesignEvaluator:
             one = np.zeros(g.shape[0], dtype=bool)
             stab = one.copy()
             stab[corner] = True
-            _, w, ok = affine_contour_metrics(theta, basis.phi0, basis.phi, g, self.n_arc, one, stab, TRUST_RATIO)
+            _, _, w, ok = affine_contour_metrics(theta, basis.phi0, basis.phi, g, self.n_arc, one, stab, TRUST_RATIO)
             return w[:, corner], ok[:, corner]
         w_all = np.empty(theta.shape[0], dtype=int)
         ok_all = np.empty(theta.shape[0], dtype=bool)
@@ -345,14 +364,17 @@ class DesignEvaluator:
         zc = self.structure.impedance(s, np.atleast_2d(theta))
         # |T_disp| = 1/|s Z_c/P + k_e|, DC gain 1/k_e; 3 dB down ⇔ |s Z_c/P + k_e|² > 2 k_e²
         d = np.abs(s[None, :] * zc / self.plant(s)[None, :] + k_e)
-        below = d**2 > 2 * k_e**2
+        # DC gain from the lowest grid frequency, not 1/k_e: a controller with a
+        # spring (s Z_c → k_F at s = 0) changes it
+        dc = d[:, :1]
+        below = d > np.sqrt(2.0) * dc
         first = np.argmax(below, axis=1)
         found = below[np.arange(below.shape[0]), first] & (first > 0)
         i = np.clip(first, 1, f.size - 1)
         rows = np.arange(d.shape[0])
         y0 = np.log(d[rows, i - 1])
         y1 = np.log(d[rows, i])
-        target = np.log(np.sqrt(2.0) * k_e)
+        target = np.log(np.sqrt(2.0) * dc[:, 0])
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip((target - y0) / (y1 - y0), 0.0, 1.0)
         lf = np.log(f[i - 1]) + t * np.log(f[i] / f[i - 1])

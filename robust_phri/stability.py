@@ -99,11 +99,14 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
     # the curve from its chords (second differences, ≈ 8× the deviation)
     a_re, a_im = re[..., :-1], im[..., :-1]
     d2 = dre * dre + dim * dim
+    mag2 = re * re + im * im
+    near = np.minimum(mag2[..., :-1], mag2[..., 1:])
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.clip(-(a_re * dre + a_im * dim) / d2, 0.0, 1.0)
     t = np.where(d2 > 0, t, 0.0)
     cx, cy = a_re + t * dre, a_im + t * dim
-    clear2 = cx * cx + cy * cy
+    # the same lower bound as the compiled kernel: a short chord stays ≥ min|f|/2 from 0
+    clear2 = np.where(d2 <= near, 0.25 * near, cx * cx + cy * cy)
     sec = f[..., 2:] - 2.0 * f[..., 1:-1] + f[..., :-2]
     sec2 = sec.real**2 + sec.imag**2
     trusted = np.all(sec2 <= trust_ratio**2 * np.minimum(clear2[..., :-1], clear2[..., 1:]), axis=-1)

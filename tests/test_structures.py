@@ -419,9 +419,8 @@ def test_pairwise_impedance_is_the_diagonal(name):
     np.testing.assert_allclose(struct.impedance_pairwise(s, theta), np.diagonal(struct.impedance(s, theta)), rtol=1e-13)
 
 
-@pytest.mark.xfail(reason="DesignEvaluator.cutoff_hz assumes DC gain 1/k_e, i.e. s Z_c(s) → 0 at s = 0; "
-                          "with a virtual spring the DC gain is 1/(k_F/P(0) + k_e)", strict=False)
 def test_msd_cutoff_with_a_spring_is_finite(paper_problem):
+    """The cut-off is measured against the DC gain with the spring, 1/(k_F/P(0) + k_e)."""
     ev = paper_problem.evaluator("msd")
     wc = ev.cutoff_hz(np.array([[3.2, 90.0, 300.0]]), paper_problem.selection_stiffness)
     assert np.isfinite(wc).all()

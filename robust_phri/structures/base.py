@@ -187,6 +187,35 @@ class Structure:
                 jac = self._finite_difference_jacobian(s, theta2)
         return jac[0] if squeeze else jac
 
+    def impedance_pairwise(self, s, theta) -> np.ndarray:
+        """Z_c(s_i; θ_i) for paired rows: ``s`` shape (n,), ``theta`` shape (n, n_params) → (n,).
+
+        Used to refine ρ at a different frequency for every parameter set.
+        Affine structures use their basis; others evaluate small diagonal
+        blocks of :meth:`_impedance` unless they override
+        :meth:`_impedance_pairwise`.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if theta.shape != (s.shape[0], len(self.parameters)):
+            raise ValueError(f"structure {self.name!r}: pairwise theta shape {theta.shape} does not match s {s.shape}")
+        basis = self._affine_basis(s)
+        if basis is not None:
+            phi = np.asarray(basis[1], dtype=complex).reshape(len(self.parameters), s.shape[0])
+            return np.asarray(basis[0], dtype=complex) + np.einsum("ij,ji->i", theta, phi)
+        out = self._impedance_pairwise(s, theta)
+        if out is not None:
+            return np.asarray(out, dtype=complex)
+        res = np.empty(s.shape[0], dtype=complex)
+        block = 64
+        for i in range(0, s.shape[0], block):
+            res[i : i + block] = np.diagonal(self._impedance(s[i : i + block], theta[i : i + block]))
+        return res
+
+    def _impedance_pairwise(self, s: np.ndarray, theta: np.ndarray):
+        """Optional vectorised Z_c(s_i; θ_i), shape (n,); None to use diagonal blocks."""
+        return None
+
     def rhp_impedance_zeros(self, theta) -> np.ndarray:
         """Number of zeros of Z_c (poles of Y) in the open right half-plane.
 

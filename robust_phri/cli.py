@@ -1,0 +1,191 @@
+"""Command-line interface: a thin layer over the Python API.
+
+Exit status: 0 success, 1 a computation failed, 2 bad usage or input.
+Diagnostics go to stderr; ``--json`` output goes to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import traceback
+from pathlib import Path
+
+from . import __version__
+from ._progress import ProgressBar
+from .problem import ProblemError, load_problem
+from .structures import Structure, StructureLoadError, available_structures
+
+__all__ = ["main", "console_main"]
+
+
+class UsageError(Exception):
+    """Bad command-line input (exit status 2)."""
+
+
+def _parse_params(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--param: expected NAME=VALUE, got {item!r}")
+        try:
+            v = float(value)
+        except ValueError:
+            raise UsageError(f"--param {name}: not a number: {value!r}") from None
+        if not math.isfinite(v):
+            raise UsageError(f"--param {name}: must be finite, got {value!r}")
+        out[name] = v
+    return out
+
+
+def _progress(args):
+    return None if args.quiet else (lambda label: ProgressBar(label))
+
+
+def _fmt(x) -> str:
+    if isinstance(x, float):
+        return "nan" if not math.isfinite(x) else f"{x:.6g}"
+    return str(x)
+
+
+def cmd_structures(args) -> int:
+    rows = []
+    for name, cls in available_structures().items():
+        if isinstance(cls, Exception):
+            rows.append({"name": name, "error": str(cls)})
+            continue
+        rows.append(
+            {
+                "name": name,
+                "description": cls.description,
+                "parameters": [{"name": p.name, "unit": p.unit, "lower": p.lower, "upper": p.upper, "step": p.step} for p in cls.parameters],
+                "affine": cls._affine_basis is not Structure._affine_basis,
+            }
+        )
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        if "error" in r:
+            print(f"{r['name']:<18} BROKEN: {r['error']}")
+            continue
+        params = ", ".join(f"{p['name']} [{p['unit']}]" for p in r["parameters"])
+        print(f"{r['name']:<18} {r['description']}  ({params})")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .scan import evaluate
+
+    problem = load_problem(args.problem)
+    result = evaluate(problem, args.structure, _parse_params(args.param))
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    print(f"structure          {d['structure']}")
+    for k, v in d["params"].items():
+        print(f"{k:<18} {_fmt(v)}")
+    print(f"stable             {d['stable']}" + ("  (marginal)" if d["marginal"] else ""))
+    print(f"vector_margin      {_fmt(result.vector_margin)}   conservative rho [-]")
+    print(f"transparency_cost  {_fmt(result.transparency_cost)}   C [-]")
+    print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]")
+    return 0
+
+
+def cmd_scan(args) -> int:
+    from .study import baseline, write_baseline
+
+    problem = load_problem(args.problem)
+    spec = problem.structure(args.structure)
+    bar = None if args.quiet else ProgressBar(f"scan {spec.id}")
+    result = baseline(problem, spec.id, bar)
+    paths = write_baseline(result, args.out)
+    if not args.quiet:
+        fr = result.front_grid
+        print(
+            f"{spec.id}: {len(result.grid)} grid points, {int(result.grid['stable'].sum())} stable, "
+            f"{len(fr)} on the grid front (rho {fr['vector_margin'].min():.4f}..{fr['vector_margin'].max():.4f}), "
+            f"{result.scan_time_s:.1f} s",
+            file=sys.stderr,
+        )
+    for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_run(args) -> int:
+    from .study import run_study
+
+    problem = load_problem(args.problem)
+    out = Path(args.out) if args.out else Path("reports") / problem.name
+    summary = run_study(problem, out, _progress(args))
+    if not args.quiet and summary.done:
+        print(summary.table().to_string(index=False), file=sys.stderr)
+    print(out)
+    for sid, msg in summary.failures.items():
+        print(f"robust-phri: run: structure {sid} failed: {msg}", file=sys.stderr)
+        if args.debug:
+            print(summary.tracebacks[sid], file=sys.stderr)
+    return 0 if summary.ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
+    p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("structures", help="list the available controller structures")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_structures)
+
+    s = sub.add_parser("evaluate", help="stability, rho, C and cut-off of one design")
+    s.add_argument("problem")
+    s.add_argument("--structure", required=True)
+    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("scan", help="grid scan of one structure, with its grid and weighted-sum fronts")
+    s.add_argument("problem")
+    s.add_argument("--structure", required=True)
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_scan)
+
+    s = sub.add_parser("run", help="the whole study of a problem file")
+    s.add_argument("problem")
+    s.add_argument("--out", help="output folder (default reports/<problem name>)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its message
+        return int(exc.code or 0)
+    args.debug = getattr(args, "debug", False)
+    try:
+        return args.func(args)
+    except (ProblemError, StructureLoadError, UsageError) as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"robust-phri: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"robust-phri: {args.command} failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}", file=sys.stderr)
+        return 1
+
+
+def console_main() -> None:
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""Writing results to disk: atomic (temporary file, then rename) and deterministic."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable
+
+import pandas as pd
+
+__all__ = ["atomic_write", "write_csv", "write_parquet", "write_text", "write_json"]
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp_path)`` then rename onto ``path``: readers see the old or the new file, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would make results unreadable to others
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_csv(df: pd.DataFrame, path: str | Path) -> Path:
+    """CSV with shortest round-trip floats and '\\n' line ends (byte-identical across runs)."""
+    return atomic_write(path, lambda p: df.to_csv(p, index=False, lineterminator="\n"))
+
+
+def write_parquet(df: pd.DataFrame, path: str | Path) -> Path:
+    """Parquet (pyarrow engine)."""
+    return atomic_write(path, lambda p: df.to_parquet(p, index=False))
+
+
+def write_text(text: str, path: str | Path) -> Path:
+    return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_json(obj, path: str | Path) -> Path:
+    return write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n", path)

@@ -1,0 +1,129 @@
+"""The study a problem file describes: per structure, the grid baseline (and its files).
+
+:func:`baseline` computes (no I/O); :func:`write_baseline` and :func:`run_study`
+write the results.  Files per structure, under ``OUT/<structure>/``:
+
+``grid.parquet``
+    The whole scan (:mod:`robust_phri.scan` columns).
+``front_grid.csv``
+    Non-dominated stable grid points (:func:`robust_phri.pareto.grid_front`).
+``front_weighted_sum.csv``
+    The paper's weight scan (:func:`robust_phri.pareto.weighted_sum_front`).
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import pandas as pd
+
+from .files import write_csv, write_parquet
+from .pareto import grid_front, weighted_sum_front
+from .problem import Problem
+from .scan import scan
+
+__all__ = ["Baseline", "baseline", "write_baseline", "run_study", "StudySummary"]
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """Grid baseline of one structure.
+
+    Attributes
+    ----------
+    structure : str
+    grid : DataFrame
+        Scan table.
+    front_grid : DataFrame
+        Non-dominated stable grid points.
+    front_weighted_sum : DataFrame
+        Weighted-sum minimisers, one row per weight w.
+    scan_time_s : float
+        Wall time of the scan [s].
+    """
+
+    structure: str
+    grid: pd.DataFrame
+    front_grid: pd.DataFrame
+    front_weighted_sum: pd.DataFrame
+    scan_time_s: float
+
+
+def baseline(problem: Problem, structure: str, progress: Callable[[int, int], None] | None = None) -> Baseline:
+    """Scan the structure's grid and extract its grid and weighted-sum fronts."""
+    t0 = time.perf_counter()
+    table = scan(problem, structure, progress=progress)
+    dt = time.perf_counter() - t0
+    names = problem.structure(structure).param_names
+    return Baseline(structure, table, grid_front(table), weighted_sum_front(table, names, problem.w_step), dt)
+
+
+def write_baseline(result: Baseline, out_dir: str | Path) -> list[Path]:
+    """Write ``grid.parquet``, ``front_grid.csv`` and ``front_weighted_sum.csv`` into ``out_dir``."""
+    out = Path(out_dir)
+    return [
+        write_parquet(result.grid, out / "grid.parquet"),
+        write_csv(result.front_grid, out / "front_grid.csv"),
+        write_csv(result.front_weighted_sum, out / "front_weighted_sum.csv"),
+    ]
+
+
+@dataclass
+class StudySummary:
+    """What a study run produced, and what failed (structure → one-line error)."""
+
+    out_dir: Path
+    done: dict[str, Baseline] = field(default_factory=dict)
+    failures: dict[str, str] = field(default_factory=dict)
+    tracebacks: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    def table(self) -> pd.DataFrame:
+        """One row per structure: grid size, stable fraction, front size, ρ and C ranges, time."""
+        rows = []
+        for sid, b in self.done.items():
+            fr = b.front_grid
+            rows.append(
+                {
+                    "structure": sid,
+                    "grid_points": len(b.grid),
+                    "stable_fraction": float(b.grid["stable"].mean()),
+                    "front_points": len(fr),
+                    "rho_max": float(fr["vector_margin"].max()),
+                    "cost_at_rho_max": float(fr["transparency_cost"].iloc[-1]),
+                    "scan_time_s": round(b.scan_time_s, 2),
+                }
+            )
+        return pd.DataFrame(rows)
+
+
+def run_study(
+    problem: Problem,
+    out_dir: str | Path,
+    progress_factory: Callable[[str], Callable[[int, int], None] | None] | None = None,
+) -> StudySummary:
+    """Run the grid baseline of every structure of the problem and write it under ``out_dir``.
+
+    A failure in one structure is recorded and the others still run; files
+    already written are kept.
+    """
+    summary = StudySummary(Path(out_dir))
+    for sid in problem.structures:
+        try:
+            progress = progress_factory(f"scan {sid}") if progress_factory else None
+            result = baseline(problem, sid, progress)
+            write_baseline(result, summary.out_dir / sid)
+            summary.done[sid] = result
+        except Exception as exc:  # keep going: one broken structure must not lose the others
+            summary.failures[sid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            summary.tracebacks[sid] = traceback.format_exc()
+    if summary.done:
+        write_csv(summary.table(), summary.out_dir / "summary.csv")
+    return summary
