@@ -133,6 +133,30 @@ def cmd_run(args) -> int:
     return 0 if summary.ok else 1
 
 
+def cmd_front(args) -> int:
+    from .files import write_csv
+
+    problem = load_problem(args.problem)
+    spec = problem.structure(args.structure)
+    bar = None if args.quiet else ProgressBar(f"front {spec.id}")
+    if args.method == "epsilon":
+        from .epsilon import epsilon_front
+
+        levels = [float(x) for x in args.levels.split(",")] if args.levels else None
+        front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels, rho_min=args.rho_min, progress=bar)
+    else:
+        from .study import baseline
+
+        b = baseline(problem, spec.id, bar)
+        front = b.front_grid if args.method == "grid" else b.front_weighted_sum
+    write_csv(front, args.out)
+    print(args.out)
+    failed = front[~front["status"].isin(["optimal", "refined"])] if "status" in front else front.iloc[:0]
+    for row in failed.itertuples():
+        print(f"robust-phri: front: level epsilon={row.epsilon:.6g} {row.status}", file=sys.stderr)
+    return 1 if len(failed) else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
@@ -156,6 +180,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_scan)
+
+    s = sub.add_parser("front", help="Pareto front of one structure (epsilon-constraint, grid or weighted sum)")
+    s.add_argument("problem")
+    s.add_argument("--structure", required=True)
+    s.add_argument("--method", choices=["epsilon", "grid", "weighted-sum"], default="epsilon")
+    s.add_argument("--out", required=True, help="output CSV")
+    s.add_argument("--n-levels", type=int, default=100, help="number of epsilon levels (default 100)")
+    s.add_argument("--levels", help="comma-separated epsilon levels instead of --n-levels")
+    s.add_argument("--rho-min", type=float, default=None, help="lowest epsilon level")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_front)
 
     s = sub.add_parser("run", help="the whole study of a problem file")
     s.add_argument("problem")
