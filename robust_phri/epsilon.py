@@ -194,11 +194,19 @@ class EpsilonSolver:
         and added if violated (so this only affects speed).
     extrapolate : bool
         Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
+    constraint : {"soc", "disc"}
+        Convexification of |Z_c + g| ≥ ε|Z_c|: ``"soc"`` replaces |Z_c + g| by
+        its tangent at θ0 (a second-order cone); ``"disc"`` writes the
+        constraint as "Z_c outside the disc of centre −g/(1−ε²), radius
+        ε|g|/(1−ε²)" and keeps the supporting half-plane at the disc point
+        nearest Z_c(θ0) (a linear row; the largest convex inner
+        approximation, valid for ε < 1).  Both are exact at θ0.
     """
 
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
-                 trust_radius: float = 0.05, screen: float = 1.5, extrapolate: bool = True) -> None:
+                 trust_radius: float = 0.05, screen: float = 1.5, extrapolate: bool = True,
+                 constraint: str = "soc") -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
         self.structure = self.spec.structure
@@ -213,6 +221,9 @@ class EpsilonSolver:
         self.tol, self.rho_tol, self.max_iter, self.max_refine = tol, rho_tol, max_iter, max_refine
         self.stride, self.trust_radius, self.screen = stride, trust_radius, screen
         self.extrapolate = extrapolate
+        if constraint not in ("soc", "disc"):
+            raise ValueError(f"constraint must be 'soc' or 'disc', got {constraint!r}")
+        self.constraint = constraint
         self.bounds = self.spec.bounds()
         self.n_p = self.bounds.shape[0]
 
@@ -337,9 +348,22 @@ class EpsilonSolver:
         # Z_c = c + B θ = (c + B lower) + (B D) ξ
         c_s = (cs[fi] + Bs[fi] @ lower) * w
         B_s = Bs[fi] * D[None, :] * w[:, None]
-        # tangent of |Z_c + g| at θ0, scaled: ℓ(ξ) = lc + lB ξ
-        lc = np.real(uh * (c_s + g * w))
-        lB = np.real(uh[:, None] * B_s)
+        disc = self.constraint == "disc" and epsilon < 1.0
+        if disc:
+            # |Z_c + g| ≥ ε|Z_c|  ⇔  Z_c outside the disc of centre −g/(1−ε²) and
+            # radius ε|g|/(1−ε²); its supporting half-plane at the point nearest
+            # Z_c(θ0) is the largest convex inner approximation: a linear row
+            # Re(conj(n)(Z_c − centre)) − radius ≥ 0, n = unit normal
+            centre = -g / (1.0 - epsilon**2)
+            radius = epsilon * np.abs(g) / (1.0 - epsilon**2)
+            nrm = z0s[fi] - centre
+            nh = np.conj(nrm) / np.abs(nrm)
+            lin_b = np.real(nh * (c_s - centre * w)) - radius * w
+            lin_A = -np.real(nh[:, None] * B_s)
+        else:
+            # tangent of |Z_c + g| at θ0, scaled: ℓ(ξ) = lc + lB ξ
+            lc = np.real(uh * (c_s + g * w))
+            lB = np.real(uh[:, None] * B_s)
         wc = 1.0 / np.abs(z0c)
         c_c = (cc + Bc @ lower) * wc
         B_c = Bc * D[None, :] * wc[:, None]
@@ -351,16 +375,23 @@ class EpsilonSolver:
         cost_A[:, 1] = -B_c.real
         cost_A[:, 2] = -B_c.imag
         cost_b = np.stack([np.zeros(K), c_c.real, c_c.imag], axis=1)
-        con_A = np.stack([-lB, -epsilon * B_s.real, -epsilon * B_s.imag], axis=1)
-        con_b = np.stack([lc, epsilon * c_s.real, epsilon * c_s.imag], axis=1)
-        A_theta = np.vstack([box_A, cost_A.reshape(-1, n_p), con_A.reshape(-1, n_p)])
-        b = np.concatenate([box_b, cost_b.ravel(), con_b.ravel()])
+        if disc:
+            n_lin = 2 * n_p + ci.size
+            A_theta = np.vstack([box_A, lin_A, cost_A.reshape(-1, n_p)])
+            b = np.concatenate([box_b, lin_b, cost_b.ravel()])
+            cones = [clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * K
+        else:
+            n_lin = 2 * n_p
+            con_A = np.stack([-lB, -epsilon * B_s.real, -epsilon * B_s.imag], axis=1)
+            con_b = np.stack([lc, epsilon * c_s.real, epsilon * c_s.imag], axis=1)
+            A_theta = np.vstack([box_A, cost_A.reshape(-1, n_p), con_A.reshape(-1, n_p)])
+            b = np.concatenate([box_b, cost_b.ravel(), con_b.ravel()])
+            cones = [clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * (K + ci.size)
         n_rows = A_theta.shape[0]
-        t_rows = 2 * n_p + 3 * np.arange(K)
+        t_rows = n_lin + 3 * np.arange(K)
         A_t = sp.csc_matrix((-np.ones(K), (t_rows, np.arange(K))), shape=(n_rows, K))
         A = sp.hstack([sp.csc_matrix(A_theta), A_t], format="csc")
         q = np.concatenate([np.zeros(n_p), self.cost_scale])
-        cones = [clarabel.NonnegativeConeT(2 * n_p)] + [clarabel.SecondOrderConeT(3)] * (K + ci.size)
         return ConicProblem(q, A, b, cones)
 
     def _step(self, theta0, epsilon, lower, upper, active):
@@ -400,8 +431,14 @@ class EpsilonSolver:
         while True:
             new = self._step(theta, eps_it, lower, upper, active)
             z = cs + Bs @ new
-            tangent = np.real(uh * (z[None, :] + self.g_con))
-            viol = ((tangent - eps_it * np.abs(z)[None, :]) / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
+            if self.constraint == "disc" and eps_it < 1.0:
+                centre = -self.g_con / (1.0 - eps_it**2)
+                radius = eps_it * np.abs(self.g_con) / (1.0 - eps_it**2)
+                nrm = z0[None, :] - centre
+                slack = np.real(np.conj(nrm) / np.abs(nrm) * (z[None, :] - centre)) - radius
+            else:
+                slack = np.real(uh * (z[None, :] + self.g_con)) - eps_it * np.abs(z)[None, :]
+            viol = (slack / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
             if not viol.any():
                 return new, self.ratio(new)
             active |= viol | (self.ratio(new) < self.screen * eps_it)
@@ -605,6 +642,7 @@ def epsilon_front(
     start=None,
     progress: ProgressCallback | None = None,
     method: str = "auto",
+    restarts: bool = True,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -633,6 +671,12 @@ def epsilon_front(
         ``progress(done, total)`` after each level.
     method : {"auto", "ccp", "scp"}
         See :class:`EpsilonSolver`.
+    restarts : bool
+        Also descend, at each level, from the lowest-C stable design with
+        ρ ≥ ε of a 41 × 41 candidate grid (log-spaced over the bounds), and
+        keep the better verified result: C can have several local minima on
+        ρ = ε (the front switches branch), and a warm start alone follows one.
+        ``iterations`` and ``solve_time_s`` then include both descents.
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -671,10 +715,29 @@ def epsilon_front(
     levels = np.sort(np.asarray(levels, dtype=float))[::-1]
 
     solver.init_constraint_grid(theta_start)
+    if restarts:
+        # candidate anchors: a 41 × 41 grid evaluated once (about 0.1 s)
+        _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+        c_ok = cand["stable"]
+        c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
     anchor = theta_start
     results = []
     for i, eps in enumerate(levels):
         res = solver.solve_level(float(eps), anchor)
+        if restarts:
+            feas = np.flatnonzero(c_rho >= eps)
+            if feas.size:
+                t2 = c_theta[feas[np.argmin(c_cost[feas])]]
+                if not np.allclose(t2, anchor, rtol=0.05, atol=0.0):
+                    # C has several local minima along ρ = ε (the front switches
+                    # branches); also descend from the best candidate, keep the better
+                    alt = solver.solve_level(float(eps), t2)
+                    alt.iterations += res.iterations
+                    alt.solve_time_s += res.solve_time_s
+                    if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
+                        res = alt
+                    else:
+                        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
         results.append(res)
         if res.ok:
             anchor = res.theta
