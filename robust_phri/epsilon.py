@@ -104,6 +104,9 @@ def _solve(problem: ConicProblem) -> np.ndarray:
     n = problem.q.size
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    # C is only needed to a relative 1e-6 (the CCP stopping rule): 1e-7 gaps
+    # save a few interior-point iterations over Clarabel's default 1e-8
+    settings.tol_gap_abs = settings.tol_gap_rel = 1e-7
     solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), problem.q, problem.A, problem.b,
                                     problem.cones, settings)
     sol = solver.solve()
@@ -205,7 +208,7 @@ class EpsilonSolver:
 
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
-                 trust_radius: float = 0.05, screen: float = 1.5, extrapolate: bool = True,
+                 trust_radius: float = 0.05, screen: float = 1.25, extrapolate: bool = True,
                  constraint: str = "soc") -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
@@ -643,6 +646,7 @@ def epsilon_front(
     progress: ProgressCallback | None = None,
     method: str = "auto",
     restarts: bool = True,
+    restart_window: float = 0.05,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -677,6 +681,9 @@ def epsilon_front(
         keep the better verified result: C can have several local minima on
         ρ = ε (the front switches branch), and a warm start alone follows one.
         ``iterations`` and ``solve_time_s`` then include both descents.
+    restart_window : float
+        The restart is tried only when the candidate's C is within
+        ``restart_window`` · max(1, |C|) of the warm-started result [-].
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -728,7 +735,11 @@ def epsilon_front(
             feas = np.flatnonzero(c_rho >= eps)
             if feas.size:
                 t2 = c_theta[feas[np.argmin(c_cost[feas])]]
-                if not np.allclose(t2, anchor, rtol=0.05, atol=0.0):
+                near = np.allclose(t2, anchor, rtol=0.05, atol=0.0)
+                # a candidate much worse than the warm-started result is not
+                # near a competitive local minimum: skip it (saves half the time)
+                close = c_cost[feas].min() <= res.transparency_cost + restart_window * max(1.0, abs(res.transparency_cost))
+                if not near and (not res.ok or close):
                     # C has several local minima along ρ = ε (the front switches
                     # branches); also descend from the best candidate, keep the better
                     alt = solver.solve_level(float(eps), t2)
