@@ -16,9 +16,12 @@ For each level ε the design problem
 * log is concave, so C is majorised by Σ_k W_k |Z_c(jω_k; θ)| / |Z_c(jω_k; θ0)|
   / ln b + const, a sum of norms.
 
-Each subproblem is an SOCP solved by Clarabel (called directly: the matrices
-are assembled with numpy, which is several times faster than a cvxpy
-round trip for these tiny problems).  The true C can only decrease from one
+Each subproblem is an SOCP solved by Clarabel, called directly through
+:func:`_solve`: the matrices are assembled with numpy in about 0.5 ms, and
+the constraint set changes between solves (screening of near-active points,
+grid refinement), which a fixed-size cvxpy DPP problem would not allow
+without padding.  Only the constraint points with |1 + L| < ``screen`` · ε at
+the anchor enter a subproblem; the rest are checked at its solution.  The true C can only decrease from one
 CCP iterate to the next; iterations stop when its relative change falls
 below ``tol``.  Structures without an affine form (and, on request, affine
 ones: ``method="scp"``) are handled by sequential convex programming: Z_c is
@@ -30,7 +33,10 @@ The constraint grid is a subset of the evaluator's robustness grid; every
 accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense
 grid, argument-principle stability), and when the verified ρ falls short of
 ε by more than ``rho_tol`` the offending frequencies are added and the level
-is solved again.  Everything here is numerical: no printing, no I/O.
+is solved again.  Because C can have several local minima on ρ = ε (the
+front of foac-0.4 switches branch near ρ ≈ 0.4–0.5), :func:`epsilon_front`
+also descends from the best design of a coarse candidate grid when that
+one is competitive.  Everything here is numerical: no printing, no I/O.
 """
 
 from __future__ import annotations

@@ -234,3 +234,19 @@ def test_progress_and_default_levels(coarse):
     assert seen == [(1, 3), (2, 3), (3, 3)]
     assert df["epsilon"].iloc[-1] == pytest.approx(0.7)
     assert np.all(df["vector_margin"] >= df["epsilon"] - 1e-6)
+
+
+def test_scp_on_non_affine_structure(coarse):
+    """foac-free-alpha (α a free parameter) has no affine form: method "auto" uses
+    the Jacobian SCP; accepted steps lower the true C and keep ρ ≥ ε."""
+    if "foac-free-alpha" not in coarse.structures and "foac-free-alpha" not in __import__(
+            "robust_phri").available_structures():
+        pytest.skip("foac-free-alpha not registered")
+    solver = EpsilonSolver(coarse, "foac-free-alpha", max_iter=40)
+    assert solver.method == "scp"
+    theta0, rho0, _ = most_robust_design(solver.ev, solver.bounds, n=9, zooms=4)
+    res = solver.solve_level(0.8, theta0)
+    assert res.status in ("optimal", "refined", "max_iterations")
+    h = np.asarray(res.cost_history)
+    assert np.all(np.diff(h) <= 0.0) and h[-1] < h[0] - 1.0
+    assert res.stable and res.vector_margin >= 0.8 - 1e-6
