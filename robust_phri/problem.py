@@ -151,7 +151,7 @@ class Problem:
 
 
 # ---------------------------------------------------------------- parsing
-_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures"}
+_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report"}
 
 
 class _Ctx:
@@ -297,6 +297,9 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     stiffness = cx.number(sel_t.get("stiffness", 610.0), "selection.stiffness", lo=0.0, lo_open=True)
     ws_t = cx.table(data.get("weighted_sum", {}), "weighted_sum", set(), {"w_step"})
     w_step = cx.number(ws_t.get("w_step", 0.001), "weighted_sum.w_step", lo=0.0, lo_open=True, hi=1.0)
+
+    # [report]: settings of the comparison report; checked in depth by robust_phri.report
+    cx.table(data.get("report", {}), "report", set(), {"published", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection"})
 
     st_t = data["structures"]
     if not isinstance(st_t, dict) or not st_t:
