@@ -7,17 +7,21 @@
 
 from __future__ import annotations
 
+import inspect
+import itertools
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, NoReturn
 
 import numpy as np
 
 from .impedance import ImpedanceBounds
 from .loop import DelayedTransferFunction, Plant
 from .metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
+from .stability import contour_path
 from .structures import Parameter, Structure, StructureLoadError, get_structure_class
 
 __all__ = ["Problem", "StructureSpec", "RobustnessSettings", "ProblemError", "load_problem", "parse_problem"]
@@ -153,46 +157,113 @@ class Problem:
 # ---------------------------------------------------------------- parsing
 _TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report"}
 
+#: Largest magnitude of a physical quantity in a problem file (masses, dampings,
+#: stiffnesses, parameter bounds, settings): far beyond any pHRI loop, and small
+#: enough that no product of a few of them with the grid frequencies overflows.
+MAX_MAGNITUDE = 1e12
+#: Smallest magnitude of a nonzero physical quantity (0 itself is allowed where
+#: the field allows it): a value of 1e-300 is a typo, and it overflows a ratio.
+MIN_MAGNITUDE = 1e-12
+#: Largest magnitude of a plant polynomial coefficient.
+MAX_COEFFICIENT = 1e150
+#: Allowed range of |P(s)| on the contour and on the cost grid.
+PLANT_RESPONSE_LIMITS = (1e-100, 1e100)
+#: Allowed frequency range of every grid [Hz].
+FREQ_LIMITS_HZ = (1e-6, 1e9)
+#: Largest plant dead time [s].
+MAX_DELAY_S = 1e3
+#: Largest number of points of a structure's parameter grid (a scan table of
+#: 10^7 rows is about half a gigabyte, and hours of computation).
+MAX_GRID_POINTS = 10_000_000
+#: Largest number of points of the robustness (argument-principle) grid; the
+#: dense fallback grid is 16 times larger.
+MAX_FREQ_POINTS = 100_000
+#: Largest number of points of the transparency-cost grid.
+MAX_COST_POINTS = 100_000
+#: Smallest weighted-sum weight step (the weight scan has 1/w_step + 1 rows).
+MIN_W_STEP = 1e-6
+
+_PLAIN_KEY = re.compile(r"[A-Za-z0-9_.\-]+")
+
+
+def _key(k: Any) -> str:
+    """A table key as a path component: bare when plain, quoted otherwise."""
+    return k if isinstance(k, str) and _PLAIN_KEY.fullmatch(k) else repr(k)
+
+
+def _join(path: str, k: Any) -> str:
+    return f"{path}.{_key(k)}" if path else _key(k)
+
+
+def _short_repr(v: Any, limit: int = 120) -> str:
+    try:
+        r = repr(v)
+    except Exception:  # pragma: no cover - a value whose repr fails
+        r = f"<{type(v).__name__}>"
+    r = " ".join(r.split())
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
 
 class _Ctx:
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def fail(self, path: str, msg: str, value: Any = ...) -> None:
-        got = "" if value is ... else f" (got {value!r})"
-        raise ProblemError(f"{self.source}: {path}: {msg}{got}")
+    def fail(self, path: str, msg: str, value: Any = ...) -> NoReturn:
+        got = "" if value is ... else f" (got {_short_repr(value)})"
+        line = f"{self.source}: {path}: {msg}{got}"
+        raise ProblemError(" ".join(line.split()))  # one line, whatever the parts hold
 
     def table(self, d: Any, path: str, required: set[str], optional: set[str] = frozenset()) -> dict:
-        if not isinstance(d, dict):
-            self.fail(path, "must be a table", d)
-        unknown = set(d) - required - set(optional)
+        if not isinstance(d, Mapping):
+            self.fail(path or "<top level>", "must be a table", d)
+        allowed = set(required) | set(optional)
+        unknown = [k for k in d if k not in allowed]
         if unknown:
-            k = sorted(unknown)[0]
-            self.fail(f"{path}.{k}" if path else k, f"unknown key; allowed: {', '.join(sorted(required | set(optional)))}")
-        missing = required - set(d)
+            k = sorted(unknown, key=str)[0]
+            self.fail(_join(path, k), f"unknown key; allowed: {', '.join(sorted(allowed)) or 'none'}")
+        missing = set(required) - set(d)
         if missing:
-            k = sorted(missing)[0]
-            self.fail(f"{path}.{k}" if path else k, "missing")
-        return d
+            self.fail(_join(path, sorted(missing)[0]), "missing")
+        return dict(d)
 
     def number(self, v: Any, path: str, *, lo: float | None = None, hi: float | None = None,
-               lo_open: bool = False, integer: bool = False) -> float:
+               lo_open: bool = False, integer: bool = False, max_abs: float | None = MAX_MAGNITUDE,
+               min_abs: float | None = MIN_MAGNITUDE) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.fail(path, "must be a number", v)
-        if integer and not (isinstance(v, int) or float(v).is_integer()):
-            self.fail(path, "must be an integer", v)
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:
+            self.fail(path, "must be finite", v)
         if not math.isfinite(x):
             self.fail(path, "must be finite", v)
+        if integer and not x.is_integer():
+            self.fail(path, "must be an integer", v)
         if lo is not None and (x < lo or (lo_open and x == lo)):
             self.fail(path, f"must be {'>' if lo_open else '>='} {lo:g}", v)
         if hi is not None and x > hi:
             self.fail(path, f"must be <= {hi:g}", v)
+        if max_abs is not None and abs(x) > max_abs:
+            self.fail(path, f"magnitude must be <= {max_abs:g}", v)
+        if min_abs is not None and x != 0 and abs(x) < min_abs:
+            self.fail(path, f"magnitude must be 0 or >= {min_abs:g}", v)
         return int(x) if integer else x
+
+    def frequency(self, v: Any, path: str) -> float:
+        lo, hi = FREQ_LIMITS_HZ
+        x = self.number(v, path, lo=0.0, lo_open=True, max_abs=None, min_abs=None)
+        if not lo <= x <= hi:
+            self.fail(path, f"must be within [{lo:g}, {hi:g}] Hz", v)
+        return x
 
     def string(self, v: Any, path: str) -> str:
         if not isinstance(v, str) or not v:
             self.fail(path, "must be a non-empty string", v)
+        return v
+
+    def text(self, v: Any, path: str) -> str:
+        if not isinstance(v, str):
+            self.fail(path, "must be a string", v)
         return v
 
     def interval(self, v: Any, path: str, lo: float = 0.0) -> tuple[float, float]:
@@ -216,49 +287,67 @@ def load_problem(path: str | Path) -> Problem:
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ProblemError(f"{path}: not valid TOML: {exc}") from None
+        raise ProblemError(" ".join(f"{path}: not valid TOML: {exc}".split())) from None
     return parse_problem(data, source=str(path))
 
 
 def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem:
-    """Validate a problem given as the dict a TOML file parses to."""
+    """Validate a problem given as the dict a TOML file parses to.
+
+    Besides types, keys and ranges, the checks make every later computation
+    well defined: magnitudes at most :data:`MAX_MAGNITUDE`, frequencies within
+    :data:`FREQ_LIMITS_HZ`, grids no larger than :data:`MAX_GRID_POINTS`,
+    :data:`MAX_FREQ_POINTS` and :data:`MAX_COST_POINTS`, a proper plant with
+    no pole on the imaginary axis (the Nyquist contour is indented only at
+    s = 0, for Z_eq and s^α) and no right-half-plane pole inside that
+    indentation, a plant response that is finite and nonzero on the grids, and
+    a controller impedance that is finite and nonzero over the parameter box.
+
+    Raises
+    ------
+    ProblemError
+        One-line message naming the source, the field path and the value.
+    """
     cx = _Ctx(source)
-    cx.table(dict(data), "", {"problem", "plant", "scenarios", "robustness", "transparency", "structures"},
-             _TOP_KEYS - {"problem", "plant", "scenarios", "robustness", "transparency", "structures"})
+    required = {"problem", "plant", "scenarios", "robustness", "transparency", "structures"}
+    data = cx.table(data, "", required, _TOP_KEYS - required)
 
     meta = cx.table(data["problem"], "problem", {"name"}, {"title", "source", "description"})
     name = cx.string(meta["name"], "problem.name")
+    for k in ("title", "source", "description"):
+        if k in meta:
+            cx.text(meta[k], f"problem.{k}")
 
     plant_t = cx.table(data["plant"], "plant", {"G", "H"})
     plant = Plant(_transfer_function(cx, plant_t["G"], "plant.G"), _transfer_function(cx, plant_t["H"], "plant.H"))
 
     scen_t = data["scenarios"]
-    if not isinstance(scen_t, dict) or not scen_t:
+    if not isinstance(scen_t, Mapping) or not scen_t:
         cx.fail("scenarios", "must be a table with at least one scenario", scen_t)
     scenarios: dict[str, ImpedanceBounds] = {}
     descriptions: dict[str, str] = {}
     for sname, st in scen_t.items():
-        p = f"scenarios.{sname}"
-        cx.table(st, p, {"m_eq", "b_eq", "k_eq"}, {"description"})
+        p = _join("scenarios", sname)
+        st = cx.table(st, p, {"m_eq", "b_eq", "k_eq"}, {"description"})
         scenarios[sname] = ImpedanceBounds(
             cx.interval(st["m_eq"], f"{p}.m_eq"), cx.interval(st["b_eq"], f"{p}.b_eq"), cx.interval(st["k_eq"], f"{p}.k_eq")
         )
-        descriptions[sname] = str(st.get("description", ""))
+        descriptions[sname] = cx.text(st.get("description", ""), f"{p}.description")
 
     rob_t = cx.table(data["robustness"], "robustness", {"scenario", "k_eq"},
                      {"f_min_hz", "f_max_hz", "points_per_decade", "worst_case"})
     rs = cx.string(rob_t["scenario"], "robustness.scenario")
     if rs not in scenarios:
-        cx.fail("robustness.scenario", f"unknown scenario; defined: {', '.join(scenarios)}", rs)
+        cx.fail("robustness.scenario", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", rs)
     rk = cx.number(rob_t["k_eq"], "robustness.k_eq", lo=0.0)
     grid = _grid(cx, rob_t, "robustness", 0.01, 1000.0, 100)
     worst = rob_t.get("worst_case", "corners")
-    if worst != "corners":
+    if worst != "corners" or not isinstance(worst, str):
         cx.fail("robustness.worst_case", "must be 'corners'", worst)
     robustness = RobustnessSettings(rs, rk, grid, worst)
 
@@ -267,44 +356,49 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     if not isinstance(stab, list) or not stab:
         cx.fail("stability.scenarios", "must be a non-empty list of scenario names", stab)
     for i, s in enumerate(stab):
-        if s not in scenarios:
-            cx.fail(f"stability.scenarios[{i}]", f"unknown scenario; defined: {', '.join(scenarios)}", s)
+        if not isinstance(s, str) or s not in scenarios:
+            cx.fail(f"stability.scenarios[{i}]", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", s)
 
     tr_t = cx.table(data["transparency"], "transparency", set(),
                     {"f_min_hz", "f_max_hz", "n_points", "log_base", "z_ref", "weight_order", "weight_cutoff_hz"})
-    tf_lo = cx.number(tr_t.get("f_min_hz", 0.01), "transparency.f_min_hz", lo=0.0, lo_open=True)
-    tf_hi = cx.number(tr_t.get("f_max_hz", 30.0), "transparency.f_max_hz", lo=0.0, lo_open=True)
+    tf_lo = cx.frequency(tr_t.get("f_min_hz", 0.01), "transparency.f_min_hz")
+    tf_hi = cx.frequency(tr_t.get("f_max_hz", 30.0), "transparency.f_max_hz")
     if tf_lo >= tf_hi:
-        cx.fail("transparency.f_max_hz", f"must be > f_min_hz = {tf_lo:g}", tf_hi)
+        cx.fail("transparency.f_max_hz", f"must be > f_min_hz = {tf_lo:g} (empty frequency range)", tr_t.get("f_max_hz", 30.0))
     base = tr_t.get("log_base", "e")
-    if base == "e":
+    if isinstance(base, str) and base == "e":
         base_v = math.e
     else:
+        if isinstance(base, str):
+            cx.fail("transparency.log_base", "must be \"e\" or a number > 0, not 1", base)
         base_v = cx.number(base, "transparency.log_base", lo=0.0, lo_open=True)
-        if base_v == 1.0:
+        if abs(math.log(base_v)) < 1e-9:
             cx.fail("transparency.log_base", "must not be 1", base)
     transparency = TransparencySettings(
         f_min_hz=tf_lo,
         f_max_hz=tf_hi,
-        n_points=cx.number(tr_t.get("n_points", 21), "transparency.n_points", lo=2, integer=True),
+        n_points=cx.number(tr_t.get("n_points", 21), "transparency.n_points", lo=2, hi=MAX_COST_POINTS, integer=True),
         log_base=base_v,
         z_ref=cx.number(tr_t.get("z_ref", 1.0), "transparency.z_ref", lo=0.0, lo_open=True),
-        weight_order=cx.number(tr_t.get("weight_order", 5), "transparency.weight_order", lo=1, integer=True),
-        weight_cutoff_hz=cx.number(tr_t.get("weight_cutoff_hz", 5.0), "transparency.weight_cutoff_hz", lo=0.0, lo_open=True),
+        weight_order=cx.number(tr_t.get("weight_order", 5), "transparency.weight_order", lo=1, hi=100, integer=True),
+        weight_cutoff_hz=cx.frequency(tr_t.get("weight_cutoff_hz", 5.0), "transparency.weight_cutoff_hz"),
     )
+
+    _check_plant_response(cx, plant, grid, transparency)
 
     sel_t = cx.table(data.get("selection", {}), "selection", set(), {"stiffness"})
     stiffness = cx.number(sel_t.get("stiffness", 610.0), "selection.stiffness", lo=0.0, lo_open=True)
     ws_t = cx.table(data.get("weighted_sum", {}), "weighted_sum", set(), {"w_step"})
-    w_step = cx.number(ws_t.get("w_step", 0.001), "weighted_sum.w_step", lo=0.0, lo_open=True, hi=1.0)
+    w_step = cx.number(ws_t.get("w_step", 0.001), "weighted_sum.w_step", lo=MIN_W_STEP, hi=1.0)
 
     # [report]: settings of the comparison report; checked in depth by robust_phri.report
     cx.table(data.get("report", {}), "report", set(), {"published", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection"})
 
     st_t = data["structures"]
-    if not isinstance(st_t, dict) or not st_t:
+    if not isinstance(st_t, Mapping) or not st_t:
         cx.fail("structures", "must be a table with at least one structure", st_t)
-    structures = {sid: _structure(cx, sid, st) for sid, st in st_t.items()}
+    probe_s = _probe_points(grid)
+    structures = {sid: _structure(cx, sid, st, probe_s) for sid, st in st_t.items()}
 
     return Problem(
         name=name,
@@ -325,65 +419,153 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
 
 
 def _grid(cx: _Ctx, t: dict, path: str, lo: float, hi: float, ppd: int) -> FrequencyGrid:
-    f_lo = cx.number(t.get("f_min_hz", lo), f"{path}.f_min_hz", lo=0.0, lo_open=True)
-    f_hi = cx.number(t.get("f_max_hz", hi), f"{path}.f_max_hz", lo=0.0, lo_open=True)
+    f_lo = cx.frequency(t.get("f_min_hz", lo), f"{path}.f_min_hz")
+    f_hi = cx.frequency(t.get("f_max_hz", hi), f"{path}.f_max_hz")
     if f_lo >= f_hi:
-        cx.fail(f"{path}.f_max_hz", f"must be > f_min_hz = {f_lo:g}", f_hi)
+        cx.fail(f"{path}.f_max_hz", f"must be > f_min_hz = {f_lo:g} (empty frequency range)", t.get("f_max_hz", hi))
     n = cx.number(t.get("points_per_decade", ppd), f"{path}.points_per_decade", lo=4, hi=100000, integer=True)
+    total = math.log10(f_hi / f_lo) * n + 1
+    if total > MAX_FREQ_POINTS:
+        cx.fail(f"{path}.points_per_decade",
+                f"the grid would have {total:.3g} points over {math.log10(f_hi / f_lo):.3g} decades "
+                f"(at most {MAX_FREQ_POINTS} allowed)", n)
     return FrequencyGrid(f_lo, f_hi, n)
 
 
 def _coefficients(cx: _Ctx, v: Any, path: str) -> tuple[float, ...]:
     if not isinstance(v, list) or not v:
         cx.fail(path, "must be a non-empty list of numbers", v)
-    out = tuple(cx.number(x, f"{path}[{i}]") for i, x in enumerate(v))
+    out = tuple(cx.number(x, f"{path}[{i}]", max_abs=MAX_COEFFICIENT, min_abs=None) for i, x in enumerate(v))
     if all(x == 0 for x in out):
         cx.fail(path, "must not be all zero", v)
     return out
 
 
 def _transfer_function(cx: _Ctx, t: Any, path: str) -> DelayedTransferFunction:
-    cx.table(t, path, {"num", "den"}, {"delay"})
+    t = cx.table(t, path, {"num", "den"}, {"delay"})
     num = _coefficients(cx, t["num"], f"{path}.num")
     den = _coefficients(cx, t["den"], f"{path}.den")
-    delay = cx.number(t.get("delay", 0.0), f"{path}.delay", lo=0.0)
+    if den[0] == 0:
+        cx.fail(f"{path}.den[0]", "leading coefficient must be nonzero (drop leading zeros)", t["den"])
+    delay = cx.number(t.get("delay", 0.0), f"{path}.delay", lo=0.0, hi=MAX_DELAY_S)
     tf = DelayedTransferFunction(num, den, delay)
     if tf.relative_degree < 0:
         cx.fail(f"{path}.num", f"improper transfer function (numerator degree > denominator degree {len(den) - 1})", list(num))
+    poles = tf.poles()
+    if not np.all(np.isfinite(poles)):
+        cx.fail(f"{path}.den", "poles cannot be computed", list(den))
+    on_axis = np.abs(poles.real) <= 1e-9 * np.maximum(np.abs(poles), 1.0)
+    if np.any(on_axis):
+        p = complex(poles[on_axis][0])
+        cx.fail(f"{path}.den", f"has a pole on the imaginary axis at s = {p:.6g}; the stability test supports "
+                "none (the Nyquist contour is indented only at s = 0, for Z_eq and s^alpha)", list(den))
     return tf
 
 
-def _structure(cx: _Ctx, sid: str, t: Any) -> StructureSpec:
-    path = f"structures.{sid}"
-    if not isinstance(t, dict):
+def _check_plant_response(cx: _Ctx, plant: Plant, grid: FrequencyGrid, transparency: TransparencySettings) -> None:
+    """P finite and nonzero on the contour and on the cost grid; no RHP pole inside the indentation."""
+    eps = float(grid.omega()[0])
+    for name, tf in (("G", plant.G), ("H", plant.H)):
+        poles = tf.poles()
+        inside = (poles.real > 0) & (np.abs(poles) <= eps)
+        if np.any(inside):
+            cx.fail(f"plant.{name}.den", f"has a right-half-plane pole at s = {complex(poles[inside][0]):.6g} inside the "
+                    f"contour's indentation around s = 0 (radius {eps:.6g} rad/s = 2 pi robustness.f_min_hz), where "
+                    "the stability test cannot count it", list(tf.den))
+    checks = (("robustness grid", contour_path(grid.omega())), ("transparency grid", 1j * transparency.omega()))
+    for what, s in checks:
+        with np.errstate(all="ignore"):
+            p = plant(s)
+            mag = np.abs(p)
+        lo, hi = PLANT_RESPONSE_LIMITS
+        bad = ~np.isfinite(p) | ~(mag >= lo) | ~(mag <= hi)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            state = "not finite" if not np.isfinite(p[i]) else f"outside [{lo:g}, {hi:g}] in magnitude"
+            cx.fail("plant", f"P = G H is {state} at s = {complex(s[i]):.6g} rad/s on the {what}", complex(p[i]))
+
+
+def _probe_points(grid: FrequencyGrid) -> np.ndarray:
+    """Points of the contour where Z_c of every range corner is checked."""
+    omega = grid.omega()
+    return np.array([omega[0], 1j * omega[0], 1j * math.sqrt(omega[0] * omega[-1]), 1j * omega[-1]], dtype=complex)
+
+
+def _settings_signature(cls) -> tuple[set[str], set[str], bool]:
+    """(required, optional, accepts_any) keyword settings of a structure class."""
+    try:
+        sig = inspect.signature(cls.__init__)
+    except (TypeError, ValueError):
+        return set(), set(), True
+    req, opt, anyk = set(), set(), False
+    for i, (pname, p) in enumerate(sig.parameters.items()):
+        if i == 0 and pname == "self":
+            continue
+        if p.kind is inspect.Parameter.VAR_KEYWORD:
+            anyk = True
+        elif p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY):
+            (opt if p.default is not inspect.Parameter.empty else req).add(pname)
+    return req, opt, anyk
+
+
+def _grid_count(cx: _Ctx, pp: str, lower: float, upper: float, step: float, spacing: str) -> float:
+    if spacing == "log":
+        return math.floor(math.log(upper / lower) / math.log(step) + 1e-9) + 1
+    return math.floor((upper - lower) / step + 1e-9) + 1
+
+
+def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec:
+    path = _join("structures", sid)
+    if not isinstance(t, Mapping):
         cx.fail(path, "must be a table", t)
     stype = cx.string(t.get("type", sid), f"{path}.type")
     try:
         cls = get_structure_class(stype)
     except StructureLoadError as exc:
         cx.fail(f"{path}.type", str(exc))
-    defaults = {p.name: p for p in cls.parameters}
+    try:
+        defaults = {p.name: p for p in cls.parameters}
+    except Exception as exc:
+        cx.fail(f"{path}.type", f"structure class has no valid parameters: {type(exc).__name__}: {exc}", stype)
+    req, opt, anyk = _settings_signature(cls)
     settings = {k: v for k, v in t.items() if k != "type" and k not in defaults}
     for k, v in settings.items():
-        cx.number(v, f"{path}.{k}")
+        if not anyk and k not in req | opt:
+            allowed = ["type", *defaults, *sorted(req | opt)]
+            cx.fail(_join(path, k), f"unknown key; allowed: {', '.join(allowed)}")
+        cx.number(v, _join(path, k))
+    missing = sorted(req - set(settings))
+    if missing:
+        cx.fail(_join(path, missing[0]), f"missing (a setting of structure {stype!r})")
     try:
         struct = cls(**settings)
-    except (TypeError, ValueError) as exc:
-        key = next(iter(settings), "type")
-        cx.fail(f"{path}.{key}", str(exc).split("\n")[0], settings.get(key, stype))
+    except Exception as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        key = next((k for k in settings if k in msg), next(iter(settings), None))
+        if key is None:
+            cx.fail(f"{path}.type", f"structure cannot be made: {msg}", stype)
+        cx.fail(_join(path, key), msg, settings[key])
+    allow_negative = type(struct).rhp_impedance_zeros is not Structure.rhp_impedance_zeros
     params = []
+    n_total = 1.0
     for pname, default in defaults.items():
-        pp = f"{path}.{pname}"
+        pp = _join(path, pname)
         if pname not in t:
             params.append(default)
+            n_total *= _grid_count(cx, pp, default.lower, default.upper, default.step, default.spacing)
             continue
         pt = cx.table(t[pname], pp, set(), {"lower", "upper", "step", "spacing"})
         lower = cx.number(pt.get("lower", default.lower), f"{pp}.lower")
         upper = cx.number(pt.get("upper", default.upper), f"{pp}.upper")
         spacing = pt.get("spacing", default.spacing)
-        if spacing not in ("linear", "log"):
+        if not isinstance(spacing, str) or spacing not in ("linear", "log"):
             cx.fail(f"{pp}.spacing", "must be 'linear' or 'log'", spacing)
         step = cx.number(pt.get("step", default.step), f"{pp}.step", lo=0.0, lo_open=True)
+        if lower < 0 and default.lower >= 0 and not allow_negative:
+            cx.fail(f"{pp}.lower", f"must be >= 0 (structure {stype!r} does not count right-half-plane zeros "
+                    "of Z_c, which negative values can create)", lower)
+        if upper < 0 and default.lower >= 0 and not allow_negative:
+            cx.fail(f"{pp}.upper", "must be >= 0", upper)
         if lower > upper:
             cx.fail(f"{pp}.upper", f"must be >= lower = {lower:g}", upper)
         if spacing == "log":
@@ -395,5 +577,47 @@ def _structure(cx: _Ctx, sid: str, t: Any) -> StructureSpec:
                 cx.fail(f"{pp}.step", f"is larger than the range ratio {upper / lower:g}", step)
         elif upper > lower and step > upper - lower:
             cx.fail(f"{pp}.step", f"is larger than the range {upper - lower:g}", step)
+        n = _grid_count(cx, pp, lower, upper, step, spacing)
+        if n > MAX_GRID_POINTS:
+            cx.fail(f"{pp}.step", f"gives {n:.3g} grid points (at most {MAX_GRID_POINTS} per structure)", step)
+        n_total *= n
         params.append(Parameter(pname, default.unit, lower, upper, step, spacing))
+    if n_total > MAX_GRID_POINTS:
+        sizes = " x ".join(f"{_grid_count(cx, '', p.lower, p.upper, p.step, p.spacing):g}" for p in params)
+        cx.fail(path, f"the parameter grid has {n_total:.3g} points ({sizes}); at most {MAX_GRID_POINTS} "
+                "fit a scan: use larger steps or smaller ranges")
+    _probe_impedance(cx, path, stype, struct, params, probe_s)
     return StructureSpec(sid, struct, tuple(params), stype)
+
+
+def _probe_impedance(cx: _Ctx, path: str, stype: str, struct: Structure, params: list[Parameter],
+                     s: np.ndarray) -> None:
+    """Z_c finite and nonzero at each end of each range (others at mid-range) and at the box corners."""
+    lo = np.array([p.lower for p in params], dtype=float)
+    hi = np.array([p.upper for p in params], dtype=float)
+    mid = np.where(
+        [p.spacing == "log" for p in params], np.sqrt(np.abs(lo * hi)), 0.5 * (lo + hi)
+    )
+
+    def check(theta: np.ndarray, where: str, value: Any) -> None:
+        try:
+            with np.errstate(all="ignore"):
+                z = np.asarray(struct.impedance(s, theta[None, :]), dtype=complex)
+        except Exception as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            cx.fail(where, f"structure {stype!r} rejects it: {msg}", value)
+        bad = ~np.isfinite(z) | (z == 0)
+        if np.any(bad):
+            j = int(np.flatnonzero(bad.ravel())[0]) % s.size
+            what = "zero" if np.all(np.isfinite(z)) else "not finite"
+            cx.fail(where, f"Z_c is {what} at s = {complex(s[j]):.6g} rad/s for "
+                    + ", ".join(f"{p.name} = {v:g}" for p, v in zip(params, theta)), value)
+
+    for i, p in enumerate(params):
+        for end, v in (("lower", lo[i]), ("upper", hi[i])):
+            th = mid.copy()
+            th[i] = v
+            check(th, _join(_join(path, p.name), end), float(v))
+    if len(params) <= 6:
+        for corner in itertools.product(*zip(lo, hi)):
+            check(np.array(corner, dtype=float), path, {p.name: float(v) for p, v in zip(params, corner)})
