@@ -102,8 +102,13 @@ def cmd_scan(args) -> int:
     problem = load_problem(args.problem)
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"scan {spec.id}")
-    result = baseline(problem, spec.id, bar)
+    chunks = Path(args.out) / "chunks"
+    result = baseline(problem, spec.id, bar, workers=args.workers, scheduler=args.scheduler,
+                      chunk_dir=chunks, resume=args.resume)
     paths = write_baseline(result, args.out)
+    from .executor import clear_chunks
+
+    clear_chunks(chunks)
     if not args.quiet:
         fr = result.front_grid
         print(
@@ -118,9 +123,12 @@ def cmd_scan(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from .report import report_settings, write_report
     from .study import run_study
 
     problem = load_problem(args.problem)
+    if not args.no_report:
+        report_settings(problem)  # bad [report] settings: fail before the long scans
     out = Path(args.out) if args.out else Path("reports") / problem.name
     summary = run_study(problem, out, _progress(args))
     if not args.quiet and summary.done:
@@ -130,7 +138,83 @@ def cmd_run(args) -> int:
         print(f"robust-phri: run: structure {sid} failed: {msg}", file=sys.stderr)
         if args.debug:
             print(summary.tracebacks[sid], file=sys.stderr)
+    if not args.no_report and summary.done:
+        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "")
+        print(write_report(problem, out, baselines=summary.done, n_levels=args.n_levels,
+                           progress_factory=_progress(args), command=cmd))
     return 0 if summary.ok else 1
+
+
+def cmd_compare(args) -> int:
+    from .report import write_report
+
+    problem = load_problem(args.problem)
+    out = Path(args.out) if args.out else Path("reports") / problem.name
+    cmd = f"robust-phri compare {args.problem} --out {out}" + (f" --n-levels {args.n_levels}" if args.n_levels else "")
+    path = write_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args), command=cmd)
+    print(path)
+    return 0
+
+
+def cmd_select(args) -> int:
+    import pandas as pd
+
+    from .selection import add_cutoff, select_design
+
+    try:
+        front = pd.read_csv(args.front)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{args.front}: cannot be read as CSV: {exc}") from None
+    missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
+    if missing:
+        raise UsageError(f"{args.front}: missing column {missing[0]!r}")
+    for name in ("rho_min", "cost_max", "cutoff_min_hz", "stiffness"):
+        v = getattr(args, name)
+        if v is not None and not math.isfinite(v):
+            raise UsageError(f"--{name.replace('_', '-')}: must be finite, got {v!r}")
+    if args.stiffness is not None and not args.stiffness > 0:
+        raise UsageError(f"--stiffness: must be > 0 N/m, got {args.stiffness!r}")
+    problem = load_problem(args.problem) if args.problem else None
+    if "structure" in front:
+        groups = list(front.groupby("structure", sort=False))
+    elif args.structure:
+        groups = [(args.structure, front)]
+    elif problem is not None and len(problem.structures) == 1:
+        groups = [(next(iter(problem.structures)), front)]
+    else:
+        groups = [("", front)]
+    need_cutoff = args.cutoff_min_hz is not None
+    if need_cutoff and problem is None and "cutoff_hz" not in front:
+        raise UsageError("--cutoff-min-hz needs --problem (to compute omega_c) or a cutoff_hz column in the CSV")
+    objective = "minimize_cost" if args.minimize else "maximize_margin"
+    rows, failed = [], []
+    for sid, fr in groups:
+        if problem is not None and need_cutoff:
+            if not sid:
+                raise UsageError(f"{args.front}: no structure column; name the structure with --structure")
+            spec = problem.structure(sid)
+            miss = [n for n in spec.param_names if n not in fr]
+            if miss:
+                raise UsageError(f"{args.front}: missing parameter column {miss[0]!r} of structure {sid!r}")
+            k = args.stiffness if args.stiffness is not None else problem.selection_stiffness
+            fr = add_cutoff(fr, problem, sid, k)
+        sel = select_design(fr, cost_max=args.cost_max, rho_min=args.rho_min, cutoff_min_hz=args.cutoff_min_hz,
+                            objective=objective)
+        if sel.ok:
+            d = sel.design.to_dict()
+            d = {"structure": sid or d.get("structure", ""), **{k: v for k, v in d.items() if k != "structure"}}
+            rows.append(d)
+        else:
+            failed.append((sid, sel.message()))
+    if args.json:
+        clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else (v.item() if hasattr(v, "item") else v)  # noqa: E731
+        print(json.dumps({"selected": [{k: clean(v) for k, v in r.items()} for r in rows],
+                          "infeasible": [{"structure": s, "message": m} for s, m in failed]}))
+    elif rows:
+        print(pd.DataFrame(rows).to_string(index=False))
+    for sid, msg in failed:
+        print(f"robust-phri: select: {sid + ': ' if sid else ''}{msg}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def cmd_front(args) -> int:
@@ -178,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem")
     s.add_argument("--structure", required=True)
     s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on")
+    s.add_argument("--resume", action="store_true", help="reuse the finished chunks of an interrupted scan in OUT/chunks")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_scan)
 
@@ -196,7 +283,30 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem")
     s.add_argument("--out", help="output folder (default reports/<problem name>)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--no-report", action="store_true", help="only the grid baselines, no comparison report")
+    s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("compare", help="comparison report (fronts, maps, selection, reproduction) of a problem")
+    s.add_argument("problem")
+    s.add_argument("--out", help="output folder (default reports/<problem name>)")
+    s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("select", help="select a design from a front CSV by constraints and an objective")
+    s.add_argument("front", help="front CSV (front_grid.csv, front_epsilon.csv, ...)")
+    s.add_argument("--problem", help="problem file (needed to compute omega_c for --cutoff-min-hz)")
+    s.add_argument("--structure", help="structure id of the CSV's designs (when it has no structure column)")
+    s.add_argument("--rho-min", type=float, help="lower bound on rho [-]")
+    s.add_argument("--cost-max", type=float, help="upper bound on C [-]")
+    s.add_argument("--cutoff-min-hz", type=float, help="lower bound on omega_c [Hz]")
+    s.add_argument("--stiffness", type=float, help="environment stiffness k_e for omega_c [N/m] (default: problem's)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--maximize", choices=["vector_margin"], help="maximise rho (default)")
+    g.add_argument("--minimize", choices=["transparency_cost"], help="minimise C")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_select)
     return p
 
 

@@ -1,0 +1,176 @@
+"""The comparison report on a small problem: files, tables equal to their CSVs, settings errors."""
+
+from __future__ import annotations
+
+import copy
+import re
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import robust_phri as rp
+from robust_phri.cli import main
+from robust_phri.report import report_settings, write_report
+
+from conftest import ROOT, paper_dict
+
+
+def small_problem(tmp_path, levels: int = 6):
+    d = copy.deepcopy(paper_dict())
+    d["structures"] = {k: d["structures"][k] for k in ("ioac", "foac-0.4")}
+    for st in d["structures"].values():
+        st["m_F"]["step"] = 5.0
+        st["b_F"]["step"] = 25.0
+    d["report"]["epsilon_levels"] = levels
+    d["report"]["boundary_scenarios"] = ["S3"]
+    d["report"]["published"] = str(ROOT / "problems" / "aydin2020_published.toml")
+    return rp.parse_problem(d, source=str(tmp_path / "small.toml"))
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    pb = small_problem(tmp)
+    t0 = time.perf_counter()
+    path = write_report(pb, tmp / "out")
+    return path, time.perf_counter() - t0
+
+
+def _md_tables(text):
+    """(rows of cells, csv link) of every table in the Markdown."""
+    out = []
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("| ") and i + 1 < len(lines) and lines[i + 1].startswith("|---"):
+            header = [c.strip() for c in lines[i].strip("|").split(" | ")]
+            rows = []
+            j = i + 2
+            while j < len(lines) and lines[j].startswith("| "):
+                rows.append([c.strip() for c in re.split(r"(?<!\\)\|", lines[j].strip()[1:-1])])
+                j += 1
+            link = re.search(r"data: \[([^\]]+)\]", lines[j + 1]).group(1)
+            out.append((header, rows, link))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def test_report_is_fast_and_complete(report):
+    path, dt = report
+    assert dt < 60, dt
+    text = path.read_text()
+    root = path.parent
+    assert text.splitlines()[0].startswith("# Comparison report")
+    assert "robust-phri compare" in text.split("## Problem")[0]  # the regenerating command at the top
+    figs = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text)
+    assert {Path(f).stem for f in figs} >= {"pareto_fronts", "transparency_maps", "robustness_maps", "cutoff_vs_rho",
+                                            "parasitic_impedance", "nyquist"}
+    for f in figs:
+        assert (root / f).stat().st_size > 10_000, f
+    csvs = re.findall(r"\]\((data/[^)]+\.csv)\)", text)
+    assert len(csvs) >= 15
+    for c in csvs:
+        assert (root / c).exists(), c
+    html = (root / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(figs)
+    for sid in ("ioac", "foac-0.4"):
+        for f in ("front_grid.csv", "front_weighted_sum.csv", "front_epsilon.csv", "grid.parquet"):
+            assert (root / sid / f).exists()
+
+
+def test_report_tables_equal_their_csvs(report):
+    path, _ = report
+    tables = _md_tables(path.read_text())
+    assert len(tables) >= 15
+    for header, rows, link in tables:
+        csv = pd.read_csv(path.parent / link, keep_default_na=True)
+        assert list(csv.columns) == header, link
+        assert len(csv) == len(rows), link
+        for r, (_, c) in zip(rows, csv.iterrows()):
+            for cell, col in zip(r, header):
+                v = c[col]
+                cell = cell.replace("\\|", "|")
+                try:
+                    x = float(cell)
+                except ValueError:
+                    x = None
+                if x is not None and not isinstance(v, str):
+                    if np.isnan(x):
+                        assert pd.isna(v), (link, col)
+                    else:
+                        assert abs(x - float(v)) <= 5e-4 * max(1.0, abs(float(v))), (link, col, cell, v)
+                else:
+                    assert cell == ("" if pd.isna(v) else str(v)), (link, col, cell, v)
+
+
+def test_report_renders_problem_from_file(report):
+    path, _ = report
+    text = path.read_text()
+    assert "1 s^2 + 40.4044 s + 916.273" in text and "0.0152" in text
+    assert "[610, 1610]" in text and "0.01–1000 Hz" in text
+
+
+def test_report_reproduction_and_selection_sections(report):
+    path, _ = report
+    rep = pd.read_csv(path.parent / "data" / "reproduction.csv")
+    # point evaluations do not depend on the grid: they pass on the small problem too
+    pts = rep[rep["item"].str.startswith(("rho at", "C at"))]
+    assert len(pts) == 6 and (pts["result"] == "pass").all()  # 3 published designs of ioac and foac-0.4
+    sel = pd.read_csv(path.parent / "data" / "selection_table1_grid.csv")
+    assert list(sel["structure"]) == ["ioac", "foac-0.4"]
+    # a rule with nothing feasible names the constraint
+    empty = sel[sel["vector_margin"].isna()]
+    assert all("left no design" in n for n in empty["note"])
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("epsilon_levels", 1, "report.epsilon_levels"),
+    ("cutoff_stiffness", [0.0], "report.cutoff_stiffness[0]"),
+    ("boundary_scenarios", ["S9"], "report.boundary_scenarios"),
+    ("published", "nope.toml", "report.published"),
+    ("selection", {"a": {"rho_min_from": "b.ioac"}}, "report.selection.a.rho_min_from"),
+    ("selection", {"a": {"objective": "max"}}, "report.selection.a.objective"),
+    ("selection", {"a": {"bogus": 1}}, "report.selection.a.bogus"),
+])
+def test_report_settings_errors(tmp_path, key, value, needle):
+    d = copy.deepcopy(paper_dict())
+    d["report"][key] = value
+    pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
+    with pytest.raises(rp.ProblemError, match=re.escape(needle)):
+        report_settings(pb)
+
+
+def test_unknown_report_key_rejected_at_load():
+    d = copy.deepcopy(paper_dict())
+    d["report"]["colour"] = "red"
+    with pytest.raises(rp.ProblemError, match="report.colour"):
+        rp.parse_problem(d)
+
+
+def test_problem_without_report_table(tmp_path):
+    d = copy.deepcopy(paper_dict())
+    del d["report"]
+    pb = rp.parse_problem(d)
+    s = report_settings(pb)
+    assert s.published is None and s.rules == () and s.cutoff_stiffness == (pb.selection_stiffness,)
+    assert s.boundary_scenarios == ("S2", "S3")
+
+
+def test_compare_cli(tmp_path, capsys):
+    text = (ROOT / "problems" / "aydin2020.toml").read_text()
+    text = text.replace("step = 0.1 }", "step = 10.0 }").replace("step = 1.0 }", "step = 50.0 }")
+    text = text.replace('published = "aydin2020_published.toml"', f'published = "{ROOT / "problems" / "aydin2020_published.toml"}"')
+    text = text.replace('boundary_scenarios = ["S2", "S3"]', "boundary_scenarios = []")
+    pb = tmp_path / "tiny.toml"
+    pb.write_text(text)
+    out = tmp_path / "rep"
+    assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
+    assert (out / "report.md").exists() and (out / "report.html").exists()
+    assert f"robust-phri compare {pb} --out {out} --n-levels 3" in (out / "report.md").read_text()
+
+
+from pathlib import Path  # noqa: E402
