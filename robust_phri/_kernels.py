@@ -1,15 +1,19 @@
 """Compiled inner loop of the metrics for structures with an affine Z_c.
 
-One pass over the sampled contour per (parameter set, corner) gives what
+One pass over the sampled contour per parameter set gives what
 :class:`robust_phri.metrics.DesignEvaluator` otherwise computes with numpy
-temporaries: the smallest sample of |1 + L|² on the imaginary axis and
-where it is (for the refinement), the signed crossings of the
-negative real axis (winding number) and the step-length trust test.  The
-arithmetic is the same as the numpy path (no fastmath), so both agree to
-rounding; ``tests/test_kernels.py`` checks it.
+temporaries (``DesignEvaluator._contour_metrics_numpy``): for every corner,
+the smallest sample of |1 + L|² on the imaginary axis and where it is (for
+the refinement), the signed crossings of the negative real axis (winding
+number) and the chord-clearance trust test of
+:func:`robust_phri.stability.winding_from_samples`.  Z_c and 1/Z_c are
+computed once per sample and shared by all corners.  No fastmath: the
+arithmetic is the numpy path's up to the order of operations, and
+``tests/test_kernels.py`` checks that both agree.
 
 numba is used because this loop, about 2×10⁹ complex operations for the
-paper's grid, is 10–20× faster compiled and fused than as numpy temporaries.
+paper's grid, is an order of magnitude faster compiled and fused than as
+numpy temporaries.
 """
 
 from __future__ import annotations
@@ -56,84 +60,159 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
     winding = np.zeros((n, n_c), dtype=np.int64)
     trusted = np.ones((n, n_c), dtype=np.bool_)
     k2 = trust_ratio * trust_ratio
+    active = np.empty(n_c, dtype=np.int64)
+    n_act = 0
+    for c in range(n_c):
+        if rob[c] or stab[c]:
+            active[n_act] = c
+            n_act += 1
     for i in prange(n):
-        for c in range(n_c):
-            if not (rob[c] or stab[c]):
-                continue
-            w = 0
-            ok = True
-            ppre = 0.0
-            ppim = 0.0
-            pre = 0.0
-            pim = 0.0
-            pm2 = 0.0
-            cl_prev = 0.0
-            ymin = np.inf
-            jmin = 0
-            for j in range(n_path):
-                zc = phi0[j]
-                for k in range(p):
-                    zc += theta[i, k] * phi[k, j]
-                f = 1.0 + g[c, j] / zc
-                re = f.real
-                im = f.imag
+        # per-corner state: previous two samples, previous |f|², previous clearance
+        pre = np.zeros(n_c)
+        pim = np.zeros(n_c)
+        ppre = np.zeros(n_c)
+        ppim = np.zeros(n_c)
+        pm2 = np.zeros(n_c)
+        clp = np.zeros(n_c)
+        w = np.zeros(n_c, dtype=np.int64)
+        ok = np.ones(n_c, dtype=np.bool_)
+        ymin = np.full(n_c, np.inf)
+        jmin = np.zeros(n_c, dtype=np.int64)
+        for j in range(n_path):
+            zc = phi0[j]
+            for k in range(p):
+                zc += theta[i, k] * phi[k, j]
+            zr = zc.real
+            zi = zc.imag
+            inv = 1.0 / (zr * zr + zi * zi)
+            # 1/Z_c = conj(Z_c)/|Z_c|²
+            ir = zr * inv
+            ii = -zi * inv
+            for a in range(n_act):
+                c = active[a]
+                gr = g[c, j].real
+                gi = g[c, j].imag
+                re = 1.0 + gr * ir - gi * ii
+                im = gr * ii + gi * ir
                 m2 = re * re + im * im
-                if j > 0 and stab[c]:
-                    up0 = pim > 0
-                    up1 = im > 0
-                    dre = re - pre
-                    dim = im - pim
-                    if up0 != up1:
-                        x = pre - dre * pim / dim
+                if stab[c] and j > 0:
+                    q_re = pre[c]
+                    q_im = pim[c]
+                    dre = re - q_re
+                    dim = im - q_im
+                    if (q_im > 0) != (im > 0):
+                        x = q_re - dre * q_im / dim
                         if x < 0:
-                            w += 1 if up0 else -1
+                            w[c] += 1 if q_im > 0 else -1
                     d2 = dre * dre + dim * dim
-                    near = m2 if m2 < pm2 else pm2
+                    near = m2 if m2 < pm2[c] else pm2[c]
                     if d2 <= near:
                         # every chord point is within |d|/2 of an end: clearance ≥ min|f|/2
                         cl = 0.25 * near
                     else:
-                        t = -(pre * dre + pim * dim) / d2
+                        t = -(q_re * dre + q_im * dim) / d2
                         t = min(max(t, 0.0), 1.0)
-                        cx = pre + t * dre
-                        cy = pim + t * dim
+                        cx = q_re + t * dre
+                        cy = q_im + t * dim
                         cl = cx * cx + cy * cy
                     if not (cl > 0):
-                        ok = False
+                        ok[c] = False
                     if j > 1:
-                        sre = re - 2.0 * pre + ppre
-                        sim = im - 2.0 * pim + ppim
-                        lim = cl if cl < cl_prev else cl_prev
+                        sre = re - 2.0 * q_re + ppre[c]
+                        sim = im - 2.0 * q_im + ppim[c]
+                        lim = cl if cl < clp[c] else clp[c]
                         if sre * sre + sim * sim > k2 * lim:
-                            ok = False
-                    cl_prev = cl
-                if j >= n_arc and rob[c] and m2 < ymin:
-                    ymin = m2
-                    jmin = j - n_arc
-                ppre = pre
-                ppim = pim
-                pre = re
-                pim = im
-                pm2 = m2
+                            ok[c] = False
+                    clp[c] = cl
+                if rob[c] and j >= n_arc and m2 < ymin[c]:
+                    ymin[c] = m2
+                    jmin[c] = j - n_arc
+                if j == 0 and not (re > 0):
+                    ok[c] = False  # f(ε) must be on the positive real axis
+                ppre[c] = pre[c]
+                ppim[c] = pim[c]
+                pre[c] = re
+                pim[c] = im
+                pm2[c] = m2
+        for a in range(n_act):
+            c = active[a]
             if stab[c]:
-                winding[i, c] = 2 * w
-                # f(ε) on the positive real axis and f settled near 1 at ω_max
-                f0 = 1.0 + g[c, 0] / (phi0[0] + _dot(theta, phi, i, 0))
-                if not (f0.real > 0):
-                    ok = False
-                dl = (pre - 1.0) * (pre - 1.0) + pim * pim
-                if not (dl < 0.25):
-                    ok = False
-                trusted[i, c] = ok
+                winding[i, c] = 2 * w[c]
+                dl = (pre[c] - 1.0) ** 2 + pim[c] ** 2
+                trusted[i, c] = ok[c] and dl < 0.25  # f settled near 1 at ω_max
             if rob[c]:
-                ymin_out[i, c] = ymin
-                jmin_out[i, c] = jmin
+                ymin_out[i, c] = ymin[c]
+                jmin_out[i, c] = jmin[c]
     return ymin_out, jmin_out, winding, trusted
 
 
-@njit(cache=True)
-def _dot(theta, phi, i, j):  # pragma: no cover - compiled
-    acc = 0.0 + 0.0j
+@njit(cache=True, fastmath=False)
+def _mag2_at(theta, i, phi0, phi, g, c, j):  # pragma: no cover - compiled
+    zc = phi0[j]
     for k in range(theta.shape[1]):
-        acc += theta[i, k] * phi[k, j]
-    return acc
+        zc += theta[i, k] * phi[k, j]
+    f = 1.0 + g[c, j] / zc
+    return f.real * f.real + f.imag * f.imag
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def affine_refine_minima(theta, phi0, phi, g, center, rob, half):  # pragma: no cover - compiled
+    """Smallest |1 + L|² on a fine axis grid within ±``half`` samples of each coarse minimum.
+
+    Ternary search over the fine samples of the bracket (|1 + L| taken to be
+    unimodal within one coarse step on each side), the remaining few samples
+    evaluated, and a parabola through the fine minimum and its neighbours.
+
+    Parameters
+    ----------
+    theta : float64 (n, p)
+    phi0, phi, g : the affine basis and P Z_eq per corner on the fine axis grid
+    center : int64 (n, n_c)
+        Fine index of each corner's coarse minimum.
+    rob : bool (n_c,)
+    half : int
+        Fine samples per coarse step.
+
+    Returns
+    -------
+    float64 (n,)
+        Minimum over the robustness corners.
+    """
+    n = theta.shape[0]
+    n_c = g.shape[0]
+    n_f = phi0.shape[0]
+    out = np.full(n, np.inf)
+    for i in prange(n):
+        best = np.inf
+        for c in range(n_c):
+            if not rob[c]:
+                continue
+            lo = max(center[i, c] - half, 0)
+            hi = min(center[i, c] + half, n_f - 1)
+            while hi - lo > 2:
+                m1 = lo + (hi - lo) // 3
+                m2 = hi - (hi - lo) // 3
+                if _mag2_at(theta, i, phi0, phi, g, c, m1) < _mag2_at(theta, i, phi0, phi, g, c, m2):
+                    hi = m2
+                else:
+                    lo = m1
+            yb = np.inf
+            jb = lo
+            for j in range(lo, hi + 1):
+                y = _mag2_at(theta, i, phi0, phi, g, c, j)
+                if y < yb:
+                    yb = y
+                    jb = j
+            if 0 < jb < n_f - 1:
+                # vertex of the parabola through the fine minimum and its neighbours
+                # (fine steps are equal in ln ω); it can only lower the value
+                ym = _mag2_at(theta, i, phi0, phi, g, c, jb - 1)
+                yp = _mag2_at(theta, i, phi0, phi, g, c, jb + 1)
+                curv = ym - 2.0 * yb + yp
+                if curv > 0 and ym >= yb and yp >= yb:
+                    v = yb - (ym - yp) * (ym - yp) / (8.0 * curv)
+                    yb = max(v, 0.0)
+            if yb < best:
+                best = yb
+        out[i] = best
+    return out

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import affine_contour_metrics
+from ._kernels import affine_contour_metrics, affine_refine_minima
 from .loop import Plant, equivalent_impedance
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
 from .structures.base import Structure
@@ -120,8 +120,9 @@ def transparency_cost(z_c_abs: np.ndarray, p_abs: np.ndarray, settings: Transpar
     ndarray, shape (n_sets,)
         Σ_k W_k log_base(|Z_c| / (|P| Z_ref)) [-].
     """
-    dz = z_c_abs / (p_abs[None, :] * settings.z_ref)
-    return (np.log(dz) @ settings.weights()) / math.log(settings.log_base)
+    w = settings.weights()
+    offset = np.log(p_abs * settings.z_ref) @ w  # the θ-independent part, once
+    return (np.log(z_c_abs) @ w - offset) / math.log(settings.log_base)
 
 
 class DesignEvaluator:
@@ -141,8 +142,8 @@ class DesignEvaluator:
     stability_corners : ndarray, shape (n_s, 3)
         Corners at which the loop must be stable for ``stable``.
     robustness_grid : FrequencyGrid
-        Grid for ρ (refined around each sampled minimum, see
-        :meth:`_refine_margin`) and for the argument principle.
+        Grid for ρ (refined around each sampled minimum by golden-section
+        search, see :meth:`_refine_margin`) and for the argument principle.
     transparency : TransparencySettings
         Settings of C.
     dense_factor : int
@@ -185,9 +186,12 @@ class DesignEvaluator:
         self.p_rhp = plant.rhp_poles()
         self._basis = structure.affine_basis(self.path) if structure.is_affine and use_kernel else None
         self._dense = None
+        self._fine = None
+        self.refine_factor = 64
 
         self.s_cost = 1j * transparency.omega()
         self.p_cost_abs = np.abs(plant(self.s_cost))
+        self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
 
     # ------------------------------------------------------------------ parts
     def _g(self, s: np.ndarray) -> np.ndarray:
@@ -197,8 +201,16 @@ class DesignEvaluator:
 
     def transparency_cost(self, theta) -> np.ndarray:
         """C for parameter sets ``theta`` (n_sets, n_params) [-]."""
-        z = self.structure.impedance(self.s_cost, np.atleast_2d(theta))
-        return transparency_cost(np.abs(z), self.p_cost_abs, self.transparency)
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if self._cost_basis is not None:
+            # real matrix products: several times faster than a complex theta @ phi
+            b = self._cost_basis
+            zr = b.phi0.real[None, :] + theta @ b.phi.real
+            zi = b.phi0.imag[None, :] + theta @ b.phi.imag
+            z_abs = np.hypot(zr, zi)
+        else:
+            z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
+        return transparency_cost(z_abs, self.p_cost_abs, self.transparency)
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
         """Stability, ρ and C of every parameter set.
@@ -233,7 +245,11 @@ class DesignEvaluator:
             )
         else:
             ymin, jmin, wind, ok = self._contour_metrics_numpy(theta, rob, stab)
-        rho2 = self._refine_margin(theta, ymin, jmin, rob)
+        if self._basis is not None:
+            rho2 = np.minimum(ymin.min(axis=1), self._refine_margin_fine(theta, jmin, rob))
+        else:
+            # every corner: a golden-section search per pair is cheap next to a numpy contour pass
+            rho2 = self._refine_margin(theta, ymin, jmin, rob, candidate_ratio=np.inf)
         if self.rob_trivial:
             rho2 = np.minimum(rho2, 1.0)
         for c in np.flatnonzero(stab):
@@ -277,45 +293,81 @@ class DesignEvaluator:
                 wind[:, c], ok[:, c] = winding_from_samples(f)
         return ymin, jmin, wind, ok
 
-    def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_zoom: int = 6):
-        """Refine min |1 + L|² around the sampled minima (ternary zoom, then a parabola).
+    def _refine_margin_fine(self, theta, jmin, rob):
+        """Affine structures: min |1 + L|² on a grid ``refine_factor`` times denser, near the coarse minima.
 
-        Every (set, corner) whose sampled minimum is within ``candidate_ratio``
-        of the set's best is refined: the bracket ±h around the best sample
-        (h the grid step in ln ω) is halved ``n_zoom`` times, keeping the
-        best of three points, and a parabola through the last three gives
-        the vertex.  The result never exceeds a value that was evaluated.
+        Each robustness corner is searched within one coarse step on either
+        side of its sampled minimum (ternary search over the fine samples),
+        so a dip narrower than the coarse step is still found when it lies
+        next to the corner's best sample.
+        """
+        if self._fine is None:
+            omega = self.robustness_grid.denser(self.refine_factor).omega()
+            s = 1j * omega
+            self._fine = (self.structure.affine_basis(s), self._g(s))
+        basis, g = self._fine
+        center = jmin * self.refine_factor
+        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+
+    def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_golden: int = 24):
+        """Refine min |1 + L|² around the sampled minima by golden-section search.
+
+        Every (set, corner) whose parabolic estimate of its minimum (through
+        the best sample and its neighbours) is within ``candidate_ratio`` of
+        the set's best sample is refined over the bracket ±h around its best
+        sample (h the grid step in ln ω), where |1 + L| is taken to be
+        unimodal; ``n_golden`` steps shrink the bracket to 0.618^n_golden of
+        2h.  The result is the smallest value evaluated, so refinement can
+        only lower a sampled value and never reports a value not attained.
         """
         best = ymin.min(axis=1)
-        cand = rob[None, :] & (ymin <= candidate_ratio * best[:, None] + 1e-300)
-        sets, corners = np.nonzero(cand)
-        if sets.size == 0:
-            return best
         x_lo, x_hi = np.log(self.omega[0]), np.log(self.omega[-1])
-        x = np.log(self.omega[jmin[sets, corners]])
-        y = ymin[sets, corners]
         h = float(np.log(self.omega[1] / self.omega[0]))
-        th = theta[sets]
-        cm = self.corners[corners]
 
-        def mag2(xx):
-            s = 1j * np.exp(np.clip(xx, x_lo, x_hi))
+        def mag2(xx, th, cm):
+            s = 1j * np.exp(xx)
             f = 1.0 + self.plant(s) * (cm[:, 0] * s + cm[:, 1] + cm[:, 2] / s) / self.structure.impedance_pairwise(s, th)
             return f.real**2 + f.imag**2
 
-        for _ in range(n_zoom):
-            h *= 0.5
-            yl, yr = mag2(x - h), mag2(x + h)
-            left = (yl < y) & (yl <= yr)
-            right = (yr < y) & ~left
-            x = np.where(left, x - h, np.where(right, x + h, x))
-            y = np.where(left, yl, np.where(right, yr, y))
-        yl, yr = mag2(x - h), mag2(x + h)
-        curv = yl - 2 * y + yr
+        # a sharp dip can hide between samples: rank the corners by the vertex of
+        # the parabola through their three samples around the sampled minimum
+        sets, corners = np.nonzero(np.broadcast_to(rob[None, :], ymin.shape))
+        xc = np.log(self.omega[jmin[sets, corners]])
+        th, cm = theta[sets], self.corners[corners]
+        y0 = ymin[sets, corners]
+        ym = mag2(np.maximum(xc - h, x_lo), th, cm)
+        yp = mag2(np.minimum(xc + h, x_hi), th, cm)
+        curv = ym - 2 * y0 + yp
         with np.errstate(divide="ignore", invalid="ignore"):
-            vertex = y - (yl - yr) ** 2 / (8 * curv)
-        y = np.minimum(y, np.where(curv > 0, np.clip(vertex, 0.0, None), np.inf))
-        y = np.minimum(y, np.minimum(yl, yr))
+            vertex = np.where(curv > 0, y0 - (ym - yp) ** 2 / (8 * curv), y0)
+        vertex = np.clip(vertex, 0.0, y0)
+        np.minimum.at(best, sets, np.minimum(ym, yp))
+        keep = (vertex <= candidate_ratio * best[sets] + 1e-300) | (candidate_ratio == np.inf)
+        y_seen = np.minimum(np.minimum(y0, ym), yp)
+        sets, corners, xc, th, cm = sets[keep], corners[keep], xc[keep], th[keep], cm[keep]
+        if sets.size == 0:
+            return best
+
+        a = np.maximum(xc - h, x_lo)
+        b = np.minimum(xc + h, x_hi)
+        r = 0.5 * (np.sqrt(5.0) - 1.0)
+        x1, x2 = b - r * (b - a), a + r * (b - a)
+        y1, y2 = mag2(x1, th, cm), mag2(x2, th, cm)
+        y = np.minimum(y_seen[keep], np.minimum(y1, y2))
+        for _ in range(n_golden):
+            left = y1 < y2  # the minimum is in [a, x2]
+            b = np.where(left, x2, b)
+            a = np.where(left, a, x1)
+            x2n = np.where(left, x1, a + r * (b - a))
+            x1n = np.where(left, b - r * (b - a), x2)
+            y2n = np.where(left, y1, np.nan)
+            y1n = np.where(left, np.nan, y2)
+            new_x = np.where(left, x1n, x2n)
+            y_new = mag2(new_x, th, cm)
+            x1, x2 = x1n, x2n
+            y1 = np.where(left, y_new, y1n)
+            y2 = np.where(left, y2n, y_new)
+            y = np.minimum(y, y_new)
         out = best.copy()
         np.minimum.at(out, sets, y)
         return out

@@ -165,8 +165,17 @@ def scan(
     *,
     chunk_size: int = 50_000,
     progress: ProgressCallback | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    chunk_dir=None,
+    resume: bool = False,
 ) -> pd.DataFrame:
     """Evaluate the structure's whole parameter grid.
+
+    The grid is evaluated in chunks of ``chunk_size`` rows (memory stays
+    flat whatever the grid size); chunks are independent tasks, run here,
+    in ``workers`` local processes or on a Dask cluster, and gathered in
+    order, so the table is the same whichever way it ran.
 
     Parameters
     ----------
@@ -174,31 +183,41 @@ def scan(
     structure : str
         Structure id.
     chunk_size : int
-        Parameter sets per evaluation chunk (bounds memory).
+        Parameter sets per chunk.
     progress : callable, optional
         Called as ``progress(done, total)`` after each chunk.
+    workers : int
+        Local worker processes.
+    scheduler : str, optional
+        Address of a Dask scheduler (``robust_phri[dask]`` extra).
+    chunk_dir : path, optional
+        Keep finished chunks there (see :mod:`robust_phri.executor`).
+    resume : bool
+        Reuse the chunks already in ``chunk_dir``.
 
     Returns
     -------
     DataFrame
         Parameters and :data:`SCAN_COLUMNS`, one row per grid point.
     """
+    from .executor import chunk_ranges, problem_fingerprint, run_chunks
+
     spec = problem.structure(structure)
     theta = parameter_grid(spec)
-    ev = problem.evaluator(structure)
-    n = theta.shape[0]
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in SCAN_COLUMNS}
-    if progress:
-        progress(0, n)
-    for i in range(0, n, chunk_size):
-        r = ev.evaluate(theta[i : i + chunk_size])
-        for k in SCAN_COLUMNS:
-            parts[k].append(r[k])
-        if progress:
-            progress(min(i + chunk_size, n), n)
+    raw = dict(problem.raw)
+    if not raw:
+        raise ProblemError(f"scan: problem {problem.name!r} has no source dict (make it with load_problem or parse_problem)")
+    ranges = chunk_ranges(theta.shape[0], chunk_size)
+    parts = run_chunks(
+        raw, problem.path or problem.name, spec.id, ranges,
+        workers=workers, scheduler=scheduler, chunk_dir=chunk_dir, resume=resume,
+        fingerprint=problem_fingerprint(raw, spec.id, chunk_size), progress=progress,
+    )
     out = pd.DataFrame(theta, columns=list(spec.param_names))
     for k in SCAN_COLUMNS:
-        out[k] = np.concatenate(parts[k]) if parts[k] else np.array([], dtype=float)
+        out[k] = np.concatenate([p[k] for p in parts]) if parts else np.array([], dtype=float)
+    out["stable"] = out["stable"].astype(bool)
+    out["marginal"] = out["marginal"].astype(bool)
     return out
 
 

@@ -53,10 +53,14 @@ class Baseline:
     scan_time_s: float
 
 
-def baseline(problem: Problem, structure: str, progress: Callable[[int, int], None] | None = None) -> Baseline:
-    """Scan the structure's grid and extract its grid and weighted-sum fronts."""
+def baseline(problem: Problem, structure: str, progress: Callable[[int, int], None] | None = None, **scan_options) -> Baseline:
+    """Scan the structure's grid and extract its grid and weighted-sum fronts.
+
+    ``scan_options`` go to :func:`robust_phri.scan.scan` (``workers``,
+    ``scheduler``, ``chunk_dir``, ``resume``, ``chunk_size``).
+    """
     t0 = time.perf_counter()
-    table = scan(problem, structure, progress=progress)
+    table = scan(problem, structure, progress=progress, **scan_options)
     dt = time.perf_counter() - t0
     names = problem.structure(structure).param_names
     return Baseline(structure, table, grid_front(table), weighted_sum_front(table, names, problem.w_step), dt)

@@ -33,6 +33,16 @@ def coarse_problem(m_step: float = 1.0, b_step: float = 10.0, **robustness) -> "
     return parse_problem(d, source="coarse-aydin2020")
 
 
+def coarse_problem_file(folder: Path, m_step: float = 10.0, b_step: float = 50.0) -> Path:
+    """The paper problem file with a coarse grid, written into ``folder`` with its data files."""
+    for data in PAPER.parent.glob("aydin2020_*"):
+        (folder / data.name).write_bytes(data.read_bytes())
+    text = PAPER.read_text().replace("step = 0.1 }", f"step = {m_step} }}").replace("step = 1.0 }", f"step = {b_step} }}")
+    path = folder / "coarse.toml"
+    path.write_text(text)
+    return path
+
+
 def first_order_problem(a: float = 20.0, corners=((0.0, 0.0, 0.0), (0.0, 0.0, 300.0))) -> "Problem":  # noqa: F821
     """P(s) = a/(s + a), no delay, IOAC; one scenario whose box has the given corners."""
     m = sorted({c[0] for c in corners})

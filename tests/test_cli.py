@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 import robust_phri as rp
 from robust_phri.cli import main
 
-from conftest import PAPER, coarse_problem
+from conftest import PAPER, coarse_problem, coarse_problem_file
 
 
 def test_scan_equals_point_evaluation():
@@ -62,9 +62,7 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
 
 
 def test_scan_writes_files(tmp_path, monkeypatch, capsys):
-    pb_path = tmp_path / "coarse.toml"
-    text = PAPER.read_text().replace("step = 0.1 }", "step = 10.0 }").replace("step = 1.0 }", "step = 50.0 }")
-    pb_path.write_text(text)
+    pb_path = coarse_problem_file(tmp_path)
     out = tmp_path / "out"
     assert main(["scan", str(pb_path), "--structure", "ioac", "--out", str(out)]) == 0
     err = capsys.readouterr().err
@@ -82,9 +80,7 @@ def test_scan_writes_files(tmp_path, monkeypatch, capsys):
 
 
 def test_run_writes_every_structure_and_is_deterministic(tmp_path):
-    pb_path = tmp_path / "coarse.toml"
-    text = PAPER.read_text().replace("step = 0.1 }", "step = 10.0 }").replace("step = 1.0 }", "step = 50.0 }")
-    pb_path.write_text(text)
+    pb_path = coarse_problem_file(tmp_path)
     a, b = tmp_path / "a", tmp_path / "b"
     assert main(["run", str(pb_path), "--out", str(a), "--quiet"]) == 0
     assert main(["run", str(pb_path), "--out", str(b), "--quiet"]) == 0
