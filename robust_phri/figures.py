@@ -83,8 +83,8 @@ def pareto_figure(
     return fig
 
 
-def _panel_grid(n: int, width: float = 5.0, height: float = 4.0):
-    ncol = min(n, 2)
+def _panel_grid(n: int, width: float = 5.0, height: float = 4.0, max_cols: int = 2):
+    ncol = min(n, max_cols)
     nrow = int(np.ceil(n / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(width * ncol, height * nrow), layout="constrained", squeeze=False)
     for ax in axes.ravel()[n:]:
@@ -113,13 +113,17 @@ def map_figure(
     fig, axes = _panel_grid(len(tables))
     what = "transparency cost C [-]" if value == "transparency_cost" else "conservative ρ [-]"
     cmap = "viridis" if value == "transparency_cost" else "magma"
-    styles = [dict(color="k", marker="o", s=3), dict(color="cyan", marker="x", s=6), dict(color="lime", marker="+", s=6)]
+    # bright markers: the boundaries lie in the dark (low-ρ) part of the colour map
+    styles = [dict(color="lime", marker="o", s=3), dict(color="cyan", marker="x", s=6), dict(color="white", marker="+", s=6)]
     for ax, (sid, t) in zip(axes, tables.items()):
         p0, p1 = param_names[sid][:2]
         a0, a1 = np.unique(t[p0].to_numpy()), np.unique(t[p1].to_numpy())
         z = t[value].to_numpy(float).reshape(a0.size, a1.size)
-        im = ax.pcolormesh(a0, a1, z.T, shading="nearest", cmap=cmap, rasterized=True)
-        fig.colorbar(im, ax=ax, label=what)
+        # C → −∞ towards m_F, b_F → 0: a colour scale from the 2nd percentile keeps the contrast
+        # where the designs are (lower values saturate, shown by the colour bar's arrow)
+        lo = float(np.nanpercentile(z, 2)) if value == "transparency_cost" else None
+        im = ax.pcolormesh(a0, a1, z.T, shading="nearest", cmap=cmap, rasterized=True, vmin=lo)
+        fig.colorbar(im, ax=ax, label=what, extend="min" if lo is not None else "neither")
         for j, (lab, b) in enumerate((boundaries or {}).get(sid, {}).items()):
             if len(b):
                 ax.scatter(b[p0], b[p1], label=lab, **styles[j % len(styles)])
@@ -213,7 +217,7 @@ def nyquist_figure(problem, designs: Sequence[tuple[str, Mapping[str, float], st
     designs : sequence of (structure, params, label, ρ)
     omega : frequencies [rad/s] (positive; the mirror image is drawn dotted)
     """
-    fig, axes = _panel_grid(len(designs), 4.6, 4.2)
+    fig, axes = _panel_grid(len(designs), 4.2, 4.0, max_cols=3)
     s = 1j * omega
     corners = problem.robustness_corners()
     p = problem.plant(s)

@@ -719,14 +719,16 @@ def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.Da
                                 f"at k_e = {', '.join(f'{k:g}' for k in st.cutoff_stiffness)} N/m (solid, dashed; paper Fig. 7); "
                                 "filled: selected designs.", {"cutoff_vs_rho": long[cols]})
     # Bode of |ΔZ| and Nyquist of L for the selected designs of every rule (grid front)
-    designs = []
+    picked: dict[tuple, list] = {}  # one curve per distinct design, naming every rule that picked it
     for rule in st.rules:
         t = selections[rule.name]["grid"]
         for _, r in t[np.isfinite(t["transparency_cost"])].iterrows():
             sid = r["structure"]
             params = {n: float(r[n]) for n in problem.structures[sid].param_names}
-            lab = f"{rule.name}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})"
-            designs.append((sid, params, lab, float(r["vector_margin"])))
+            key = (sid, tuple(params.values()))
+            picked.setdefault(key, [sid, params, [], float(r["vector_margin"])])[2].append(rule.name)
+    designs = [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
+               for sid, params, rules, rho in picked.values()]
     if designs:
         f_hz = np.logspace(-2, 2, 401)
         fig = F.bode_figure(problem, [d[:3] for d in designs], f_hz)
@@ -738,7 +740,7 @@ def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.Da
             bode[lab] = np.abs(spec.structure.impedance(s, th)[0]) / np.abs(problem.plant(s))
         out["parasitic_impedance"] = (fig, "Parasitic impedance |ΔZ| = |Z_c|/|P| of the selected designs; shaded: the band of the cost C.",
                                       {"parasitic_impedance": bode})
-        omega = 2 * np.pi * np.logspace(math.log10(problem.robustness.grid.f_min_hz), math.log10(problem.robustness.grid.f_max_hz), 1201)
+        omega = 2 * np.pi * np.logspace(math.log10(problem.robustness.grid.f_min_hz), math.log10(problem.robustness.grid.f_max_hz), 401)
         fig = F.nyquist_figure(problem, designs, omega)
         from .loop import equivalent_impedance
         rows = []
