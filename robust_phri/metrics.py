@@ -146,8 +146,9 @@ class DesignEvaluator:
         search, see :meth:`_refine_margin`) and for the argument principle.
     transparency : TransparencySettings
         Settings of C.
-    dense_factor : int
-        Density multiplier of the fallback grid for untrusted contours.
+    dense_factors : tuple of int
+        Density multipliers of the fallback grids, tried in turn for the
+        contours the coarser grid could not decide.
     use_kernel : bool
         Use the compiled kernel for affine structures (False: numpy path,
         which the tests use as the cross-check).
@@ -161,14 +162,14 @@ class DesignEvaluator:
         stability_corners: np.ndarray,
         robustness_grid: FrequencyGrid,
         transparency: TransparencySettings,
-        dense_factor: int = 16,
+        dense_factors: tuple[int, ...] = (16, 256),
         use_kernel: bool = True,
     ) -> None:
         self.structure = structure
         self.plant = plant
         self.robustness_grid = robustness_grid
         self.transparency = transparency
-        self.dense_factor = dense_factor
+        self.dense_factors = tuple(dense_factors)
         rob = np.atleast_2d(np.asarray(robustness_corners, dtype=float))
         stab = np.atleast_2d(np.asarray(stability_corners, dtype=float))
         corners = np.unique(np.vstack([rob, stab]), axis=0)
@@ -185,7 +186,7 @@ class DesignEvaluator:
         self.g_path = self._g(self.path)
         self.p_rhp = plant.rhp_poles()
         self._basis = structure.affine_basis(self.path) if structure.is_affine and use_kernel else None
-        self._dense = None
+        self._dense: dict[int, tuple] = {}
         self._fine = None
         self.refine_factor = 64
 
@@ -253,9 +254,11 @@ class DesignEvaluator:
         if self.rob_trivial:
             rho2 = np.minimum(rho2, 1.0)
         for c in np.flatnonzero(stab):
-            bad = np.flatnonzero(~ok[:, c])
-            if bad.size:
-                wind[bad, c], ok[bad, c] = self._dense_winding(theta[bad], c)
+            for factor in self.dense_factors:
+                bad = np.flatnonzero(~ok[:, c])
+                if not bad.size:
+                    break
+                wind[bad, c], ok[bad, c] = self._dense_winding(theta[bad], c, factor)
         p_ol = (self.p_rhp + self.structure.rhp_impedance_zeros(theta))[:, None]
         z = p_ol - wind[:, stab]
         decided = ok[:, stab] & (z >= 0)
@@ -372,14 +375,14 @@ class DesignEvaluator:
         np.minimum.at(out, sets, y)
         return out
 
-    def _dense_winding(self, theta: np.ndarray, corner: int, chunk: int = 4096):
-        """Winding numbers on the dense fallback grid for a subset of sets."""
-        if self._dense is None:
-            omega = self.robustness_grid.denser(self.dense_factor).omega()
+    def _dense_winding(self, theta: np.ndarray, corner: int, factor: int):
+        """Winding numbers on a ``factor`` times denser contour, for a subset of sets."""
+        if factor not in self._dense:
+            omega = self.robustness_grid.denser(factor).omega()
             path = contour_path(omega)
             basis = self.structure.affine_basis(path) if self._basis is not None else None
-            self._dense = (path, self._g(path), basis)
-        path, g, basis = self._dense
+            self._dense[factor] = (path, self._g(path), basis)
+        path, g, basis = self._dense[factor]
         if basis is not None:
             one = np.zeros(g.shape[0], dtype=bool)
             stab = one.copy()
@@ -388,6 +391,7 @@ class DesignEvaluator:
             return w[:, corner], ok[:, corner]
         w_all = np.empty(theta.shape[0], dtype=int)
         ok_all = np.empty(theta.shape[0], dtype=bool)
+        chunk = max(1, 2_000_000 // path.size)  # about 32 MB of complex samples at a time
         for i in range(0, theta.shape[0], chunk):
             zc = self.structure.impedance(path, theta[i : i + chunk])
             w_all[i : i + chunk], ok_all[i : i + chunk] = winding_from_samples(1.0 + g[corner][None, :] / zc)
