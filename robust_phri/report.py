@@ -421,7 +421,7 @@ def selection_table(comp: Comparison, rule: SelectionRule, kind: str = "grid", p
                 k = rule.stiffness if rule.cutoff_min_hz is not None else problem.selection_stiffness
                 th = np.array([[float(d[n]) for n in problem.structures[sid].param_names]])
                 row["cutoff_hz"] = float(problem.evaluator(sid).cutoff_hz(th, k)[0])
-                if sid in comp.baselines:
+                if kind == "grid" and sid in comp.baselines:  # the scan's weights refer to grid designs
                     w = weight_of_design(comp.baselines[sid].front_weighted_sum, row["transparency_cost"], row["vector_margin"])
                     row["w_min"], row["w_max"] = w["w_min"], w["w_max"]
                     if not w["exact"]:
