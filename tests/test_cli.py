@@ -82,8 +82,9 @@ def test_scan_writes_files(tmp_path, monkeypatch, capsys):
 def test_run_writes_every_structure_and_is_deterministic(tmp_path):
     pb_path = coarse_problem_file(tmp_path)
     a, b = tmp_path / "a", tmp_path / "b"
-    assert main(["run", str(pb_path), "--out", str(a), "--quiet"]) == 0
-    assert main(["run", str(pb_path), "--out", str(b), "--quiet"]) == 0
+    # the report has its own tests (test_report.py); here the baselines only
+    assert main(["run", str(pb_path), "--out", str(a), "--quiet", "--no-report"]) == 0
+    assert main(["run", str(pb_path), "--out", str(b), "--quiet", "--no-report"]) == 0
     for sid in ["ioac", "foac-0.7", "foac-0.4", "foac-0.05"]:
         for name in ["front_grid.csv", "front_weighted_sum.csv"]:
             assert (a / sid / name).read_bytes() == (b / sid / name).read_bytes()

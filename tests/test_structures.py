@@ -221,7 +221,8 @@ def test_msd_stability_against_closed_loop_poles(paper_problem):
     ])
     r, r_np = ev.evaluate(theta), ev_np.evaluate(theta)
     np.testing.assert_array_equal(r["stable"], r_np["stable"])
-    np.testing.assert_allclose(r["vector_margin"], r_np["vector_margin"], rtol=1e-12, equal_nan=True)
+    # the kernel refines ρ on a 64× finer grid, the numpy path by golden section (see test_kernels)
+    np.testing.assert_allclose(r["vector_margin"], r_np["vector_margin"], rtol=0, atol=2e-5, equal_nan=True)
 
     corners = paper_problem.stability_corners()
     checked = {True: 0, False: 0}
