@@ -251,8 +251,9 @@ def test_foac_free_alpha_evaluates_like_foac(paper_problem):
     a = paper_problem.evaluator("foac-0.4").evaluate(theta)
     b = paper_problem.evaluator("ffa").evaluate(np.column_stack([theta, np.full(4, 0.4)]))
     np.testing.assert_array_equal(a["stable"], b["stable"])
-    for key in ("vector_margin", "transparency_cost"):
-        np.testing.assert_allclose(a[key], b[key], rtol=1e-10, equal_nan=True)
+    # C is the same formula; ρ: the compiled fine-grid refinement (foac) vs golden section (ffa)
+    np.testing.assert_allclose(a["transparency_cost"], b["transparency_cost"], rtol=1e-10)
+    np.testing.assert_allclose(a["vector_margin"], b["vector_margin"], rtol=1e-6, equal_nan=True)
 
 
 # ------------------------------------------------------------- plugin discovery
@@ -354,15 +355,17 @@ def test_plugin_end_to_end_evaluate_and_scan(plugin_env):
     e_plug = rp.evaluate(pr, "plug", {"m_F": 3.2, "b_F": 90.0})
     e_ref = rp.evaluate(pr, "ioac", {"m_F": 3.2, "b_F": 90.0})
     assert e_plug.structure == "plug" and e_plug.stable
-    for key in ("vector_margin", "transparency_cost", "cutoff_hz"):
+    for key in ("transparency_cost", "cutoff_hz"):
         assert getattr(e_plug, key) == pytest.approx(getattr(e_ref, key), rel=1e-12)
+    # ρ: the plugin (not affine) is refined by golden section, the built-in on the fine grid
+    assert e_plug.vector_margin == pytest.approx(e_ref.vector_margin, rel=1e-6)
 
     table = rp.scan(pr, "plug")
     ref = rp.scan(pr, "ioac")
     assert len(table) == 25 and list(table.columns[:2]) == ["m_F", "b_F"]
     assert table["stable"].any()
     np.testing.assert_array_equal(table["stable"], ref["stable"])
-    np.testing.assert_allclose(table["vector_margin"], ref["vector_margin"], rtol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(table["vector_margin"], ref["vector_margin"], rtol=1e-6, equal_nan=True)
     np.testing.assert_allclose(table["transparency_cost"], ref["transparency_cost"], rtol=1e-12)
     # a scan row is the point evaluation of its parameters
     row = table.iloc[7]
