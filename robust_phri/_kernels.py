@@ -67,82 +67,82 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
             active[n_act] = c
             n_act += 1
     for i in prange(n):
-        # per-corner state: previous two samples, previous |f|², previous clearance
-        pre = np.zeros(n_c)
-        pim = np.zeros(n_c)
-        ppre = np.zeros(n_c)
-        ppim = np.zeros(n_c)
-        pm2 = np.zeros(n_c)
-        clp = np.zeros(n_c)
-        w = np.zeros(n_c, dtype=np.int64)
-        ok = np.ones(n_c, dtype=np.bool_)
-        ymin = np.full(n_c, np.inf)
-        jmin = np.zeros(n_c, dtype=np.int64)
+        # 1/Z_c once per sample, shared by every corner: conj(Z_c)/|Z_c|²
+        ir = np.empty(n_path)
+        ii = np.empty(n_path)
         for j in range(n_path):
             zc = phi0[j]
             for k in range(p):
                 zc += theta[i, k] * phi[k, j]
-            zr = zc.real
-            zi = zc.imag
-            inv = 1.0 / (zr * zr + zi * zi)
-            # 1/Z_c = conj(Z_c)/|Z_c|²
-            ir = zr * inv
-            ii = -zi * inv
-            for a in range(n_act):
-                c = active[a]
-                gr = g[c, j].real
-                gi = g[c, j].imag
-                re = 1.0 + gr * ir - gi * ii
-                im = gr * ii + gi * ir
-                m2 = re * re + im * im
-                if stab[c] and j > 0:
-                    q_re = pre[c]
-                    q_im = pim[c]
-                    dre = re - q_re
-                    dim = im - q_im
-                    if (q_im > 0) != (im > 0):
-                        x = q_re - dre * q_im / dim
-                        if x < 0:
-                            w[c] += 1 if q_im > 0 else -1
-                    d2 = dre * dre + dim * dim
-                    near = m2 if m2 < pm2[c] else pm2[c]
-                    if d2 <= near:
-                        # every chord point is within |d|/2 of an end: clearance ≥ min|f|/2
-                        cl = 0.25 * near
-                    else:
-                        t = -(q_re * dre + q_im * dim) / d2
-                        t = min(max(t, 0.0), 1.0)
-                        cx = q_re + t * dre
-                        cy = q_im + t * dim
-                        cl = cx * cx + cy * cy
-                    if not (cl > 0):
-                        ok[c] = False
-                    if j > 1:
-                        sre = re - 2.0 * q_re + ppre[c]
-                        sim = im - 2.0 * q_im + ppim[c]
-                        lim = cl if cl < clp[c] else clp[c]
-                        if sre * sre + sim * sim > k2 * lim:
-                            ok[c] = False
-                    clp[c] = cl
-                if rob[c] and j >= n_arc and m2 < ymin[c]:
-                    ymin[c] = m2
-                    jmin[c] = j - n_arc
-                if j == 0 and not (re > 0):
-                    ok[c] = False  # f(ε) must be on the positive real axis
-                ppre[c] = pre[c]
-                ppim[c] = pim[c]
-                pre[c] = re
-                pim[c] = im
-                pm2[c] = m2
+            inv = 1.0 / (zc.real * zc.real + zc.imag * zc.imag)
+            ir[j] = zc.real * inv
+            ii[j] = -zc.imag * inv
         for a in range(n_act):
             c = active[a]
-            if stab[c]:
-                winding[i, c] = 2 * w[c]
-                dl = (pre[c] - 1.0) ** 2 + pim[c] ** 2
-                trusted[i, c] = ok[c] and dl < 0.25  # f settled near 1 at ω_max
-            if rob[c]:
-                ymin_out[i, c] = ymin[c]
-                jmin_out[i, c] = jmin[c]
+            is_stab = stab[c]
+            is_rob = rob[c]
+            pre = 0.0
+            pim = 0.0
+            ppre = 0.0
+            ppim = 0.0
+            pm2 = 0.0
+            clp = 0.0
+            w = 0
+            ok = True
+            ymin = np.inf
+            jmin = 0
+            for j in range(n_path):
+                gr = g[c, j].real
+                gi = g[c, j].imag
+                re = 1.0 + gr * ir[j] - gi * ii[j]
+                im = gr * ii[j] + gi * ir[j]
+                m2 = re * re + im * im
+                if is_stab:
+                    if j == 0:
+                        if not (re > 0):
+                            ok = False  # f(ε) must be on the positive real axis
+                    else:
+                        dre = re - pre
+                        dim = im - pim
+                        if (pim > 0) != (im > 0):
+                            x = pre - dre * pim / dim
+                            if x < 0:
+                                w += 1 if pim > 0 else -1
+                        d2 = dre * dre + dim * dim
+                        near = m2 if m2 < pm2 else pm2
+                        if d2 <= near:
+                            # every chord point is within |d|/2 of an end: clearance ≥ min|f|/2
+                            cl = 0.25 * near
+                        else:
+                            t = -(pre * dre + pim * dim) / d2
+                            t = min(max(t, 0.0), 1.0)
+                            cx = pre + t * dre
+                            cy = pim + t * dim
+                            cl = cx * cx + cy * cy
+                        if not (cl > 0):
+                            ok = False
+                        if j > 1:
+                            sre = re - 2.0 * pre + ppre
+                            sim = im - 2.0 * pim + ppim
+                            lim = cl if cl < clp else clp
+                            if sre * sre + sim * sim > k2 * lim:
+                                ok = False
+                        clp = cl
+                if is_rob and j >= n_arc and m2 < ymin:
+                    ymin = m2
+                    jmin = j - n_arc
+                ppre = pre
+                ppim = pim
+                pre = re
+                pim = im
+                pm2 = m2
+            if is_stab:
+                winding[i, c] = 2 * w
+                dl = (pre - 1.0) ** 2 + pim**2
+                trusted[i, c] = ok and dl < 0.25  # f settled near 1 at ω_max
+            if is_rob:
+                ymin_out[i, c] = ymin
+                jmin_out[i, c] = jmin
     return ymin_out, jmin_out, winding, trusted
 
 

@@ -204,10 +204,14 @@ class DesignEvaluator:
         """C for parameter sets ``theta`` (n_sets, n_params) [-]."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if self._cost_basis is not None:
-            # real matrix products: several times faster than a complex theta @ phi
+            # real arithmetic, one parameter at a time: several times faster than a
+            # complex theta @ phi with its inner dimension of 2 or 3
             b = self._cost_basis
-            zr = b.phi0.real[None, :] + theta @ b.phi.real
-            zi = b.phi0.imag[None, :] + theta @ b.phi.imag
+            zr = np.broadcast_to(b.phi0.real, (theta.shape[0], b.phi0.size)).copy()
+            zi = np.broadcast_to(b.phi0.imag, (theta.shape[0], b.phi0.size)).copy()
+            for k in range(theta.shape[1]):
+                zr += theta[:, k : k + 1] * b.phi[k].real
+                zi += theta[:, k : k + 1] * b.phi[k].imag
             z_abs = np.hypot(zr, zi)
         else:
             z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
