@@ -22,11 +22,27 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     try:
         write(Path(tmp))
         os.chmod(tmp, 0o644)  # mkstemp's 0600 would make results unreadable to others
+        _fsync(tmp)  # the content is on disk before the name points to it (survives a crash, not only a kill)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _fsync(path.parent)
     return path
+
+
+def _fsync(path) -> None:
+    """Flush a file's (or a folder's) data to disk; a no-op where the OS does not allow it."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_csv(df: pd.DataFrame, path: str | Path) -> Path:

@@ -9,6 +9,11 @@ write the results.  Files per structure, under ``OUT/<structure>/``:
     Non-dominated stable grid points (:func:`robust_phri.pareto.grid_front`).
 ``front_weighted_sum.csv``
     The paper's weight scan (:func:`robust_phri.pareto.weighted_sum_front`).
+
+and ``OUT/summary.csv``: one row per structure of the problem, failed ones
+included (``status`` "ok" or "failed", ``error`` the one-line message).  It
+holds no timings, so that two runs of a problem write byte-identical CSVs.
+Every file is written atomically (:mod:`robust_phri.files`).
 """
 
 from __future__ import annotations
@@ -89,22 +94,35 @@ class StudySummary:
     def ok(self) -> bool:
         return not self.failures
 
-    def table(self) -> pd.DataFrame:
-        """One row per structure: grid size, stable fraction, front size, ρ and C ranges, time."""
+    def table(self, timing: bool = True, failures: bool = False) -> pd.DataFrame:
+        """One row per structure: grid size, stable fraction, front size, ρ and C ranges, time.
+
+        Parameters
+        ----------
+        timing : bool
+            Include ``scan_time_s`` (not reproducible, so not in ``summary.csv``).
+        failures : bool
+            Also list the failed structures, with ``status`` and ``error`` columns.
+        """
         rows = []
         for sid, b in self.done.items():
             fr = b.front_grid
-            rows.append(
-                {
-                    "structure": sid,
-                    "grid_points": len(b.grid),
-                    "stable_fraction": float(b.grid["stable"].mean()),
-                    "front_points": len(fr),
-                    "rho_max": float(fr["vector_margin"].max()),
-                    "cost_at_rho_max": float(fr["transparency_cost"].iloc[-1]),
-                    "scan_time_s": round(b.scan_time_s, 2),
-                }
+            row = {"structure": sid}
+            if failures:
+                row.update(status="ok", error="")
+            row.update(
+                grid_points=len(b.grid),
+                stable_fraction=float(b.grid["stable"].mean()) if len(b.grid) else float("nan"),
+                front_points=len(fr),
+                rho_max=float(fr["vector_margin"].max()) if len(fr) else float("nan"),
+                cost_at_rho_max=float(fr["transparency_cost"].iloc[-1]) if len(fr) else float("nan"),
             )
+            if timing:
+                row["scan_time_s"] = round(b.scan_time_s, 2)
+            rows.append(row)
+        if failures:
+            for sid, msg in self.failures.items():
+                rows.append({"structure": sid, "status": "failed", "error": msg})
         return pd.DataFrame(rows)
 
 
@@ -119,7 +137,8 @@ def run_study(
     already written are kept.
     """
     summary = StudySummary(Path(out_dir))
-    for sid in problem.structures:
+    order = list(problem.structures)
+    for sid in order:
         try:
             progress = progress_factory(f"scan {sid}") if progress_factory else None
             result = baseline(problem, sid, progress)
@@ -128,6 +147,8 @@ def run_study(
         except Exception as exc:  # keep going: one broken structure must not lose the others
             summary.failures[sid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
             summary.tracebacks[sid] = traceback.format_exc()
-    if summary.done:
-        write_csv(summary.table(), summary.out_dir / "summary.csv")
+    table = summary.table(timing=False, failures=True)
+    if len(table):
+        table = table.set_index("structure").loc[order].reset_index()  # the problem's order
+    write_csv(table, summary.out_dir / "summary.csv")
     return summary
