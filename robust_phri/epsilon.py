@@ -41,12 +41,15 @@ one is competitive.  Everything here is numerical: no printing, no I/O.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import clarabel
+import numba
 import numpy as np
 import pandas as pd
 import scipy.sparse as sp
@@ -77,6 +80,33 @@ FEAS_TOL = 1e-7
 
 _OK = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
 _INFEASIBLE = {clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible}
+
+
+@contextlib.contextmanager
+def _one_thread():
+    """Run the evaluator's compiled kernels on the calling thread only.
+
+    The ε-front evaluates one to a few designs at a time; a parallel numba
+    launch then costs far more than the work (measured 11 ms per one-design
+    :meth:`DesignEvaluator.evaluate` with 2 OpenMP threads on a loaded
+    2-core machine, 0.09 ms with one).  Results are identical: every design
+    is an independent iteration of the kernels' ``prange``.  numba's thread
+    count is per calling thread, and it is restored on exit.
+    """
+    n = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(n)
+
+
+def _single_threaded(func):
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with _one_thread():
+            return func(*args, **kwargs)
+    return wrapper
 
 
 class SubproblemError(RuntimeError):
@@ -215,7 +245,7 @@ class EpsilonSolver:
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
                  trust_radius: float = 0.05, screen: float = 1.25, extrapolate: bool = True,
-                 constraint: str = "soc") -> None:
+                 constraint: str = "disc") -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
         self.structure = self.spec.structure
@@ -245,8 +275,20 @@ class EpsilonSolver:
         tr = problem.transparency
         self.cost_scale = tr.weights() / math.log(tr.log_base)
         self.s_cost = ev.s_cost
+        # C exactly as DesignEvaluator.transparency_cost computes it (same
+        # operations, so bitwise equal), without re-deriving the weights and
+        # the θ-independent offset at every call
+        self._w_cost = tr.weights()
+        self._cost_offset = np.log(ev.p_cost_abs * tr.z_ref) @ self._w_cost
+        self._ln_base = math.log(tr.log_base)
+        self._cost_basis = self.structure.affine_basis(self.s_cost) if self.structure.is_affine else None
+        if self._cost_basis is not None:
+            cb = self._cost_basis
+            self._cost_model = (cb.phi0, cb.phi.T)
+        self._p_zero = {}
         self.omega_con = np.empty(0)
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+        self._reset_con_model()
 
     # ------------------------------------------------------------- helpers
     def _g(self, s: np.ndarray) -> np.ndarray:
@@ -254,9 +296,26 @@ class EpsilonSolver:
         c = self.rob
         return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
 
+    def costs(self, theta) -> np.ndarray:
+        """True C of designs ``theta`` (n_sets, n_params) [-], exactly as the evaluator computes it."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if self._cost_basis is not None:
+            b = self._cost_basis
+            zr = b.phi0.real[None, :] + theta @ b.phi.real
+            zi = b.phi0.imag[None, :] + theta @ b.phi.imag
+            z_abs = np.hypot(zr, zi)
+        else:
+            z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
+        return (np.log(z_abs) @ self._w_cost - self._cost_offset) / self._ln_base
+
     def cost(self, theta) -> float:
         """True C of one design [-], exactly as the evaluator computes it."""
-        return float(self.ev.transparency_cost(np.asarray(theta, dtype=float)[None, :])[0])
+        return float(self.costs(theta)[0])
+
+    def _reset_con_model(self) -> None:
+        # affine model c + B θ of Z_c on the constraint grid (CCP): it only
+        # changes when the grid grows, so it is extended, never rebuilt
+        self._con_model = (np.empty(0, dtype=complex), np.empty((0, self.n_p), dtype=complex))
 
     def add_frequencies(self, omega) -> int:
         """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
@@ -265,18 +324,31 @@ class EpsilonSolver:
         if new.size:
             self.omega_con = np.concatenate([self.omega_con, new])
             self.g_con = np.concatenate([self.g_con, self._g(1j * new)], axis=1)
+            if self.structure.is_affine:
+                basis = self.structure.affine_basis(1j * new)
+                c0, B0 = self._con_model
+                self._con_model = (np.concatenate([c0, basis.phi0]), np.vstack([B0, basis.phi.T]))
         return int(new.size)
 
     def init_constraint_grid(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
         self.omega_con = np.empty(0)
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+        self._reset_con_model()
         self.add_frequencies(self.omega_dense[:: self.stride])
         self.add_frequencies(self.offending_frequencies(theta, np.inf))
 
+    def _z_con(self, theta) -> np.ndarray:
+        """Z_c on the constraint grid, shape (n_con,) or (n_sets, n_con) for 2-D ``theta``."""
+        theta = np.asarray(theta, dtype=float)
+        if self.structure.is_affine:
+            c, B = self._con_model
+            return c + theta @ B.T
+        return self.structure.impedance(1j * self.omega_con, theta)
+
     def ratio(self, theta) -> np.ndarray:
         """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con)."""
-        z = self.structure.impedance(1j * self.omega_con, np.asarray(theta, dtype=float))
+        z = self._z_con(theta)
         return np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
 
     def dense_ratio(self, theta) -> np.ndarray:
@@ -319,8 +391,14 @@ class EpsilonSolver:
     def _model(self, s: np.ndarray, theta0: np.ndarray):
         """Z_c(s; θ) ≈ c + B θ: exact (affine basis) for CCP, Jacobian linearisation for SCP."""
         if self.method == "ccp":
+            if s is self.s_cost:
+                return self._cost_model
+            if s is None:
+                return self._con_model
             basis = self.structure.affine_basis(s)
             return basis.phi0, basis.phi.T
+        if s is None:
+            s = 1j * self.omega_con
         z0 = self.structure.impedance(s, theta0)
         B = self.structure.jacobian(s, theta0).T
         return z0 - B @ theta0, B
@@ -345,7 +423,7 @@ class EpsilonSolver:
         cc, Bc = self._model(self.s_cost, theta0)                 # (K,), (K, n_p)
         K = cc.size
         z0c = cc + Bc @ theta0
-        cs, Bs = self._model(1j * self.omega_con, theta0)          # (M,), (M, n_p)
+        cs, Bs = self._model(None, theta0)                         # (M,), (M, n_p)
         z0s = cs + Bs @ theta0
         if active is None:
             active = np.ones(self.g_con.shape, dtype=bool)
@@ -396,10 +474,14 @@ class EpsilonSolver:
             A_theta = np.vstack([box_A, cost_A.reshape(-1, n_p), con_A.reshape(-1, n_p)])
             b = np.concatenate([box_b, cost_b.ravel(), con_b.ravel()])
             cones = [clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * (K + ci.size)
+        # CSC assembled directly (scipy's hstack/vstack cost more than the
+        # arithmetic above): n_p dense columns, then one −1 per t_k column
         n_rows = A_theta.shape[0]
         t_rows = n_lin + 3 * np.arange(K)
-        A_t = sp.csc_matrix((-np.ones(K), (t_rows, np.arange(K))), shape=(n_rows, K))
-        A = sp.hstack([sp.csc_matrix(A_theta), A_t], format="csc")
+        data = np.concatenate([A_theta.T.ravel(), -np.ones(K)])
+        indices = np.concatenate([np.tile(np.arange(n_rows), n_p), t_rows])
+        indptr = np.concatenate([np.arange(n_p + 1) * n_rows, n_p * n_rows + np.arange(1, K + 1)])
+        A = sp.csc_matrix((data, indices, indptr), shape=(n_rows, n_p + K))
         q = np.concatenate([np.zeros(n_p), self.cost_scale])
         return ConicProblem(q, A, b, cones)
 
@@ -433,7 +515,7 @@ class EpsilonSolver:
         instability).
         """
         active = r0 < self.screen * eps_it
-        cs, Bs = self._model(1j * self.omega_con, theta)
+        cs, Bs = self._model(None, theta)
         z0 = cs + Bs @ theta
         u = z0[None, :] + self.g_con
         uh = np.conj(u) / np.abs(u)
@@ -479,8 +561,18 @@ class EpsilonSolver:
             new, r_new, c_new = trial, r_t, c_t
         return new, r_new, c_new
 
-    def _iterate(self, theta0, epsilon):
-        """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter)."""
+    def _iterate(self, theta0, epsilon, beat=None, beat_theta=None):
+        """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter).
+
+        With ``beat`` (a C to improve on) the descent is abandoned
+        (``self._abandoned``) once C − beat exceeds ten times the last
+        decrease: C decreases monotonically and, converging at least
+        linearly with rate ≤ 0.9, the remaining decrease is below that.  It
+        is also abandoned when the iterate comes within 0.1 % of
+        ``beat_theta`` (the design that has C = beat) with C ≥ beat: it is
+        descending into the same minimum.
+        """
+        self._abandoned = False
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
         theta = np.asarray(theta0, dtype=float).copy()
         c_old = self.cost(theta)
@@ -523,10 +615,52 @@ class EpsilonSolver:
             r_theta = r_new
             hist.append(c_new)
             done = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) or (
+                    c_new >= beat and np.allclose(theta, beat_theta, rtol=1e-3, atol=1e-3 * (up - lo)))):
+                self._abandoned = True
+                done = True
             c_old = c_new
             if done:
                 return theta, hist, False
         return theta, hist, True
+
+    def predict(self, trace, epsilon: float, fallback) -> np.ndarray:
+        """Anchor for level ``epsilon`` extrapolated along the front, or ``fallback``.
+
+        Along the smooth part of the front θ*(ε) is smooth: the Lagrange
+        polynomial through the last verified (ε, θ) (``trace``, at most
+        three, quadratic) is within O(Δε³) of θ*(ε), so the CCP from there
+        usually stops after one subproblem instead of three.  The prediction
+        (clipped to the bounds) is used only when the evaluator verifies it
+        stable with ρ ≥ ε, so the anchor stays feasible; otherwise the
+        ``fallback`` (the last verified design, feasible for every lower ε)
+        is returned.  The prediction is an anchor only: the level is still
+        solved and verified from it.
+        """
+        fallback = np.asarray(fallback, dtype=float)
+        if len(trace) < 2:
+            return fallback
+        e = np.array([t[0] for t in trace])
+        th = np.array([t[1] for t in trace])
+        # Lagrange weights of the nodes e at epsilon
+        wts = np.array([np.prod([(epsilon - e[m]) / (e[j] - e[m]) for m in range(e.size) if m != j])
+                        for j in range(e.size)])
+        pred = np.clip(wts @ th, self.bounds[:, 0], self.bounds[:, 1])
+        if not np.all(np.isfinite(pred)):
+            return fallback
+        # the prediction lies on ρ ≈ ε, on either side: also try points pulled
+        # back towards the fallback, all verified in one evaluator call
+        t = np.array([1.0, 0.995, 0.98, 0.95, 0.9, 0.75, 0.5])
+        cand = fallback[None, :] + t[:, None] * (pred - fallback)[None, :]
+        r = self.ev.evaluate(cand)
+        ok = np.flatnonzero(r["stable"] & (r["vector_margin"] >= epsilon))
+        if not ok.size:
+            return fallback
+        pred = cand[ok[0]]
+        # the minima of |1 + L| at the new anchor lie between the grid's
+        # samples (the level's tangents must be taken there)
+        self.add_frequencies(self.offending_frequencies(pred, self.screen * epsilon))
+        return pred
 
     def solve_level(self, epsilon: float, theta0) -> LevelResult:
         """Solve one level from the anchor ``theta0`` (feasible: ρ(θ0) ≥ ε), verify, refine.
@@ -535,6 +669,11 @@ class EpsilonSolver:
         -------
         LevelResult
         """
+        return self._solve_level(epsilon, theta0)
+
+    def _solve_level(self, epsilon: float, theta0, beat=None) -> LevelResult:
+        """:meth:`solve_level`; with ``beat`` (a :class:`LevelResult`), status
+        ``"abandoned"`` when the descent cannot get below its C (see :meth:`_iterate`)."""
         self._solve_time, self._iters = 0.0, 0
         theta0 = np.asarray(theta0, dtype=float)
         if self.omega_con.size == 0:
@@ -543,9 +682,13 @@ class EpsilonSolver:
         eps_solve = float(epsilon)
         for attempt in range(self.max_refine + 1):
             try:
-                theta, hist, maxed = self._iterate(theta0, eps_solve)
+                theta, hist, maxed = self._iterate(theta0, eps_solve, *(
+                    (beat.transparency_cost, beat.theta) if beat is not None else ()))
             except SubproblemError as exc:
                 res.status = exc.status
+                break
+            if self._abandoned:
+                res.status, res.cost_history = "abandoned", hist
                 break
             r = self.ev.evaluate(theta[None, :])
             res.theta, res.cost_history = theta, hist
@@ -613,6 +756,7 @@ def _start_theta(spec: StructureSpec, start) -> np.ndarray:
     return np.asarray(start, dtype=float).reshape(len(spec.param_names))
 
 
+@_single_threaded
 def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None, *, method: str = "auto",
                 **options) -> LevelResult:
     """Solve one ε level: min C subject to ρ ≥ ε, from ``start``.
@@ -642,6 +786,7 @@ def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None,
     return solver.solve_level(epsilon, theta0)
 
 
+@_single_threaded
 def epsilon_front(
     problem: Problem,
     structure_id: str,
@@ -653,6 +798,7 @@ def epsilon_front(
     method: str = "auto",
     restarts: bool = True,
     restart_window: float = 0.05,
+    predict: bool = True,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -690,6 +836,11 @@ def epsilon_front(
     restart_window : float
         The restart is tried only when the candidate's C is within
         ``restart_window`` · max(1, |C|) of the warm-started result [-].
+    predict : bool
+        Warm-start each level from the polynomial extrapolation in ε of the
+        last (up to three) verified designs when the evaluator verifies it
+        stable with ρ ≥ ε (:meth:`EpsilonSolver.predict`); otherwise from
+        the last verified design.
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -735,8 +886,12 @@ def epsilon_front(
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
     anchor = theta_start
     results = []
+    trace: list[tuple[float, np.ndarray]] = []  # (ε, θ) of the last consecutive verified levels
     for i, eps in enumerate(levels):
-        res = solver.solve_level(float(eps), anchor)
+        if predict:
+            anchor = solver.predict(trace, float(eps), anchor)
+        res = warm = solver.solve_level(float(eps), anchor)
+        warm_iterations = warm.iterations
         if restarts:
             feas = np.flatnonzero(c_rho >= eps)
             if feas.size:
@@ -748,7 +903,8 @@ def epsilon_front(
                 if not near and (not res.ok or close):
                     # C has several local minima along ρ = ε (the front switches
                     # branches); also descend from the best candidate, keep the better
-                    alt = solver.solve_level(float(eps), t2)
+                    # abandoned early when it cannot beat the warm-started result
+                    alt = solver._solve_level(float(eps), t2, res if res.ok else None)
                     alt.iterations += res.iterations
                     alt.solve_time_s += res.solve_time_s
                     if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
@@ -758,6 +914,11 @@ def epsilon_front(
         results.append(res)
         if res.ok:
             anchor = res.theta
+        if res is warm and res.status == "optimal" and warm_iterations <= 5:
+            # smooth part of the front: extrapolate the next anchor along it
+            trace = (trace + [(float(eps), res.theta)])[-3:]
+        else:
+            trace = []
         if progress:
             progress(i + 1, levels.size)
 

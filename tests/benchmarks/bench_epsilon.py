@@ -2,21 +2,34 @@
 
 Run:  python tests/benchmarks/bench_epsilon.py [structure] [n_levels]
 
-Prints the total time of the ε-front (every point verified by the
-evaluator), the time of ``robust_phri.scan`` of the same structure on the
-paper's grid (m_F step 0.1, b_F step 1), their ratio (target ≤ 1/10), the
-solver time per convex subproblem and the subproblems per level (median,
-max), and how the fronts compare.  Not collected by pytest.
+Prints
+
+* the subproblem backends compared on the same SOCPs: built once in cvxpy
+  with ``cp.Parameter`` (DPP) and re-solved with ``solver=cp.CLARABEL``, vs
+  the direct Clarabel call of :func:`robust_phri.epsilon._solve` (median
+  setup + solve time per subproblem);
+* the total time of the ε-front (every point verified by the evaluator)
+  for the default ``constraint="disc"`` and for ``"soc"``, the solver time
+  per convex subproblem and the subproblems (CCP iterations) per level
+  (median, max);
+* the time of ``robust_phri.scan`` of the same structure on the paper's grid
+  (m_F step 0.1, b_F step 1), the ratio ε-front / scan (target ≤ 1/10) and
+  how the fronts compare.
+
+Every timing line carries the 1-minute load average (the machine may be
+shared).  Not collected by pytest.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+import robust_phri.epsilon as eps_mod
 from robust_phri import load_problem, scan
 from robust_phri.epsilon import epsilon_front
 from robust_phri.pareto import grid_front, min_cost_at_margin
@@ -24,36 +37,124 @@ from robust_phri.pareto import grid_front, min_cost_at_margin
 PAPER = Path(__file__).resolve().parents[2] / "problems" / "aydin2020.toml"
 
 
+def _load() -> str:
+    return f"load {os.getloadavg()[0]:.2f}"
+
+
+class _Recorder:
+    """Wraps ``eps_mod._solve``: keeps each subproblem and its solve time."""
+
+    def __init__(self, keep: bool = False) -> None:
+        self.real = eps_mod._solve
+        self.keep = keep
+        self.problems: list = []
+        self.times: list = []
+
+    def __call__(self, problem):
+        t = time.perf_counter()
+        try:
+            return self.real(problem)
+        finally:
+            self.times.append(time.perf_counter() - t)
+            if self.keep:
+                self.problems.append(problem)
+
+    def __enter__(self):
+        eps_mod._solve = self
+        return self
+
+    def __exit__(self, *exc):
+        eps_mod._solve = self.real
+
+
+def compare_backends(problems, n_max: int = 300) -> None:
+    """Same SOCPs, cvxpy (Parameters, DPP, built once) vs direct Clarabel."""
+    import cvxpy as cp
+
+    probs = problems[:: max(1, len(problems) // n_max)]
+    # the cone layout is [nonnegative(n_lin), SOC(3) × n_soc]; n_soc (cost cones)
+    # is fixed, n_lin (box + active constraint rows) varies: pad to the largest
+    n = probs[0].q.size
+    n_soc = len(probs[0].cones) - 1
+    M = max(p.cones[0].dim for p in probs)
+    x = cp.Variable(n)
+    q = cp.Parameter(n)
+    A_lin, b_lin = cp.Parameter((M, n)), cp.Parameter(M)
+    A_soc = [cp.Parameter((n_soc, n)) for _ in range(3)]
+    b_soc = [cp.Parameter(n_soc) for _ in range(3)]
+    u = [b_soc[r] - A_soc[r] @ x for r in range(3)]
+    prob = cp.Problem(cp.Minimize(q @ x), [A_lin @ x <= b_lin, cp.SOC(u[0], cp.vstack([u[1], u[2]]), axis=0)])
+    assert prob.is_dcp(dpp=True)
+    opts = dict(solver=cp.CLARABEL, tol_gap_abs=1e-7, tol_gap_rel=1e-7)
+
+    t_cvx, t_dir, dx = [], [], []
+    for k, p in enumerate(probs):
+        A = p.A.toarray()
+        nl = p.cones[0].dim
+        a = np.zeros((M, n))
+        b = np.ones(M)  # padding rows 0 ≤ 1: never active
+        a[:nl], b[:nl] = A[:nl], p.b[:nl]
+        t0 = time.perf_counter()
+        q.value, A_lin.value, b_lin.value = p.q, a, b
+        for r in range(3):
+            A_soc[r].value = A[nl + r :: 3]
+            b_soc[r].value = p.b[nl + r :: 3]
+        prob.solve(**opts)
+        t1 = time.perf_counter()
+        x_dir = eps_mod._solve(p)
+        t2 = time.perf_counter()
+        if k:  # the first cvxpy solve canonicalises: not a re-solve
+            t_cvx.append(t1 - t0)
+            t_dir.append(t2 - t1)
+        dx.append(np.max(np.abs(x.value[: n - n_soc] - x_dir[: n - n_soc])))
+    print(f"backends on {len(t_cvx)} subproblems (n = {n}, ≤ {M} linear rows + {n_soc} SOC(3)), {_load()}:")
+    print(f"  cvxpy Parameters + CLARABEL: median {np.median(t_cvx) * 1e3:.2f} ms, max {np.max(t_cvx) * 1e3:.2f} ms")
+    print(f"  direct Clarabel:             median {np.median(t_dir) * 1e3:.2f} ms, max {np.max(t_dir) * 1e3:.2f} ms")
+    print(f"  ratio cvxpy / direct (medians): {np.median(t_cvx) / np.median(t_dir):.1f}; "
+          f"max |Δξ| between the two {max(dx):.1e}")
+
+
 def main(structure: str = "foac-0.4", n_levels: int = 100) -> None:
     problem = load_problem(PAPER)
     epsilon_front(problem, "ioac", levels=[0.8])  # warm-up: imports, numba kernel cache
 
-    for constraint in ("soc", "disc"):
-        t0 = time.perf_counter()
-        front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint)
-        t_front = time.perf_counter() - t0
+    fronts = {}
+    for constraint in ("disc", "soc"):
+        with _Recorder(keep=constraint == "disc") as rec:
+            t0 = time.perf_counter()
+            front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint)
+            t_front = time.perf_counter() - t0
+        fronts[constraint] = (front, t_front)
         it = front["iterations"].to_numpy()
-        per_sub = front["solve_time_s"].sum() / max(it.sum(), 1)
-        print(f"[{constraint}] ε-front of {structure}: {len(front)} levels "
-              f"(ε {front['epsilon'].max():.4f} → {front['epsilon'].min():.4f}) in {t_front:.2f} s")
-        print(f"[{constraint}]   statuses: {front['status'].value_counts().to_dict()}")
-        print(f"[{constraint}]   solver time {front['solve_time_s'].sum():.2f} s, "
-              f"{per_sub * 1e3:.2f} ms per subproblem, {it.sum()} subproblems")
-        print(f"[{constraint}]   subproblems per level: median {np.median(it):.0f}, max {it.max()}")
+        ts = np.asarray(rec.times)
+        tag = f"[{constraint}]"
+        print(f"{tag} ε-front of {structure}: {len(front)} levels "
+              f"(ε {front['epsilon'].max():.4f} → {front['epsilon'].min():.4f}) in {t_front:.2f} s, {_load()}")
+        print(f"{tag}   statuses: {front['status'].value_counts().to_dict()}")
+        print(f"{tag}   solver time {ts.sum():.2f} s over {ts.size} subproblems: "
+              f"per subproblem median {np.median(ts) * 1e3:.2f} ms, max {ts.max() * 1e3:.2f} ms")
+        print(f"{tag}   subproblems (CCP iterations) per level: median {np.median(it):.0f}, max {it.max()}")
         short = front["vector_margin"] < front["epsilon"] - 1e-6
-        print(f"[{constraint}]   verified ρ < ε − 1e-6 at {int(short.sum())} levels")
-        if constraint == "soc":
-            soc_front, t_soc = front, t_front
+        print(f"{tag}   verified ρ < ε − 1e-6 at {int(short.sum())} levels; all stable: {bool(front['stable'].all())}")
+        if constraint == "disc":
+            compare_backends(rec.problems)
+    d, s = fronts["disc"][0], fronts["soc"][0]
+    print(f"C(disc) − C(soc): min {np.min(d.transparency_cost - s.transparency_cost):+.2e}, "
+          f"max {np.max(d.transparency_cost - s.transparency_cost):+.2e}")
 
     t0 = time.perf_counter()
     table = scan(problem, structure)
     t_scan = time.perf_counter() - t0
-    print(f"grid scan of {structure}: {len(table)} points in {t_scan:.2f} s")
-    print(f"ratio ε-front (soc) / scan: {t_soc / t_scan:.3f} (target ≤ 0.1)")
+    print(f"grid scan of {structure}: {len(table)} points in {t_scan:.2f} s, {_load()}")
+    front, t_front = fronts["disc"]
+    print(f"ratio ε-front (disc, default) / scan: {t_front / t_scan:.3f} (target ≤ 0.1); "
+          f"soc: {fronts['soc'][1] / t_scan:.3f}")
 
-    best = min_cost_at_margin(table[table["stable"]], soc_front["epsilon"].to_numpy())
-    gain = best - soc_front["transparency_cost"].to_numpy()
-    print(f"C_grid(ρ ≥ ε) − C_ε: min {gain.min():.5f}, median {np.median(gain):.5f}, max {gain.max():.5f}")
+    best = min_cost_at_margin(table[table["stable"]], front["epsilon"].to_numpy())
+    gain = best - front["transparency_cost"].to_numpy()
+    fin = np.isfinite(gain)
+    print(f"C_grid(ρ ≥ ε) − C_ε over {int(fin.sum())} levels with a grid point: min {gain[fin].min():.5f}, "
+          f"median {np.median(gain[fin]):.5f}, max {gain[fin].max():.5f}")
     gf = grid_front(table)
     print(f"grid front: {len(gf)} points, ρ {gf['vector_margin'].min():.4f} … {gf['vector_margin'].max():.4f}")
 
