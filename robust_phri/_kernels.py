@@ -88,6 +88,7 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
             pm2 = 0.0
             clp = 0.0
             w = 0
+            w1 = 0
             ok = True
             ymin = np.inf
             jmin = 0
@@ -99,12 +100,15 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
                 m2 = re * re + im * im
                 if is_stab:
                     if j == 0:
-                        if not (re > 0):
-                            ok = False  # f(ε) must be on the positive real axis
+                        im = 0.0  # f(ε) is real: drop rounding in its imaginary part
                     else:
                         dre = re - pre
                         dim = im - pim
-                        if (pim > 0) != (im > 0):
+                        if j == 1:
+                            # the first segment and its mirror, counted once each (an odd
+                            # winding number when f(ε) < 0: odd unstable open-loop poles)
+                            w1 = _cross(pre, pim, re, im) + _cross(re, -im, pre, pim)
+                        elif (pim > 0) != (im > 0):
                             x = pre - dre * pim / dim
                             if x < 0:
                                 w += 1 if pim > 0 else -1
@@ -137,13 +141,24 @@ def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio): 
                 pim = im
                 pm2 = m2
             if is_stab:
-                winding[i, c] = 2 * w
+                winding[i, c] = 2 * w + w1
                 dl = (pre - 1.0) ** 2 + pim**2
                 trusted[i, c] = ok and dl < 0.25  # f settled near 1 at ω_max
             if is_rob:
                 ymin_out[i, c] = ymin
                 jmin_out[i, c] = jmin
     return ymin_out, jmin_out, winding, trusted
+
+
+@njit(cache=True, fastmath=False)
+def _cross(are, aim, bre, bim):  # pragma: no cover - compiled
+    """Signed crossing (+1 counter-clockwise) of the negative real axis by a → b."""
+    if (aim > 0) == (bim > 0):
+        return 0
+    x = are - (bre - are) * aim / (bim - aim)
+    if x < 0:
+        return 1 if aim > 0 else -1
+    return 0
 
 
 @njit(cache=True, fastmath=False)

@@ -177,6 +177,8 @@ class DesignEvaluator:
         self.corners = corners
         self.rob_idx = np.array([_row_index(corners, c) for c in rob])
         self.stab_idx = np.array([_row_index(corners, c) for c in stab if np.any(c != 0)], dtype=int)
+        # at the corner Z_eq ≡ 0 there is no feedback: the loop is stable iff open-loop stable
+        self.stab_zero = bool(np.any(np.all(stab == 0, axis=1)))
         self.rob_trivial = bool(np.any(np.all(rob == 0, axis=1)))
 
         omega = robustness_grid.omega()
@@ -270,6 +272,10 @@ class DesignEvaluator:
         # undecided only when no corner already proves instability
         undecided = ~decided.all(axis=1) & ~unstable
         rhp = np.where(decided, z, 0).max(axis=1, initial=0)
+        if self.stab_zero:
+            rhp = np.maximum(rhp, p_ol[:, 0])
+            unstable |= p_ol[:, 0] > 0
+            undecided &= ~unstable
         rho = np.sqrt(rho2)
         stable = (rhp == 0) & ~undecided
         return {

@@ -80,8 +80,7 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
         W, the winding number of f around 0 over the whole Nyquist contour.
     trusted : ndarray of bool, shape (...)
         False where the samples cannot decide W: a chord too close to 0 for
-        the local curvature, f(ε) not on the positive real axis, or
-        f(jω_max) not yet settled near 1 (|L| ≥ 0.5).
+        the local curvature, or f(jω_max) not yet settled near 1 (|L| ≥ 0.5).
     """
     re, im = f.real, f.imag
     up = im > 0
@@ -93,7 +92,11 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
     neg = cross & (x < 0)
     # leaving the upper half-plane across the negative real axis is counter-clockwise
     signed = np.where(up[..., :-1], 1, -1) * neg
-    winding = 2 * signed.sum(axis=-1)
+    # every segment but the first stands twice in the closed image (itself and its
+    # mirror); the first starts on the real axis at f(ε) and is counted with its mirror
+    # explicitly, so that a start on the negative real axis (an odd number of
+    # unstable open-loop poles) gives an odd winding number
+    winding = 2 * signed[..., 1:].sum(axis=-1) + _first_segment(f[..., 0], f[..., 1])
 
     # clearance of each chord from the origin, against the local deviation of
     # the curve from its chords (second differences, ≈ 8× the deviation)
@@ -111,9 +114,22 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
     sec2 = sec.real**2 + sec.imag**2
     trusted = np.all(sec2 <= trust_ratio**2 * np.minimum(clear2[..., :-1], clear2[..., 1:]), axis=-1)
     trusted &= clear2.min(axis=-1) > 0
-    trusted &= re[..., 0] > 0
     trusted &= np.abs(f[..., -1] - 1.0) < 0.5
     return winding.astype(int), trusted
+
+
+def _crossing(a, b):
+    """Signed crossing (+1 counter-clockwise) of the negative real axis by the segment a → b."""
+    up0, up1 = a.imag > 0, b.imag > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a.real - (b.real - a.real) * a.imag / (b.imag - a.imag)
+    return np.where((up0 != up1) & (x < 0), np.where(up0, 1, -1), 0)
+
+
+def _first_segment(f0, f1):
+    """Crossings of f(ε) → f(s_1) and of its mirror conj(f(s_1)) → f(ε)."""
+    f0 = np.asarray(f0).real + 0j  # f(ε) is real: drop rounding in its imaginary part
+    return _crossing(f0, f1) + _crossing(np.conj(f1), f0)
 
 
 def d_decomposition(omega: np.ndarray, phi: np.ndarray, g: np.ndarray) -> np.ndarray:

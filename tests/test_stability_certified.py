@@ -291,10 +291,6 @@ def test_open_loop_unstable_plant(b_f, expect):
         assert e.vector_margin > 0
 
 
-@pytest.mark.xfail(reason="stability.py / _kernels.py: winding_from_samples marks a contour untrusted when "
-                          "f(eps) = 1 + L(eps) < 0, which every stable loop with an odd number of real RHP plant "
-                          "poles has, so such loops are reported marginal, never stable (reported, not fixed here)",
-                   strict=False)
 def test_open_loop_unstable_plant_odd_pole_count():
     """G = 100/(s − 1): one RHP pole; b_F = 20 stabilises (roots checked), f(ε) < 0 on the real axis."""
     pb = _unstable_plant_problem([1.0, -1.0], 20.0, h_num=(200.0,), h_den=(1.0, 200.0))
@@ -341,3 +337,13 @@ def test_zz_summary(capsys):
               f"with a pole outside |s| in [{S_RANGE[0]:.3g}, {S_RANGE[1]:.3g}]; simulation: {STATS['simulated']} "
               f"loops; boundary: {STATS['boundary_points']} points, {STATS['boundary_stable']} reported stable")
     assert STATS["disagreements"] == 0
+
+
+def test_zero_impedance_corner_with_unstable_plant_is_unstable():
+    """At Z_eq ≡ 0 there is no feedback: an open-loop-unstable plant makes that corner unstable."""
+    pb = _unstable_plant_problem([1.0, -3.0, 2.0], 50.0)
+    ev = pb.evaluator("ioac")
+    ev0 = rp.DesignEvaluator(ev.structure, pb.plant, pb.robustness_corners(), np.zeros((1, 3)),
+                             pb.robustness.grid, pb.transparency)
+    r = ev0.evaluate(np.array([[1.0, 50.0]]))
+    assert not r["stable"][0] and not r["marginal"][0] and r["rhp_poles"][0] == 2
