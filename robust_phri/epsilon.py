@@ -9,25 +9,37 @@ For each level ε the design problem
 (g_ij = P(jω_j) Z_eq,i(jω_j); the constraint is |1 + L| ≥ ε multiplied by
 |Z_c|) is solved by a convex-concave procedure (CCP).  At an anchor θ0:
 
-* the left side |Z_c + g| is convex in θ for an affine structure, so its
-  tangent Re(conj(u0)(Z_c + g))/|u0|, u0 = Z_c(θ0) + g, is a global lower
-  bound: replacing it gives an inner (conservative) second-order-cone
-  constraint;
+* the constraint |Z_c + g| ≥ ε|Z_c| says "Z_c outside the disc of centre
+  −g/(1−ε²), radius ε|g|/(1−ε²)"; by default (``constraint="disc"``) it is
+  replaced by the supporting half-plane at the disc point nearest Z_c(θ0), a
+  linear row and the largest convex inner approximation (ε < 1);
+  ``constraint="soc"`` replaces the convex left side |Z_c + g| by its tangent
+  at θ0 instead (an inner second-order cone);
 * log is concave, so C is majorised by Σ_k W_k |Z_c(jω_k; θ)| / |Z_c(jω_k; θ0)|
   / ln b + const, a sum of norms.
 
 Each subproblem is an SOCP solved by Clarabel, called directly through
-:func:`_solve`: the matrices are assembled with numpy in about 0.5 ms, and
-the constraint set changes between solves (screening of near-active points,
-grid refinement), which a fixed-size cvxpy DPP problem would not allow
-without padding.  Only the constraint points with |1 + L| < ``screen`` · ε at
-the anchor enter a subproblem; the rest are checked at its solution.  The true C can only decrease from one
-CCP iterate to the next; iterations stop when its relative change falls
-below ``tol``.  Structures without an affine form (and, on request, affine
-ones: ``method="scp"``) are handled by sequential convex programming: Z_c is
-linearised with :meth:`Structure.jacobian`, a box trust region bounds the
-step, and a step is accepted only when the true C decreases and the true
-constraint holds on the constraint grid.
+:func:`_solve` with matrices assembled by numpy (CSC built directly; the
+affine model on the constraint grid is cached and only extended when the
+grid grows).  The constraint set changes between solves (screening of
+near-active points, grid refinement), so a fixed-size cvxpy DPP problem
+must be padded: measured by ``tests/benchmarks/bench_epsilon.py`` on 97
+subproblems of the foac-0.4 front (23 variables, padded to 207 linear rows
++ 21 SOC(3)), cvxpy with ``cp.Parameter`` built once and re-solved with
+``solver=cp.CLARABEL`` took a median 13.5 ms per subproblem (parameter
+update + solve), the direct call 0.78 ms (load 2.1 on 2 cores), with the
+same solutions to 5e-6; hence no cvxpy backend.  The ``"disc"`` rows are
+about 7× cheaper for Clarabel than ``"soc"``'s cones (0.9 vs 6.3 ms median on
+the same front), hence the default.
+
+Only the constraint points with |1 + L| < ``screen`` · ε at the anchor
+enter a subproblem; the rest are checked at its solution.  The true C can
+only decrease from one CCP iterate to the next; iterations stop when its
+relative change falls below ``tol``.  Structures without an affine form
+(and, on request, affine ones: ``method="scp"``) are handled by sequential
+convex programming: Z_c is linearised with :meth:`Structure.jacobian`, a
+box trust region bounds the step, and a step is accepted only when the true
+C decreases and the true constraint holds on the constraint grid.
 
 The constraint grid is a subset of the evaluator's robustness grid; every
 accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense
@@ -36,7 +48,17 @@ grid, argument-principle stability), and when the verified ρ falls short of
 is solved again.  Because C can have several local minima on ρ = ε (the
 front of foac-0.4 switches branch near ρ ≈ 0.4–0.5), :func:`epsilon_front`
 also descends from the best design of a coarse candidate grid when that
-one is competitive.  Everything here is numerical: no printing, no I/O.
+one is competitive (abandoned as soon as it cannot beat the warm-started
+result).  In the smooth part of the front each level starts from the
+extrapolation of the previous optima along ε, verified by the evaluator
+(:meth:`EpsilonSolver.predict`), which saves about one subproblem per level.
+
+Speed: the ε-front evaluates one to a few designs at a time, for which a
+parallel launch of the evaluator's numba kernels costs far more than the
+work (11 ms vs 0.09 ms per one-design :meth:`DesignEvaluator.evaluate` on a
+loaded 2-core machine), so :func:`epsilon_front` and :func:`solve_level`
+run them on the calling thread (:func:`_one_thread`).  Everything here is
+numerical: no printing, no I/O.
 """
 
 from __future__ import annotations
@@ -171,7 +193,9 @@ class LevelResult:
         ``"max_iterations"`` (verified, but CCP/SCP hit ``max_iter``),
         ``"short"`` (verified ρ < ε − rho_tol even after refinement),
         ``"unstable"`` (verification found the loop unstable),
-        ``"infeasible"`` or ``"solver_error: ..."`` (subproblem failed).
+        ``"infeasible"`` or ``"solver_error: ..."`` (subproblem failed),
+        ``"abandoned"`` (internal: a restart descent that could not beat
+        the warm-started result; never in a front table).
     iterations : int
         Convex subproblems solved for this level (all refinements).
     solve_time_s : float
@@ -233,8 +257,9 @@ class EpsilonSolver:
         and added if violated (so this only affects speed).
     extrapolate : bool
         Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
-    constraint : {"soc", "disc"}
-        Convexification of |Z_c + g| ≥ ε|Z_c|: ``"soc"`` replaces |Z_c + g| by
+    constraint : {"disc", "soc"}
+        Convexification of |Z_c + g| ≥ ε|Z_c| (default ``"disc"``, see the
+        module docstring for the timings): ``"soc"`` replaces |Z_c + g| by
         its tangent at θ0 (a second-order cone); ``"disc"`` writes the
         constraint as "Z_c outside the disc of centre −g/(1−ε²), radius
         ε|g|/(1−ε²)" and keeps the supporting half-plane at the disc point
@@ -914,7 +939,7 @@ def epsilon_front(
         results.append(res)
         if res.ok:
             anchor = res.theta
-        if res is warm and res.status == "optimal" and warm_iterations <= 5:
+        if res is warm and res.status in ("optimal", "refined") and warm_iterations <= 5 * (1 + res.refinements):
             # smooth part of the front: extrapolate the next anchor along it
             trace = (trace + [(float(eps), res.theta)])[-3:]
         else:

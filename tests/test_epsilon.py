@@ -250,3 +250,56 @@ def test_scp_on_non_affine_structure(coarse):
     h = np.asarray(res.cost_history)
     assert np.all(np.diff(h) <= 0.0) and h[-1] < h[0] - 1.0
     assert res.stable and res.vector_margin >= 0.8 - 1e-6
+
+
+def test_internal_cost_is_the_evaluators(coarse):
+    """The CCP's C (cached weights and offset) equals DesignEvaluator's bit for bit."""
+    solver = EpsilonSolver(coarse, SID)
+    theta = np.column_stack([np.linspace(1.0, 40.0, 7), np.linspace(0.5, 90.0, 7)])
+    np.testing.assert_array_equal(solver.costs(theta), solver.ev.transparency_cost(theta))
+
+
+def test_evaluator_threads_restored(coarse):
+    """The front runs the numba kernels on one thread and restores the thread count."""
+    import numba
+
+    n = numba.get_num_threads()
+    seen = []
+    real = eps_mod._solve
+
+    def spy(problem):
+        seen.append(numba.get_num_threads())
+        return real(problem)
+
+    eps_mod._solve = spy
+    try:
+        epsilon_front(coarse, "ioac", levels=[0.8, 0.7])
+    finally:
+        eps_mod._solve = real
+    assert seen and set(seen) == {1}
+    assert numba.get_num_threads() == n
+
+
+def test_predictor_and_restart_abandoning_keep_the_front(coarse):
+    """Predicted anchors and abandoned restarts only save work: against the
+    front without the predictor (every level warm-started from the last
+    optimum) and with a restart tried at every level, C is the same within
+    the CCP tolerance of test_not_worse_than_grid, or lower."""
+    levels = np.linspace(0.9, 0.55, 12)
+    fast = epsilon_front(coarse, SID, levels=levels)
+    slow = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf)
+    assert set(fast["status"]) <= {"optimal", "refined"}
+    c_f, c_s = fast["transparency_cost"].to_numpy(), slow["transparency_cost"].to_numpy()
+    assert np.all(c_f <= c_s + 2e-4 * np.maximum(1.0, np.abs(c_s))), np.c_[levels, c_f, c_s]
+    assert fast["iterations"].sum() <= slow["iterations"].sum()
+
+
+def test_soc_constraint_option(coarse):
+    """constraint="soc" (tangent cone) and the default "disc" (half-plane) reach the same C."""
+    a = EpsilonSolver(coarse, SID, constraint="soc")
+    b = EpsilonSolver(coarse, SID)
+    assert b.constraint == "disc"
+    theta0, _, _ = most_robust_design(a.ev, a.bounds)
+    ra, rb = a.solve_level(0.7, theta0), b.solve_level(0.7, theta0)
+    assert ra.ok and rb.ok
+    assert ra.transparency_cost == pytest.approx(rb.transparency_cost, rel=1e-4)

@@ -73,10 +73,13 @@ def compare_backends(problems, n_max: int = 300) -> None:
 
     probs = problems[:: max(1, len(problems) // n_max)]
     # the cone layout is [nonnegative(n_lin), SOC(3) × n_soc]; n_soc (cost cones)
-    # is fixed, n_lin (box + active constraint rows) varies: pad to the largest
+    # is fixed, n_lin (box + active constraint rows) varies: a fixed-size DPP
+    # problem must be padded.  In favour of cvxpy, pad only to the 90th
+    # percentile of n_lin and compare on the subproblems that fit
     n = probs[0].q.size
     n_soc = len(probs[0].cones) - 1
-    M = max(p.cones[0].dim for p in probs)
+    M = int(np.percentile([p.cones[0].dim for p in probs], 90))
+    probs = [p for p in probs if p.cones[0].dim <= M]
     x = cp.Variable(n)
     q = cp.Parameter(n)
     A_lin, b_lin = cp.Parameter((M, n)), cp.Parameter(M)
