@@ -257,6 +257,10 @@ class EpsilonSolver:
         and added if violated (so this only affects speed).
     extrapolate : bool
         Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
+    track : float
+        The local minima of |1 + L| below ``track`` · ε at each iterate are
+        followed: their fine-grid samples (where the evaluator refines ρ)
+        are added to the constraint grid.
     constraint : {"disc", "soc"}
         Convexification of |Z_c + g| ≥ ε|Z_c| (default ``"disc"``, see the
         module docstring for the timings): ``"soc"`` replaces |Z_c + g| by
@@ -270,7 +274,7 @@ class EpsilonSolver:
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
                  trust_radius: float = 0.05, screen: float = 1.25, extrapolate: bool = True,
-                 constraint: str = "disc") -> None:
+                 constraint: str = "disc", track: float = 1.25) -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
         self.structure = self.spec.structure
@@ -283,7 +287,7 @@ class EpsilonSolver:
             raise ValueError(f"structure {structure_id!r} has no affine form: use method='scp'")
         self.method = method
         self.tol, self.rho_tol, self.max_iter, self.max_refine = tol, rho_tol, max_iter, max_refine
-        self.stride, self.trust_radius, self.screen = stride, trust_radius, screen
+        self.stride, self.trust_radius, self.screen, self.track = stride, trust_radius, screen, track
         self.extrapolate = extrapolate
         if constraint not in ("soc", "disc"):
             raise ValueError(f"constraint must be 'soc' or 'disc', got {constraint!r}")
@@ -296,6 +300,15 @@ class EpsilonSolver:
         # a corner with Z_eq ≡ 0 has |1 + L| ≡ 1: no constraint for ε ≤ 1
         self.rob = rob[np.any(rob != 0, axis=1)]
         self.omega_dense = ev.omega
+        # the evaluator refines ρ on a grid refine_factor times denser (its
+        # samples at every refine_factor-th point are the dense grid's, checked
+        # below); the constraint grid follows the minima on that fine grid
+        self._fine_factor = int(getattr(ev, "refine_factor", 32))
+        fine = ev.robustness_grid.denser(self._fine_factor).omega()
+        aligned = fine.size == (ev.omega.size - 1) * self._fine_factor + 1 and np.allclose(
+            fine[:: self._fine_factor], ev.omega, rtol=1e-12)
+        self._omega_fine = fine if aligned else None
+        self._fine_cache = None  # (g, affine model) on the fine grid, built on first use
         self.g_dense = self._g(1j * self.omega_dense)
         tr = problem.transparency
         self.cost_scale = tr.weights() / math.log(tr.log_base)
@@ -406,11 +419,39 @@ class EpsilonSolver:
         h = lw[1] - lw[0]
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
-        # quantised to h/32 so that the vertices of successive iterates mostly
-        # coincide and the constraint grid grows slowly
-        vertex = np.exp(lw[c] + np.round(np.clip(off, -h, h) * 32 / h) * h / 32)
         near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
+        q = self._fine_factor
+        k = np.round(np.clip(off, -h, h) * q / h).astype(int)
+        if self._omega_fine is not None and c.size:
+            # the smallest fine-grid sample within one coarse step of each
+            # minimum, and its neighbours: where the evaluator's refinement
+            # finds ρ, so that a design feasible on the constraint grid is
+            # rarely short when verified
+            wf = self._omega_fine
+            J = np.clip(c[:, None] * q + np.arange(-q, q + 1)[None, :], 0, wf.size - 1)
+            yf = self._fine_ratio2(theta, r[:, None], J)
+            j = J[np.arange(J.shape[0]), np.argmin(yf, axis=1)]
+            vertex = wf[np.clip(np.concatenate([j - 1, j, j + 1]), 0, wf.size - 1)]
+        else:
+            # quantised so that the vertices of successive iterates mostly
+            # coincide and the constraint grid grows slowly
+            vertex = np.exp(lw[c] + k * h / q)
         return np.unique(np.concatenate([w[near], vertex]))
+
+    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
+        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+        if self._fine_cache is None:
+            s = 1j * self._omega_fine
+            basis = self.structure.affine_basis(s) if self.structure.is_affine else None
+            self._fine_cache = (self._g(s), basis)
+        g, basis = self._fine_cache
+        theta = np.asarray(theta, dtype=float)
+        if basis is not None:
+            z = basis.phi0[idx] + np.tensordot(theta, basis.phi, axes=(0, 0))[idx]
+        else:
+            z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
+        f = 1.0 + g[corner, idx] / z
+        return f.real**2 + f.imag**2
 
     # --------------------------------------------------------- subproblem
     def _model(self, s: np.ndarray, theta0: np.ndarray):
@@ -559,31 +600,75 @@ class EpsilonSolver:
                 return new, self.ratio(new)
             active |= viol | (self.ratio(new) < self.screen * eps_it)
 
+    def _restore(self, theta, eps_target, steps: int = 6):
+        """Move ``theta`` back onto |1 + L| ≥ ``eps_target`` on the constraint grid (affine structures).
+
+        Newton steps on the smallest ratio |1 + L| of the grid along its
+        gradient (exact, from the affine model).  Returns (θ, ratio) or
+        None when ``steps`` steps do not reach the target.
+        """
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        c, B = self._con_model
+        th = theta
+        for _ in range(steps + 1):
+            z = c + B @ th
+            u = z[None, :] + self.g_con
+            r = np.abs(u) / np.abs(z)[None, :]
+            i, j = np.unravel_index(np.argmin(r), r.shape)
+            if r[i, j] >= eps_target:
+                return th, r
+            zj, uj = z[j], u[i, j]
+            # d|u|/dθ = Re(conj(u) B)/|u|, d|z|/dθ = Re(conj(z) B)/|z|
+            grad = (np.real(np.conj(uj) * B[j]) / abs(uj) - r[i, j] * np.real(np.conj(zj) * B[j]) / abs(zj)) / abs(zj)
+            g2 = float(grad @ grad)
+            if not g2 > 0:
+                return None
+            # aim a little above the target: the step is exact only to first order
+            th = np.clip(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo, up)
+        return None
+
     def _extrapolate(self, theta, new, r_new, c_new, eps_it, epsilon):
         """Safeguarded extrapolation of a CCP step along new − theta (speeds up slow CCP).
 
-        Tries theta + 2^k (new − theta), k = 1, 2, ...; a trial is taken only
-        if its true C is lower, the true constraint holds on the constraint
-        grid and the evaluator verifies it stable with ρ ≥ ε − rho_tol (an
-        extrapolated step is not covered by the convex inner approximation,
-        so it might jump over an instability; the argument principle rules
-        that out).  The iterate stays a verified, feasible design and C still
-        decreases monotonically.
+        Tries theta + 2^k (new − theta), k = 1, 2, ...  When ρ = ε is curved
+        the extended step leaves the feasible set: it is then moved back onto
+        the constraint grid's |1 + L| ≥ ε by Newton steps along the gradient
+        of the smallest ratio (:meth:`_restore`), which turns a walk of many
+        short CCP steps along the curved boundary (one constraint sample per
+        step) into a few long ones.  A trial is taken only if its true C is
+        lower than the last one taken, the true constraint holds on the
+        constraint grid and the evaluator verifies it stable with
+        ρ ≥ ε − rho_tol (an extrapolated step is not covered by the convex
+        inner approximation, so it might jump over an instability; the
+        argument principle rules that out).  The trials are verified together
+        in one evaluator call; the longest run of verified trials is kept.
+        The iterate stays a verified, feasible design and C still decreases
+        monotonically.
         """
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
         d = new - theta
-        for k in range(1, 8):
+        trials = []
+        c_last = c_new
+        for k in range(1, 11):
             trial = np.clip(theta + 2.0**k * d, lo, up)
-            c_t = self.cost(trial)
-            if not c_t < c_new:
-                break
             r_t = self.ratio(trial)
             if float(r_t.min(initial=np.inf)) < eps_it - FEAS_TOL:
+                back = self._restore(trial, eps_it) if self.structure.is_affine else None
+                if back is None:
+                    break
+                trial, r_t = back
+            c_t = self.cost(trial)
+            if not c_t < c_last:
                 break
-            v = self.ev.evaluate(trial[None, :])
-            if not (v["stable"][0] and v["vector_margin"][0] >= min(epsilon, eps_it) - self.rho_tol):
-                break
-            new, r_new, c_new = trial, r_t, c_t
+            trials.append((trial, r_t, c_t))
+            c_last = c_t
+        if not trials:
+            return new, r_new, c_new
+        v = self.ev.evaluate(np.array([t[0] for t in trials]))
+        good = v["stable"] & (v["vector_margin"] >= min(epsilon, eps_it) - self.rho_tol)
+        n_ok = int(np.argmin(good)) if not good.all() else good.size
+        if n_ok:
+            new, r_new, c_new = trials[n_ok - 1]
         return new, r_new, c_new
 
     def _iterate(self, theta0, epsilon, beat=None, beat_theta=None):
@@ -630,16 +715,20 @@ class EpsilonSolver:
                     theta, r_theta, c_old = new, r_new, c_new
                     hist.append(c_new)
                     continue
-            if self.method == "ccp" and self.extrapolate:
+            converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            if self.method == "ccp" and self.extrapolate and not converged:
+                # only a step that still makes progress is extended: otherwise
+                # solver round-off, amplified and moved back onto ρ = ε by
+                # _restore, would creep along the boundary instead of stopping
                 new, r_new, c_new = self._extrapolate(theta, new, r_new, c_new, eps_it, epsilon)
             theta = new
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
-            if self.add_frequencies(self.offending_frequencies(theta, self.screen * eps_it)):
+            if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
                 r_new = self.ratio(theta)
             r_theta = r_new
             hist.append(c_new)
-            done = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            done = converged or abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
             if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) or (
                     c_new >= beat and np.allclose(theta, beat_theta, rtol=1e-3, atol=1e-3 * (up - lo)))):
                 self._abandoned = True
@@ -684,7 +773,7 @@ class EpsilonSolver:
         pred = cand[ok[0]]
         # the minima of |1 + L| at the new anchor lie between the grid's
         # samples (the level's tangents must be taken there)
-        self.add_frequencies(self.offending_frequencies(pred, self.screen * epsilon))
+        self.add_frequencies(self.offending_frequencies(pred, self.track * epsilon))
         return pred
 
     def solve_level(self, epsilon: float, theta0) -> LevelResult:
@@ -725,6 +814,11 @@ class EpsilonSolver:
                 res.status = "max_iterations" if maxed else ("refined" if attempt else "optimal")
                 break
             res.status = "short" if res.stable else "unstable"
+            # the minima of |1 + L| at the short design (fine-grid samples at
+            # their vertices) may be missing from the constraint grid: the
+            # last iterate's were never constraints
+            if self.add_frequencies(self.offending_frequencies(theta, self.track * epsilon)):
+                continue
             w_bad = self.offending_frequencies(theta, epsilon)
             z = self.structure.impedance(1j * w_bad, theta)
             exact = float(np.abs(1.0 + self._g(1j * w_bad) / z[None, :]).min(initial=np.inf))
