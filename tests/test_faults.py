@@ -239,3 +239,20 @@ def test_zz_summary(capsys):
               f"CSV files after the kills: {FAULTS.get('kill_files_old', 0)} old, {FAULTS.get('kill_files_new', 0)} new, "
               "0 partial")
     assert FAULTS["results_lost"] == 0
+
+
+def test_stale_temporary_of_a_killed_writer_is_removed(tmp_path):
+    """A temporary left by a dead process is cleaned up by the next write of the same file."""
+    import subprocess
+    import sys
+
+    from robust_phri.files import write_text
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    stale = tmp_path / f".out.csv.{dead}.abc123.tmp"
+    stale.write_text("partial")
+    live = tmp_path / f".out.csv.{__import__('os').getpid()}.def456.tmp"
+    live.write_text("in progress")
+    write_text("a,b\n1,2\n", tmp_path / "out.csv")
+    assert not stale.exists() and live.exists()
+    assert (tmp_path / "out.csv").read_text() == "a,b\n1,2\n"
