@@ -149,6 +149,23 @@ class ConicProblem:
     cones: list
 
 
+@functools.lru_cache(maxsize=None)
+def _settings() -> clarabel.DefaultSettings:
+    """Clarabel settings, made once (Clarabel copies them into each solver)."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    # C is only needed to a relative 1e-6 (the CCP stopping rule): 1e-7 gaps
+    # save a few interior-point iterations over Clarabel's default 1e-8
+    settings.tol_gap_abs = settings.tol_gap_rel = 1e-7
+    return settings
+
+
+@functools.lru_cache(maxsize=8)
+def _zero_p(n: int) -> sp.csc_matrix:
+    """The zero quadratic term (the subproblems are linear-conic)."""
+    return sp.csc_matrix((n, n))
+
+
 def _solve(problem: ConicProblem) -> np.ndarray:
     """Solve one SOCP with Clarabel and return x.
 
@@ -160,13 +177,7 @@ def _solve(problem: ConicProblem) -> np.ndarray:
         ``"infeasible"`` or ``"solver_error: <Clarabel status>"``.
     """
     n = problem.q.size
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    # C is only needed to a relative 1e-6 (the CCP stopping rule): 1e-7 gaps
-    # save a few interior-point iterations over Clarabel's default 1e-8
-    settings.tol_gap_abs = settings.tol_gap_rel = 1e-7
-    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), problem.q, problem.A, problem.b,
-                                    problem.cones, settings)
+    solver = clarabel.DefaultSolver(_zero_p(n), problem.q, problem.A, problem.b, problem.cones, _settings())
     sol = solver.solve()
     if sol.status in _OK:
         return np.asarray(sol.x, dtype=float)
@@ -273,7 +284,7 @@ class EpsilonSolver:
 
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
-                 trust_radius: float = 0.05, screen: float = 1.25, extrapolate: bool = True,
+                 trust_radius: float = 0.05, screen: float = 1.05, extrapolate: bool = True,
                  constraint: str = "disc", track: float = 1.25) -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
@@ -447,7 +458,9 @@ class EpsilonSolver:
         g, basis = self._fine_cache
         theta = np.asarray(theta, dtype=float)
         if basis is not None:
-            z = basis.phi0[idx] + np.tensordot(theta, basis.phi, axes=(0, 0))[idx]
+            # only the samples asked for (a product over the whole fine grid
+            # would cost more than everything else here)
+            z = basis.phi0[idx] + sum(t * basis.phi[k][idx] for k, t in enumerate(theta))
         else:
             z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
         f = 1.0 + g[corner, idx] / z
@@ -815,9 +828,11 @@ class EpsilonSolver:
                 break
             res.status = "short" if res.stable else "unstable"
             # the minima of |1 + L| at the short design (fine-grid samples at
-            # their vertices) may be missing from the constraint grid: the
-            # last iterate's were never constraints
-            if self.add_frequencies(self.offending_frequencies(theta, self.track * epsilon)):
+            # their vertices) may be missing from the constraint grid, or were
+            # added only after the last subproblem: then the grid, not ε, is
+            # what needs refining
+            self.add_frequencies(self.offending_frequencies(theta, self.track * epsilon))
+            if float(self.ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL:
                 continue
             w_bad = self.offending_frequencies(theta, epsilon)
             z = self.structure.impedance(1j * w_bad, theta)
