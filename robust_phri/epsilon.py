@@ -320,6 +320,10 @@ class EpsilonSolver:
             fine[:: self._fine_factor], ev.omega, rtol=1e-12)
         self._omega_fine = fine if aligned else None
         self._fine_cache = None  # (g, affine model) on the fine grid, built on first use
+        self._dense_basis = self.structure.affine_basis(1j * self.omega_dense) if self.structure.is_affine else None
+        # evaluator results of the designs verified last (extrapolation trials),
+        # reused when one of them is the level's result: the same call's numbers
+        self._verified: dict = {}
         self.g_dense = self._g(1j * self.omega_dense)
         tr = problem.transparency
         self.cost_scale = tr.weights() / math.log(tr.log_base)
@@ -402,7 +406,12 @@ class EpsilonSolver:
 
     def dense_ratio(self, theta) -> np.ndarray:
         """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega)."""
-        z = self.structure.impedance(1j * self.omega_dense, np.asarray(theta, dtype=float))
+        theta = np.asarray(theta, dtype=float)
+        if self._dense_basis is not None:
+            b = self._dense_basis
+            z = b.phi0 + theta @ b.phi
+        else:
+            z = self.structure.impedance(1j * self.omega_dense, theta)
         return np.abs(1.0 + self.g_dense / z[None, :])
 
     def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
@@ -678,6 +687,7 @@ class EpsilonSolver:
         if not trials:
             return new, r_new, c_new
         v = self.ev.evaluate(np.array([t[0] for t in trials]))
+        self._verified = {t[0].tobytes(): {k: a[i : i + 1] for k, a in v.items()} for i, t in enumerate(trials)}
         good = v["stable"] & (v["vector_margin"] >= min(epsilon, eps_it) - self.rho_tol)
         n_ok = int(np.argmin(good)) if not good.all() else good.size
         if n_ok:
@@ -817,7 +827,7 @@ class EpsilonSolver:
             if self._abandoned:
                 res.status, res.cost_history = "abandoned", hist
                 break
-            r = self.ev.evaluate(theta[None, :])
+            r = self._verified.get(theta.tobytes()) or self.ev.evaluate(theta[None, :])
             res.theta, res.cost_history = theta, hist
             res.transparency_cost = float(r["transparency_cost"][0])
             res.vector_margin = float(r["vector_margin"][0])
@@ -932,6 +942,7 @@ def epsilon_front(
     method: str = "auto",
     restarts: bool = True,
     restart_window: float = 0.05,
+    restart_every: int = 4,
     predict: bool = True,
     **options,
 ) -> pd.DataFrame:
@@ -970,6 +981,13 @@ def epsilon_front(
     restart_window : float
         The restart is tried only when the candidate's C is within
         ``restart_window`` · max(1, |C|) of the warm-started result [-].
+    restart_every : int
+        Where the front is smooth (the warm-started level converged in at
+        most five subproblems without refinement) the restart is tried only
+        at every ``restart_every``-th level (and at the last); at the other
+        levels always.  When a restart wins by more than 1e-4 · max(1, |C|)
+        (a branch switch, not CCP stopping noise) the deferred levels since
+        the previous restart are tried too.  ``1``: at every level.
     predict : bool
         Warm-start each level from the polynomial extrapolation in ε of the
         last (up to three) verified designs when the evaluator verifies it
@@ -1019,32 +1037,55 @@ def epsilon_front(
         c_ok = cand["stable"]
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
     anchor = theta_start
+    lost: set[int] = set()
     results = []
     trace: list[tuple[float, np.ndarray]] = []  # (ε, θ) of the last consecutive verified levels
+    def restart(eps: float, res: LevelResult) -> LevelResult:
+        """The better of ``res`` and a descent from the best candidate with ρ ≥ ε."""
+        feas = np.flatnonzero(c_rho >= eps)
+        if not feas.size:
+            return res
+        k2 = int(feas[np.argmin(c_cost[feas])])
+        t2 = c_theta[k2]
+        # a candidate whose descent already lost at a higher level leads
+        # into the warm-started branch (or a worse one): not again
+        near = (res.ok and np.allclose(t2, res.theta, rtol=0.05, atol=0.0)) or k2 in lost
+        # a candidate much worse than the warm-started result is not
+        # near a competitive local minimum: skip it (saves half the time)
+        close = c_cost[feas].min() <= res.transparency_cost + restart_window * max(1.0, abs(res.transparency_cost))
+        if near or (res.ok and not close):
+            return res
+        # C has several local minima along ρ = ε (the front switches
+        # branches); also descend from the best candidate, keep the better;
+        # abandoned early when it cannot beat the warm-started result
+        alt = solver._solve_level(eps, t2, res if res.ok else None)
+        alt.iterations += res.iterations
+        alt.solve_time_s += res.solve_time_s
+        if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
+            return alt
+        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
+        if res.ok:
+            lost.add(k2)
+        return res
+
+    pending: list[int] = []  # smooth levels whose restart was deferred
     for i, eps in enumerate(levels):
         if predict:
             anchor = solver.predict(trace, float(eps), anchor)
         res = warm = solver.solve_level(float(eps), anchor)
         warm_iterations = warm.iterations
-        if restarts:
-            feas = np.flatnonzero(c_rho >= eps)
-            if feas.size:
-                t2 = c_theta[feas[np.argmin(c_cost[feas])]]
-                near = np.allclose(t2, anchor, rtol=0.05, atol=0.0)
-                # a candidate much worse than the warm-started result is not
-                # near a competitive local minimum: skip it (saves half the time)
-                close = c_cost[feas].min() <= res.transparency_cost + restart_window * max(1.0, abs(res.transparency_cost))
-                if not near and (not res.ok or close):
-                    # C has several local minima along ρ = ε (the front switches
-                    # branches); also descend from the best candidate, keep the better
-                    # abandoned early when it cannot beat the warm-started result
-                    alt = solver._solve_level(float(eps), t2, res if res.ok else None)
-                    alt.iterations += res.iterations
-                    alt.solve_time_s += res.solve_time_s
-                    if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
-                        res = alt
-                    else:
-                        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
+        smooth = warm.status == "optimal" and warm_iterations <= 5
+        if restarts and (not smooth or len(pending) + 1 >= restart_every or i == levels.size - 1):
+            res = restart(float(eps), res)
+            if res is not warm and warm.ok and (
+                    warm.transparency_cost - res.transparency_cost > 1e-4 * max(1.0, abs(warm.transparency_cost))):
+                # another branch won by more than the CCP's stopping noise: it
+                # may have been lower at the deferred levels too
+                for j in pending:
+                    results[j] = restart(float(levels[j]), results[j])
+            pending = []
+        elif restarts:
+            pending.append(i)
         results.append(res)
         if res.ok:
             anchor = res.theta

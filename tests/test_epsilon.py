@@ -281,13 +281,13 @@ def test_evaluator_threads_restored(coarse):
 
 
 def test_predictor_and_restart_abandoning_keep_the_front(coarse):
-    """Predicted anchors and abandoned restarts only save work: against the
-    front without the predictor (every level warm-started from the last
-    optimum) and with a restart tried at every level, C is the same within
-    the CCP tolerance of test_not_worse_than_grid, or lower."""
-    levels = np.linspace(0.9, 0.55, 12)
+    """Predicted anchors, deferred and abandoned restarts only save work:
+    against the front without the predictor (every level warm-started from
+    the last optimum) and with a restart tried at every level, C is the same
+    within the CCP tolerance of test_not_worse_than_grid, or lower."""
+    levels = np.linspace(0.9, 0.4, 16)
     fast = epsilon_front(coarse, SID, levels=levels)
-    slow = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf)
+    slow = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1)
     assert set(fast["status"]) <= {"optimal", "refined"}
     c_f, c_s = fast["transparency_cost"].to_numpy(), slow["transparency_cost"].to_numpy()
     assert np.all(c_f <= c_s + 2e-4 * np.maximum(1.0, np.abs(c_s))), np.c_[levels, c_f, c_s]
