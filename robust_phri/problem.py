@@ -84,7 +84,11 @@ class RobustnessSettings:
     grid : FrequencyGrid
         Frequency grid of ρ and of the argument principle.
     worst_case : str
-        ``"corners"`` (the paper's conservative ρ).
+        ``"corners"`` (the paper's conservative ρ at the four (m_eq, b_eq)
+        corners, stability at the scenario corners) or ``"box"`` (the exact
+        minimum of |1 + L| over the whole (m_eq, b_eq) box at ``k_eq``, and
+        stability of every member of the stability scenarios' boxes, m_eq,
+        b_eq and k_eq all in their ranges, by zero exclusion).
     """
 
     scenario: str
@@ -111,6 +115,8 @@ class Problem:
     structures: Mapping[str, StructureSpec]
     path: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    #: [simulation] table (robust_phri.simulate.SimulationSettings), None when absent
+    simulation: Any = field(default=None, repr=False, compare=False)
 
     def robustness_corners(self) -> np.ndarray:
         """(m_eq, b_eq, k_eq) corners over which ρ is minimised, shape (n, 3)."""
@@ -151,11 +157,19 @@ class Problem:
             self.stability_corners(stability_scenarios),
             self.robustness.grid,
             self.transparency,
+            worst_case=self.robustness.worst_case,
+            robustness_box=self.robustness_box(),
+            stability_boxes=[self.scenarios[s] for s in (stability_scenarios or self.stability_scenarios)],
         )
+
+    def robustness_box(self) -> ImpedanceBounds:
+        """The (m_eq, b_eq) box of the robustness scenario at stiffness k_eq (``worst_case="box"``)."""
+        k = self.robustness.k_eq
+        return self.scenarios[self.robustness.scenario].with_stiffness(k, k)
 
 
 # ---------------------------------------------------------------- parsing
-_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report"}
+_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation"}
 
 #: Largest magnitude of a physical quantity in a problem file (masses, dampings,
 #: stiffnesses, parameter bounds, settings): far beyond any pHRI loop, and small
@@ -347,8 +361,8 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     rk = cx.number(rob_t["k_eq"], "robustness.k_eq", lo=0.0)
     grid = _grid(cx, rob_t, "robustness", 0.01, 1000.0, 100)
     worst = rob_t.get("worst_case", "corners")
-    if worst != "corners" or not isinstance(worst, str):
-        cx.fail("robustness.worst_case", "must be 'corners'", worst)
+    if not isinstance(worst, str) or worst not in ("corners", "box"):
+        cx.fail("robustness.worst_case", "must be 'corners' or 'box'", worst)
     robustness = RobustnessSettings(rs, rk, grid, worst)
 
     stab_t = cx.table(data.get("stability", {"scenarios": [rs]}), "stability", {"scenarios"})
@@ -399,6 +413,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         cx.fail("structures", "must be a table with at least one structure", st_t)
     probe_s = _probe_points(grid)
     structures = {sid: _structure(cx, sid, st, probe_s) for sid, st in st_t.items()}
+    simulation = _simulation(cx, data["simulation"], scenarios, structures, plant) if "simulation" in data else None
 
     return Problem(
         name=name,
@@ -415,6 +430,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         structures=structures,
         path=source,
         raw=dict(data),
+        simulation=simulation,
     )
 
 
@@ -621,3 +637,77 @@ def _probe_impedance(cx: _Ctx, path: str, stype: str, struct: Structure, params:
     if len(params) <= 6:
         for corner in itertools.product(*zip(lo, hi)):
             check(np.array(corner, dtype=float), path, {p.name: float(v) for p, v in zip(params, corner)})
+
+
+#: Largest number of time steps of a simulated trial (duration / dt).
+MAX_SIM_STEPS = 5_000_000
+
+
+def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], structures: Mapping[str, StructureSpec],
+                plant: Plant):
+    """[simulation]: the virtual experiment of :mod:`robust_phri.simulate` (paper Sec. IV)."""
+    from .simulate import SimulationDesign, SimulationSettings, admittance_form
+
+    d = SimulationSettings()
+    keys = {"k1", "k2", "engage_mm", "target_mm", "speed_mm_s", "hold_s", "dt", "m_h", "b_h", "k_h",
+            "feedforward", "gl_memory_s", "diverge_m", "human_scenario", "designs"}
+    t = cx.table(t, "simulation", set(), keys)
+
+    def num(k, **kw):
+        return cx.number(t.get(k, getattr(d, k)), f"simulation.{k}", **kw)
+
+    k1 = num("k1", lo=0.0, lo_open=True)
+    k2 = num("k2", lo=0.0)
+    target = num("target_mm", lo=0.0, lo_open=True)
+    engage = num("engage_mm", lo=0.0)
+    speed = num("speed_mm_s", lo=0.0, lo_open=True)
+    hold = num("hold_s", lo=0.0, lo_open=True)
+    dt = num("dt", lo=0.0, lo_open=True, hi=0.1)
+    if hold < 4 * dt:
+        cx.fail("simulation.hold_s", f"must span at least 4 steps of dt = {dt:g} s", hold)
+    steps = (target / speed + hold) / dt
+    if steps > MAX_SIM_STEPS:
+        cx.fail("simulation.dt", f"gives {steps:.3g} time steps (at most {MAX_SIM_STEPS})", dt)
+    delay = plant.G.delay + plant.H.delay
+    if abs(round(delay / dt) * dt - delay) > 1e-9 * max(delay, dt):
+        cx.fail("simulation.dt", f"must divide the plant dead time {delay:g} s (G + H) for an exact delay buffer", dt)
+    memory = num("gl_memory_s", lo=dt)
+    diverge = num("diverge_m", lo=0.0, lo_open=True)
+    if diverge <= target * 1e-3:
+        cx.fail("simulation.diverge_m", f"must be > target_mm = {target:g} mm", diverge)
+    ff = t.get("feedforward", d.feedforward)
+    if not isinstance(ff, bool):
+        cx.fail("simulation.feedforward", "must be true or false", ff)
+    hs = t.get("human_scenario", d.human_scenario)
+    if not isinstance(hs, str) or hs not in scenarios:
+        cx.fail("simulation.human_scenario", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", hs)
+    box = scenarios[hs]
+    human = {}
+    for k, (lo, hi) in (("m_h", box.m_eq), ("b_h", box.b_eq), ("k_h", box.k_eq)):
+        v = num(k, lo=0.0)
+        if not lo <= v <= hi:
+            cx.fail(f"simulation.{k}", f"must lie within the {hs} bounds [{lo:g}, {hi:g}]", v)
+        human[k] = v
+    designs_t = t.get("designs", [])
+    if not isinstance(designs_t, list):
+        cx.fail("simulation.designs", "must be a list of tables {structure = ..., <parameters>}", designs_t)
+    designs = []
+    for i, dd in enumerate(designs_t):
+        p = f"simulation.designs[{i}]"
+        if not isinstance(dd, Mapping):
+            cx.fail(p, "must be a table", dd)
+        sid = dd.get("structure")
+        if not isinstance(sid, str) or sid not in structures:
+            cx.fail(f"{p}.structure", f"unknown structure; defined: {', '.join(structures)}", sid)
+        spec = structures[sid]
+        dd = cx.table(dd, p, {"structure", *spec.param_names}, {"label"})
+        label = cx.text(dd.get("label", ""), f"{p}.label")
+        params = {n: cx.number(dd[n], f"{p}.{n}") for n in spec.param_names}
+        try:
+            admittance_form(spec, params)
+        except (ValueError, KeyError) as exc:
+            cx.fail(f"{p}.structure", str(exc), sid)
+        designs.append(SimulationDesign(sid, params, label))
+    return SimulationSettings(k1=k1, k2=k2, engage_mm=engage, target_mm=target, speed_mm_s=speed, hold_s=hold, dt=dt,
+                              feedforward=ff, gl_memory_s=memory, diverge_m=diverge, human_scenario=hs,
+                              designs=tuple(designs), **human)

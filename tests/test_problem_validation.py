@@ -29,7 +29,7 @@ from conftest import PAPER, paper_dict
 
 SOURCE = "mutated.toml"
 TOP = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum",
-       "structures", "report"}
+       "structures", "report", "simulation"}
 #: outcome counts of the property test (printed by test_zz_summary)
 OUTCOMES: Counter = Counter()
 EXAMPLES = 500
@@ -323,6 +323,7 @@ def test_paper_problem_and_edge_values_load():
     """Valid edge cases are accepted: equal bounds, an open-loop unstable plant, α near 2, a log grid."""
     d = paper_dict()
     d["scenarios"]["S1"]["m_eq"] = [5.0, 5.0]
+    d["simulation"]["m_h"] = 5.0  # the human arm stays inside the S1 box
     d["plant"]["H"]["den"] = [1.0, -1.0]  # RHP pole outside the indentation: counted by the test
     d["structures"]["foac-0.7"]["alpha"] = 1.99
     d["structures"]["ioac"]["b_F"] = {"lower": 0.1, "upper": 100.0, "step": 2.0, "spacing": "log"}
