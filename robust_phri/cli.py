@@ -217,6 +217,27 @@ def cmd_select(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_simulate(args) -> int:
+    from .files import write_csv
+    from .simulate import METRIC_UNITS, simulate
+
+    problem = load_problem(args.problem)
+    res = simulate(problem, args.structure, _parse_params(args.param))
+    if args.out:
+        write_csv(res.data, Path(args.out) / "simulation.csv")
+    m = {k: (None if not math.isfinite(v) else float(v)) for k, v in res.metrics.items()}
+    if args.json:
+        print(json.dumps(m))
+    else:
+        for k, v in res.metrics.items():
+            print(f"{k:<18} {_fmt(v)}   [{METRIC_UNITS[k]}]")
+    if res.diverged:
+        t_end = float(res.data["t"][res.data["x"].notna()].iloc[-1]) if res.data["x"].notna().any() else 0.0
+        print(f"robust-phri: simulate: diverged (|x| > {res.settings.diverge_m:g} m) at t = {t_end:.4g} s", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_front(args) -> int:
     from .files import write_csv
 
@@ -307,6 +328,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--minimize", choices=["transparency_cost"], help="minimise C")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_select)
+
+    s = sub.add_parser("simulate", help="virtual experiment: the two-stage spring task in the time domain")
+    s.add_argument("problem")
+    s.add_argument("--structure", required=True)
+    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    s.add_argument("--out", help="folder for the time series (simulation.csv)")
+    s.set_defaults(func=cmd_simulate)
     return p
 
 
