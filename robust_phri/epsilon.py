@@ -23,14 +23,15 @@ Each subproblem is an SOCP solved by Clarabel, called directly through
 affine model on the constraint grid is cached and only extended when the
 grid grows).  The constraint set changes between solves (screening of
 near-active points, grid refinement), so a fixed-size cvxpy DPP problem
-must be padded: measured by ``tests/benchmarks/bench_epsilon.py`` on 97
-subproblems of the foac-0.4 front (23 variables, padded to 207 linear rows
-+ 21 SOC(3)), cvxpy with ``cp.Parameter`` built once and re-solved with
-``solver=cp.CLARABEL`` took a median 13.5 ms per subproblem (parameter
-update + solve), the direct call 0.78 ms (load 2.1 on 2 cores), with the
-same solutions to 5e-6; hence no cvxpy backend.  The ``"disc"`` rows are
-about 7× cheaper for Clarabel than ``"soc"``'s cones (0.9 vs 6.3 ms median on
-the same front), hence the default.
+must be padded: measured by ``tests/benchmarks/bench_epsilon.py`` on 298
+subproblems of the foac-0.4 front (23 variables, padded to 182 linear rows
++ 21 SOC(3)), cvxpy with ``cp.Parameter`` built once (DPP) and re-solved
+with ``solver=cp.CLARABEL`` took a median 15.2 ms per subproblem
+(parameter update + solve), the direct call 0.75 ms (load 3.1 on 2 cores),
+with the same solutions to 2e-6; hence no cvxpy backend.  The ``"disc"``
+rows are cheaper for Clarabel than ``"soc"``'s cones (median 0.74 vs
+2.15 ms per subproblem on the same 100-level front, 1.5 vs 2.6 s in all),
+hence the default.
 
 Only the constraint points with |1 + L| < ``screen`` · ε at the anchor
 enter a subproblem; the rest are checked at its solution.  The true C can
@@ -52,6 +53,12 @@ one is competitive (abandoned as soon as it cannot beat the warm-started
 result).  In the smooth part of the front each level starts from the
 extrapolation of the previous optima along ε, verified by the evaluator
 (:meth:`EpsilonSolver.predict`), which saves about one subproblem per level.
+
+Where ρ = ε is curved, CCP steps walk along it one constraint sample at a
+time; :meth:`EpsilonSolver._extrapolate` extends such steps and moves them
+back onto the constraint grid's ρ ≥ ε by Newton steps (verified by the
+evaluator), and the constraint grid follows each minimum of |1 + L| on the
+evaluator's fine refinement grid, so that verified designs are rarely short.
 
 Speed: the ε-front evaluates one to a few designs at a time, for which a
 parallel launch of the evaluator's numba kernels costs far more than the
