@@ -1000,6 +1000,9 @@ def write_report(
         if name in figs:
             doc.fig(f"figures/{name}.png", figs[name][1])
 
+    # virtual experiment (paper Sec. IV): designs of [simulation].designs, else the last rule's grid selection
+    _write_virtual_experiment(doc, problem, out, {r: s["grid"] for r, s in selections.items()})
+
     # reproduction
     if published is not None:
         doc.h(2, "Reproduction of the published numbers")
@@ -1030,3 +1033,158 @@ def write_report(
     write_text(doc.markdown(), out / "report.md")
     write_text(doc.html(out, f"Comparison report: {problem.title}"), out / "report.html")
     return out / "report.md"
+
+
+# ------------------------------------------------------------------ virtual experiment
+def _experiment_designs(problem: Problem, selections: Mapping[str, pd.DataFrame] | None):
+    """The designs of ``[simulation].designs``, else those the last selection rule picks on the grid fronts."""
+    from .simulate import SimulationDesign, admittance_form
+
+    sim = problem.simulation
+    if sim is not None and sim.designs:
+        return list(sim.designs)
+    out = []
+    if selections:
+        t = list(selections.values())[-1]
+        for _, row in t.iterrows():
+            sid = row["structure"]
+            spec = problem.structures[sid]
+            params = {n: float(row[n]) for n in spec.param_names}
+            if not all(math.isfinite(v) for v in params.values()):
+                continue
+            try:
+                admittance_form(spec, params)
+            except (ValueError, KeyError):
+                continue
+            out.append(SimulationDesign(sid, params, _label(problem, sid)))
+    return out
+
+
+def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] | None = None
+                       ) -> tuple[pd.DataFrame, dict[str, tuple[Any, str, dict[str, pd.DataFrame]]]]:
+    """Simulate the two-stage spring task (paper Sec. IV) for the designs to compare.
+
+    Parameters
+    ----------
+    problem : Problem
+        With a ``[simulation]`` table.
+    selections : mapping, optional
+        Rule → grid selection table; used when ``[simulation].designs`` is empty.
+
+    Returns
+    -------
+    table : DataFrame
+        One row per design: ``design``, ``structure``, ``alpha``, the parameters, ``vector_margin``,
+        ``transparency_cost``, ``diverged`` and the metrics of :data:`robust_phri.simulate.METRIC_KEYS`
+        (SI units: N, J, m).
+    figures : dict
+        ``"experiment_time_series"`` → (Figure of F_int(t) and E_int(t), caption, {csv name → data}).
+    """
+    import matplotlib.pyplot as plt
+
+    from .scan import evaluate
+    from .simulate import METRIC_KEYS, admittance_form, simulate
+
+    designs = _experiment_designs(problem, selections)
+    rows, series = [], {}
+    for d in designs:
+        spec = problem.structure(d.structure)
+        label = d.label or f"{_label(problem, d.structure)} {'/'.join(f'{v:g}' for v in d.params.values())}"
+        alpha = admittance_form(spec, d.params)[0]
+        e = evaluate(problem, d.structure, d.params)
+        r = simulate(problem, d.structure, d.params)
+        rows.append({"design": label, "structure": d.structure, "alpha": alpha, **d.params,
+                     "vector_margin": e.vector_margin, "transparency_cost": e.transparency_cost,
+                     "diverged": r.diverged, **r.metrics})
+        series[label] = r.data
+    table = pd.DataFrame(rows, columns=None if rows else ["design", "structure", "alpha", *METRIC_KEYS])
+    figs: dict[str, tuple[Any, str, dict]] = {}
+    if series:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+        step = max(1, int(round(0.005 / problem.simulation.dt)))  # the CSV and the plot at 5 ms
+        data = None
+        for label, df in series.items():
+            sub = df.iloc[::step]
+            axes[0].plot(sub["t"], sub["F_int"], label=label, lw=1.0)
+            axes[1].plot(sub["t"], sub["E_int"], label=label, lw=1.2)
+            cols = sub[["t", "F_int", "E_int"]].rename(columns={"F_int": f"F_int {label}", "E_int": f"E_int {label}"})
+            data = cols if data is None else data.merge(cols, on="t")
+        ramp = problem.simulation.ramp_s
+        for ax, yl in zip(axes, ("F_int [N]", "E_int [J]")):
+            ax.axvline(ramp, color="0.5", ls=":", lw=0.8)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(yl)
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=8)
+        fig.tight_layout()
+        cap = ("Virtual experiment: interaction force F_int(t) and energy E_int(t) = ∫ F_int v dt of the compared "
+               f"designs; the dotted line ends the ramp phase (t = {ramp:g} s).")
+        figs["experiment_time_series"] = (fig, cap, {"experiment_time_series": data})
+    return table, figs
+
+
+def virtual_experiment_verdicts(table: pd.DataFrame) -> list[str]:
+    """Whether the simulation orders the designs as the paper's experiment does.
+
+    The paper (Sec. IV-D): the ramp-phase interaction force and the energy E_int decrease as the integration
+    order α is lowered (FOAC 0.4 least); the hold-phase oscillation amplitudes do not differ significantly.
+    """
+    ok = table[~table["diverged"].astype(bool)] if len(table) else table
+    if len(ok) < 2:
+        return ["fewer than two designs simulated without divergence: no ordering to compare"]
+    lines = []
+    by_alpha = ok.sort_values("alpha", ascending=False)
+    for key, what in (("F_int_ramp_mean", "ramp-phase mean |F_int|"), ("E_int_total", "total energy E_int")):
+        vals = by_alpha[key].to_numpy()
+        mono = bool(np.all(np.diff(vals) < 0))
+        least = ok.loc[ok[key].idxmin(), "design"]
+        order = " > ".join(f"{d} {v:.4g}" for d, v in zip(by_alpha["design"], vals))
+        lines.append(f"{what}: {order}; least: {least}. "
+                     + ("**Agrees** with the paper (decreases as α is lowered; the lowest α needs the least)."
+                        if mono else "**Does not agree** with the paper's ordering (decreasing with α)."))
+    for key in ("A_F_int", "A_F_h", "A_P"):
+        v = ok[key].to_numpy(dtype=float)
+        lines.append(f"hold-phase {key}: max/min over the designs = {np.max(v) / np.min(v):.3g} "
+                     "(the paper found no significant difference).")
+    div = table[table["diverged"].astype(bool)]["design"].tolist() if len(table) else []
+    if div:
+        lines.append(f"diverged (unstable in the task): {', '.join(div)}")
+    return lines
+
+
+def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selections: Mapping[str, pd.DataFrame]) -> None:
+    """The report section of the virtual experiment (nothing when the problem has no [simulation] table)."""
+    import matplotlib.pyplot as plt
+
+    from .simulate import METRIC_UNITS
+
+    sim = problem.simulation
+    if sim is None:
+        return
+    table, figs = virtual_experiment(problem, selections)
+    doc.h(2, "Virtual experiment (paper Sec. IV)")
+    doc.p(f"Time-domain simulation of the two-stage spring task: spring 1 k1 = {sim.k1:g} N/m from x = 0, spring 2 "
+          f"k2 = {sim.k2:g} N/m beyond {sim.engage_mm:g} mm; the cursor ramps at {sim.speed_mm_s:g} mm/s to "
+          f"{sim.target_mm:g} mm (ramp phase, {sim.ramp_s:g} s), then holds for {sim.hold_s:g} s. Loop of Fig. 1: "
+          "F_int = F_h − F_e → H → Y → v_ref → G e^(−Ts) → v, x = ∫v. Human model (an assumption; the paper has none): "
+          f"F_h = {'F_e(x_ref) + ' if sim.feedforward else ''}k_h (x_ref − x) + b_h (v_c − v) − m_h a with "
+          f"m_h = {sim.m_h:g} kg, b_h = {sim.b_h:g} N s/m, k_h = {sim.k_h:g} N/m (inside the {sim.human_scenario} "
+          f"bounds), so k_eq = {sim.k_h + sim.k1:g} … {sim.k_h + sim.k1 + sim.k2:g} N/m. Numerics: step "
+          f"dt = {sim.dt:g} s, plant dead time as an exact delay buffer, G and H discretised exactly (zero-order hold), "
+          f"s^α by Grünwald–Letnikov with {sim.gl_memory_s:g} s of memory (full memory for the "
+          f"{sim.duration_s:g} s trial). Metrics as the paper defines them: means of |F_int|, |F_h| over the ramp, "
+          "E_int and W_h = ∫ F_h v dt over the trial, FFT peak amplitudes (mean removed) in the hold phase. Units: "
+          + ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items()) + ".")
+    if not len(table):
+        doc.p("No designs to simulate (neither `[simulation].designs` nor a selection).")
+        return
+    doc.items(virtual_experiment_verdicts(table))
+    doc.table(table, "data/virtual_experiment.csv")
+    write_csv(table, out / "data" / "virtual_experiment.csv")
+    for name, (fig, cap, data) in figs.items():
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / "figures" / f"{name}.png", dpi=110)
+        plt.close(fig)
+        for dn, df in data.items():
+            write_csv(df, out / "data" / f"{dn}.csv")
+        doc.fig(f"figures/{name}.png", cap)

@@ -20,6 +20,7 @@ from conftest import ROOT, paper_dict
 def small_problem(tmp_path, levels: int = 6):
     d = copy.deepcopy(paper_dict())
     d["structures"] = {k: d["structures"][k] for k in ("ioac", "foac-0.4")}
+    d["simulation"]["designs"] = [x for x in d["simulation"]["designs"] if x["structure"] in d["structures"]]
     for st in d["structures"].values():
         st["m_F"]["step"] = 5.0
         st["b_F"]["step"] = 25.0
@@ -125,6 +126,22 @@ def test_report_reproduction_and_selection_sections(report):
     # a rule with nothing feasible names the constraint
     empty = sel[sel["vector_margin"].isna()]
     assert all("left no design" in n for n in empty["note"])
+
+
+def test_report_virtual_experiment_section(report):
+    """The [simulation] designs (here IOAC 3.2/90 and FOAC 0.4 15.4/49) side by side, with the paper's ordering."""
+    path, _ = report
+    text = path.read_text()
+    assert "## Virtual experiment (paper Sec. IV)" in text
+    assert "figures/experiment_time_series.png" in text
+    ve = pd.read_csv(path.parent / "data" / "virtual_experiment.csv")
+    assert list(ve["design"]) == ["IOAC 3.2/90", "FOAC 0.4 15.4/49"]
+    assert {"F_int_ramp_mean", "F_h_ramp_mean", "E_int_total", "W_h", "A_F_int", "A_F_h", "A_P"} <= set(ve.columns)
+    assert not ve["diverged"].any()
+    assert ve["F_int_ramp_mean"].iloc[1] < ve["F_int_ramp_mean"].iloc[0]
+    assert text.count("**Agrees** with the paper") == 2
+    ts = pd.read_csv(path.parent / "data" / "experiment_time_series.csv")
+    assert list(ts.columns) == ["t", "F_int IOAC 3.2/90", "E_int IOAC 3.2/90", "F_int FOAC 0.4 15.4/49", "E_int FOAC 0.4 15.4/49"]
 
 
 @pytest.mark.parametrize("key,value,needle", [
