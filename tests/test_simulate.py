@@ -266,3 +266,14 @@ def test_cli_simulate_json_and_out(tmp_path, capsys):
     assert main(["simulate", str(PAPER), "--structure", "ioac", "--param", "m_F=0.5", "--param", "b_F=5", "--json"]) == 1
     cap = capsys.readouterr()
     assert "diverged" in cap.err and all(v is None for v in json.loads(cap.out).values())
+
+
+def test_other_structures_time_domain_models(pb):
+    """msd with k_F = 0 and foac-free-alpha at α = 0.4 reproduce ioac and foac-0.4; a virtual spring holds k_F x."""
+    ref_i = simulate(pb, "ioac", {"m_F": 3.2, "b_F": 90.0}).data
+    ref_f = simulate(pb, "foac-0.4", {"m_F": 15.4, "b_F": 49.0}).data
+    assert np.allclose(simulate(pb, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 0.0}).data.F_int, ref_i.F_int, atol=1e-12)
+    free = simulate(pb, "foac-free-alpha", {"m_F": 15.4, "b_F": 49.0, "alpha": 0.4}).data
+    assert np.allclose(free.F_int, ref_f.F_int, atol=1e-12)
+    d = simulate(pb, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0}).data
+    assert d.F_int.iloc[-1] == pytest.approx(50.0 * d.x.iloc[-1], rel=1e-3)  # v_ref = 0 at rest: F = k_F ∫v
