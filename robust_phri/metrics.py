@@ -10,18 +10,28 @@
   corner of the stability scenario(s).
 * Cut-off (Sec. III-F): first frequency where |T_disp|, T_disp = X/F_h =
   1/(s Z_disp), Z_disp = 1/(G Y H) + k_e/s, is 3 dB below its DC gain.
+* Exact worst case over the impedance box (``worst_case="box"``): Z_eq is
+  affine in (m_eq, b_eq, k_eq), so at each s the value set of 1 + L over a
+  box is the zonotope c(s) + Σ_i t_i g_i(s), t_i ∈ [−1, 1] (centre at the box
+  midpoint, one generator per parameter of nonzero width).  Its distance
+  from 0 (:func:`zonotope_distance`) is the exact min |1 + L| over the box at
+  that s; its minimum over the axis is the exact robust vector margin, and
+  0 outside the value set along the whole indented contour proves every
+  member of the box stable once one member is (zero exclusion).
 
 Everything is vectorised over parameter sets and frequencies; there is no I/O.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._kernels import affine_contour_metrics, affine_refine_minima
+from .impedance import ImpedanceBounds
 from .loop import Plant, equivalent_impedance
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
 from .structures.base import Structure
@@ -32,7 +42,14 @@ __all__ = [
     "DesignEvaluator",
     "butterworth_weight",
     "transparency_cost",
+    "zonotope_distance",
+    "WORST_CASES",
 ]
+
+#: Values of ``worst_case``: ``"corners"`` (the paper's conservative ρ at the
+#: (m_eq, b_eq) corners, stability at the scenario corners) and ``"box"`` (the
+#: exact worst case over the whole boxes, see :func:`zonotope_distance`).
+WORST_CASES = ("corners", "box")
 
 
 @dataclass(frozen=True)
@@ -125,6 +142,94 @@ def transparency_cost(z_c_abs: np.ndarray, p_abs: np.ndarray, settings: Transpar
     return (np.log(z_c_abs) @ w - offset) / math.log(settings.log_base)
 
 
+def zonotope_distance(center, generators) -> np.ndarray:
+    """Distance from 0 to the zonotope {c + Σ_k t_k g_k : t_k ∈ [−1, 1]} in the complex plane.
+
+    For a convex set K and h(u) = min_{z ∈ K} u·z, the distance from 0 is
+    max(0, max_{|u|=1} h(u)), and the maximising u points at the nearest
+    point z*: along an edge normal when z* is inside an edge, along z*
+    itself when z* is a vertex.  Every candidate u gives h(u) ≤ d, so the
+    maximum over the candidates, the 2 normals ±n_k of every generator and
+    the directions of the 2^n points c ± g_1 ± … ± g_n (which include all
+    vertices), is d exactly.  For a zonotope h(u) = u·c − Σ_k |u·g_k|.  This
+    needs neither the edge order nor distinct generator directions: on the
+    imaginary axis the generators of m_eq and k_eq are exactly antiparallel
+    (s and 1/s), and at s = ε all are real.
+
+    Parameters
+    ----------
+    center : array_like of complex, shape (...)
+        c [-].
+    generators : array_like of complex, shape (n_gen, ...)
+        Half-widths g_k [-] (zero generators are allowed).
+
+    Returns
+    -------
+    ndarray of float, shape (...)
+        Distance [-], 0 where 0 lies in the set.
+    """
+    c = np.asarray(center, dtype=complex)
+    g = np.asarray(generators, dtype=complex)
+    cr, ci = c.real, c.imag
+    gr, gi = g.real, g.imag
+    n = g.shape[0]
+
+    def h(ur, ui):
+        out = ur * cr + ui * ci
+        for k in range(n):
+            out = out - np.abs(ur * gr[k] + ui * gi[k])
+        return out
+
+    best = np.zeros(np.broadcast_shapes(c.shape, g.shape[1:]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(n):
+            # max(h(n_k), h(−n_k)) = |n_k·c| − Σ|n_k·g| with n_k ⊥ g_k
+            norm = np.hypot(gr[k], gi[k])
+            nr, ni = -gi[k] / norm, gr[k] / norm
+            v = np.abs(nr * cr + ni * ci)
+            for m in range(n):
+                v = v - np.abs(nr * gr[m] + ni * gi[m])
+            best = np.fmax(best, np.where(norm > 0, v, 0.0))
+        for signs in itertools.product((1.0, -1.0), repeat=n):
+            vr = cr + sum(s * gr[k] for k, s in enumerate(signs))
+            vi = ci + sum(s * gi[k] for k, s in enumerate(signs))
+            norm = np.hypot(vr, vi)
+            v = h(vr / norm, vi / norm)
+            best = np.fmax(best, np.where(norm > 0, v, 0.0))
+    return best
+
+
+def box_terms(plant_response: np.ndarray, s: np.ndarray, box: ImpedanceBounds) -> tuple[np.ndarray, np.ndarray]:
+    """P Z_eq at the box midpoint and P times the half-width terms, on samples ``s``.
+
+    Returns ``(a0, a)``: 1 + L over the box at s is the zonotope with centre
+    1 + a0/Z_c and generators a_k/Z_c.
+
+    Parameters
+    ----------
+    plant_response : ndarray of complex, shape (n_s,)
+        P(s) [-].
+    s : ndarray of complex, shape (n_s,)
+        Complex frequencies [rad/s].
+    box : ImpedanceBounds
+        The (m_eq, b_eq, k_eq) box [kg, N s/m, N/m].
+
+    Returns
+    -------
+    a0 : ndarray of complex, shape (n_s,)
+        P (m̄ s + b̄ + k̄/s) [N s/m].
+    a : ndarray of complex, shape (n_gen, n_s)
+        P s Δm/2, P Δb/2, P Δk/(2 s) for the parameters of nonzero width [N s/m].
+    """
+    s = np.asarray(s, dtype=complex)
+    mid = [0.5 * (lo + hi) for lo, hi in (box.m_eq, box.b_eq, box.k_eq)]
+    half = [0.5 * (hi - lo) for lo, hi in (box.m_eq, box.b_eq, box.k_eq)]
+    a0 = plant_response * (mid[0] * s + mid[1] + mid[2] / s)
+    terms = (s, np.ones_like(s), 1.0 / s)
+    a = [plant_response * w * t for w, t in zip(half, terms) if w > 0]
+    return a0, np.array(a, dtype=complex).reshape(len(a), s.size)
+
+
 class DesignEvaluator:
     """Evaluates stability, ρ and C of one structure for arrays of parameter sets.
 
@@ -152,6 +257,19 @@ class DesignEvaluator:
     use_kernel : bool
         Use the compiled kernel for affine structures (False: numpy path,
         which the tests use as the cross-check).
+    worst_case : {"corners", "box"}
+        ``"corners"``: the paper's conservative ρ over ``robustness_corners``
+        and stability at ``stability_corners``.  ``"box"``: ρ is the exact
+        minimum of |1 + L| over the whole ``robustness_box`` (never above
+        the corner value), and ``stable`` also needs 0 outside the value set
+        of 1 + L over every box of ``stability_boxes`` along the whole
+        contour (zero exclusion, see :meth:`_box_stability`).
+    robustness_box : ImpedanceBounds, optional
+        Box of ρ for ``worst_case="box"``; default the bounding box of
+        ``robustness_corners``.
+    stability_boxes : sequence of ImpedanceBounds, optional
+        Boxes that must be stable for ``worst_case="box"``; default the
+        bounding box of ``stability_corners``.
     """
 
     def __init__(
@@ -164,6 +282,9 @@ class DesignEvaluator:
         transparency: TransparencySettings,
         dense_factors: tuple[int, ...] = (16, 256),
         use_kernel: bool = True,
+        worst_case: str = "corners",
+        robustness_box: ImpedanceBounds | None = None,
+        stability_boxes=None,
     ) -> None:
         self.structure = structure
         self.plant = plant
@@ -195,6 +316,14 @@ class DesignEvaluator:
         self.s_cost = 1j * transparency.omega()
         self.p_cost_abs = np.abs(plant(self.s_cost))
         self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
+
+        if worst_case not in WORST_CASES:
+            raise ValueError(f"worst_case must be one of {WORST_CASES}, got {worst_case!r}")
+        self.worst_case = worst_case
+        if worst_case == "box":
+            self.robustness_box = robustness_box or _bounding_box(rob)
+            self.stability_boxes = tuple(stability_boxes) if stability_boxes is not None else (_bounding_box(stab),)
+            self._box_cache: dict = {}
 
     # ------------------------------------------------------------------ parts
     def _g(self, s: np.ndarray) -> np.ndarray:
@@ -278,6 +407,18 @@ class DesignEvaluator:
             undecided &= ~unstable
         rho = np.sqrt(rho2)
         stable = (rhp == 0) & ~undecided
+        if self.worst_case == "box":
+            # the corners are members of the box: the box margin is never above theirs
+            rho = np.minimum(rho, self._box_margin(theta))
+            if self.rob_trivial:
+                rho = np.minimum(rho, 1.0)
+            # zero exclusion: a family with one stable member (here: every corner) is
+            # stable iff 0 is outside its value set on the whole contour
+            idx = np.flatnonzero(stable)
+            hit, box_ok = self._box_stability(theta[idx])
+            box_undecided = ~hit & ~box_ok
+            stable[idx] = box_ok
+            undecided[idx] = box_undecided
         return {
             "stable": stable,
             "vector_margin": np.where(stable, rho, np.nan),
@@ -286,6 +427,114 @@ class DesignEvaluator:
             "rhp_poles": np.where(undecided, -1, rhp),
             "marginal": undecided,
         }
+
+    # ------------------------------------------------------------ box worst case
+    #: Largest number of (set, frequency) samples per numpy block of the box metrics.
+    BOX_BLOCK = 1_000_000
+
+    def _box_axis_terms(self, factor: int):
+        """s, a0 and a of the robustness box on the axis grid ``factor`` times denser (cached)."""
+        key = ("axis", factor)
+        if key not in self._box_cache:
+            s = 1j * self.robustness_grid.denser(factor).omega() if factor > 1 else 1j * self.omega
+            self._box_cache[key] = (s, *box_terms(self.plant(s), s, self.robustness_box))
+        return self._box_cache[key]
+
+    def _box_margin(self, theta: np.ndarray) -> np.ndarray:
+        """Exact min over ω and over the robustness box of |1 + L(jω)| [-], shape (n_sets,).
+
+        The zonotope distance is sampled on the robustness grid, then on a
+        grid :attr:`refine_factor` times denser within one coarse step of the
+        sampled minimum (as the corner refinement does).  No parabola: the
+        distance is only piecewise smooth in ω (its nearest feature switches
+        between vertices and edges), and a vertex estimate through such a
+        switch falls below the true minimum; every value returned is attained.
+        """
+        s, a0, a = self._box_axis_terms(1)
+        sf, a0f, af = self._box_axis_terms(self.refine_factor)
+        r = self.refine_factor
+        n_f = sf.size
+        out = np.empty(theta.shape[0])
+        block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
+        for i in range(0, theta.shape[0], block):
+            th = theta[i : i + block]
+            inv = 1.0 / self.structure.impedance(s, th)
+            d = zonotope_distance(1.0 + a0 * inv, a[:, None, :] * inv[None])
+            j = np.argmin(d, axis=1)
+            # fine window of ±r fine samples around the coarse minimum, per set
+            idx = np.clip(j[:, None] * r + np.arange(-r, r + 1)[None, :], 0, n_f - 1)
+            rows = np.repeat(np.arange(th.shape[0]), idx.shape[1])
+            invf = (1.0 / self.structure.impedance_pairwise(sf[idx.ravel()], th[rows])).reshape(idx.shape)
+            df = zonotope_distance(1.0 + a0f[idx] * invf, af[:, idx] * invf[None])
+            out[i : i + block] = np.minimum(df.min(axis=1), d[np.arange(th.shape[0]), j])
+        return out
+
+    def _box_path_terms(self, factor: int):
+        """Contour path ``factor`` times denser, s/P on it, per stability box the polynomial terms, and the arc length (cached)."""
+        key = ("path", factor)
+        if key not in self._box_cache:
+            # the arc is re-sampled as densely as the axis: with a small b_F, s Z_c/P is
+            # small on the indentation and the polynomial plane needs fine arc steps
+            n_arc = self.n_arc * factor
+            path = self.path if factor == 1 else contour_path(self.robustness_grid.denser(factor).omega(), n_arc + 1)
+            terms = []
+            for box in self.stability_boxes:
+                lo = np.array([box.m_eq[0], box.b_eq[0], box.k_eq[0]])
+                hi = np.array([box.m_eq[1], box.b_eq[1], box.k_eq[1]])
+                mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+                powers = (path**2, path, np.ones_like(path))
+                z0 = mid[0] * powers[0] + mid[1] * powers[1] + mid[2]
+                gz = np.array([h * p for h, p in zip(half, powers) if h > 0], dtype=complex).reshape(-1, path.size)
+                terms.append((z0, gz))
+            self._box_cache[key] = (path, path / self.plant(path), terms, n_arc)
+        return self._box_cache[key]
+
+    def _box_stability(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Zero exclusion of 1 + L over every stability box along the indented contour.
+
+        For s on the contour, 0 is in the value set of 1 + L = 1 + P Z_eq/Z_c
+        over a box iff it is in the value set of s Z_c/P + (m s² + b s + k),
+        the same set times the box-independent, nonzero s Z_c/P.  Both are
+        zonotopes (:func:`zonotope_distance`).  Between two samples the set
+        moves by at most D = |Δc| + Σ|Δg_k| (Hausdorff distance of the
+        chord-interpolated sets) plus the deviation of the true curves from
+        their chords, taken as the local second differences S (about 8× the
+        deviation, as in the winding test's :data:`TRUST_RATIO`); an interval
+        is *proved* free of 0 when (d_j + d_{j+1} − D)/2 > TRUST_RATIO · S in
+        either of the two planes (the f-plane suits high frequencies, where
+        the delay turns s Z_c/P quickly but L is small; the polynomial plane
+        suits the indentation, where k_eq/s is large).  Undecided sets are
+        re-sampled on the dense grids (``dense_factors``).
+
+        Returns
+        -------
+        hit : ndarray of bool, shape (n_sets,)
+            0 is in a sampled value set: some member of a box has a
+            closed-loop pole on the contour (not robustly stable, decided).
+        ok : ndarray of bool, shape (n_sets,)
+            0 proved outside every value set along the whole contour.
+        """
+        n = theta.shape[0]
+        hit = np.zeros(n, dtype=bool)
+        ok = np.zeros(n, dtype=bool)
+        todo = np.arange(n)
+        for factor in (1, *self.dense_factors):
+            if not todo.size:
+                break
+            path, sp, terms, n_arc = self._box_path_terms(factor)
+            block = max(1, self.BOX_BLOCK // path.size)
+            for i in range(0, todo.size, block):
+                sel = todo[i : i + block]
+                w = self.structure.impedance(path, theta[sel]) * sp[None, :]  # s Z_c / P
+                h_all, ok_all = np.zeros(sel.size, bool), np.ones(sel.size, bool)
+                for z0, gz in terms:
+                    h_b, ok_b = _zero_exclusion(w, z0, gz, n_arc)
+                    h_all |= h_b
+                    ok_all &= ok_b
+                hit[sel] = h_all
+                ok[sel] = ok_all & ~h_all
+            todo = todo[~hit[todo] & ~ok[todo]]
+        return hit, ok
 
     def _contour_metrics_numpy(self, theta, rob, stab):
         """The same as the compiled kernel, with numpy arrays (any structure)."""
@@ -445,6 +694,55 @@ class DesignEvaluator:
             t = np.clip((target - y0) / (y1 - y0), 0.0, 1.0)
         lf = np.log(f[i - 1]) + t * np.log(f[i] / f[i - 1])
         return np.where(found, np.exp(lf), np.nan)
+
+
+def _zero_exclusion(w: np.ndarray, z0: np.ndarray, gz: np.ndarray, n_arc: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sampled zero-exclusion test of one box (see ``DesignEvaluator._box_stability``).
+
+    Parameters
+    ----------
+    w : ndarray of complex, shape (n, n_path)
+        s Z_c / P along the contour [N/m].
+    z0 : ndarray of complex, shape (n_path,)
+        m̄ s² + b̄ s + k̄ at the box midpoint [N/m].
+    gz : ndarray of complex, shape (n_gen, n_path)
+        Half-width generators s² Δm/2, s Δb/2, Δk/2 [N/m].
+    n_arc : int
+        Index of the path sample j ε where the indentation arc meets the axis.
+
+    Returns
+    -------
+    hit, ok : ndarray of bool, shape (n,)
+    """
+    c_z = w + z0[None, :]
+    g_z = np.broadcast_to(gz[:, None, :], (gz.shape[0], *w.shape))
+    d_z = zonotope_distance(c_z, g_z)
+    hit = (d_z <= 0).any(axis=1)
+    inv = 1.0 / w
+    c_f = c_z * inv
+    g_f = g_z * inv[None]
+    proved = np.zeros((w.shape[0], w.shape[1] - 1), dtype=bool)
+    for c, g, d in ((c_z, g_z, d_z), (c_f, g_f, d_z * np.abs(inv))):
+        move = np.abs(np.diff(c, axis=-1)) + np.abs(np.diff(g, axis=-1)).sum(axis=0)
+        sec = np.abs(np.diff(c, 2, axis=-1)) + np.abs(np.diff(g, 2, axis=-1)).sum(axis=0)
+        sec = np.concatenate([sec[:, :1], sec, sec[:, -1:]], axis=1)  # per sample, ends repeated
+        # the path has a kink at j ε (arc step ε π/16, then axis steps): there the
+        # second difference measures the kink, not the curvature of either piece, so
+        # each neighbouring interval takes its own piece's value
+        sec[:, n_arc] = np.minimum(sec[:, n_arc - 1], sec[:, n_arc + 1])
+        allow = TRUST_RATIO * np.maximum(sec[:, :-1], sec[:, 1:])
+        # an interval is proved free of 0 in either plane
+        proved |= 0.5 * (d[:, :-1] + d[:, 1:] - move) > allow
+    ok = proved.all(axis=1)
+    # beyond ω_max every member must have settled near 1 + L = 1
+    settled = np.abs(c_f[:, -1] - 1.0) + np.abs(g_f[:, :, -1]).sum(axis=0) < 0.5
+    return hit, ok & settled & ~hit
+
+
+def _bounding_box(corners: np.ndarray) -> ImpedanceBounds:
+    """The (m_eq, b_eq, k_eq) box spanned by corners, shape (n, 3)."""
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    return ImpedanceBounds((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (float(lo[2]), float(hi[2])))
 
 
 def _row_index(rows: np.ndarray, row: np.ndarray) -> int:
