@@ -15,7 +15,7 @@ from pathlib import Path
 
 from . import __version__
 from ._progress import ProgressBar
-from .problem import ProblemError, load_problem
+from .problem import ProblemError, load_problem, parse_problem
 from .structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
@@ -39,6 +39,17 @@ def _parse_params(items: list[str]) -> dict[str, float]:
             raise UsageError(f"--param {name}: must be finite, got {value!r}")
         out[name] = v
     return out
+
+
+def _load(args):
+    """The problem file; ``--worst-case`` re-parses it with ``robustness.worst_case`` replaced."""
+    problem = load_problem(args.problem)
+    wc = getattr(args, "worst_case", None)
+    if wc and wc != problem.robustness.worst_case:
+        raw = dict(problem.raw)
+        raw["robustness"] = {**raw["robustness"], "worst_case": wc}
+        problem = parse_problem(raw, source=problem.path)
+    return problem
 
 
 def _progress(args):
@@ -80,7 +91,7 @@ def cmd_structures(args) -> int:
 def cmd_evaluate(args) -> int:
     from .scan import evaluate
 
-    problem = load_problem(args.problem)
+    problem = _load(args)
     result = evaluate(problem, args.structure, _parse_params(args.param))
     d = result.to_dict()
     if args.json:
@@ -99,7 +110,7 @@ def cmd_evaluate(args) -> int:
 def cmd_scan(args) -> int:
     from .study import baseline, write_baseline
 
-    problem = load_problem(args.problem)
+    problem = _load(args)
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"scan {spec.id}")
     chunks = Path(args.out) / "chunks"
@@ -126,7 +137,10 @@ def cmd_run(args) -> int:
     from .report import report_settings, write_report
     from .study import run_study
 
-    problem = load_problem(args.problem)
+    problem = _load(args)
+    if problem.robustness.worst_case == "box" and not args.no_report:
+        # the report's epsilon-constraint fronts constrain the corner rho only
+        raise UsageError("run: worst_case 'box' needs --no-report (the report's epsilon-constraint fronts use corner constraints)")
     if not args.no_report:
         report_settings(problem)  # bad [report] settings: fail before the long scans
     out = Path(args.out) if args.out else Path("reports") / problem.name
@@ -241,7 +255,10 @@ def cmd_simulate(args) -> int:
 def cmd_front(args) -> int:
     from .files import write_csv
 
-    problem = load_problem(args.problem)
+    problem = _load(args)
+    if problem.robustness.worst_case == "box" and args.method == "epsilon":
+        raise UsageError("front: worst_case 'box' is supported by --method grid and weighted-sum only "
+                         "(the epsilon-constraint solver constrains the corner rho)")
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"front {spec.id}")
     if args.method == "epsilon":
@@ -276,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem")
     s.add_argument("--structure", required=True)
     s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
+                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_evaluate)
 
@@ -286,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on")
     s.add_argument("--resume", action="store_true", help="reuse the finished chunks of an interrupted scan in OUT/chunks")
+    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
+                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_scan)
 
@@ -297,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n-levels", type=int, default=100, help="number of epsilon levels (default 100)")
     s.add_argument("--levels", help="comma-separated epsilon levels instead of --n-levels")
     s.add_argument("--rho-min", type=float, default=None, help="lowest epsilon level")
+    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
+                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_front)
 
@@ -305,6 +328,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (default reports/<problem name>)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--no-report", action="store_true", help="only the grid baselines, no comparison report")
+    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
+                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
     s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.set_defaults(func=cmd_run)
 
