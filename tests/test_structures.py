@@ -64,6 +64,8 @@ def _s_points() -> np.ndarray:
 def _problem_dict(structures: dict) -> dict:
     data = tomllib.loads((ROOT / "problems" / "aydin2020.toml").read_text(encoding="utf-8"))
     data["structures"] = structures
+    # [simulation].designs must name structures of the problem
+    data["simulation"]["designs"] = [d for d in data["simulation"]["designs"] if d["structure"] in structures]
     return data
 
 
