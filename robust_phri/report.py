@@ -1090,6 +1090,8 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
     for d in designs:
         spec = problem.structure(d.structure)
         label = d.label or f"{_label(problem, d.structure)} {'/'.join(f'{v:g}' for v in d.params.values())}"
+        if label in series:  # the time-series CSV has one column per label
+            label = f"{label} ({len(rows) + 1})"
         alpha = admittance_form(spec, d.params)[0]
         e = evaluate(problem, d.structure, d.params)
         r = simulate(problem, d.structure, d.params)
