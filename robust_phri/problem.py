@@ -337,8 +337,11 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         if k in meta:
             cx.text(meta[k], f"problem.{k}")
 
-    plant_t = cx.table(data["plant"], "plant", {"G", "H"})
-    plant = Plant(_transfer_function(cx, plant_t["G"], "plant.G"), _transfer_function(cx, plant_t["H"], "plant.H"))
+    if isinstance(data["plant"], Mapping) and "frd" in data["plant"]:
+        plant = _measured_plant(cx, data["plant"], source)
+    else:
+        plant_t = cx.table(data["plant"], "plant", {"G", "H"})
+        plant = Plant(_transfer_function(cx, plant_t["G"], "plant.G"), _transfer_function(cx, plant_t["H"], "plant.H"))
 
     scen_t = data["scenarios"]
     if not isinstance(scen_t, Mapping) or not scen_t:
@@ -478,9 +481,30 @@ def _transfer_function(cx: _Ctx, t: Any, path: str) -> DelayedTransferFunction:
     return tf
 
 
+def _measured_plant(cx: _Ctx, t: Mapping, source: str):
+    """[plant] frd = "file.csv", rhp_poles = n: a measured plant (robust_phri.frd), path relative to the problem file."""
+    from .frd import read_frd_csv
+
+    t = cx.table(t, "plant", {"frd", "rhp_poles"})
+    name = cx.string(t["frd"], "plant.frd")
+    rhp = cx.number(t["rhp_poles"], "plant.rhp_poles", lo=0, hi=1000, integer=True)
+    path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+    try:
+        return read_frd_csv(path, rhp)
+    except ValueError as exc:
+        cx.fail("plant.frd", str(exc), name)
+
+
 def _check_plant_response(cx: _Ctx, plant: Plant, grid: FrequencyGrid, transparency: TransparencySettings) -> None:
     """P finite and nonzero on the contour and on the cost grid; no RHP pole inside the indentation."""
     eps = float(grid.omega()[0])
+    if not isinstance(plant, Plant):  # a measured plant: the data must cover every grid
+        for what, s in (("robustness grid", 1j * grid.omega()), ("transparency grid", 1j * transparency.omega())):
+            try:
+                plant(s)
+            except ValueError as exc:
+                cx.fail("plant.frd", f"does not cover the {what}: {exc}")
+        return
     for name, tf in (("G", plant.G), ("H", plant.H)):
         poles = tf.poles()
         inside = (poles.real > 0) & (np.abs(poles) <= eps)
