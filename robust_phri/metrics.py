@@ -669,11 +669,17 @@ class DesignEvaluator:
         k_e : float
             Environment stiffness [N/m], > 0.
         grid : FrequencyGrid, optional
-            Search grid; default 1e-3–1e3 Hz, 200 points per decade.
+            Search grid; default 1e-3–1e3 Hz, 200 points per decade (for a
+            measured plant, clipped to its measured range).
         """
         if not k_e > 0:
             raise ValueError(f"cut-off stiffness k_e must be > 0 N/m, got {k_e!r}")
-        grid = grid or FrequencyGrid(1e-3, 1e3, 200)
+        if grid is None:
+            grid = FrequencyGrid(1e-3, 1e3, 200)
+            rng = getattr(self.plant, "frequency_range_hz", None)
+            if rng is not None:
+                # measured plants are not extrapolated: search within their data
+                grid = FrequencyGrid(max(1e-3, rng[0]), min(1e3, rng[1]), 200)
         f = grid.hz()
         s = 2j * np.pi * f
         zc = self.structure.impedance(s, np.atleast_2d(theta))
