@@ -27,11 +27,11 @@ must be padded: measured by ``tests/benchmarks/bench_epsilon.py`` on 298
 subproblems of the foac-0.4 front (23 variables, padded to 182 linear rows
 + 21 SOC(3)), cvxpy with ``cp.Parameter`` built once (DPP) and re-solved
 with ``solver=cp.CLARABEL`` took a median 15.2 ms per subproblem
-(parameter update + solve), the direct call 0.75 ms (load 3.1 on 2 cores),
-with the same solutions to 2e-6; hence no cvxpy backend.  The ``"disc"``
-rows are cheaper for Clarabel than ``"soc"``'s cones (median 0.74 vs
-2.15 ms per subproblem on the same 100-level front, 1.5 vs 2.6 s in all),
-hence the default.
+(parameter update + solve), the direct call 0.75 ms (load 3.1 on 2 cores;
+6.0 vs 0.70 ms at load 1.2), with the same solutions to 2e-6; hence no
+cvxpy backend.  The ``"disc"`` rows are cheaper for Clarabel than
+``"soc"``'s cones (median 0.74 vs 1.80 ms per subproblem on the same
+100-level front at load 1.2, 0.81 vs 1.13 s in all), hence the default.
 
 Only the constraint points with |1 + L| < ``screen`` · ε at the anchor
 enter a subproblem; the rest are checked at its solution.  The true C can
