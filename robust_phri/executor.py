@@ -22,9 +22,9 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .files import write_parquet
+from .files import write_json, write_parquet
 
-__all__ = ["chunk_ranges", "run_chunks", "evaluate_chunk", "problem_fingerprint"]
+__all__ = ["chunk_ranges", "run_chunks", "evaluate_chunk", "problem_fingerprint", "clear_chunks"]
 
 _CACHE: dict = {}
 
@@ -117,7 +117,7 @@ def run_chunks(
         else:
             for p in cdir.glob("chunk_*.parquet"):
                 p.unlink()
-        write_parquet_json(stamp, meta)
+        write_json(meta, stamp)
 
     done = sum(b - a for (a, b), r in zip(ranges, results) if r is not None)
     if progress:
@@ -160,12 +160,6 @@ def _run_dask(raw, source, structure, ranges, todo: Iterable[int], scheduler: st
         index = {f.key: k for f, k in zip(futs, todo)}
         for fut in as_completed(futs):
             finish(index[fut.key], fut.result())
-
-
-def write_parquet_json(path: Path, obj: dict) -> None:
-    from .files import write_json
-
-    write_json(obj, path)
 
 
 def clear_chunks(chunk_dir: str | Path) -> None:
