@@ -1000,6 +1000,21 @@ def write_report(
         if name in figs:
             doc.fig(f"figures/{name}.png", figs[name][1])
 
+    # exact worst case over the box vs the paper's corners, on the fronts (issue: beyond the paper)
+    t0 = time.perf_counter()
+    box = box_comparison(problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
+    comp.timings["box vs corners"] = time.perf_counter() - t0
+    if not box.empty:
+        doc.h(2, "Corners vs the exact worst case over the impedance box")
+        doc.p("The paper's ρ is the minimum of |1 + L| over the four (m_eq, b_eq) corners at the robustness stiffness, "
+              "and its stability is checked at the scenario's corners. Here every design of each front is re-evaluated "
+              "with `worst_case = \"box\"`: ρ is the exact distance from 0 of the value set of 1 + L over the whole "
+              "(m_eq, b_eq) box (a zonotope per frequency), and stability needs 0 outside the value set over the whole "
+              "stability box along the contour (zero exclusion). `rho_diff_max` is the largest corner ρ − box ρ on the "
+              "front and `at_*` the design where it occurs; `stability_disagree` counts designs whose verdicts differ.")
+        doc.table(box, "data/box_vs_corners.csv")
+        write_csv(box, out / "data" / "box_vs_corners.csv")
+
     # virtual experiment (paper Sec. IV): designs of [simulation].designs, else the last rule's grid selection
     _write_virtual_experiment(doc, problem, out, {r: s["grid"] for r, s in selections.items()})
 
@@ -1036,6 +1051,51 @@ def write_report(
 
 
 # ------------------------------------------------------------------ virtual experiment
+def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:
+    """Corner-based ρ and stability against the exact box ones, for every design of every front.
+
+    Returns
+    -------
+    DataFrame
+        One row per (front kind, structure): ``designs``, ``stability_disagree``
+        (designs whose corner and box verdicts differ), ``rho_diff_max``
+        (largest corner ρ − box ρ, ≥ 0 by construction) with ``at_<param>``
+        and ``at_rho`` where it occurs.  Empty when the problem already uses
+        the box, or has no front.
+    """
+    import copy
+
+    from .problem import parse_problem
+
+    if problem.robustness.worst_case != "corners" or not problem.raw:
+        return pd.DataFrame()
+    raw = copy.deepcopy(dict(problem.raw))
+    raw["robustness"] = {**raw["robustness"], "worst_case": "box"}
+    boxed = parse_problem(raw, source=problem.path or problem.name)
+    rows = []
+    for kind, fronts in fronts_by_kind.items():
+        for sid, fr in fronts.items():
+            names = list(problem.structure(sid).param_names)
+            theta = fr[names].to_numpy(dtype=float)
+            theta = theta[np.all(np.isfinite(theta), axis=1)]
+            if not len(theta):
+                continue
+            rc = problem.evaluator(sid).evaluate(theta)
+            rb = boxed.evaluator(sid).evaluate(theta)
+            diff = rc["min_return_difference"] - rb["min_return_difference"]
+            both = rc["stable"] & rb["stable"]
+            i = int(np.argmax(np.where(both, diff, -np.inf))) if both.any() else 0
+            row = {"front": kind, "structure": sid, "designs": len(theta),
+                   "stability_disagree": int(np.sum(rc["stable"] != rb["stable"])),
+                   "rho_diff_max": float(diff[i]) if both.any() else float("nan")}
+            # "where" only means something when the box is strictly worse somewhere
+            where = both.any() and diff[i] > 0
+            row.update({f"at_{n}": float(theta[i, k]) if where else float("nan") for k, n in enumerate(names)})
+            row["at_rho"] = float(rc["vector_margin"][i]) if where else float("nan")
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def _experiment_designs(problem: Problem, selections: Mapping[str, pd.DataFrame] | None):
     """The designs of ``[simulation].designs``, else those the last selection rule picks on the grid fronts."""
     from .simulate import SimulationDesign, admittance_form

@@ -168,3 +168,19 @@ def test_default_is_corners(problems):
     assert pc.robustness.worst_case == "corners"
     assert pc.evaluator("ioac").worst_case == "corners"
     assert ImpedanceBounds((0.0, 5.0), (0.0, 41.0), (600.0, 600.0)) == _pair()[1].robustness_box()
+
+
+def test_report_box_comparison_on_a_coarse_front():
+    """The report's corners-vs-box table: box ρ never above the corner ρ, verdicts counted."""
+    from conftest import coarse_problem
+
+    import robust_phri as rp
+    from robust_phri.report import box_comparison
+
+    pb = coarse_problem(m_step=10.0, b_step=50.0)
+    fronts = {sid: rp.grid_front(rp.scan(pb, sid)) for sid in ("ioac", "foac-0.4")}
+    table = box_comparison(pb, {"grid": fronts})
+    assert list(table["structure"]) == ["ioac", "foac-0.4"]
+    assert (table["rho_diff_max"] >= 0).all()
+    assert (table["designs"] == [len(fronts["ioac"]), len(fronts["foac-0.4"])]).all()
+    assert table["stability_disagree"].between(0, table["designs"]).all()
