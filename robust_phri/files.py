@@ -10,7 +10,7 @@ from typing import Callable
 
 import pandas as pd
 
-__all__ = ["atomic_write", "write_csv", "write_parquet", "write_text", "write_json"]
+__all__ = ["atomic_write", "write_csv", "write_parquet", "write_text", "write_json", "write_figure"]
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
@@ -76,3 +76,8 @@ def write_text(text: str, path: str | Path) -> Path:
 
 def write_json(obj, path: str | Path) -> Path:
     return write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n", path)
+
+
+def write_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """A matplotlib figure as PNG, atomically."""
+    return atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=dpi))

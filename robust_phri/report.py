@@ -58,7 +58,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .files import write_csv, write_text
+from .files import write_csv, write_figure, write_text
 from .pareto import min_cost_at_margin
 from .problem import Problem, ProblemError
 from .selection import (
@@ -937,7 +937,7 @@ def write_report(
     figs = report_figures(comp, selections)
     for name, (fig, cap, data) in figs.items():
         (out / "figures").mkdir(parents=True, exist_ok=True)
-        fig.savefig(out / "figures" / f"{name}.png", dpi=110)
+        write_figure(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
         for dn, df in data.items():
             write_csv(df, out / "data" / f"{dn}.csv")
@@ -1015,6 +1015,11 @@ def write_report(
         doc.table(box, "data/box_vs_corners.csv")
         write_csv(box, out / "data" / "box_vs_corners.csv")
 
+    # optimal fractional order α*(ρ) (the paper leaves it open)
+    t0 = time.perf_counter()
+    _write_optimal_order(doc, problem, out)
+    comp.timings["optimal order"] = time.perf_counter() - t0
+
     # virtual experiment (paper Sec. IV): designs of [simulation].designs, else the last rule's grid selection
     _write_virtual_experiment(doc, problem, out, {r: s["grid"] for r, s in selections.items()})
 
@@ -1051,6 +1056,48 @@ def write_report(
 
 
 # ------------------------------------------------------------------ virtual experiment
+def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
+    """Section "which α is optimal": α*(ρ) from ε-fronts over a fine α sweep (FOAC problems only)."""
+    import matplotlib.pyplot as plt
+
+    from .order import optimal_order
+
+    foacs = {sid: s for sid, s in problem.structures.items() if s.type == "foac"}
+    if not foacs:
+        return
+    # the reference is the FOAC closest to the paper's best order, 0.4
+    base = min(foacs, key=lambda sid: abs(foacs[sid].structure.settings["alpha"] - 0.4))
+    ref = foacs[base].structure.settings["alpha"]
+    alphas = np.round(np.arange(0.05, 1.0001, 0.05), 2)
+    levels = np.round(np.arange(0.30, 0.9001, 0.05), 2)
+    table = optimal_order(problem, base, alphas, levels)
+    doc.h(2, "Optimal fractional order")
+    at = table.iloc[int(np.argmin(np.abs(table["epsilon"].to_numpy() - 0.55)))]
+    doc.p(f"For each α in {alphas[0]:g}, {alphas[1]:g}, …, {alphas[-1]:g} the exact ε-front of FOAC with fixed α "
+          f"(parameter ranges of `{base}`) is traced at ρ = {levels[0]:g} … {levels[-1]:g}; α* is the order of lowest C "
+          f"at each level (`alpha_opt_refined`: parabola through the three best orders). At ρ = {at['epsilon']:g} the best "
+          f"order is α* ≈ {at['alpha_opt_refined']:.2f} with C = {at['cost_opt']:.2f}, a gain of {at['gain']:.2f} over "
+          f"α = {ref:g} (C = {at['cost_reference']:.2f}). Over all levels α* lies in "
+          f"[{table['alpha_opt_refined'].min():.2f}, {table['alpha_opt_refined'].max():.2f}] and the gain over α = {ref:g} "
+          f"in [{table['gain'].min():.2f}, {table['gain'].max():.2f}]. Where `b_F` or `m_F` sits on its range bound the "
+          f"optimum is limited by the problem's parameter ranges, not by the order.")
+    doc.table(table, "data/optimal_order.csv")
+    write_csv(table, out / "data" / "optimal_order.csv")
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    ax1.plot(table["epsilon"], table["alpha_opt_refined"], "o-")
+    ax1.set_xlabel("conservative vector margin ρ [-]")
+    ax1.set_ylabel("optimal order α* [-]")
+    ax1.grid(alpha=0.3)
+    ax2.plot(table["epsilon"], table["gain"], "s-", color="C2")
+    ax2.set_xlabel("conservative vector margin ρ [-]")
+    ax2.set_ylabel(f"C(α = {ref:g}) − C(α*) [-]")
+    ax2.grid(alpha=0.3)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    write_figure(fig, out / "figures" / "optimal_order.png")
+    plt.close(fig)
+    doc.fig("figures/optimal_order.png", f"Optimal FOAC order α*(ρ) and its gain in C over α = {ref:g}.")
+
+
 def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:
     """Corner-based ρ and stability against the exact box ones, for every design of every front.
 
@@ -1245,7 +1292,7 @@ def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selectio
     write_csv(table, out / "data" / "virtual_experiment.csv")
     for name, (fig, cap, data) in figs.items():
         (out / "figures").mkdir(parents=True, exist_ok=True)
-        fig.savefig(out / "figures" / f"{name}.png", dpi=110)
+        write_figure(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
         for dn, df in data.items():
             write_csv(df, out / "data" / f"{dn}.csv")
