@@ -787,9 +787,12 @@ class EpsilonSolver:
         e = np.array([t[0] for t in trace])
         th = np.array([t[1] for t in trace])
         # Lagrange weights of the nodes e at epsilon
-        wts = np.array([np.prod([(epsilon - e[m]) / (e[j] - e[m]) for m in range(e.size) if m != j])
-                        for j in range(e.size)])
-        pred = np.clip(wts @ th, self.bounds[:, 0], self.bounds[:, 1])
+        def poly(x: float) -> np.ndarray:
+            wts = np.array([np.prod([(x - e[m]) / (e[j] - e[m]) for m in range(e.size) if m != j])
+                            for j in range(e.size)])
+            return np.clip(wts @ th, self.bounds[:, 0], self.bounds[:, 1])
+
+        pred = poly(epsilon)
         if not np.all(np.isfinite(pred)):
             return fallback
         # the prediction lies on ρ ≈ ε, on either side: also try points pulled
@@ -801,6 +804,18 @@ class EpsilonSolver:
         if not ok.size:
             return fallback
         pred = cand[ok[0]]
+        excess = float(r["vector_margin"][0]) - epsilon
+        if ok[0] == 0 and excess > 0:
+            # the polynomial is on the feasible side, ρ(pred) = ε + δ: along
+            # the front dρ/dε = 1, so the polynomial at ε − δ lies nearer
+            # ρ = ε, i.e. nearer the level's optimum (the CCP from there often
+            # converges in one subproblem); used only when verified ρ ≥ ε
+            c2 = np.array([poly(epsilon - f * excess) for f in (1.0, 0.5)])
+            if np.all(np.isfinite(c2)):
+                r2 = self.ev.evaluate(c2)
+                ok2 = np.flatnonzero(r2["stable"] & (r2["vector_margin"] >= epsilon))
+                if ok2.size:
+                    pred = c2[ok2[0]]
         # the minima of |1 + L| at the new anchor lie between the grid's
         # samples (the level's tangents must be taken there)
         self.add_frequencies(self.offending_frequencies(pred, self.track * epsilon))
