@@ -318,6 +318,7 @@ class EpsilonSolver:
         # a corner with Z_eq ≡ 0 has |1 + L| ≡ 1: no constraint for ε ≤ 1
         self.rob = rob[np.any(rob != 0, axis=1)]
         self.omega_dense = ev.omega
+        self._log_omega_dense = np.log(ev.omega)
         # the evaluator refines ρ on a grid refine_factor times denser (its
         # samples at every refine_factor-th point are the dense grid's, checked
         # below); the constraint grid follows the minima on that fine grid
@@ -434,21 +435,21 @@ class EpsilonSolver:
             idx = np.zeros_like(y, dtype=bool)
             idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         else:
-            pad = np.pad(y, ((0, 0), (1, 1)), constant_values=np.inf)
-            local = (y <= pad[:, :-2]) & (y <= pad[:, 2:])
-            idx = local & (y < epsilon**2)
+            # local minima (ends compared with their one neighbour), no padding copy
+            idx = y < epsilon**2
+            idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
+            idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
         rows, cols = np.nonzero(idx)
         inner = (cols > 0) & (cols < w.size - 1)
         r, c = rows[inner], cols[inner]
         y0, y1, y2 = y[r, c - 1], y[r, c], y[r, c + 1]
         curv = y0 - 2 * y1 + y2
-        lw = np.log(w)
+        lw = self._log_omega_dense
         h = lw[1] - lw[0]
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
         near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
         q = self._fine_factor
-        k = np.round(np.clip(off, -h, h) * q / h).astype(int)
         if self._omega_fine is not None and c.size:
             # the smallest fine-grid sample within one coarse step of each
             # minimum, and its neighbours: where the evaluator's refinement
@@ -462,6 +463,7 @@ class EpsilonSolver:
         else:
             # quantised so that the vertices of successive iterates mostly
             # coincide and the constraint grid grows slowly
+            k = np.round(np.clip(off, -h, h) * q / h).astype(int)
             vertex = np.exp(lw[c] + k * h / q)
         return np.unique(np.concatenate([w[near], vertex]))
 
@@ -653,7 +655,7 @@ class EpsilonSolver:
             if not g2 > 0:
                 return None
             # aim a little above the target: the step is exact only to first order
-            th = np.clip(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo, up)
+            th = np.minimum(np.maximum(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo), up)
         return None
 
     def _extrapolate(self, theta, new, r_new, c_new, eps_it, epsilon):
@@ -679,7 +681,7 @@ class EpsilonSolver:
         trials = []
         c_last = c_new
         for k in range(1, 11):
-            trial = np.clip(theta + 2.0**k * d, lo, up)
+            trial = np.minimum(np.maximum(theta + 2.0**k * d, lo), up)
             r_t = self.ratio(trial)
             if float(r_t.min(initial=np.inf)) < eps_it - FEAS_TOL:
                 back = self._restore(trial, eps_it) if self.structure.is_affine else None
