@@ -369,7 +369,6 @@ class DesignEvaluator:
             boundary; reported not stable).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        n = theta.shape[0]
         n_c = self.corners.shape[0]
         rob = np.zeros(n_c, dtype=bool)
         rob[self.rob_idx] = True

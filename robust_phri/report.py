@@ -888,7 +888,6 @@ def write_report(
     Path
         ``out_dir / "report.md"``.
     """
-    import matplotlib.pyplot as plt
 
     from .study import write_baseline
 
@@ -935,12 +934,7 @@ def write_report(
           "C(ρ) = least C with margin ≥ ρ (piecewise linear between front points) on 4001 ρ values over the range "
           "all fronts share; crossings are located by linear interpolation.")
     figs = report_figures(comp, selections)
-    for name, (fig, cap, data) in figs.items():
-        (out / "figures").mkdir(parents=True, exist_ok=True)
-        write_figure(fig, out / "figures" / f"{name}.png")
-        plt.close(fig)
-        for dn, df in data.items():
-            write_csv(df, out / "data" / f"{dn}.csv")
+    _save_figures(out, figs)
     doc.fig("figures/pareto_fronts.png", figs["pareto_fronts"][1])
     for kind, what in (("epsilon", "ε-constraint fronts"), ("grid", "grid fronts")):
         ct = comparison_tables(comp, kind)
@@ -1056,6 +1050,17 @@ def write_report(
 
 
 # ------------------------------------------------------------------ virtual experiment
+def _save_figures(out: Path, figs: Mapping[str, tuple]) -> None:
+    """Write each ``name → (figure, caption, data)`` as figures/<name>.png and its data as data/<key>.csv."""
+    import matplotlib.pyplot as plt
+
+    for name, (fig, _cap, data) in figs.items():
+        write_figure(fig, out / "figures" / f"{name}.png")
+        plt.close(fig)
+        for dn, df in data.items():
+            write_csv(df, out / "data" / f"{dn}.csv")
+
+
 def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
     """Section "which α is optimal": α*(ρ) from ε-fronts over a fine α sweep (FOAC problems only)."""
     import matplotlib.pyplot as plt
@@ -1092,10 +1097,9 @@ def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
     ax2.set_xlabel("conservative vector margin ρ [-]")
     ax2.set_ylabel(f"C(α = {ref:g}) − C(α*) [-]")
     ax2.grid(alpha=0.3)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    write_figure(fig, out / "figures" / "optimal_order.png")
-    plt.close(fig)
-    doc.fig("figures/optimal_order.png", f"Optimal FOAC order α*(ρ) and its gain in C over α = {ref:g}.")
+    cap = f"Optimal FOAC order α*(ρ) and its gain in C over α = {ref:g}."
+    _save_figures(out, {"optimal_order": (fig, cap, {})})
+    doc.fig("figures/optimal_order.png", cap)
 
 
 def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:
@@ -1263,7 +1267,6 @@ def virtual_experiment_verdicts(table: pd.DataFrame) -> list[str]:
 
 def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selections: Mapping[str, pd.DataFrame]) -> None:
     """The report section of the virtual experiment (nothing when the problem has no [simulation] table)."""
-    import matplotlib.pyplot as plt
 
     from .simulate import METRIC_UNITS
 
@@ -1290,10 +1293,6 @@ def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selectio
     doc.items(virtual_experiment_verdicts(table))
     doc.table(table, "data/virtual_experiment.csv")
     write_csv(table, out / "data" / "virtual_experiment.csv")
+    _save_figures(out, figs)
     for name, (fig, cap, data) in figs.items():
-        (out / "figures").mkdir(parents=True, exist_ok=True)
-        write_figure(fig, out / "figures" / f"{name}.png")
-        plt.close(fig)
-        for dn, df in data.items():
-            write_csv(df, out / "data" / f"{dn}.csv")
         doc.fig(f"figures/{name}.png", cap)

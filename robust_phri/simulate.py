@@ -44,7 +44,6 @@ springs and the robot stops short of the target).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Mapping
 

@@ -9,7 +9,6 @@ and stability exactly.
 
 from __future__ import annotations
 
-import copy
 
 import control
 import numpy as np
