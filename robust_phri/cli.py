@@ -279,6 +279,13 @@ def cmd_front(args) -> int:
     return 1 if len(failed) else 0
 
 
+def _design_arguments(s: argparse.ArgumentParser) -> None:
+    """PROBLEM, --structure and repeated --param NAME=VALUE: one design of one structure."""
+    s.add_argument("problem")
+    s.add_argument("--structure", required=True)
+    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
@@ -290,9 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_structures)
 
     s = sub.add_parser("evaluate", help="stability, rho, C and cut-off of one design")
-    s.add_argument("problem")
-    s.add_argument("--structure", required=True)
-    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    _design_arguments(s)
     s.add_argument("--worst-case", choices=["corners", "box"], default=None,
                    help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
     s.add_argument("--json", action="store_true")
@@ -355,9 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_select)
 
     s = sub.add_parser("simulate", help="virtual experiment: the two-stage spring task in the time domain")
-    s.add_argument("problem")
-    s.add_argument("--structure", required=True)
-    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    _design_arguments(s)
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="folder for the time series (simulation.csv)")
     s.set_defaults(func=cmd_simulate)

@@ -27,7 +27,10 @@ from typing import Callable, Mapping
 import numpy as np
 import pandas as pd
 
+from .loop import equivalent_impedance
+from .metrics import DesignEvaluator, FrequencyGrid
 from .problem import Problem, ProblemError, StructureSpec
+from .stability import d_decomposition
 
 __all__ = ["Evaluation", "evaluate", "evaluate_table", "parameter_grid", "scan", "SCAN_COLUMNS"]
 
@@ -260,10 +263,6 @@ def stability_boundary(
         imaginary-axis pole, ``m_eq``, ``b_eq`` of the corner that is marginal,
         and ``vector_margin``, the problem's conservative ρ at the stable side.
     """
-    from .loop import equivalent_impedance
-    from .metrics import FrequencyGrid
-    from .stability import d_decomposition
-
     spec = problem.structure(structure)
     if len(spec.parameters) != 2 or not spec.structure.is_affine:
         raise ProblemError(f"stability_boundary needs a two-parameter affine structure; {spec.id!r} is not")
@@ -274,23 +273,21 @@ def stability_boundary(
     s = 1j * omega
     basis = spec.structure.affine_basis(s)
     lim = spec.bounds()
-    rows = []
-    for m_eq, b_eq, k in corners:
-        g = problem.plant(s) * equivalent_impedance(s, m_eq, b_eq, k) + basis.phi0
-        theta = d_decomposition(omega, basis.phi, g)
+    p = problem.plant(s)
+    blocks = []
+    for m_eq, b_eq, k in corners:  # a few corners; each block is vectorised over ω
+        theta = d_decomposition(omega, basis.phi, p * equivalent_impedance(s, m_eq, b_eq, k) + basis.phi0)
         inside = np.all(np.isfinite(theta), axis=1) & np.all((theta >= lim[:, 0]) & (theta <= lim[:, 1]), axis=1)
-        for w, th in zip(omega[inside], theta[inside]):
-            rows.append((w, m_eq, b_eq, *th))
+        n_in = int(inside.sum())
+        blocks.append(np.column_stack([omega[inside], np.full(n_in, m_eq), np.full(n_in, b_eq), theta[inside]]))
     cols = ["omega", "m_eq", "b_eq", *spec.param_names]
-    cand = pd.DataFrame(rows, columns=cols)
+    cand = pd.DataFrame(np.vstack(blocks), columns=cols)
     if cand.empty:
         return cand.assign(vector_margin=np.array([], dtype=float))
     th = cand[list(spec.param_names)].to_numpy()
     step = np.zeros_like(th)
     step[:, -1] = relative_step * np.maximum(np.abs(th[:, -1]), 1.0)
     ev = problem.evaluator(structure)
-    from .metrics import DesignEvaluator
-
     ev_k = DesignEvaluator(spec.structure, problem.plant, problem.robustness_corners(), corners, grid, problem.transparency)
     up, down = ev_k.evaluate(th + step)["stable"], ev_k.evaluate(th - step)["stable"]
     on = up != down
