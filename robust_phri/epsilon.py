@@ -347,6 +347,11 @@ class EpsilonSolver:
             cb = self._cost_basis
             self._cost_model = (cb.phi0, cb.phi.T)
         self._p_zero = {}
+        #: (r, d): contraction rate of ΔC per CCP step observed at neighbouring
+        #: levels and the first-step decrease of C at the previous level [-]
+        #: (set by :func:`epsilon_front`); lets a level stop after one step
+        #: (see :meth:`_iterate`).  None: always confirm by a second step.
+        self.rate_hint: tuple[float, float] | None = None
         self.omega_con = np.empty(0)
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
         self._reset_con_model()
@@ -466,6 +471,28 @@ class EpsilonSolver:
             k = np.round(np.clip(off, -h, h) * q / h).astype(int)
             vertex = np.exp(lw[c] + k * h / q)
         return np.unique(np.concatenate([w[near], vertex]))
+
+    def _crossing(self) -> np.ndarray:
+        """First design found unstable along the last descent's path of iterates (32 steps per segment)."""
+        path = np.array(self._path)
+        k = int(np.argmin(self.ev.evaluate(path)["stable"]))
+        if k == 0:
+            return path[-1]
+        seg = path[k - 1][None, :] + np.linspace(0.0, 1.0, 33)[1:, None] * (path[k] - path[k - 1])[None, :]
+        return seg[int(np.argmin(self.ev.evaluate(seg)["stable"]))]
+
+    def _fine_window(self, theta, level: float) -> np.ndarray:
+        """Fine-grid frequencies within one dense step of each local minimum of |1 + L| below ``level`` [rad/s]."""
+        if self._omega_fine is None:
+            return self.offending_frequencies(theta, level)
+        y = self.dense_ratio(theta)
+        idx = y < level
+        idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
+        idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+        cols = np.unique(np.nonzero(idx)[1])
+        q = self._fine_factor
+        J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
+        return self._omega_fine[np.unique(J)]
 
     def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
         """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
@@ -719,6 +746,7 @@ class EpsilonSolver:
         theta = np.asarray(theta0, dtype=float).copy()
         c_old = self.cost(theta)
         hist = [c_old]
+        self._path = [theta]  # accepted iterates, for locating a lost stability
         r_theta = self.ratio(theta)
         # never ask for more margin than the anchor has on the grid: the anchor
         # must be feasible for the subproblem
@@ -745,15 +773,29 @@ class EpsilonSolver:
                     # the step was limited by the trust region: not converged, enlarge
                     radius = radius * 2.0
                     theta, r_theta, c_old = new, r_new, c_new
+                    self._path.append(theta)
                     hist.append(c_new)
                     continue
             converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            if (not converged and len(hist) == 1 and beat is None and self.rate_hint is not None
+                    and self.method == "ccp"):
+                # CCP contracts ΔC by about rate_hint per step here (measured at
+                # the neighbouring levels): the decrease still to come after
+                # this first step, ΔC·r/(1 − r), with a safety factor of 10, is
+                # below the tolerance, so the confirming subproblem is skipped
+                # (only when this first decrease is in line with the previous
+                # level's: a jump means the active constraints changed, e.g.
+                # where the front switches branch, and the rate may not hold)
+                r, d_prev = self.rate_hint
+                converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+                             and c_old - c_new <= 2.0 * d_prev)
             if self.method == "ccp" and self.extrapolate and not converged:
                 # only a step that still makes progress is extended: otherwise
                 # solver round-off, amplified and moved back onto ρ = ε by
                 # _restore, would creep along the boundary instead of stopping
                 new, r_new, c_new = self._extrapolate(theta, new, r_new, c_new, eps_it, epsilon)
             theta = new
+            self._path.append(theta)
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
@@ -861,6 +903,15 @@ class EpsilonSolver:
                 res.status = "max_iterations" if maxed else ("refined" if attempt else "optimal")
                 break
             res.status = "short" if res.stable else "unstable"
+            if not res.stable:
+                # the path crossed −1 between constraint samples (possible when
+                # ε is small against the curve's motion per sample): the
+                # fine-grid samples around the deep minima of |1 + L| where it
+                # first crossed join the grid; when there is nothing to add,
+                # retrying would repeat the path
+                if not self.add_frequencies(self._fine_window(self._crossing(), max(10.0 * epsilon, 0.1))):
+                    break
+                continue
             # the minima of |1 + L| at the short design (fine-grid samples at
             # their vertices) may be missing from the constraint grid, or were
             # added only after the last subproblem: then the grid, not ε, is
@@ -968,6 +1019,8 @@ def epsilon_front(
     restart_window: float = 0.05,
     restart_every: int = 4,
     predict: bool = True,
+    early_stop: bool = True,
+    rate_age: int = 4,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -1017,6 +1070,17 @@ def epsilon_front(
         last (up to three) verified designs when the evaluator verifies it
         stable with ρ ≥ ε (:meth:`EpsilonSolver.predict`); otherwise from
         the last verified design.
+    early_stop : bool
+        Stop a level after its first CCP step when the contraction rate r of
+        ΔC per step measured at one of the last ``rate_age`` levels predicts
+        a remaining decrease 10 · r/(1 − r) · ΔC below ``tol`` · max(1, |C|)
+        and ΔC is at most twice the previous level's first decrease
+        (on the smooth part of the paper fronts r ≈ 1e-5…3e-3: CCP converges
+        about quadratically there); otherwise, and for restarts, a level
+        stops only when a step changes C by less than that.
+    rate_age : int
+        Levels after which a measured rate expires (then a level is again
+        confirmed by a second step, which measures it anew).
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -1082,7 +1146,9 @@ def epsilon_front(
         # C has several local minima along ρ = ε (the front switches
         # branches); also descend from the best candidate, keep the better;
         # abandoned early when it cannot beat the warm-started result
+        hint, solver.rate_hint = solver.rate_hint, None
         alt = solver._solve_level(eps, t2, res if res.ok else None)
+        solver.rate_hint = hint
         alt.iterations += res.iterations
         alt.solve_time_s += res.solve_time_s
         if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
@@ -1093,10 +1159,23 @@ def epsilon_front(
         return res
 
     pending: list[int] = []  # smooth levels whose restart was deferred
+    rates: list[tuple[int, float]] = []  # (level, ΔC contraction per CCP step)
+    d_first = 0.0  # first-step decrease of C at the previous level
     for i, eps in enumerate(levels):
         if predict:
             anchor = solver.predict(trace, float(eps), anchor)
+        # a contraction rate measured in the last ``rate_age`` levels lets the
+        # level stop after one CCP step; older ones expire, so that every few
+        # levels a confirming step measures it again
+        r_hint = max((r for j, r in rates if i - j <= rate_age), default=None)
+        solver.rate_hint = (r_hint, d_first) if early_stop and r_hint is not None and d_first > 0 else None
         res = warm = solver.solve_level(float(eps), anchor)
+        d = -np.diff(warm.cost_history)
+        d_first = float(d[0]) if warm.status == "optimal" and d.size else 0.0
+        if warm.status == "optimal" and d.size >= 2 and np.all(d[:-1] > 0):
+            r = float(np.max(d[1:] / d[:-1]))
+            if r < 0.1:
+                rates.append((i, r))
         warm_iterations = warm.iterations
         smooth = warm.status == "optimal" and warm_iterations <= 5
         if restarts and (not smooth or len(pending) + 1 >= restart_every or i == levels.size - 1):
