@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["affine_contour_metrics"]
+__all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending"]
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -231,3 +231,81 @@ def affine_refine_minima(theta, phi0, phi, g, center, rob, half):  # pragma: no 
                 best = yb
         out[i] = best
     return out
+
+
+@njit(cache=True, fastmath=False)
+def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pragma: no cover - compiled
+    """Samples around the local minima of |1 + L|² below ``level2`` for one design (ε-solver).
+
+    The compiled form of :meth:`robust_phri.epsilon.EpsilonSolver.offending_frequencies`
+    on an aligned fine grid (fine index = ``q`` · dense index): one pass
+    instead of some twenty numpy calls, which dominate for the few hundred
+    samples of one design.
+
+    Parameters
+    ----------
+    theta : float64 (p,)
+    phi0, phi, g : affine basis and P Z_eq per corner on the dense axis grid
+    phi0_f, phi_f, g_f : the same on the fine grid
+    q : int
+        Fine samples per dense step.
+    level2 : float
+        Threshold on |1 + L|²; ``inf``: the global minimum of each corner.
+
+    Returns
+    -------
+    dense : int64 (k,)
+        Each minimum's dense index and its two neighbours (clipped).
+    fine : int64 (m,)
+        For each minimum not at an end of the grid, the fine index of the
+        smallest fine sample within one dense step and its two neighbours.
+    """
+    n_c, n = g.shape
+    n_f = phi0_f.shape[0]
+    y = np.empty((n_c, n))
+    for j in range(n):
+        zc = phi0[j]
+        for k in range(theta.shape[0]):
+            zc += theta[k] * phi[k, j]
+        for c in range(n_c):
+            f = 1.0 + g[c, j] / zc
+            y[c, j] = f.real * f.real + f.imag * f.imag
+    dense = np.empty(3 * n_c * n, dtype=np.int64)
+    fine = np.empty(3 * n_c * n, dtype=np.int64)
+    nd = 0
+    nf = 0
+    for c in range(n_c):
+        jbest = 0
+        for j in range(n):
+            if y[c, j] < y[c, jbest]:
+                jbest = j
+        for j in range(n):
+            if np.isinf(level2):
+                hit = j == jbest
+            else:
+                hit = y[c, j] < level2 and (j == 0 or y[c, j] <= y[c, j - 1]) and (j == n - 1 or y[c, j] <= y[c, j + 1])
+            if not hit:
+                continue
+            dense[nd] = j
+            dense[nd + 1] = max(j - 1, 0)
+            dense[nd + 2] = min(j + 1, n - 1)
+            nd += 3
+            if j == 0 or j == n - 1:
+                continue
+            yb = np.inf
+            jb = 0
+            for jj in range(j * q - q, j * q + q + 1):
+                jf = min(max(jj, 0), n_f - 1)
+                zc = phi0_f[jf]
+                for k in range(theta.shape[0]):
+                    zc += theta[k] * phi_f[k, jf]
+                f = 1.0 + g_f[c, jf] / zc
+                v = f.real * f.real + f.imag * f.imag
+                if v < yb:
+                    yb = v
+                    jb = jf
+            fine[nf] = max(jb - 1, 0)
+            fine[nf + 1] = jb
+            fine[nf + 2] = min(jb + 1, n_f - 1)
+            nf += 3
+    return dense[:nd], fine[:nf]

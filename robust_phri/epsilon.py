@@ -83,6 +83,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
+from ._kernels import affine_offending
 from .loop import equivalent_impedance
 from .metrics import DesignEvaluator
 from .problem import Problem, StructureSpec
@@ -435,6 +436,12 @@ class EpsilonSolver:
         With ``epsilon = inf`` the global minimum of each corner is used.
         """
         w = self.omega_dense
+        if self._omega_fine is not None and self._dense_basis is not None:
+            g_f, basis_f = self._fine_terms()
+            b = self._dense_basis
+            near, vertex = affine_offending(np.asarray(theta, dtype=float), b.phi0, b.phi, self.g_dense,
+                                            basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
+            return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
         y = self.dense_ratio(theta) ** 2
         if np.isinf(epsilon):
             idx = np.zeros_like(y, dtype=bool)
@@ -494,13 +501,17 @@ class EpsilonSolver:
         J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
         return self._omega_fine[np.unique(J)]
 
-    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
-        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+    def _fine_terms(self):
+        """(P Z_eq per constraint corner, affine basis or None) on the fine grid, built on first use."""
         if self._fine_cache is None:
             s = 1j * self._omega_fine
             basis = self.structure.affine_basis(s) if self.structure.is_affine else None
             self._fine_cache = (self._g(s), basis)
-        g, basis = self._fine_cache
+        return self._fine_cache
+
+    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
+        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+        g, basis = self._fine_terms()
         theta = np.asarray(theta, dtype=float)
         if basis is not None:
             # only the samples asked for (a product over the whole fine grid
@@ -783,12 +794,15 @@ class EpsilonSolver:
                 # the neighbouring levels): the decrease still to come after
                 # this first step, ΔC·r/(1 − r), with a safety factor of 10, is
                 # below the tolerance, so the confirming subproblem is skipped
-                # (only when this first decrease is in line with the previous
-                # level's: a jump means the active constraints changed, e.g.
-                # where the front switches branch, and the rate may not hold)
+                # (only for a small first decrease, ≤ 100 tol, in line with the
+                # previous level's: the neighbours' rate describes the local
+                # convergence; a larger step may change the active constraints,
+                # e.g. where the front switches branch — seen on a 16-level
+                # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C)
                 r, d_prev = self.rate_hint
-                converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= self.tol * max(1.0, abs(c_old))
-                             and c_old - c_new <= 2.0 * d_prev)
+                scale = self.tol * max(1.0, abs(c_old))
+                converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
+                             and c_old - c_new <= min(2.0 * d_prev, 100.0 * scale))
             if self.method == "ccp" and self.extrapolate and not converged:
                 # only a step that still makes progress is extended: otherwise
                 # solver round-off, amplified and moved back onto ρ = ε by
@@ -1020,7 +1034,7 @@ def epsilon_front(
     restart_every: int = 4,
     predict: bool = True,
     early_stop: bool = True,
-    rate_age: int = 4,
+    rate_age: int = 8,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -1072,9 +1086,10 @@ def epsilon_front(
         the last verified design.
     early_stop : bool
         Stop a level after its first CCP step when the contraction rate r of
-        ΔC per step measured at one of the last ``rate_age`` levels predicts
+        ΔC per step measured last (at most ``rate_age`` levels ago) predicts
         a remaining decrease 10 · r/(1 − r) · ΔC below ``tol`` · max(1, |C|)
-        and ΔC is at most twice the previous level's first decrease
+        and ΔC is at most twice the previous level's first decrease and at
+        most 100 · ``tol`` · max(1, |C|)
         (on the smooth part of the paper fronts r ≈ 1e-5…3e-3: CCP converges
         about quadratically there); otherwise, and for restarts, a level
         stops only when a step changes C by less than that.
@@ -1164,10 +1179,10 @@ def epsilon_front(
     for i, eps in enumerate(levels):
         if predict:
             anchor = solver.predict(trace, float(eps), anchor)
-        # a contraction rate measured in the last ``rate_age`` levels lets the
+        # the contraction rate measured last, within ``rate_age`` levels, lets the
         # level stop after one CCP step; older ones expire, so that every few
         # levels a confirming step measures it again
-        r_hint = max((r for j, r in rates if i - j <= rate_age), default=None)
+        r_hint = rates[-1][1] if rates and i - rates[-1][0] <= rate_age else None
         solver.rate_hint = (r_hint, d_first) if early_stop and r_hint is not None and d_first > 0 else None
         res = warm = solver.solve_level(float(eps), anchor)
         d = -np.diff(warm.cost_history)

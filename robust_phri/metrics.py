@@ -315,6 +315,7 @@ class DesignEvaluator:
 
         self.s_cost = 1j * transparency.omega()
         self.p_cost_abs = np.abs(plant(self.s_cost))
+        self._cost_terms = None
         self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
 
         if worst_case not in WORST_CASES:
@@ -346,7 +347,14 @@ class DesignEvaluator:
             z_abs = np.hypot(zr, zi)
         else:
             z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
-        return transparency_cost(z_abs, self.p_cost_abs, self.transparency)
+        if self._cost_terms is None:
+            # the weights and the θ-independent offset, once (same operations
+            # as :func:`transparency_cost`, so the same numbers)
+            w = self.transparency.weights()
+            self._cost_terms = (w, np.log(self.p_cost_abs * self.transparency.z_ref) @ w,
+                                math.log(self.transparency.log_base))
+        w, offset, ln_base = self._cost_terms
+        return (np.log(z_abs) @ w - offset) / ln_base
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
         """Stability, ρ and C of every parameter set.

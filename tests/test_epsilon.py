@@ -303,3 +303,44 @@ def test_soc_constraint_option(coarse):
     ra, rb = a.solve_level(0.7, theta0), b.solve_level(0.7, theta0)
     assert ra.ok and rb.ok
     assert ra.transparency_cost == pytest.approx(rb.transparency_cost, rel=1e-4)
+
+
+@pytest.mark.parametrize("sid", ["foac-0.4", "ioac"])
+def test_compiled_offending_frequencies_match_numpy(coarse, sid):
+    """The compiled offending-frequency pass returns exactly the numpy path's frequencies."""
+    solver = EpsilonSolver(coarse, sid)
+    rng = np.random.default_rng(7)
+    lo, up = solver.bounds[:, 0], solver.bounds[:, 1]
+    for theta in lo + rng.random((60, 2)) * (up - lo):
+        for level in (np.inf, 0.3, 0.6, 0.9, 2.0):
+            fast = solver.offending_frequencies(theta, level)
+            basis, solver._dense_basis = solver._dense_basis, None  # forces the numpy path
+            try:
+                ref = solver.offending_frequencies(theta, level)
+            finally:
+                solver._dense_basis = basis
+            np.testing.assert_array_equal(fast, ref)
+
+
+def test_early_stop_keeps_the_front(coarse):
+    """Stopping a level after one CCP step on the measured contraction rate
+    changes C by less than the CCP tolerance of test_not_worse_than_grid and
+    saves subproblems."""
+    levels = np.linspace(0.92, 0.35, 40)
+    fast = epsilon_front(coarse, SID, levels=levels)
+    full = epsilon_front(coarse, SID, levels=levels, early_stop=False)
+    c_f, c_s = fast["transparency_cost"].to_numpy(), full["transparency_cost"].to_numpy()
+    np.testing.assert_allclose(c_f, c_s, rtol=0, atol=2e-4 * max(1.0, np.abs(c_s).max()))
+    assert fast["iterations"].sum() < full["iterations"].sum()
+    assert fast["stable"].all()
+
+
+def test_unstable_descent_is_repaired(paper):
+    """foac-0.7 at ε = 0.00099 from (21.16, 0.518): the CCP path crosses −1
+    between constraint samples (at 1.17 Hz) and lands on an unstable design;
+    the level adds the fine samples where the path first lost stability and
+    returns a verified stable design with ρ ≥ ε."""
+    res = solve_level(paper, "foac-0.7", 0.00099, start={"m_F": 21.16006283, "b_F": 0.51787022})
+    assert res.ok and res.stable, res.status
+    assert res.vector_margin >= 0.00099 - 1e-6
+    assert res.status == "refined"
