@@ -47,6 +47,10 @@ class MeasuredPlant:
         Where the data came from (for messages).
     """
 
+    #: How P is obtained between and beyond the measured frequencies (one line, for reports).
+    INTERPOLATION = ("ln|P| and unwrapped phase linear in ln f between samples; no extrapolation; "
+                     "low-frequency asymptote on the indentation around s = 0")
+
     def __init__(self, f_hz, response, rhp_poles: int, source: str = "") -> None:
         f = np.asarray(f_hz, dtype=float).ravel()
         p = np.asarray(response, dtype=complex).ravel()

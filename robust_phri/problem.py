@@ -692,9 +692,11 @@ def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], stru
     steps = (target / speed + hold) / dt
     if steps > MAX_SIM_STEPS:
         cx.fail("simulation.dt", f"gives {steps:.3g} time steps (at most {MAX_SIM_STEPS})", dt)
-    delay = plant.G.delay + plant.H.delay
-    if abs(round(delay / dt) * dt - delay) > 1e-9 * max(delay, dt):
-        cx.fail("simulation.dt", f"must divide the plant dead time {delay:g} s (G + H) for an exact delay buffer", dt)
+    # a measured plant has no separate dead time to divide; simulate() refuses it (no time-domain model)
+    if isinstance(plant, Plant):
+        delay = plant.G.delay + plant.H.delay
+        if abs(round(delay / dt) * dt - delay) > 1e-9 * max(delay, dt):
+            cx.fail("simulation.dt", f"must divide the plant dead time {delay:g} s (G + H) for an exact delay buffer", dt)
     memory = num("gl_memory_s", lo=dt)
     diverge = num("diverge_m", lo=0.0, lo_open=True)
     if diverge <= target * 1e-3:

@@ -59,6 +59,7 @@ import pandas as pd
 
 from . import __version__
 from .files import write_csv, write_figure, write_text
+from .loop import Plant
 from .pareto import min_cost_at_margin
 from .problem import Problem, ProblemError
 from .selection import (
@@ -610,16 +611,26 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
     Returns
     -------
     dict
-        ``plant`` (G, H: numerator, denominator, delay [s]), ``scenarios``
-        (bounds of m_eq [kg], b_eq [N s/m], k_eq [N/m], role), ``settings``
-        (frequency grids and metric settings), ``structures`` (type, fixed
-        settings, parameter ranges and steps).
+        ``plant`` (G, H: numerator, denominator, delay [s]; for a plant given
+        as frequency-response data one row of P: ``data`` file, ``points``,
+        ``f_min_hz``, ``f_max_hz`` [Hz], ``rhp_poles``, ``interpolation``),
+        ``scenarios`` (bounds of m_eq [kg], b_eq [N s/m], k_eq [N/m], role),
+        ``settings`` (frequency grids and metric settings), ``structures``
+        (type, fixed settings, parameter ranges and steps).
     """
     pl = problem.plant
-    plant = pd.DataFrame([
-        {"block": n, "numerator": _poly(tf.num), "denominator": _poly(tf.den), "delay_s": tf.delay}
-        for n, tf in (("G (robot velocity loop)", pl.G), ("H (force filter)", pl.H))
-    ])
+    if isinstance(pl, Plant):
+        plant = pd.DataFrame([
+            {"block": n, "numerator": _poly(tf.num), "denominator": _poly(tf.den), "delay_s": tf.delay}
+            for n, tf in (("G (robot velocity loop)", pl.G), ("H (force filter)", pl.H))
+        ])
+    else:  # measured: only P = G H is known, G, H and the dead time not separately
+        lo, hi = pl.frequency_range_hz
+        raw = problem.raw.get("plant", {}) if problem.raw else {}
+        plant = pd.DataFrame([{"block": "P = G H (frequency-response data)",
+                               "data": raw.get("frd") or getattr(pl, "source", "") or "(Python object)",
+                               "points": int(pl.f_hz.size), "f_min_hz": lo, "f_max_hz": hi,
+                               "rhp_poles": pl.rhp_poles(), "interpolation": pl.INTERPOLATION}])
     sc = []
     for name, b in problem.scenarios.items():
         role = []
@@ -730,7 +741,9 @@ def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.Da
     designs = [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
                for sid, params, rules, rho in picked.values()]
     if designs:
-        f_hz = np.logspace(-2, 2, 401)
+        lo, hi = getattr(problem.plant, "frequency_range_hz", (1e-2, 1e2))
+        # a measured plant is not extrapolated: the figure keeps to its data
+        f_hz = np.logspace(math.log10(max(lo, 1e-2)), math.log10(min(hi, 1e2)), 401)
         fig = F.bode_figure(problem, [d[:3] for d in designs], f_hz)
         s = 2j * np.pi * f_hz
         bode = pd.DataFrame({"f_hz": f_hz})
@@ -919,7 +932,12 @@ def write_report(
 
     # problem
     doc.h(2, "Problem")
-    doc.p(f"Rendered from the problem file `{problem.path}`. Plant P = G H; delays are input dead times.")
+    if isinstance(problem.plant, Plant):
+        doc.p(f"Rendered from the problem file `{problem.path}`. Plant P = G H; delays are input dead times.")
+    else:
+        doc.p(f"Rendered from the problem file `{problem.path}`. Plant P = G H given as frequency-response data: "
+              "only P(jω) enters the metrics, so every frequency-domain result below is computed from the data; "
+              "G, H and the dead time are not known separately, and the open-loop RHP pole count is as stated.")
     pt = problem_tables(problem)
     for key, title in (("plant", "Plant"), ("scenarios", "Impedance bounds per scenario"),
                        ("settings", "Frequency grids and metric settings"), ("structures", "Structures and parameter ranges")):
@@ -1268,10 +1286,16 @@ def virtual_experiment_verdicts(table: pd.DataFrame) -> list[str]:
 def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selections: Mapping[str, pd.DataFrame]) -> None:
     """The report section of the virtual experiment (nothing when the problem has no [simulation] table)."""
 
-    from .simulate import METRIC_UNITS
+    from .simulate import METRIC_UNITS, no_time_domain_model
 
     sim = problem.simulation
     if sim is None:
+        return
+    why = no_time_domain_model(problem)
+    if why is not None:
+        doc.h(2, "Virtual experiment (paper Sec. IV)")
+        doc.p(f"**Skipped** ({why}). The time-domain simulation needs "
+              "G and H as transfer functions with their dead times; no model is fitted to the data here.")
         return
     table, figs = virtual_experiment(problem, selections)
     doc.h(2, "Virtual experiment (paper Sec. IV)")

@@ -52,7 +52,7 @@ import pandas as pd
 from numba import njit
 from scipy import signal
 
-from .loop import DelayedTransferFunction
+from .loop import DelayedTransferFunction, Plant
 
 if TYPE_CHECKING:  # pragma: no cover
     from .problem import Problem
@@ -64,6 +64,7 @@ __all__ = [
     "METRIC_KEYS",
     "METRIC_UNITS",
     "simulate",
+    "no_time_domain_model",
     "gl_weights",
     "gl_frequency_response",
     "admittance_form",
@@ -271,6 +272,30 @@ def reference_profile(settings: SimulationSettings, t: np.ndarray) -> tuple[np.n
     return x_ref, v_c
 
 
+def no_time_domain_model(problem: "Problem") -> str | None:
+    """Why the problem's plant cannot be simulated, or None when it can.
+
+    The simulation needs G and H as transfer functions (with their dead
+    times).  A plant given as frequency-response data (``[plant] frd``, or
+    :class:`robust_phri.frd.MeasuredPlant` from Python) has none: fitting a
+    model to it would be a modelling choice this package does not make.
+
+    Returns
+    -------
+    str or None
+        One line starting with the problem's plant field, e.g. ``"plant.frd:
+        plant given as frequency-response data (data.csv): no time-domain
+        model"``.
+    """
+    if isinstance(problem.plant, Plant):
+        return None
+    raw = problem.raw.get("plant", {}) if problem.raw else {}
+    name = raw.get("frd") if isinstance(raw, Mapping) else None
+    field_ = "plant.frd" if name else "plant"
+    what = name or getattr(problem.plant, "source", "") or type(problem.plant).__name__
+    return f"{field_}: plant given as frequency-response data ({what}): no time-domain model"
+
+
 def _state_space(tf: DelayedTransferFunction):
     num = np.trim_zeros(np.asarray(tf.num, dtype=float), "f")
     den = np.trim_zeros(np.asarray(tf.den, dtype=float), "f")
@@ -437,12 +462,17 @@ def simulate(problem: "Problem", structure_id: str, params: Mapping[str, float],
     Raises
     ------
     ProblemError
-        When the problem has no ``[simulation]`` table (and no ``settings``),
-        the structure has no time-domain model, or a parameter is missing.
+        When the plant or the structure has no time-domain model (a plant
+        given as frequency-response data, :func:`no_time_domain_model`), the
+        problem has no ``[simulation]`` table (and no ``settings``), or a
+        parameter is missing.
     """
     from .problem import ProblemError
     from .scan import _theta_from_params
 
+    why = no_time_domain_model(problem)
+    if why is not None:
+        raise ProblemError(f"{problem.path or problem.name}: {why}; simulate needs plant.G and plant.H as transfer functions")
     settings = settings or getattr(problem, "simulation", None)
     if settings is None:
         raise ProblemError(f"{problem.path or problem.name}: simulation: the problem has no [simulation] table")
