@@ -36,6 +36,12 @@ Settings come from the problem file's optional ``[report]`` table:
     with ``stiffness`` [N/m] (default ``selection.stiffness``),
     ``objective`` (``"maximize_margin"`` or ``"minimize_cost"``).
 
+A plant given as frequency-response data (:mod:`robust_phri.frd`): every
+section needs only P(jω) and is computed from the data, except the plant
+table (the data's file, range, RHP poles and interpolation instead of G, H
+and their delays) and the virtual experiment, which is marked skipped (no
+time-domain model; :func:`robust_phri.simulate.no_time_domain_model`).
+
 Which front the tables use: the selection is applied to the grid front
 (the non-dominated stable grid points: the paper's tables come from its
 grid) *and* to the ε-front; both are shown, the grid front first.  The

@@ -40,6 +40,9 @@ so the robot sees Z_eq(s) = m_h s + b_h + (k_h + k_e)/s, the equivalent
 impedance of the frequency-domain analysis (k_eq = k_h + 610 … k_h + 1010 N/m).
 With ``feedforward = false`` F_ff = 0 (the arm spring alone compresses the
 springs and the robot stops short of the target).
+
+A plant given as frequency-response data has no G, H or dead time to
+discretise: :func:`simulate` refuses it (:func:`no_time_domain_model`).
 """
 
 from __future__ import annotations
