@@ -354,6 +354,7 @@ class EpsilonSolver:
         #: (see :meth:`_iterate`).  None: always confirm by a second step.
         self.rate_hint: tuple[float, float] | None = None
         self.omega_con = np.empty(0)
+        self._con_set: set = set()
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
         self._reset_con_model()
 
@@ -387,7 +388,11 @@ class EpsilonSolver:
     def add_frequencies(self, omega) -> int:
         """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
         omega = np.asarray(omega, dtype=float).ravel()
-        new = np.setdiff1d(omega, self.omega_con)
+        # a set lookup: setdiff1d (sort and unique of the whole grid) cost
+        # more than the rest of a step's bookkeeping
+        known = self._con_set
+        new = np.unique(np.array([w for w in omega.tolist() if w not in known], dtype=float))
+        known.update(new.tolist())
         if new.size:
             self.omega_con = np.concatenate([self.omega_con, new])
             self.g_con = np.concatenate([self.g_con, self._g(1j * new)], axis=1)
@@ -400,6 +405,7 @@ class EpsilonSolver:
     def init_constraint_grid(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
         self.omega_con = np.empty(0)
+        self._con_set: set = set()
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
         self._reset_con_model()
         self.add_frequencies(self.omega_dense[:: self.stride])
@@ -613,9 +619,11 @@ class EpsilonSolver:
         # arithmetic above): n_p dense columns, then one −1 per t_k column
         n_rows = A_theta.shape[0]
         t_rows = n_lin + 3 * np.arange(K)
+        # (int32 indices: scipy would otherwise check and convert them)
         data = np.concatenate([A_theta.T.ravel(), -np.ones(K)])
-        indices = np.concatenate([np.tile(np.arange(n_rows), n_p), t_rows])
-        indptr = np.concatenate([np.arange(n_p + 1) * n_rows, n_p * n_rows + np.arange(1, K + 1)])
+        indices = np.concatenate([np.tile(np.arange(n_rows, dtype=np.int32), n_p), t_rows.astype(np.int32)])
+        indptr = np.concatenate([np.arange(n_p + 1, dtype=np.int32) * n_rows,
+                                 n_p * n_rows + np.arange(1, K + 1, dtype=np.int32)])
         A = sp.csc_matrix((data, indices, indptr), shape=(n_rows, n_p + K))
         q = np.concatenate([np.zeros(n_p), self.cost_scale])
         return ConicProblem(q, A, b, cones)
@@ -1135,8 +1143,15 @@ def epsilon_front(
 
     solver.init_constraint_grid(theta_start)
     if restarts:
-        # candidate anchors: a 41 × 41 grid evaluated once (about 0.1 s)
-        _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+        # candidate anchors: a 41 × 41 grid evaluated once, without the dense
+        # re-sampling of undecided designs (those next to the stability
+        # boundary: poor anchors, simply left out), which would take 3/4 of
+        # the time (0.08 vs 0.03 s for foac-0.4; 1 of 1681 designs dropped)
+        dense, solver.ev.dense_factors = solver.ev.dense_factors, ()
+        try:
+            _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+        finally:
+            solver.ev.dense_factors = dense
         c_ok = cand["stable"]
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
     anchor = theta_start
