@@ -16,6 +16,9 @@ Prints
   (m_F step 0.1, b_F step 1), the ratio ε-front / scan (target ≤ 1/10) and
   how the fronts compare.
 
+Fronts are timed ``REPEATS`` times and scans twice; the best of each is
+used for the ratio (the median and the CPU time are printed too).
+
 Every timing line carries the 1-minute load average (the machine may be
 shared).  Not collected by pytest.
 """
@@ -35,6 +38,9 @@ from robust_phri.epsilon import epsilon_front
 from robust_phri.pareto import grid_front, min_cost_at_margin
 
 PAPER = Path(__file__).resolve().parents[2] / "problems" / "aydin2020.toml"
+#: Timed runs of each front; the best is reported (timeit's convention: the
+#: others measure the machine's other load, not the code).
+REPEATS = 3
 
 
 def _load() -> str:
@@ -123,16 +129,25 @@ def main(structure: str = "foac-0.4", n_levels: int = 100) -> None:
 
     fronts = {}
     for constraint in ("disc", "soc"):
-        with _Recorder(keep=constraint == "disc") as rec:
-            t0 = time.perf_counter()
-            front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint)
-            t_front = time.perf_counter() - t0
+        walls, cpus = [], []
+        for rep in range(REPEATS):
+            # the same front each time (deterministic): repeats only time it
+            with _Recorder(keep=constraint == "disc" and rep == 0) as rec:
+                t0, c0 = time.perf_counter(), time.process_time()
+                front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint)
+                walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
+            if rep == 0:
+                first = rec
+        rec = first
+        t_front = min(walls)
         fronts[constraint] = (front, t_front)
         it = front["iterations"].to_numpy()
         ts = np.asarray(rec.times)
         tag = f"[{constraint}]"
         print(f"{tag} ε-front of {structure}: {len(front)} levels "
-              f"(ε {front['epsilon'].max():.4f} → {front['epsilon'].min():.4f}) in {t_front:.2f} s, {_load()}")
+              f"(ε {front['epsilon'].max():.4f} → {front['epsilon'].min():.4f}) in {t_front:.2f} s "
+              f"(best of {REPEATS}; median {np.median(walls):.2f} s; CPU {min(cpus):.2f} s), {_load()}")
         print(f"{tag}   statuses: {front['status'].value_counts().to_dict()}")
         print(f"{tag}   solver time {ts.sum():.2f} s over {ts.size} subproblems: "
               f"per subproblem median {np.median(ts) * 1e3:.2f} ms, max {ts.max() * 1e3:.2f} ms")
@@ -145,10 +160,14 @@ def main(structure: str = "foac-0.4", n_levels: int = 100) -> None:
     print(f"C(disc) − C(soc): min {np.min(d.transparency_cost - s.transparency_cost):+.2e}, "
           f"max {np.max(d.transparency_cost - s.transparency_cost):+.2e}")
 
-    t0 = time.perf_counter()
-    table = scan(problem, structure)
-    t_scan = time.perf_counter() - t0
-    print(f"grid scan of {structure}: {len(table)} points in {t_scan:.2f} s, {_load()}")
+    walls = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        table = scan(problem, structure)
+        walls.append(time.perf_counter() - t0)
+    t_scan = min(walls)
+    print(f"grid scan of {structure}: {len(table)} points in {t_scan:.2f} s (best of 2: "
+          f"{', '.join(f'{w:.2f}' for w in walls)} s), {_load()}")
     front, t_front = fronts["disc"]
     print(f"ratio ε-front (disc, default) / scan: {t_front / t_scan:.3f} (target ≤ 0.1); "
           f"soc: {fronts['soc'][1] / t_scan:.3f}")
