@@ -658,6 +658,54 @@ class EpsilonSolver:
             th = np.minimum(np.maximum(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo), up)
         return None
 
+    def _correct(self, theta, eps_target, steps: int = 4):
+        """SCP second-order correction: move ``theta`` onto |1 + L| ≥ ``eps_target`` on the constraint grid.
+
+        Each step is the least-norm move (in units of each parameter's
+        range, within the bounds) that satisfies the linearisation at the
+        current point of every constraint point below ``screen`` · target, a
+        small SOCP; the Jacobian is re-evaluated at each step.  (Moving one
+        point at a time zig-zags between corners whose minima are active
+        together; a least-squares step over the violated points misses when
+        they outnumber the parameters.)  Returns (θ, ratio) or None when
+        ``steps`` steps do not reach the target.
+        """
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        D = np.maximum(up - lo, 1e-12)
+        n = self.n_p
+        th = theta
+        for _ in range(steps + 1):
+            c, B = self._model(None, th)
+            z = c + B @ th
+            u = z[None, :] + self.g_con
+            r = np.abs(u) / np.abs(z)[None, :]
+            if float(r.min(initial=np.inf)) >= eps_target:
+                return th, r
+            ci, fj = np.nonzero(r < self.screen * eps_target)
+            uk, zk, Bk = u[ci, fj], z[fj], B[fj]
+            # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g
+            grad = (np.real(np.conj(uk)[:, None] * Bk) / np.abs(uk)[:, None]
+                    - (r[ci, fj] / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
+            # aim a little above the target: the step is exact only to first order
+            need = eps_target - r[ci, fj] + 1e-9 * eps_target
+            # x = (ξ, t), move D ξ: min t s.t. grad D ξ ≥ need, bounds, ‖ξ‖ ≤ t
+            G = grad * D[None, :]
+            eye = np.eye(n + 1)
+            A = np.vstack([np.hstack([-G, np.zeros((G.shape[0], 1))]),
+                           np.hstack([-np.eye(n), np.zeros((n, 1))]), np.hstack([np.eye(n), np.zeros((n, 1))]),
+                           -eye[[n, *range(n)]]])
+            b = np.concatenate([-need, (th - lo) / D, (up - th) / D, np.zeros(n + 1)])
+            cones = [clarabel.NonnegativeConeT(G.shape[0] + 2 * n), clarabel.SecondOrderConeT(n + 1)]
+            t0 = time.perf_counter()
+            try:
+                x = _solve(ConicProblem(eye[n], sp.csc_matrix(A), b, cones))
+            except SubproblemError:
+                return None
+            finally:
+                self._solve_time += time.perf_counter() - t0
+            th = np.minimum(np.maximum(th + D * x[:n], lo), up)
+        return None
+
     def _extrapolate(self, theta, new, r_new, c_new, eps_it, epsilon):
         """Safeguarded extrapolation of a CCP step along new − theta (speeds up slow CCP).
 
@@ -734,8 +782,16 @@ class EpsilonSolver:
             else:
                 box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)
                 new, r_new = self._screened_step(theta, eps_it, box_lo, box_up, r_theta)
+                if float(r_new.min(initial=np.inf)) < eps_it:
+                    # the step ends on the linearised constraint, which the
+                    # curvature of Z_c(θ) (s^α in α) makes the true one miss
+                    back = self._correct(new, eps_it)
+                    if back is not None:
+                        new, r_new = back
                 c_new = self.cost(new)
-                feasible = float(r_new.min(initial=np.inf)) >= eps_it - FEAS_TOL
+                # no FEAS_TOL here: accepting such shortfalls step after step
+                # would ratchet eps_it (and the level) down
+                feasible = float(r_new.min(initial=np.inf)) >= eps_it
                 if not (c_new <= c_old and feasible):
                     radius = radius * 0.25
                     if np.all(radius <= 1e-10 * (up - lo)):

@@ -24,6 +24,7 @@ Everything is vectorised over parameter sets and frequencies; there is no I/O.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from dataclasses import dataclass
@@ -255,8 +256,10 @@ class DesignEvaluator:
         Density multipliers of the fallback grids, tried in turn for the
         contours the coarser grid could not decide.
     use_kernel : bool
-        Use the compiled kernel for affine structures (False: numpy path,
-        which the tests use as the cross-check).
+        Use the compiled kernel for affine structures, and for structures
+        that are affine within groups of designs (``affine_sections``, see
+        :meth:`_evaluate_sections`); False: numpy path, which the tests use
+        as the cross-check.
     worst_case : {"corners", "box"}
         ``"corners"``: the paper's conservative ρ over ``robustness_corners``
         and stability at ``stability_corners``.  ``"box"``: ρ is the exact
@@ -309,8 +312,13 @@ class DesignEvaluator:
         self.g_path = self._g(self.path)
         self.p_rhp = plant.rhp_poles()
         self._basis = structure.affine_basis(self.path) if structure.is_affine and use_kernel else None
+        # non-affine structures that are affine once some parameters are fixed
+        # (foac-free-alpha at fixed α): one compiled evaluator per group
+        self._sections = {} if (use_kernel and not structure.is_affine
+                                and hasattr(structure, "affine_sections")) else None
         self._dense: dict[int, tuple] = {}
         self._fine = None
+        self._fine_g = None  # (s, P Z_eq) on the refinement grid, shared by the section evaluators
         self.refine_factor = 64
 
         self.s_cost = 1j * transparency.omega()
@@ -369,6 +377,8 @@ class DesignEvaluator:
             boundary; reported not stable).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if self._sections is not None:
+            return self._evaluate_sections(theta)
         n_c = self.corners.shape[0]
         rob = np.zeros(n_c, dtype=bool)
         rob[self.rob_idx] = True
@@ -426,6 +436,50 @@ class DesignEvaluator:
             "rhp_poles": np.where(undecided, -1, rhp),
             "marginal": undecided,
         }
+
+    #: Section evaluators kept (an SCP front meets a new α at nearly every design).
+    SECTION_CACHE = 32
+
+    def _evaluate_sections(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` through the structure's affine sections (compiled kernel per group).
+
+        The structure's ``affine_sections(theta)`` returns ``(keys, inverse,
+        reduced)``: designs with equal ``keys[inverse]`` are designs
+        ``reduced`` of the affine ``section_structure(key)`` (for
+        foac-free-alpha: FOAC(α) in (m_F, b_F)).  Each group is evaluated by
+        an evaluator of that structure sharing this one's θ-independent data,
+        so a design gets exactly the metrics of the fixed-α structure, at the
+        kernel's speed.
+        """
+        keys, inverse, reduced = self.structure.affine_sections(theta)
+        out: dict[str, np.ndarray] = {}
+        # a loop over distinct groups (α values), each evaluated vectorised
+        for k, key in enumerate(keys):
+            rows = np.flatnonzero(inverse == k)
+            r = self._section(key).evaluate(reduced[rows])
+            for name, v in r.items():
+                if name not in out:
+                    out[name] = np.empty(theta.shape[0], dtype=v.dtype)
+                out[name][rows] = v
+        return out
+
+    def _section(self, key) -> "DesignEvaluator":
+        """The cached evaluator of ``section_structure(key)`` (θ-independent arrays shared)."""
+        sub = self._sections.pop(key, None)
+        if sub is None:
+            st = self.structure.section_structure(key)
+            sub = copy.copy(self)
+            sub.structure, sub._sections, sub._dense = st, None, {}
+            sub._basis = st.affine_basis(self.path)
+            sub._cost_basis = st.affine_basis(self.s_cost)
+            if self._fine_g is None:
+                s_fine = 1j * self.robustness_grid.denser(self.refine_factor).omega()
+                self._fine_g = (s_fine, self._g(s_fine))
+            sub._fine = (st.affine_basis(self._fine_g[0]), self._fine_g[1])
+            while len(self._sections) >= self.SECTION_CACHE:
+                self._sections.pop(next(iter(self._sections)))
+        self._sections[key] = sub  # most recently used last
+        return sub
 
     # ------------------------------------------------------------ box worst case
     #: Largest number of (set, frequency) samples per numpy block of the box metrics.

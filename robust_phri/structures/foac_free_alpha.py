@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
-from .foac import ALPHA_RANGE, fractional_power
+from .foac import ALPHA_RANGE, FOAC, fractional_power
 
 __all__ = ["FOACFreeAlpha"]
 
@@ -16,7 +16,10 @@ class FOACFreeAlpha(Structure):
     Z_c(s; m_F, b_F, α) = m_F s^α + b_F on the principal branch of s^α
     (arg s in (-π, π]).  Z_c is not affine in θ = (m_F, b_F, α), so the
     metrics use the numpy path and the ε-constraint solver its generic
-    (non-convex) formulation; :meth:`_jacobian` is analytic.
+    (non-convex) formulation; :meth:`_jacobian` is analytic.  For fixed α,
+    Z_c is FOAC(α)'s affine form in (m_F, b_F): :meth:`affine_sections` and
+    :meth:`section_structure` let :class:`~robust_phri.metrics.DesignEvaluator`
+    evaluate the designs of each distinct α with the compiled affine kernel.
 
     Parameters (columns of θ)
     -------------------------
@@ -67,6 +70,33 @@ class FOACFreeAlpha(Structure):
                 f"structure 'foac-free-alpha': alpha = {alpha[bad][0]!r} is outside "
                 f"({lo:g}, {hi:g}), where the stability test holds"
             )
+
+    def affine_sections(self, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Group designs by α, within which Z_c is affine in (m_F, b_F).
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, 3)
+            (m_F, b_F, α) [kg s^(α-1), N s/m, -].
+
+        Returns
+        -------
+        keys : ndarray, shape (n_keys,)
+            The distinct α [-], for :meth:`section_structure`.
+        inverse : ndarray of int, shape (n_sets,)
+            Index into ``keys`` of each design.
+        reduced : ndarray, shape (n_sets, 2)
+            (m_F, b_F) of each design, FOAC(α)'s parameters.
+        """
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        self._check_alpha(theta[:, 2])
+        keys, inverse = np.unique(theta[:, 2], return_inverse=True)
+        return keys, inverse.ravel(), theta[:, :2]
+
+    @staticmethod
+    def section_structure(alpha: float) -> FOAC:
+        """The fixed-order FOAC(α) of the designs with order ``alpha`` [-]."""
+        return FOAC(alpha=float(alpha))
 
     def _impedance(self, s, theta):
         m, b, alpha = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]
