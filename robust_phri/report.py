@@ -1062,44 +1062,96 @@ def _save_figures(out: Path, figs: Mapping[str, tuple]) -> None:
 
 
 def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
-    """Section "which α is optimal": α*(ρ) from ε-fronts over a fine α sweep (FOAC problems only)."""
-    import matplotlib.pyplot as plt
-
-    from .order import optimal_order
+    """Section "Optimal fractional order": α*(ρ) from the free-α ε-front, the α sweep and the grid check (FOAC problems only)."""
+    from .order import order_study
 
     foacs = {sid: s for sid, s in problem.structures.items() if s.type == "foac"}
     if not foacs:
         return
     # the reference is the FOAC closest to the paper's best order, 0.4
     base = min(foacs, key=lambda sid: abs(foacs[sid].structure.settings["alpha"] - 0.4))
-    ref = foacs[base].structure.settings["alpha"]
-    alphas = np.round(np.arange(0.05, 1.0001, 0.05), 2)
+    alphas = np.round(np.arange(0.05, 1.0001, 0.05), 3)
+    grid_alphas = np.round(np.arange(0.05, 1.0001, 0.025), 3)
     levels = np.round(np.arange(0.30, 0.9001, 0.05), 2)
-    table = optimal_order(problem, base, alphas, levels)
+    st = order_study(problem, base, alphas, levels, grid_alphas)
+    sm = st.summary
+    ref = sm["reference_alpha"]
+    n_m, n_b = st.grid.attrs["n"]
+    dm, db = st.grid.attrs["steps"]
+    bound = "".join(f", {b.split('=')[0]} on its {b.split('=')[1]} bound" for b in sm["at_on_bound"].split(", ") if b)
     doc.h(2, "Optimal fractional order")
-    at = table.iloc[int(np.argmin(np.abs(table["epsilon"].to_numpy() - 0.55)))]
-    doc.p(f"For each α in {alphas[0]:g}, {alphas[1]:g}, …, {alphas[-1]:g} the exact ε-front of FOAC with fixed α "
-          f"(parameter ranges of `{base}`) is traced at ρ = {levels[0]:g} … {levels[-1]:g}; α* is the order of lowest C "
-          f"at each level (`alpha_opt_refined`: parabola through the three best orders). At ρ = {at['epsilon']:g} the best "
-          f"order is α* ≈ {at['alpha_opt_refined']:.2f} with C = {at['cost_opt']:.2f}, a gain of {at['gain']:.2f} over "
-          f"α = {ref:g} (C = {at['cost_reference']:.2f}). Over all levels α* lies in "
-          f"[{table['alpha_opt_refined'].min():.2f}, {table['alpha_opt_refined'].max():.2f}] and the gain over α = {ref:g} "
-          f"in [{table['gain'].min():.2f}, {table['gain'].max():.2f}]. Where `b_F` or `m_F` sits on its range bound the "
-          f"optimum is limited by the problem's parameter ranges, not by the order.")
-    doc.table(table, "data/optimal_order.csv")
-    write_csv(table, out / "data" / "optimal_order.csv")
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    ax1.plot(table["epsilon"], table["alpha_opt_refined"], "o-")
-    ax1.set_xlabel("conservative vector margin ρ [-]")
-    ax1.set_ylabel("optimal order α* [-]")
-    ax1.grid(alpha=0.3)
-    ax2.plot(table["epsilon"], table["gain"], "s-", color="C2")
-    ax2.set_xlabel("conservative vector margin ρ [-]")
-    ax2.set_ylabel(f"C(α = {ref:g}) − C(α*) [-]")
-    ax2.grid(alpha=0.3)
-    cap = f"Optimal FOAC order α*(ρ) and its gain in C over α = {ref:g}."
+    doc.p(f"Which order α of FOAC (Z_c = m_F s^α + b_F, (m_F, b_F) ranges of `{base}`) gives the lowest transparency cost C "
+          f"at each robustness level ρ = {levels[0]:g} … {levels[-1]:g}? Three independent answers: (1) the exact ε-front of "
+          f"FOAC with fixed α (convex-concave procedure) for α = {alphas[0]:g}, {alphas[1]:g}, …, {alphas[-1]:g}, and at each "
+          f"level the α of lowest C (the envelope); (2) the ε-front of `foac-free-alpha`, α a design variable (sequential convex "
+          f"programming with a second-order correction), each level started from the sweep's best design and from the previous "
+          f"level's optimum; (3) no optimiser: every α = {grid_alphas[0]:g}, {grid_alphas[1]:g}, …, {grid_alphas[-1]:g} on a "
+          f"{n_m} × {n_b} (m_F, b_F) grid (steps {dm:.3g}, {db:.3g}) and at each level the best stable grid design with ρ ≥ ε. "
+          "Every design is verified by the evaluator (ρ, C, stability as `evaluate` reports them).")
+    doc.p(f"**Answer.** At ρ = {sm['at_epsilon']:g} the optimal order is α* = {sm['at_alpha']:.3f} (m_F = {sm['at_m_F']:.4g}, "
+          f"b_F = {sm['at_b_F']:.4g}{bound}) with C = {sm['at_cost']:.2f}, against C = {sm['at_cost_reference']:.2f} for "
+          f"α = {ref:g}: a gain of {sm['at_gain']:.2f}. Over ρ = {levels[0]:g} … {levels[-1]:g}, α* lies in "
+          f"[{sm['alpha_min']:.3f}, {sm['alpha_max']:.3f}] and the gain over α = {ref:g} in "
+          f"[{sm['gain_min']:.2f}, {sm['gain_max']:.2f}] (mean {sm['gain_mean']:.2f}); the free-α front is below the "
+          f"α-sweep envelope by up to {sm['gain_over_sweep_max']:.3f} (α between the swept orders). "
+          f"{sm['n_failed']} of {sm['n_levels']} free-α levels failed.")
+    lo, hi = sm["grid_minus_sweep_min"], sm["grid_minus_sweep_max"]
+    side = ("never below it: the ε-fronts are optimal for their α, and the excess is the grid's step" if lo >= -1e-6
+            else f"**below it by up to {-lo:.3g}: an ε-front missed its optimum there**")
+    fg = sm["free_minus_grid_max"]
+    doc.p(f"**Grid check.** At every swept α and level the grid's best C exceeds the exact ε-front's by "
+          f"{lo:.3g} … {hi:.3g} ({side}). The free-α front is "
+          + (f"below the grid envelope over the finer α list at every level (by at least {-fg:.3g})" if fg <= 0
+             else f"at most {fg:.3g} above the grid envelope over the finer α list")
+          + f", and the grid's α* (`alpha_grid`) differs from the free-α front's by at most "
+          f"{sm['alpha_grid_minus_free_max']:.3f} (grid α step {sm['grid_alpha_step']:.3g}).")
+    on = st.free.loc[st.free["on_bound"] != "", ["epsilon", "on_bound"]]
+    if not on.empty:
+        groups = on.groupby("on_bound", sort=False)["epsilon"]
+        doc.p("**Range-limited.** The optimum sits on a parameter range bound: "
+              + "; ".join(f"{b.replace('=', ' on its ')} bound at ρ = {', '.join(f'{e:g}' for e in eps)}" for b, eps in groups)
+              + ". There a wider range would lower C further; α* is the best order within the problem's ranges.")
+    doc.h(3, "α*(ρ) from the free-α ε-front")
+    doc.table(st.free, "data/optimal_order_free.csv")
+    doc.h(3, "Fronts: fixed α, the α-sweep envelope, the free-α front and the grid envelope")
+    doc.table(st.fronts, "data/optimal_order_fronts.csv")
+    doc.h(3, "α sweep (fixed-α ε-fronts) and grid envelope")
+    doc.table(st.sweep, "data/optimal_order.csv")
+    doc.table(st.grid, "data/optimal_order_grid.csv")
+    for name, df in (("optimal_order_free", st.free), ("optimal_order_fronts", st.fronts),
+                     ("optimal_order", st.sweep), ("optimal_order_grid", st.grid)):
+        write_csv(df, out / "data" / f"{name}.csv")
+    fig = _optimal_order_figure(st)
+    cap = (f"Left: C against ρ for fixed α, the α-sweep envelope, the free-α ε-front and the grid envelope. "
+           f"Middle: optimal order α*(ρ) by the three methods. Right: gain in C of the free-α optimum over α = {ref:g}.")
     _save_figures(out, {"optimal_order": (fig, cap, {})})
     doc.fig("figures/optimal_order.png", cap)
+
+
+def _optimal_order_figure(st):
+    """The optimal-order figure of :func:`_write_optimal_order` (fronts, α*(ρ), gain)."""
+    import matplotlib.pyplot as plt
+
+    fr = st.fronts
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    for col in [c for c in fr.columns if c.startswith("cost_alpha_")]:
+        ax1.plot(fr["epsilon"], fr[col], "-", lw=1, label=f"α = {col.removeprefix('cost_alpha_')}")
+    ax1.plot(fr["epsilon"], fr["cost_envelope"], "k--", lw=1.5, label="α-sweep envelope")
+    ax1.plot(fr["epsilon"], fr["cost_free"], "ko", ms=4, label="free α (SCP)")
+    ax1.plot(fr["epsilon"], fr["cost_grid"], "rx", ms=5, label="grid envelope")
+    ax1.set_ylabel("transparency cost C [-]")
+    ax2.plot(fr["epsilon"], fr["alpha_free"], "ko-", ms=4, label="free α (SCP)")
+    ax2.plot(fr["epsilon"], fr["alpha_envelope"], "s", mfc="none", label="α sweep")
+    ax2.plot(fr["epsilon"], fr["alpha_grid"], "rx", ms=5, label="grid")
+    ax2.set_ylabel("optimal order α* [-]")
+    ax3.plot(st.free["epsilon"], st.free["gain"], "s-", color="C2")
+    ax3.set_ylabel(f"C(α = {st.summary['reference_alpha']:g}) − C(α*) [-]")
+    for ax in (ax1, ax2, ax3):
+        ax.set_xlabel("conservative vector margin ρ [-]")
+        ax.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.legend(fontsize=8)
+    return fig
 
 
 def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, pd.DataFrame]]) -> pd.DataFrame:

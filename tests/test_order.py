@@ -13,8 +13,8 @@ def test_optimal_order_is_the_envelope_of_the_fixed_order_fronts(paper):
     alphas = [0.1, 0.2, 0.3, 0.4, 0.7, 1.0]
     levels = [0.45, 0.55, 0.65]
     table = optimal_order(paper, "foac-0.4", alphas, levels)
-    cost = table.attrs["cost"]  # (alphas, levels in decreasing order)
-    envelope = np.nanmin(cost, axis=0)[::-1]
+    cost = table.attrs["cost"]  # (alphas, levels as the table's rows)
+    envelope = np.nanmin(cost, axis=0)
     np.testing.assert_allclose(table["cost_opt"], envelope, rtol=0, atol=0)
     # the reference order is one of the swept orders, so the optimum is never worse
     assert (table["gain"] >= 0).all()
