@@ -40,7 +40,13 @@ relative change falls below ``tol``.  Structures without an affine form
 (and, on request, affine ones: ``method="scp"``) are handled by sequential
 convex programming: Z_c is linearised with :meth:`Structure.jacobian`, a
 box trust region bounds the step, and a step is accepted only when the true
-C decreases and the true constraint holds on the constraint grid.
+C decreases and the true constraint holds on the constraint grid.  The step
+ends on the linearised constraint, which the curvature of Z_c misses; a
+second-order correction (:meth:`EpsilonSolver._correct`, least-norm moves
+onto the re-linearised constraints) puts it back before the test, so that
+steps are not rejected for that (foac-free-alpha at ρ = 0.75 from the
+α-sweep's best design: 8 subproblems instead of 400 without reaching
+convergence).
 
 The constraint grid is a subset of the evaluator's robustness grid; every
 accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense

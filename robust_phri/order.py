@@ -233,7 +233,7 @@ def free_alpha_front(
                     best, start = res, name
             if best is None:
                 rows.append({"epsilon": eps, "status": res.status if anchors else "no_start",
-                             "iterations": iters, "solve_time_s": t, "stable": False})
+                             "iterations": iters, "solve_time_s": t, "stable": False, "start": "", "on_bound": ""})
                 continue
             previous = best.theta
             # within 1e-6 of the range: the SCP's steps end there up to solver round-off
@@ -250,9 +250,7 @@ def free_alpha_front(
     out["cost_reference"] = table["cost_reference"].to_numpy()
     out["gain_over_sweep"] = out["cost_sweep"] - out["transparency_cost"]
     out["gain"] = out["cost_reference"] - out["transparency_cost"]
-    out["stable"] = out["stable"].fillna(False).astype(bool)
-    out["start"] = out["start"].fillna("")
-    out["on_bound"] = out["on_bound"].fillna("")
+    out["stable"] = out["stable"].astype(bool)
     out.attrs["reference_alpha"] = sweep.attrs["reference_alpha"]
     return out.iloc[::-1].reset_index(drop=True)
 

@@ -1073,7 +1073,8 @@ def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
     alphas = np.round(np.arange(0.05, 1.0001, 0.05), 3)
     grid_alphas = np.round(np.arange(0.05, 1.0001, 0.025), 3)
     levels = np.round(np.arange(0.30, 0.9001, 0.05), 2)
-    st = order_study(problem, base, alphas, levels, grid_alphas)
+    # 80 × 81 (m_F, b_F) per α: the grid check costs about as much as the α sweep
+    st = order_study(problem, base, alphas, levels, grid_alphas, n_m=80, n_b=81)
     sm = st.summary
     ref = sm["reference_alpha"]
     n_m, n_b = st.grid.attrs["n"]

@@ -42,8 +42,8 @@ class FOACFreeAlpha(Structure):
     -----
     The default grid is coarser in m_F and b_F than the paper's FOAC grid
     (Sec. III-E, steps 0.1 and 1) because the third axis multiplies the
-    number of points and this structure has no compiled kernel: 100 × 100
-    × 20 = 2·10⁵ points by default.  A problem file can refine any range.
+    number of points: 100 × 100 × 20 = 2·10⁵ points by default.  A problem
+    file can refine any range.
 
     >>> z = FOACFreeAlpha().impedance([1j], [2.0, 3.0, 1.0])
     >>> np.allclose(z, [3.0 + 2.0j])
