@@ -1073,8 +1073,10 @@ def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
     alphas = np.round(np.arange(0.05, 1.0001, 0.05), 3)
     grid_alphas = np.round(np.arange(0.05, 1.0001, 0.025), 3)
     levels = np.round(np.arange(0.30, 0.9001, 0.05), 2)
-    # 80 × 81 (m_F, b_F) per α: the grid check costs about as much as the α sweep
-    st = order_study(problem, base, alphas, levels, grid_alphas, n_m=80, n_b=81)
+    # at most 80 × 81 (m_F, b_F) per α (then the grid check costs about as much as the
+    # α sweep), never finer than the problem's own grid of the base structure
+    n_m, n_b = (min(cap, ax.size) for cap, ax in zip((80, 81), foacs[base].grid_axes()))
+    st = order_study(problem, base, alphas, levels, grid_alphas, n_m=n_m, n_b=n_b)
     sm = st.summary
     ref = sm["reference_alpha"]
     n_m, n_b = st.grid.attrs["n"]
