@@ -250,7 +250,8 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
     q : int
         Fine samples per dense step.
     level2 : float
-        Threshold on |1 + L|²; ``inf``: the global minimum of each corner.
+        Threshold on |1 + L|² (each corner's global minimum is always
+        included; ``inf``: only that).
 
     Returns
     -------
@@ -280,10 +281,9 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
             if y[c, j] < y[c, jbest]:
                 jbest = j
         for j in range(n):
-            if np.isinf(level2):
-                hit = j == jbest
-            else:
-                hit = y[c, j] < level2 and (j == 0 or y[c, j] <= y[c, j - 1]) and (j == n - 1 or y[c, j] <= y[c, j + 1])
+            # each corner's smallest sample always (the evaluator refines ρ there)
+            hit = j == jbest or (not np.isinf(level2) and y[c, j] < level2 and (j == 0 or y[c, j] <= y[c, j - 1])
+                                 and (j == n - 1 or y[c, j] <= y[c, j + 1]))
             if not hit:
                 continue
             dense[nd] = j

@@ -360,7 +360,7 @@ class EpsilonSolver:
         #: (see :meth:`_iterate`).  None: always confirm by a second step.
         self.rate_hint: tuple[float, float] | None = None
         self.omega_con = np.empty(0)
-        self._con_set: set = set()
+        self._con_sorted = np.empty(0)
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
         self._reset_con_model()
 
@@ -394,11 +394,14 @@ class EpsilonSolver:
     def add_frequencies(self, omega) -> int:
         """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
         omega = np.asarray(omega, dtype=float).ravel()
-        # a set lookup: setdiff1d (sort and unique of the whole grid) cost
-        # more than the rest of a step's bookkeeping
-        known = self._con_set
-        new = np.unique(np.array([w for w in omega.tolist() if w not in known], dtype=float))
-        known.update(new.tolist())
+        # membership by binary search in a sorted copy of the grid: setdiff1d
+        # (sort and unique of the whole grid) cost more than the rest of a
+        # step's bookkeeping
+        known = self._con_sorted
+        k = np.minimum(np.searchsorted(known, omega), max(known.size - 1, 0))
+        new = np.unique(omega[known[k] != omega] if known.size else omega)
+        if new.size:
+            self._con_sorted = np.sort(np.concatenate([known, new]))
         if new.size:
             self.omega_con = np.concatenate([self.omega_con, new])
             self.g_con = np.concatenate([self.g_con, self._g(1j * new)], axis=1)
@@ -411,7 +414,7 @@ class EpsilonSolver:
     def init_constraint_grid(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
         self.omega_con = np.empty(0)
-        self._con_set: set = set()
+        self._con_sorted = np.empty(0)
         self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
         self._reset_con_model()
         self.add_frequencies(self.omega_dense[:: self.stride])
@@ -445,7 +448,8 @@ class EpsilonSolver:
 
         For each such minimum the sample, its two neighbours and the vertex of
         the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
-        With ``epsilon = inf`` the global minimum of each corner is used.
+        Each corner's global minimum is always included (the evaluator
+        refines ρ there); with ``epsilon = inf`` only those.
         """
         w = self.omega_dense
         if self._omega_fine is not None and self._dense_basis is not None:
@@ -457,12 +461,14 @@ class EpsilonSolver:
         y = self.dense_ratio(theta) ** 2
         if np.isinf(epsilon):
             idx = np.zeros_like(y, dtype=bool)
-            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         else:
             # local minima (ends compared with their one neighbour), no padding copy
             idx = y < epsilon**2
             idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
             idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+        # each corner's smallest sample always: the evaluator refines ρ around
+        # it, where a dip between samples can be far deeper than the samples
+        idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         rows, cols = np.nonzero(idx)
         inner = (cols > 0) & (cols < w.size - 1)
         r, c = rows[inner], cols[inner]
@@ -884,6 +890,19 @@ class EpsilonSolver:
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
                 r_new = self.ratio(theta)
+                if (self.method == "ccp" and float(r_new.min(initial=np.inf)) < eps_level - FEAS_TOL
+                        and not converged):
+                    # the new samples show the iterate below the level (the
+                    # minimum moved between samples during a long step): the
+                    # next anchor would have to lower ε for good; move it back
+                    # onto the level instead when that keeps C below the last
+                    # iterate's and the evaluator verifies it stable
+                    back = self._restore(theta, eps_level)
+                    if back is not None:
+                        c_back = self.cost(back[0])
+                        if c_back <= c_old and self.ev.evaluate(back[0][None, :])["stable"][0]:
+                            theta, r_new, c_new = back[0], back[1], c_back
+                            self._path.append(theta)
             r_theta = r_new
             hist.append(c_new)
             done = converged or abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
@@ -1250,6 +1269,40 @@ def epsilon_front(
             lost.add(k2)
         return res
 
+    def backtrack(i: int, theta) -> None:
+        """Carry a branch that won at level ``i`` up to the levels above while it wins there.
+
+        Its design is feasible only for ε ≤ ε_i: it is moved onto ρ ≥ ε_j
+        on the constraint grid (:meth:`EpsilonSolver._restore`), verified,
+        and the level is solved again from it; kept when it beats the
+        level's result by more than the CCP's stopping noise.
+        """
+        if not solver.structure.is_affine or solver.method != "ccp":
+            return
+        for j in range(i - 1, -1, -1):
+            e, old = float(levels[j]), results[j]
+            start = None
+            for target in (e * (1 + 1e-3), e * (1 + 1e-2)):
+                back = solver._restore(theta, target, steps=12)
+                if back is not None:
+                    v = solver.ev.evaluate(back[0][None, :])
+                    if v["stable"][0] and v["vector_margin"][0] >= e:
+                        start = back[0]
+                        break
+            if start is None:
+                return
+            hint, solver.rate_hint = solver.rate_hint, None
+            alt = solver._solve_level(e, start, old if old.ok else None)
+            solver.rate_hint = hint
+            alt.iterations += old.iterations
+            alt.solve_time_s += old.solve_time_s
+            if not (alt.ok and (not old.ok or old.transparency_cost - alt.transparency_cost
+                                > 1e-4 * max(1.0, abs(old.transparency_cost)))):
+                old.iterations, old.solve_time_s = alt.iterations, alt.solve_time_s
+                return
+            results[j] = alt
+            theta = alt.theta
+
     pending: list[int] = []  # smooth levels whose restart was deferred
     rates: list[tuple[int, float]] = []  # (level, ΔC contraction per CCP step)
     d_first = 0.0  # first-step decrease of C at the previous level
@@ -1265,19 +1318,22 @@ def epsilon_front(
         d = -np.diff(warm.cost_history)
         d_first = float(d[0]) if warm.status == "optimal" and d.size else 0.0
         if warm.status == "optimal" and d.size >= 2 and np.all(d[:-1] > 0):
-            r = float(np.max(d[1:] / d[:-1]))
+            # (floored: a second step that changed nothing says "fast", not "exact")
+            r = max(float(np.max(d[1:] / d[:-1])), 1e-4)
             if r < 0.1:
                 rates.append((i, r))
         warm_iterations = warm.iterations
         smooth = warm.status == "optimal" and warm_iterations <= 5
         if restarts and (not smooth or len(pending) + 1 >= restart_every or i == levels.size - 1):
             res = restart(float(eps), res)
-            if res is not warm and warm.ok and (
-                    warm.transparency_cost - res.transparency_cost > 1e-4 * max(1.0, abs(warm.transparency_cost))):
-                # another branch won by more than the CCP's stopping noise: it
-                # may have been lower at the deferred levels too
+            if res is not warm and res.ok and (not warm.ok or (
+                    warm.transparency_cost - res.transparency_cost > 1e-4 * max(1.0, abs(warm.transparency_cost)))):
+                # another branch won by more than the CCP's stopping noise (or
+                # where the warm start failed): it may have been lower at the
+                # deferred levels and at the levels above too
                 for j in pending:
                     results[j] = restart(float(levels[j]), results[j])
+                backtrack(i, res.theta)
             pending = []
         elif restarts:
             pending.append(i)

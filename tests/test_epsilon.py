@@ -344,3 +344,20 @@ def test_unstable_descent_is_repaired(paper):
     assert res.ok and res.stable, res.status
     assert res.vector_margin >= 0.00099 - 1e-6
     assert res.status == "refined"
+
+
+def test_branch_switch_is_carried_to_the_levels_above(paper):
+    """foac-0.7 at low ε has two branches (m_F ≈ 2.6 and m_F ≈ 22).  Descending
+    on the first, the restart at ε = 0.0288 finds the second; it is carried
+    back up to ε = 0.0381, where it is also lower.  The paper-resolution grid
+    scan's best design with ρ ≥ 0.0381 there, (22.1, 2.0) at C = −2.1241, is
+    the reference: the ε-front must not be above it (tolerance as in
+    test_not_worse_than_grid)."""
+    levels = [0.04738999, 0.03811013, 0.02883026]
+    front = epsilon_front(paper, "foac-0.7", levels=levels)
+    grid_best = evaluate(paper, "foac-0.7", {"m_F": 22.1, "b_F": 2.0})
+    assert grid_best.stable and grid_best.vector_margin >= levels[1]
+    row = front.iloc[1]
+    assert row["stable"] and row["vector_margin"] >= levels[1] - 1e-6
+    assert row["transparency_cost"] <= grid_best.transparency_cost + 2e-4 * max(1.0, abs(grid_best.transparency_cost))
+    assert row["m_F"] > 10.0, row
