@@ -114,6 +114,17 @@ ProgressCallback = Callable[[int, int], None]
 #: subproblem solution (Clarabel's default feasibility tolerance is 1e-8) [-].
 FEAS_TOL = 1e-7
 
+#: Relative size of C differences between descents that reach the same local
+#: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
+#: max(1, |C|)); a restart counts as another branch only when it wins by more,
+#: and a restart descent that cannot win by more is abandoned [-].
+STOP_NOISE = 1e-4
+
+#: A level may stop after its first CCP step only when that step changed C by
+#: at most EARLY_STOP_CAP · tol · max(1, |C|) (see :func:`epsilon_front`'s
+#: ``early_stop``) [-].
+EARLY_STOP_CAP = 30.0
+
 _OK = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
 _INFEASIBLE = {clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible}
 
@@ -813,9 +824,10 @@ class EpsilonSolver:
         """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter).
 
         With ``beat`` (a C to improve on) the descent is abandoned
-        (``self._abandoned``) once C − beat exceeds ten times the last
-        decrease: C decreases monotonically and, converging at least
-        linearly with rate ≤ 0.9, the remaining decrease is below that.  It
+        (``self._abandoned``) once C − beat + ``STOP_NOISE`` · max(1, |beat|)
+        exceeds ten times the last decrease: C decreases monotonically and,
+        converging at least linearly with rate ≤ 0.9, the remaining decrease
+        is below that, so it cannot win by more than the stopping noise.  It
         is also abandoned when the iterate comes within 0.1 % of
         ``beat_theta`` (the design that has C = beat) with C ≥ beat: it is
         descending into the same minimum.
@@ -870,15 +882,17 @@ class EpsilonSolver:
                 # the neighbouring levels): the decrease still to come after
                 # this first step, ΔC·r/(1 − r), with a safety factor of 10, is
                 # below the tolerance, so the confirming subproblem is skipped
-                # (only for a small first decrease, ≤ 100 tol, in line with the
+                # (only for a small first decrease, ≤ 30 tol, in line with the
                 # previous level's: the neighbours' rate describes the local
                 # convergence; a larger step may change the active constraints,
                 # e.g. where the front switches branch — seen on a 16-level
-                # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C)
+                # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C; and at
+                # ε = 0.443 of the 100-level front a decrease of 2.6e-5 · C
+                # was followed by 9e-5 · C more)
                 r, d_prev = self.rate_hint
                 scale = self.tol * max(1.0, abs(c_old))
                 converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
-                             and c_old - c_new <= min(2.0 * d_prev, 100.0 * scale))
+                             and c_old - c_new <= min(2.0 * d_prev, EARLY_STOP_CAP * scale))
             if self.method == "ccp" and self.extrapolate and not converged:
                 # only a step that still makes progress is extended: otherwise
                 # solver round-off, amplified and moved back onto ρ = ε by
@@ -906,7 +920,7 @@ class EpsilonSolver:
             r_theta = r_new
             hist.append(c_new)
             done = converged or abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
-            if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) or (
+            if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) - STOP_NOISE * max(1.0, abs(beat)) or (
                     c_new >= beat and np.allclose(theta, beat_theta, rtol=1e-3, atol=1e-3 * (up - lo)))):
                 self._abandoned = True
                 done = True
@@ -1165,7 +1179,7 @@ def epsilon_front(
         Where the front is smooth (the warm-started level converged in at
         most five subproblems without refinement) the restart is tried only
         at every ``restart_every``-th level (and at the last); at the other
-        levels always.  When a restart wins by more than 1e-4 · max(1, |C|)
+        levels always.  When a restart wins by more than ``STOP_NOISE`` · max(1, |C|)
         (a branch switch, not CCP stopping noise) the deferred levels since
         the previous restart are tried too.  ``1``: at every level.
     predict : bool
@@ -1178,7 +1192,8 @@ def epsilon_front(
         ΔC per step measured last (at most ``rate_age`` levels ago) predicts
         a remaining decrease 10 · r/(1 − r) · ΔC below ``tol`` · max(1, |C|)
         and ΔC is at most twice the previous level's first decrease and at
-        most 100 · ``tol`` · max(1, |C|)
+        most ``EARLY_STOP_CAP`` (30) · ``tol`` · max(1, |C|), and the anchor
+        is a verified prediction
         (on the smooth part of the paper fronts r ≈ 1e-5…3e-3: CCP converges
         about quadratically there); otherwise, and for restarts, a level
         stops only when a step changes C by less than that.
@@ -1297,7 +1312,7 @@ def epsilon_front(
             alt.iterations += old.iterations
             alt.solve_time_s += old.solve_time_s
             if not (alt.ok and (not old.ok or old.transparency_cost - alt.transparency_cost
-                                > 1e-4 * max(1.0, abs(old.transparency_cost)))):
+                                > STOP_NOISE * max(1.0, abs(old.transparency_cost)))):
                 old.iterations, old.solve_time_s = alt.iterations, alt.solve_time_s
                 return
             results[j] = alt
@@ -1307,13 +1322,19 @@ def epsilon_front(
     rates: list[tuple[int, float]] = []  # (level, ΔC contraction per CCP step)
     d_first = 0.0  # first-step decrease of C at the previous level
     for i, eps in enumerate(levels):
+        predicted = False
         if predict:
+            previous = anchor
             anchor = solver.predict(trace, float(eps), anchor)
+            predicted = anchor is not previous
         # the contraction rate measured last, within ``rate_age`` levels, lets the
         # level stop after one CCP step; older ones expire, so that every few
         # levels a confirming step measures it again
         r_hint = rates[-1][1] if rates and i - rates[-1][0] <= rate_age else None
-        solver.rate_hint = (r_hint, d_first) if early_stop and r_hint is not None and d_first > 0 else None
+        # (only from a predicted anchor: a step from elsewhere is long and the
+        # neighbours' rate says nothing about it)
+        solver.rate_hint = ((r_hint, d_first) if early_stop and predicted and r_hint is not None and d_first > 0
+                            else None)
         res = warm = solver.solve_level(float(eps), anchor)
         d = -np.diff(warm.cost_history)
         d_first = float(d[0]) if warm.status == "optimal" and d.size else 0.0
@@ -1327,7 +1348,7 @@ def epsilon_front(
         if restarts and (not smooth or len(pending) + 1 >= restart_every or i == levels.size - 1):
             res = restart(float(eps), res)
             if res is not warm and res.ok and (not warm.ok or (
-                    warm.transparency_cost - res.transparency_cost > 1e-4 * max(1.0, abs(warm.transparency_cost)))):
+                    warm.transparency_cost - res.transparency_cost > STOP_NOISE * max(1.0, abs(warm.transparency_cost)))):
                 # another branch won by more than the CCP's stopping noise (or
                 # where the warm start failed): it may have been lower at the
                 # deferred levels and at the levels above too

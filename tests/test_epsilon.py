@@ -326,7 +326,7 @@ def test_early_stop_keeps_the_front(coarse):
     """Stopping a level after one CCP step on the measured contraction rate
     changes C by less than the CCP tolerance of test_not_worse_than_grid and
     saves subproblems."""
-    levels = np.linspace(0.92, 0.35, 40)
+    levels = np.linspace(0.92, 0.35, 100)
     fast = epsilon_front(coarse, SID, levels=levels)
     full = epsilon_front(coarse, SID, levels=levels, early_stop=False)
     c_f, c_s = fast["transparency_cost"].to_numpy(), full["transparency_cost"].to_numpy()
