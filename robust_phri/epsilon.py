@@ -1000,6 +1000,7 @@ class EpsilonSolver:
             self.init_constraint_grid(theta0)
         res = LevelResult(float(epsilon), np.full(self.n_p, np.nan))
         eps_solve = float(epsilon)
+        last = None  # (ε asked for, verified ρ) of the last raise
         for attempt in range(self.max_refine + 1):
             try:
                 theta, hist, maxed = self._iterate(theta0, eps_solve, *(
@@ -1042,9 +1043,24 @@ class EpsilonSolver:
             if res.stable and exact >= epsilon - self.rho_tol:
                 # |1 + L| meets ε at the minimum's samples and at the parabola's
                 # vertex: only the evaluator's parabolic estimate falls short,
-                # so demand that much more margin
-                eps_solve += 1.5 * (epsilon - res.vector_margin)
+                # so demand that much more margin; from the second raise on by
+                # the secant of ρ against the ε asked for (ρ follows a raise
+                # only in part where a dip is sharp)
+                step = 1.5 * (epsilon - res.vector_margin)
+                if last is not None and res.vector_margin > last[1] and eps_solve > last[0]:
+                    step = max(step, 1.2 * (epsilon - res.vector_margin) * (eps_solve - last[0])
+                               / (res.vector_margin - last[1]))
+                last = (eps_solve, res.vector_margin)
+                eps_solve += step
             self.add_frequencies(w_bad)
+            if self.method == "ccp" and float(self.ratio(theta0).min(initial=np.inf)) < eps_solve:
+                # the descent never asks for more than its anchor has, so a
+                # raised ε needs an anchor raised onto it (else the attempt
+                # repeats the last one); verified stable, as every anchor
+                back = self._restore(theta0, eps_solve)
+                if back is None or not self.ev.evaluate(back[0][None, :])["stable"][0]:
+                    break
+                theta0 = back[0]
         res.iterations, res.solve_time_s = self._iters, self._solve_time
         return res
 
