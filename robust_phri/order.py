@@ -20,14 +20,16 @@ Every design reported is verified by :class:`~robust_phri.metrics.DesignEvaluato
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
-from .problem import Problem, ProblemError, StructureSpec, parse_problem
+from .problem import Problem, ProblemError, StructureSpec
+from .structures.foac import FOAC
+from .structures.foac_free_alpha import FOACFreeAlpha
 
 __all__ = ["optimal_order", "free_alpha_front", "grid_order", "order_study", "OrderStudy", "FREE_ID",
            "FREE_ALPHA_COLUMNS", "COMPARED_ALPHAS"]
@@ -53,23 +55,31 @@ def _foac_spec(problem: Problem, base: str, caller: str) -> StructureSpec:
     return spec
 
 
-def _problem_with(problem: Problem, structures: Mapping[str, dict]) -> Problem:
-    """The problem with only ``structures`` (id → TOML table); physics and metric grids unchanged."""
-    raw = copy.deepcopy(dict(problem.raw))
-    raw["structures"] = dict(structures)
-    # the report and simulation tables refer to the problem's own structures
-    raw.pop("report", None)
-    raw.pop("simulation", None)
-    return parse_problem(raw, source=problem.path or problem.name)
+def _problem_with(problem: Problem, structures: Mapping[str, StructureSpec]) -> Problem:
+    """The problem with only ``structures``; plant, scenarios and metric settings are the problem's own.
+
+    Made with :func:`dataclasses.replace`, so a problem changed in Python (a
+    measured plant, other robustness settings) keeps its changes.  The
+    derived problem has no source dict (``raw``) and no simulation: both
+    describe the problem's own structures, and re-parsing the source would
+    drop those changes.
+    """
+    return dataclasses.replace(problem, structures=dict(structures), raw={}, simulation=None)
+
+
+def _foac_at(spec: StructureSpec, alpha: float, sid: str) -> StructureSpec:
+    """FOAC(``alpha``) with the (m_F, b_F) ranges and steps of ``spec`` (a FOAC structure)."""
+    return StructureSpec(sid, FOAC(alpha=alpha), spec.parameters, "foac")
 
 
 def _free_problem(problem: Problem, base: str, alpha_range: tuple[float, float]) -> Problem:
     """The problem with one ``foac-free-alpha`` structure :data:`FREE_ID`: the (m_F, b_F) ranges of ``base``."""
-    base_t = problem.raw["structures"][base]
+    spec = problem.structure(base)
     lo, hi = float(alpha_range[0]), float(alpha_range[1])
+    default = {p.name: p for p in FOACFreeAlpha.parameters}["alpha"]
     # α step = the whole range: the grid is never scanned here, only bounded
-    free = {"type": "foac-free-alpha", "m_F": base_t["m_F"], "b_F": base_t["b_F"],
-            "alpha": {"lower": lo, "upper": hi, "step": max(hi - lo, 1e-6)}}
+    alpha = default.with_range(lower=lo, upper=hi, step=max(hi - lo, 1e-6))
+    free = StructureSpec(FREE_ID, FOACFreeAlpha(), (*spec.parameters, alpha), "foac-free-alpha")
     return _problem_with(problem, {FREE_ID: free})
 
 
@@ -116,8 +126,7 @@ def optimal_order(
     ref = float(spec.structure.settings["alpha"]) if reference_alpha is None else float(reference_alpha)
     alphas = np.unique(np.round(np.concatenate([np.asarray(alphas, dtype=float), [ref]]), 10))
     levels = np.sort(np.asarray(levels, dtype=float))
-    base_t = problem.raw["structures"][base]
-    swept = _problem_with(problem, {f"_alpha_{a:g}": {**base_t, "alpha": float(a)} for a in alphas})
+    swept = _problem_with(problem, {f"_alpha_{a:g}": _foac_at(spec, a, f"_alpha_{a:g}") for a in alphas})
     cost = np.full((alphas.size, levels.size), np.nan)
     params = np.full((alphas.size, levels.size, 2), np.nan)
     for i, a in enumerate(alphas):
@@ -280,7 +289,8 @@ def grid_order(
     levels : sequence of float
         Robustness levels ε [-].
     n_m, n_b : int
-        Grid points of m_F and b_F.
+        Grid points of m_F and b_F, at least 2; a parameter fixed by its
+        range (lower == upper) has one.
 
     Returns
     -------
@@ -290,14 +300,18 @@ def grid_order(
         ``vector_margin`` (its ρ [-]); NaN where no grid design reaches the
         level.  ``attrs``: ``alphas`` (sorted), ``cost`` (best grid C of
         every α at every level, shape (n_alphas, n_levels)), ``steps``
-        ((Δm_F, Δb_F) of the grid), ``n`` ((n_m, n_b)).
+        ((Δm_F, Δb_F) of the grid, 0 for a fixed parameter), ``n`` ((n_m, n_b)).
     """
     spec = _foac_spec(problem, base, "grid_order")
-    if n_m < 2 or n_b < 2:
-        raise ValueError(f"grid_order: n_m and n_b must be at least 2, got {n_m}, {n_b}")
+    bounds = spec.bounds()
+    for name, n, (lo, hi) in zip(("n_m", "n_b"), (n_m, n_b), bounds):
+        if n < 2 and lo != hi:
+            raise ValueError(f"grid_order: {name} must be at least 2 for the range [{lo:g}, {hi:g}], got {n}")
+    # a fixed parameter (lower == upper) has one grid value, whatever n asks for
+    n_m, n_b = (1 if lo == hi else n for n, (lo, hi) in zip((n_m, n_b), bounds))
+    (m_lo, m_hi), (b_lo, b_hi) = bounds
     alphas = np.unique(np.asarray(alphas, dtype=float))
     levels = np.sort(np.asarray(levels, dtype=float))
-    (m_lo, m_hi), (b_lo, b_hi) = spec.bounds()
     m, b = np.linspace(m_lo, m_hi, n_m), np.linspace(b_lo, b_hi, n_b)
     mm, bb = (x.ravel() for x in np.meshgrid(m, b, indexing="ij"))
     n = mm.size
@@ -327,7 +341,7 @@ def grid_order(
         "vector_margin": pick(rho[i, kk]),
     })
     out.attrs.update(alphas=alphas, cost=np.where(np.isfinite(best_c), best_c, np.nan),
-                     steps=(float(m[1] - m[0]), float(b[1] - b[0])), n=(n_m, n_b))
+                     steps=tuple(float(x[1] - x[0]) if x.size > 1 else 0.0 for x in (m, b)), n=(n_m, n_b))
     return out
 
 

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from robust_phri.epsilon import EpsilonSolver, epsilon_front
 from robust_phri.metrics import DesignEvaluator
-from robust_phri.order import (FREE_ID, _free_problem, _problem_with, free_alpha_front, grid_order, optimal_order,
-                               order_study)
-from robust_phri.problem import ProblemError
+from robust_phri.order import (FREE_ID, _foac_at, _free_problem, _problem_with, free_alpha_front, grid_order,
+                               optimal_order, order_study)
+from robust_phri.frd import MeasuredPlant
+from robust_phri.problem import ProblemError, parse_problem
 from robust_phri.scan import evaluate
 from robust_phri.structures.foac import FOAC
+
+from conftest import paper_dict
 
 ALPHAS = [0.15, 0.2, 0.25, 0.4]
 LEVELS = [0.5, 0.55, 0.6]
@@ -89,8 +94,8 @@ def test_free_alpha_optimum_is_optimal_in_alpha(paper, study):
     """At α* the fixed-α exact front gives the free-α C (same point), and α* ± 0.01 give more."""
     row = study.free.set_index("epsilon").loc[0.55]
     a = float(row["alpha"])
-    base = paper.raw["structures"]["foac-0.4"]
-    pb = _problem_with(paper, {f"a{i}": {**base, "alpha": x} for i, x in enumerate((a - 0.01, a, a + 0.01))})
+    base = paper.structure("foac-0.4")
+    pb = _problem_with(paper, {f"a{i}": _foac_at(base, x, f"a{i}") for i, x in enumerate((a - 0.01, a, a + 0.01))})
     c = [float(epsilon_front(pb, f"a{i}", levels=[0.55])["transparency_cost"][0]) for i in range(3)]
     # both stop at a relative C change of 1e-6 per step: 1e-4 absolute on C ≈ 8.5
     np.testing.assert_allclose(c[1], row["transparency_cost"], rtol=0, atol=1e-4)
@@ -160,3 +165,54 @@ def test_free_alpha_front_without_a_sweep_start_reports_the_level(paper):
     sweep.loc[:, ["alpha_opt", "cost_opt", "m_F", "b_F"]] = np.nan
     out = free_alpha_front(paper, "foac-0.4", sweep)
     assert out["status"].tolist() == ["no_start"] and out["transparency_cost"].isna().all()
+
+
+def test_order_study_of_a_foac_with_the_default_ranges():
+    """A FOAC structure without m_F/b_F tables has the structure's default ranges: the derived
+    problems take them from the structure spec (was: KeyError 'm_F' from the problem's raw dict)."""
+    d = paper_dict()
+    d.pop("report", None)
+    d.pop("simulation", None)
+    d["structures"] = {"foac-0.4": {"type": "foac", "alpha": 0.4}}
+    p = parse_problem(d, source="default-ranges")
+    free = _free_problem(p, "foac-0.4", (0.2, 0.6)).structure(FREE_ID)
+    np.testing.assert_array_equal(free.bounds(), [*([q.lower, q.upper] for q in FOAC.parameters), [0.2, 0.6]])
+    grid = grid_order(p, "foac-0.4", [0.4], [0.5], n_m=6, n_b=6)
+    assert np.isfinite(grid["cost_opt"]).all()
+    sweep = optimal_order(p, "foac-0.4", [0.4], [0.5])
+    assert np.isfinite(sweep["cost_opt"]).all()
+
+
+def test_order_study_keeps_a_plant_changed_in_python(paper):
+    """A Problem changed in Python (here: its plant replaced by a measured FRD of twice its gain) keeps the
+    change in the order study's derived problems (was: re-parsed from the raw file, the file's plant)."""
+    f = np.logspace(-4, 4, 1601)
+    plant = MeasuredPlant(f, 2.0 * paper.plant(2j * np.pi * f), paper.plant.rhp_poles())
+    changed = dataclasses.replace(paper, plant=plant)
+    assert _free_problem(changed, "foac-0.4", (0.3, 0.5)).plant is plant
+    theta = np.array([[15.4, 49.0, 0.4], [30.0, 100.0, 0.4]])
+    got = _free_problem(changed, "foac-0.4", (0.3, 0.5)).evaluator(FREE_ID).evaluate(theta)
+    want = changed.evaluator("foac-0.4").evaluate(theta[:, :2])
+    for key in ("transparency_cost", "min_return_difference"):
+        np.testing.assert_allclose(got[key], want[key], rtol=1e-12, err_msg=key)
+    # log(2) less transparency cost per unit weight than the file's plant: the change is visible
+    before = paper.evaluator("foac-0.4").evaluate(theta[:, :2])["transparency_cost"]
+    assert np.all(np.abs(got["transparency_cost"] - before) > 1e-3)
+
+
+@pytest.mark.parametrize("fixed", ["m_F", "b_F"])
+def test_grid_order_with_a_fixed_parameter(paper, fixed):
+    """A parameter fixed by its range (lower == upper) has one grid value (was: ValueError n_b = 1)."""
+    value = {"m_F": 15.0, "b_F": 50.0}[fixed]
+    d = paper_dict()
+    d.pop("report", None)
+    d.pop("simulation", None)
+    d["structures"] = {"foac-0.4": {**d["structures"]["foac-0.4"], fixed: {"lower": value, "upper": value, "step": 1.0}}}
+    p = parse_problem(d, source="fixed")
+    n_m, n_b = (1 if fixed == "m_F" else 6), (1 if fixed == "b_F" else 6)
+    grid = grid_order(p, "foac-0.4", [0.3, 0.4], [0.3, 0.5], n_m=n_m, n_b=n_b)
+    assert np.isfinite(grid["cost_opt"]).all()
+    np.testing.assert_array_equal(grid[fixed], value)
+    assert grid.attrs["n"] == (n_m, n_b) and grid.attrs["steps"][["m_F", "b_F"].index(fixed)] == 0.0
+    with pytest.raises(ValueError, match="n_m must be at least 2"):
+        grid_order(paper, "foac-0.4", [0.4], [0.5], n_m=1, n_b=6)
