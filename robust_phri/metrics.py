@@ -460,6 +460,10 @@ class DesignEvaluator:
         kernel's speed.
         """
         keys, inverse, reduced = self.structure.affine_sections(theta)
+        if not keys.size:
+            # no design: a section's empty result has the keys and dtypes of the other paths
+            mid = np.array([[0.5 * (p.lower + p.upper) for p in self.structure.parameters]])
+            return self._section(self.structure.affine_sections(mid)[0][0]).evaluate(reduced)
         out: dict[str, np.ndarray] = {}
         # a loop over distinct groups (α values), each evaluated vectorised
         for k, key in enumerate(keys):
@@ -487,6 +491,9 @@ class DesignEvaluator:
             while len(self._sections) >= self.SECTION_CACHE:
                 self._sections.pop(next(iter(self._sections)))
         self._sections[key] = sub  # most recently used last
+        # settings the caller may change after the copy (epsilon_front switches the
+        # dense re-sampling off for its candidate grid) are the parent's at every call
+        sub.dense_factors = self.dense_factors
         return sub
 
     # ------------------------------------------------------------ box worst case

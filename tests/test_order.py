@@ -216,3 +216,44 @@ def test_grid_order_with_a_fixed_parameter(paper, fixed):
     assert grid.attrs["n"] == (n_m, n_b) and grid.attrs["steps"][["m_F", "b_F"].index(fixed)] == 0.0
     with pytest.raises(ValueError, match="n_m must be at least 2"):
         grid_order(paper, "foac-0.4", [0.4], [0.5], n_m=1, n_b=6)
+
+
+#: foac-free-alpha designs (m_F, b_F, α) next to the stability edge: undecided on the contour grid and
+#: its 16x re-sampling only without the dense re-sampling (``dense_factors = ()``), decided with it
+EDGE = np.array([[15.17, 12.500975, 0.2], [2.695, 37.500925, 0.2]])
+
+
+def test_free_alpha_sections_follow_the_evaluators_dense_factors(paper, monkeypatch):
+    """epsilon_front evaluates its restart candidates with ``dense_factors = ()`` and then restores them;
+    the per-α section evaluators cached meanwhile must use the restored ones (were left at (), so designs
+    near the stability edge came out marginal for good)."""
+    import robust_phri.epsilon as E
+
+    # α = 0.2 the top of the range: the last α of the candidate grid, still cached after the front
+    fp = _free_problem(paper, "foac-0.4", (0.05, 0.2))
+    seen = []
+    spy = E.most_robust_design
+
+    def most_robust_design(ev, *args, **kwargs):
+        seen.append(ev)
+        return spy(ev, *args, **kwargs)
+
+    monkeypatch.setattr(E, "most_robust_design", most_robust_design)
+    epsilon_front(fp, FREE_ID, levels=[0.6, 0.55], start={"m_F": 15.4, "b_F": 49.0, "alpha": 0.2})
+    ev = seen[0]
+    assert ev.dense_factors == (16, 256) and 0.2 in ev._sections  # the candidate grid's α = 0.2 section
+    got, want = ev.evaluate(EDGE), fp.evaluator(FREE_ID).evaluate(EDGE)
+    for key, v in want.items():
+        np.testing.assert_array_equal(got[key], v, err_msg=key)
+    assert not got["marginal"].any()
+    ev.dense_factors = ()
+    assert ev.evaluate(EDGE)["marginal"].all()
+
+
+def test_free_alpha_evaluator_of_no_design(paper):
+    """Zero designs: the same keys and dtypes as the fixed-α evaluator's, empty (was: {})."""
+    got = _free_problem(paper, "foac-0.4", (0.2, 0.6)).evaluator(FREE_ID).evaluate(np.empty((0, 3)))
+    want = paper.evaluator("foac-0.4").evaluate(np.empty((0, 2)))
+    assert list(got) == list(want)
+    for key, v in want.items():
+        assert got[key].shape == (0,) and got[key].dtype == v.dtype, key
