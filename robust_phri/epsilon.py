@@ -45,8 +45,9 @@ ends on the linearised constraint, which the curvature of Z_c misses; a
 second-order correction (:meth:`EpsilonSolver._correct`, least-norm moves
 onto the re-linearised constraints) puts it back before the test, so that
 steps are not rejected for that (foac-free-alpha at ρ = 0.75 from the
-α-sweep's best design: 8 subproblems instead of 400 without reaching
-convergence).
+α-sweep's best design, ``test_scp_reaches_the_free_alpha_optimum...`` in
+tests/test_order.py: 44 subproblems, 16 steps and 28 correction solves, to
+C = 21.03; without the correction the 200-iteration limit, at C = 21.42).
 
 The constraint grid is a subset of the evaluator's robustness grid; every
 accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense
@@ -725,20 +726,45 @@ class EpsilonSolver:
         small SOCP; the Jacobian is re-evaluated at each step.  (Moving one
         point at a time zig-zags between corners whose minima are active
         together; a least-squares step over the violated points misses when
-        they outnumber the parameters.)  Returns (θ, ratio) or None when
-        ``steps`` steps do not reach the target.
+        they outnumber the parameters.)  Each solve counts as a subproblem
+        (``iterations``).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (n_params,)
+            Design to correct, in the structure's units.
+        eps_target : float
+            Required |1 + L| on the constraint grid [-].
+        steps : int
+            Largest number of correction solves.
+
+        Returns
+        -------
+        tuple or None
+            (θ, ratio): the corrected design and |1 + L| on the constraint
+            grid, shape (n_corners, n_con) [-]; None when ``steps`` solves do
+            not reach the target or one is infeasible.
+
+        Raises
+        ------
+        SubproblemError
+            ``"solver_error: ..."`` when the solver crashes (as in
+            :meth:`_step`: a recorded failure of the level).
         """
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
         D = np.maximum(up - lo, 1e-12)
         n = self.n_p
         th = theta
-        for _ in range(steps + 1):
+        # steps + 1 checks, the last one of the last solve's result
+        for k in range(steps + 1):
             c, B = self._model(None, th)
             z = c + B @ th
             u = z[None, :] + self.g_con
             r = np.abs(u) / np.abs(z)[None, :]
             if float(r.min(initial=np.inf)) >= eps_target:
                 return th, r
+            if k == steps:
+                break
             ci, fj = np.nonzero(r < self.screen * eps_target)
             uk, zk, Bk = u[ci, fj], z[fj], B[fj]
             # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g
@@ -758,9 +784,12 @@ class EpsilonSolver:
             try:
                 x = _solve(ConicProblem(eye[n], sp.csc_matrix(A), b, cones))
             except SubproblemError:
-                return None
+                return None  # no correction: the step is rejected and the trust region shrinks
+            except Exception as exc:  # a solver crash is a recorded failure, never a lost level
+                raise SubproblemError(f"solver_error: {type(exc).__name__}: {exc}") from exc
             finally:
                 self._solve_time += time.perf_counter() - t0
+                self._iters += 1
             th = np.minimum(np.maximum(th + D * x[:n], lo), up)
         return None
 
@@ -856,7 +885,9 @@ class EpsilonSolver:
                     if np.all(radius <= 1e-10 * (up - lo)):
                         return theta, hist, False
                     continue
-                if np.any(np.isclose(np.abs(new - theta), radius, rtol=1e-3)):
+                # a fixed parameter (lower == upper) has radius 0, which |Δ| = 0 always meets
+                free = radius > 0
+                if np.any(np.isclose(np.abs(new - theta)[free], radius[free], rtol=1e-3)):
                     # the step was limited by the trust region: not converged, enlarge
                     radius = radius * 2.0
                     theta, r_theta, c_old = new, r_new, c_new

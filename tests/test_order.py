@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import numpy as np
 import pytest
@@ -142,16 +143,23 @@ def test_order_study_claims(study):
     assert (fr["cost_free"] <= fr["cost_envelope"] + 1e-9).all()
 
 
-def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper):
+def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper, monkeypatch):
     """At ρ = 0.75 the sweep's best design (α = 0.2) is far from the free-α optimum (m_F on its upper
     bound, α ≈ 0.16).  The SCP step ends on the linearised constraint, which the curvature in α makes
     the true one miss: without the second-order correction steps were rejected, the trust region
     collapsed and the level ended short or stalled with C ≈ 21.4."""
+    import robust_phri.epsilon as E
+
     free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
     solver = EpsilonSolver(free, FREE_ID, method="scp")
     theta0 = np.array([70.6838, 49.8306, 0.2])
     c0 = float(solver.ev.evaluate(theta0[None, :])["transparency_cost"][0])
+    calls = []
+    solve = E._solve
+    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(sys._getframe(1).f_code.co_name) or solve(problem))
     res = solver.solve_level(0.75, theta0)
+    # every convex solve is a subproblem, the correction's too (the module docstring's 44 = 16 + 28)
+    assert "_correct" in calls and res.iterations == len(calls)
     assert res.status in ("optimal", "refined")
     assert res.stable and res.vector_margin >= 0.75 - 1e-6
     assert np.all(np.diff(res.cost_history) <= 0)
@@ -257,3 +265,58 @@ def test_free_alpha_evaluator_of_no_design(paper):
     assert list(got) == list(want)
     for key, v in want.items():
         assert got[key].shape == (0,) and got[key].dtype == v.dtype, key
+
+
+SCP_START = {"m_F": 70.6838, "b_F": 49.8306, "alpha": 0.2}
+
+
+@pytest.mark.parametrize("steps", [1, 3])
+def test_scp_correction_solves_once_per_checked_step(paper, monkeypatch, steps):
+    """``_correct(steps=k)`` checks k + 1 points, the last one the k-th solve's result: k solves (was k + 1,
+    the last result never looked at).  Here each solve is made to move nothing, so the target is never met."""
+    import robust_phri.epsilon as E
+
+    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.05, 1.0)), FREE_ID, method="scp")
+    theta = np.array(list(SCP_START.values()))
+    solver.init_constraint_grid(theta)
+    target = float(solver.ratio(theta).min()) + 0.1
+    solver._solve_time, solver._iters = 0.0, 0  # as a level solve starts
+    calls = []
+    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(1) or np.zeros(problem.q.size))
+    assert solver._correct(theta, target, steps=steps) is None
+    assert len(calls) == steps and solver._iters == steps
+
+
+def test_scp_correction_crash_is_a_level_status(paper, monkeypatch):
+    """A solver crash inside the second-order correction is recorded as the level's ``solver_error`` status,
+    as in the main subproblem, and the front goes on to the next levels (was: the exception escaped)."""
+    import robust_phri.epsilon as E
+
+    solve = E._solve
+    crashes = []
+
+    def crash_once_in_correct(problem):
+        if sys._getframe(1).f_code.co_name == "_correct" and not crashes:
+            crashes.append(1)
+            raise RuntimeError("boom")
+        return solve(problem)
+
+    monkeypatch.setattr(E, "_solve", crash_once_in_correct)
+    free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
+    fr = epsilon_front(free, FREE_ID, levels=[0.75, 0.7], start=SCP_START, restarts=False)
+    assert crashes and fr["status"].tolist() == ["solver_error: RuntimeError: boom", "refined"]
+    assert fr["iterations"].iloc[0] > 0 and np.isnan(fr["transparency_cost"].iloc[0])
+    assert fr["stable"].iloc[1] and fr["vector_margin"].iloc[1] >= 0.7 - 1e-6
+
+
+def test_scp_with_a_fixed_parameter_is_not_trust_region_limited(paper):
+    """α fixed by its range (lower == upper): its trust radius is 0 and |Δα| = 0 meets it, which made
+    every step count as trust-region limited (73 subproblems); SCP then needs about CCP's number and
+    reaches FOAC(0.4)'s exact front point."""
+    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.4, 0.4)), FREE_ID, method="scp")
+    res = solver.solve_level(0.55, np.array([15.4, 49.0, 0.4]))
+    ccp = epsilon_front(paper, "foac-0.4", levels=[0.55])
+    assert res.status in ("optimal", "refined") and res.theta[2] == 0.4
+    assert res.iterations <= 3 * int(ccp["iterations"][0])
+    # both stop at a relative C change of 1e-6 per step
+    np.testing.assert_allclose(res.transparency_cost, ccp["transparency_cost"][0], rtol=1e-5)
