@@ -13,6 +13,8 @@ import sys
 import traceback
 from pathlib import Path
 
+import numpy as np
+
 from . import __version__
 from ._progress import ProgressBar
 from .problem import ProblemError, load_problem, parse_problem
@@ -39,6 +41,39 @@ def _parse_params(items: list[str]) -> dict[str, float]:
             raise UsageError(f"--param {name}: must be finite, got {value!r}")
         out[name] = v
     return out
+
+
+def _design_params(problem, structure: str, items: list[str]) -> dict[str, float]:
+    """``--param`` values of one design of ``structure``, a value the structure rejects a usage error.
+
+    Unknown or missing names are left to the API's own message.
+    """
+    params = _parse_params(items)
+    spec = problem.structure(structure)
+    if set(params) != set(spec.param_names):
+        return params
+    try:
+        # Z_c at one frequency: where a structure checks its parameters' valid ranges
+        spec.structure.impedance(np.array([1j]), np.array([[params[n] for n in spec.param_names]]))
+    except ValueError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        names = [n for n in spec.param_names if n in msg] or list(spec.param_names)
+        raise UsageError(", ".join(f"--param {n}={params[n]:g}" for n in names) + f": {msg}") from None
+    return params
+
+
+def _parse_levels(text: str) -> list[float]:
+    """``--levels``: comma-separated robustness levels, each finite and > 0 [-]."""
+    levels = []
+    for item in text.split(","):
+        try:
+            v = float(item)
+        except ValueError:
+            raise UsageError(f"--levels: not a number: {item.strip()!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise UsageError(f"--levels: each level must be finite and > 0, got {item.strip()}")
+        levels.append(v)
+    return levels
 
 
 def _load(args):
@@ -92,7 +127,7 @@ def cmd_evaluate(args) -> int:
     from .scan import evaluate
 
     problem = _load(args)
-    result = evaluate(problem, args.structure, _parse_params(args.param))
+    result = evaluate(problem, args.structure, _design_params(problem, args.structure, args.param))
     d = result.to_dict()
     if args.json:
         print(json.dumps(d))
@@ -236,7 +271,7 @@ def cmd_simulate(args) -> int:
     from .simulate import METRIC_UNITS, simulate
 
     problem = load_problem(args.problem)
-    res = simulate(problem, args.structure, _parse_params(args.param))
+    res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
     if args.out:
         write_csv(res.data, Path(args.out) / "simulation.csv")
     m = {k: (None if not math.isfinite(v) else float(v)) for k, v in res.metrics.items()}
@@ -264,7 +299,7 @@ def cmd_front(args) -> int:
     if args.method == "epsilon":
         from .epsilon import epsilon_front
 
-        levels = [float(x) for x in args.levels.split(",")] if args.levels else None
+        levels = _parse_levels(args.levels) if args.levels else None
         front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels, rho_min=args.rho_min, progress=bar)
     else:
         from .study import baseline

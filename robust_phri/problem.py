@@ -210,6 +210,8 @@ def _join(path: str, k: Any) -> str:
 
 
 def _short_repr(v: Any, limit: int = 120) -> str:
+    if isinstance(v, np.generic):
+        v = v.item()  # a plain number, not np.float64(2.5)
     try:
         r = repr(v)
     except Exception:  # pragma: no cover - a value whose repr fails

@@ -53,12 +53,23 @@ def test_evaluate_table_output(capsys):
         (["evaluate", str(PAPER), "--structure", "ioac", "--param", "m_F=nan", "--param", "b_F=1"], "m_F"),
         (["evaluate", str(PAPER), "--structure", "ioac", "--param", "m_F=1"], "b_F"),
         (["evaluate", "missing.toml", "--structure", "ioac", "--param", "m_F=1"], "missing.toml"),
+        # the value a structure rejects, by option and value, with the allowed range, as plain numbers
+        (["evaluate", str(PAPER), "--structure", "foac-free-alpha", "--param", "m_F=10", "--param", "b_F=50",
+          "--param", "alpha=2.5"], "--param alpha=2.5: structure 'foac-free-alpha': alpha = 2.5 is outside (0, 2)"),
+        (["simulate", str(PAPER), "--structure", "foac-free-alpha", "--param", "m_F=10", "--param", "b_F=50",
+          "--param", "alpha=0"], "--param alpha=0: structure 'foac-free-alpha': alpha = 0 is outside (0, 2)"),
+        (["front", str(PAPER), "--structure", "ioac", "--levels", "0.5,abc", "--out", "x.csv"], "--levels: not a number: 'abc'"),
+        (["front", str(PAPER), "--structure", "ioac", "--levels", "nan", "--out", "x.csv"], "--levels: each level must be finite and > 0, got nan"),
+        (["front", str(PAPER), "--structure", "ioac", "--levels", "0.5, -1", "--out", "x.csv"], "--levels: each level must be finite and > 0, got -1"),
+        (["front", str(PAPER), "--structure", "ioac", "--levels", "0", "--out", "x.csv"], "got 0"),
     ],
 )
-def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
+def test_bad_input_exits_2_with_one_line(capsys, argv, needle, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing is written, but never into the worktree
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err and "np.float64" not in err
+    assert not list(tmp_path.iterdir())
 
 
 def test_scan_writes_files(tmp_path, monkeypatch, capsys):

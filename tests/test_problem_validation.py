@@ -313,7 +313,7 @@ def test_targeted_error(what, mutate, path, value):
     with pytest.raises(ProblemError) as info:
         parse_problem(d, source=SOURCE)
     msg = str(info.value)
-    assert "\n" not in msg
+    assert "\n" not in msg and "np.float64" not in msg, msg  # plain numbers
     assert msg.startswith(f"{SOURCE}: {path}: "), msg
     if value is not None:
         assert value in msg, msg
