@@ -667,6 +667,19 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
 
 
 # ------------------------------------------------------------------ figures
+def _bode_frequencies(plant, n: int = 401) -> np.ndarray:
+    """Frequencies of the parasitic-impedance figure [Hz], shape (n,), increasing.
+
+    0.01–100 Hz, within a measured plant's data range (never extrapolated);
+    the data range itself when it lies outside 0.01–100 Hz.
+    """
+    lo, hi = getattr(plant, "frequency_range_hz", (1e-2, 1e2))
+    f_lo, f_hi = max(lo, 1e-2), min(hi, 1e2)
+    if not f_lo < f_hi:
+        f_lo, f_hi = lo, hi
+    return np.logspace(math.log10(f_lo), math.log10(f_hi), n)
+
+
 def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.DataFrame]]) -> dict[str, tuple[Any, str, dict[str, pd.DataFrame]]]:
     """All figures: name → (Figure, caption, {csv name → data behind it}).
 
@@ -747,9 +760,7 @@ def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.Da
     designs = [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
                for sid, params, rules, rho in picked.values()]
     if designs:
-        lo, hi = getattr(problem.plant, "frequency_range_hz", (1e-2, 1e2))
-        # a measured plant is not extrapolated: the figure keeps to its data
-        f_hz = np.logspace(math.log10(max(lo, 1e-2)), math.log10(min(hi, 1e2)), 401)
+        f_hz = _bode_frequencies(problem.plant)
         fig = F.bode_figure(problem, [d[:3] for d in designs], f_hz)
         s = 2j * np.pi * f_hz
         bode = pd.DataFrame({"f_hz": f_hz})

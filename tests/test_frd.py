@@ -236,21 +236,28 @@ def test_grid_fronts_agree(sid):
     np.testing.assert_array_equal(b.grid["stable"], a.grid["stable"])
 
 
-def test_report_keeps_to_a_narrow_measured_range(tmp_path, pair):
-    """Data over 0.01–50 Hz only: the report's figures stay inside it (no extrapolation), nothing fails."""
+@pytest.mark.parametrize("f_data,robustness,transparency", [
+    ((0.01, 50.0), {"f_max_hz": 50.0}, {}),
+    # all data above the figure's default 0.01–100 Hz (was: a reversed frequency range, ValueError)
+    ((150.0, 2000.0), {"f_min_hz": 150.0, "f_max_hz": 2000.0}, {"f_min_hz": 200.0, "f_max_hz": 1000.0}),
+], ids=["0.01-50 Hz", "150-2000 Hz"])
+def test_report_keeps_to_a_narrow_measured_range(tmp_path, pair, f_data, robustness, transparency):
+    """Data over a narrow range only: the report's figures stay inside it (no extrapolation), nothing fails;
+    the parasitic-impedance figure spans the data within 0.01–100 Hz, or the data range when outside it."""
     from robust_phri.report import write_report
 
     tf, _ = pair
-    csv = write_frd_csv(tmp_path / "narrow.csv", tf.plant, np.logspace(-2, np.log10(50.0), 741))
+    csv = write_frd_csv(tmp_path / "narrow.csv", tf.plant, np.logspace(*np.log10(f_data), 741))
     d = _frd_dict(str(csv))
     d["structures"] = {"ioac": d["structures"]["ioac"]}
     d["structures"]["ioac"]["m_F"]["step"], d["structures"]["ioac"]["b_F"]["step"] = 5.0, 25.0
     d["simulation"]["designs"] = d["simulation"]["designs"][:1]
-    d["robustness"]["f_max_hz"] = 50.0
+    d["robustness"].update(robustness)
+    d["transparency"].update(transparency)
     d["report"] = {"boundary_scenarios": [], "selection": {"r": {"rho_min": 0.3, "objective": "minimize_cost"}}}
     pb = parse_problem(d, source=str(tmp_path / "narrow.toml"))
     out = write_report(pb, tmp_path / "rep", n_levels=3).parent
     bode = pd.read_csv(out / "data" / "parasitic_impedance.csv")
-    np.testing.assert_allclose(bode["f_hz"].iloc[[0, -1]], [0.01, 50.0], rtol=1e-12)
+    np.testing.assert_allclose(bode["f_hz"].iloc[[0, -1]], f_data, rtol=1e-12)
     assert (out / "figures" / "nyquist.png").exists()
     assert "**Skipped** (plant.frd: plant given as frequency-response data" in (out / "report.md").read_text()
