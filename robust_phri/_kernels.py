@@ -245,8 +245,17 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
     Parameters
     ----------
     theta : float64 (p,)
-    phi0, phi, g : affine basis and P Z_eq per corner on the dense axis grid
-    phi0_f, phi_f, g_f : the same on the fine grid
+        The design, in the structure's units.
+    phi0 : complex128 (n,)
+        Affine offset of Z_c on the n samples of the dense axis grid [N s/m].
+    phi : complex128 (p, n)
+        Affine basis of Z_c per parameter on that grid [N s/m per unit of
+        the parameter]: Z_c = phi0 + Σ_k θ_k phi[k].
+    g : complex128 (n_corners, n)
+        P Z_eq per constraint corner on that grid [N s/m].
+    phi0_f, phi_f, g_f : complex128 (n_f,), (p, n_f), (n_corners, n_f)
+        The same on the n_f samples of the fine grid (fine index = q ·
+        dense index).
     q : int
         Fine samples per dense step.
     level2 : float

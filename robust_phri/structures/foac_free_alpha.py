@@ -95,7 +95,18 @@ class FOACFreeAlpha(Structure):
 
     @staticmethod
     def section_structure(alpha: float) -> FOAC:
-        """The fixed-order FOAC(α) of the designs with order ``alpha`` [-]."""
+        """The fixed-order FOAC(α) of the designs with order ``alpha``.
+
+        Parameters
+        ----------
+        alpha : float
+            Integration order α, a key of :meth:`affine_sections` [-].
+
+        Returns
+        -------
+        FOAC
+            Z_c = m_F s^α + b_F, affine in its parameters (m_F, b_F).
+        """
         return FOAC(alpha=float(alpha))
 
     def _impedance(self, s, theta):
