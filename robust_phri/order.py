@@ -212,7 +212,7 @@ def free_alpha_front(
         and C* [-]), ``gain_over_sweep`` = cost_sweep − C, ``cost_reference``
         (C of the sweep's reference α [-]), ``gain`` = cost_reference − C,
         ``on_bound`` (names of the parameters on a range bound, ``"m_F=upper"``
-        style, ``""`` if none).
+        style, ``""`` if none; a fixed parameter, lower == upper, never).
     """
     from .epsilon import EpsilonSolver, _one_thread
 
@@ -245,10 +245,11 @@ def free_alpha_front(
                              "iterations": iters, "solve_time_s": t, "stable": False, "start": "", "on_bound": ""})
                 continue
             previous = best.theta
-            # within 1e-6 of the range: the SCP's steps end there up to solver round-off
+            # within 1e-6 of the range: the SCP's steps end there up to solver round-off;
+            # a fixed parameter (lower == upper) is not range-limited
             tol = 1e-6 * (bounds[:, 1] - bounds[:, 0])
             on = [f"{n}={'lower' if v <= lo + t else 'upper'}" for n, v, (lo, hi), t in
-                  zip(("m_F", "b_F", "alpha"), best.theta, bounds, tol) if v <= lo + t or v >= hi - t]
+                  zip(("m_F", "b_F", "alpha"), best.theta, bounds, tol) if lo < hi and (v <= lo + t or v >= hi - t)]
             rows.append({"epsilon": eps, "alpha": best.theta[2], "m_F": best.theta[0], "b_F": best.theta[1],
                          "transparency_cost": best.transparency_cost, "vector_margin": best.vector_margin,
                          "stable": best.stable, "status": best.status, "iterations": iters, "solve_time_s": t,

@@ -224,6 +224,11 @@ def test_grid_order_with_a_fixed_parameter(paper, fixed):
     assert grid.attrs["n"] == (n_m, n_b) and grid.attrs["steps"][["m_F", "b_F"].index(fixed)] == 0.0
     with pytest.raises(ValueError, match="n_m must be at least 2"):
         grid_order(paper, "foac-0.4", [0.4], [0.5], n_m=1, n_b=6)
+    if fixed == "b_F":
+        # the free-α front keeps it fixed, and does not call it range-limited (on its "bound")
+        free = free_alpha_front(p, "foac-0.4", optimal_order(p, "foac-0.4", [0.3, 0.4], [0.5]))
+        assert free["status"].isin(["optimal", "refined"]).all() and (free["b_F"] == value).all()
+        assert not free["on_bound"].str.contains("b_F").any()
 
 
 #: foac-free-alpha designs (m_F, b_F, α) next to the stability edge: undecided on the contour grid and
