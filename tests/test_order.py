@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
+import sys
+
 import numpy as np
 import pytest
 
 from robust_phri.epsilon import EpsilonSolver, epsilon_front
 from robust_phri.metrics import DesignEvaluator
-from robust_phri.order import (FREE_ID, _free_problem, _problem_with, free_alpha_front, grid_order, optimal_order,
-                               order_study)
-from robust_phri.problem import ProblemError
+from robust_phri.order import (FREE_ID, _foac_at, _free_problem, _problem_with, free_alpha_front, grid_order,
+                               optimal_order, order_study)
+from robust_phri.frd import MeasuredPlant
+from robust_phri.problem import ProblemError, parse_problem
 from robust_phri.scan import evaluate
 from robust_phri.structures.foac import FOAC
+
+from conftest import paper_dict
 
 ALPHAS = [0.15, 0.2, 0.25, 0.4]
 LEVELS = [0.5, 0.55, 0.6]
@@ -89,8 +95,8 @@ def test_free_alpha_optimum_is_optimal_in_alpha(paper, study):
     """At α* the fixed-α exact front gives the free-α C (same point), and α* ± 0.01 give more."""
     row = study.free.set_index("epsilon").loc[0.55]
     a = float(row["alpha"])
-    base = paper.raw["structures"]["foac-0.4"]
-    pb = _problem_with(paper, {f"a{i}": {**base, "alpha": x} for i, x in enumerate((a - 0.01, a, a + 0.01))})
+    base = paper.structure("foac-0.4")
+    pb = _problem_with(paper, {f"a{i}": _foac_at(base, x, f"a{i}") for i, x in enumerate((a - 0.01, a, a + 0.01))})
     c = [float(epsilon_front(pb, f"a{i}", levels=[0.55])["transparency_cost"][0]) for i in range(3)]
     # both stop at a relative C change of 1e-6 per step: 1e-4 absolute on C ≈ 8.5
     np.testing.assert_allclose(c[1], row["transparency_cost"], rtol=0, atol=1e-4)
@@ -137,16 +143,23 @@ def test_order_study_claims(study):
     assert (fr["cost_free"] <= fr["cost_envelope"] + 1e-9).all()
 
 
-def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper):
+def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper, monkeypatch):
     """At ρ = 0.75 the sweep's best design (α = 0.2) is far from the free-α optimum (m_F on its upper
     bound, α ≈ 0.16).  The SCP step ends on the linearised constraint, which the curvature in α makes
     the true one miss: without the second-order correction steps were rejected, the trust region
     collapsed and the level ended short or stalled with C ≈ 21.4."""
+    import robust_phri.epsilon as E
+
     free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
     solver = EpsilonSolver(free, FREE_ID, method="scp")
     theta0 = np.array([70.6838, 49.8306, 0.2])
     c0 = float(solver.ev.evaluate(theta0[None, :])["transparency_cost"][0])
+    calls = []
+    solve = E._solve
+    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(sys._getframe(1).f_code.co_name) or solve(problem))
     res = solver.solve_level(0.75, theta0)
+    # every convex solve is a subproblem, the correction's too (the module docstring's 44 = 16 + 28)
+    assert "_correct" in calls and res.iterations == len(calls)
     assert res.status in ("optimal", "refined")
     assert res.stable and res.vector_margin >= 0.75 - 1e-6
     assert np.all(np.diff(res.cost_history) <= 0)
@@ -160,3 +173,155 @@ def test_free_alpha_front_without_a_sweep_start_reports_the_level(paper):
     sweep.loc[:, ["alpha_opt", "cost_opt", "m_F", "b_F"]] = np.nan
     out = free_alpha_front(paper, "foac-0.4", sweep)
     assert out["status"].tolist() == ["no_start"] and out["transparency_cost"].isna().all()
+
+
+def test_order_study_of_a_foac_with_the_default_ranges():
+    """A FOAC structure without m_F/b_F tables has the structure's default ranges: the derived
+    problems take them from the structure spec (was: KeyError 'm_F' from the problem's raw dict)."""
+    d = paper_dict()
+    d.pop("report", None)
+    d.pop("simulation", None)
+    d["structures"] = {"foac-0.4": {"type": "foac", "alpha": 0.4}}
+    p = parse_problem(d, source="default-ranges")
+    free = _free_problem(p, "foac-0.4", (0.2, 0.6)).structure(FREE_ID)
+    np.testing.assert_array_equal(free.bounds(), [*([q.lower, q.upper] for q in FOAC.parameters), [0.2, 0.6]])
+    grid = grid_order(p, "foac-0.4", [0.4], [0.5], n_m=6, n_b=6)
+    assert np.isfinite(grid["cost_opt"]).all()
+    sweep = optimal_order(p, "foac-0.4", [0.4], [0.5])
+    assert np.isfinite(sweep["cost_opt"]).all()
+
+
+def test_order_study_keeps_a_plant_changed_in_python(paper):
+    """A Problem changed in Python (here: its plant replaced by a measured FRD of twice its gain) keeps the
+    change in the order study's derived problems (was: re-parsed from the raw file, the file's plant)."""
+    f = np.logspace(-4, 4, 1601)
+    plant = MeasuredPlant(f, 2.0 * paper.plant(2j * np.pi * f), paper.plant.rhp_poles())
+    changed = dataclasses.replace(paper, plant=plant)
+    assert _free_problem(changed, "foac-0.4", (0.3, 0.5)).plant is plant
+    theta = np.array([[15.4, 49.0, 0.4], [30.0, 100.0, 0.4]])
+    got = _free_problem(changed, "foac-0.4", (0.3, 0.5)).evaluator(FREE_ID).evaluate(theta)
+    want = changed.evaluator("foac-0.4").evaluate(theta[:, :2])
+    for key in ("transparency_cost", "min_return_difference"):
+        np.testing.assert_allclose(got[key], want[key], rtol=1e-12, err_msg=key)
+    # log(2) less transparency cost per unit weight than the file's plant: the change is visible
+    before = paper.evaluator("foac-0.4").evaluate(theta[:, :2])["transparency_cost"]
+    assert np.all(np.abs(got["transparency_cost"] - before) > 1e-3)
+
+
+@pytest.mark.parametrize("fixed", ["m_F", "b_F"])
+def test_grid_order_with_a_fixed_parameter(paper, fixed):
+    """A parameter fixed by its range (lower == upper) has one grid value (was: ValueError n_b = 1)."""
+    value = {"m_F": 15.0, "b_F": 50.0}[fixed]
+    d = paper_dict()
+    d.pop("report", None)
+    d.pop("simulation", None)
+    d["structures"] = {"foac-0.4": {**d["structures"]["foac-0.4"], fixed: {"lower": value, "upper": value, "step": 1.0}}}
+    p = parse_problem(d, source="fixed")
+    n_m, n_b = (1 if fixed == "m_F" else 6), (1 if fixed == "b_F" else 6)
+    grid = grid_order(p, "foac-0.4", [0.3, 0.4], [0.3, 0.5], n_m=n_m, n_b=n_b)
+    assert np.isfinite(grid["cost_opt"]).all()
+    np.testing.assert_array_equal(grid[fixed], value)
+    assert grid.attrs["n"] == (n_m, n_b) and grid.attrs["steps"][["m_F", "b_F"].index(fixed)] == 0.0
+    with pytest.raises(ValueError, match="n_m must be at least 2"):
+        grid_order(paper, "foac-0.4", [0.4], [0.5], n_m=1, n_b=6)
+    if fixed == "b_F":
+        # the free-α front keeps it fixed, and does not call it range-limited (on its "bound")
+        free = free_alpha_front(p, "foac-0.4", optimal_order(p, "foac-0.4", [0.3, 0.4], [0.5]))
+        assert free["status"].isin(["optimal", "refined"]).all() and (free["b_F"] == value).all()
+        assert not free["on_bound"].str.contains("b_F").any()
+
+
+#: foac-free-alpha designs (m_F, b_F, α) next to the stability edge: undecided on the contour grid and
+#: its 16x re-sampling only without the dense re-sampling (``dense_factors = ()``), decided with it
+EDGE = np.array([[15.17, 12.500975, 0.2], [2.695, 37.500925, 0.2]])
+
+
+def test_free_alpha_sections_follow_the_evaluators_dense_factors(paper, monkeypatch):
+    """epsilon_front evaluates its restart candidates with ``dense_factors = ()`` and then restores them;
+    the per-α section evaluators cached meanwhile must use the restored ones (were left at (), so designs
+    near the stability edge came out marginal for good)."""
+    import robust_phri.epsilon as E
+
+    # α = 0.2 the top of the range: the last α of the candidate grid, still cached after the front
+    fp = _free_problem(paper, "foac-0.4", (0.05, 0.2))
+    seen = []
+    spy = E.most_robust_design
+
+    def most_robust_design(ev, *args, **kwargs):
+        seen.append(ev)
+        return spy(ev, *args, **kwargs)
+
+    monkeypatch.setattr(E, "most_robust_design", most_robust_design)
+    epsilon_front(fp, FREE_ID, levels=[0.6, 0.55], start={"m_F": 15.4, "b_F": 49.0, "alpha": 0.2})
+    ev = seen[0]
+    assert ev.dense_factors == (16, 256) and 0.2 in ev._sections  # the candidate grid's α = 0.2 section
+    got, want = ev.evaluate(EDGE), fp.evaluator(FREE_ID).evaluate(EDGE)
+    for key, v in want.items():
+        np.testing.assert_array_equal(got[key], v, err_msg=key)
+    assert not got["marginal"].any()
+    ev.dense_factors = ()
+    assert ev.evaluate(EDGE)["marginal"].all()
+
+
+def test_free_alpha_evaluator_of_no_design(paper):
+    """Zero designs: the same keys and dtypes as the fixed-α evaluator's, empty (was: {})."""
+    got = _free_problem(paper, "foac-0.4", (0.2, 0.6)).evaluator(FREE_ID).evaluate(np.empty((0, 3)))
+    want = paper.evaluator("foac-0.4").evaluate(np.empty((0, 2)))
+    assert list(got) == list(want)
+    for key, v in want.items():
+        assert got[key].shape == (0,) and got[key].dtype == v.dtype, key
+
+
+SCP_START = {"m_F": 70.6838, "b_F": 49.8306, "alpha": 0.2}
+
+
+@pytest.mark.parametrize("steps", [1, 3])
+def test_scp_correction_solves_once_per_checked_step(paper, monkeypatch, steps):
+    """``_correct(steps=k)`` checks k + 1 points, the last one the k-th solve's result: k solves (was k + 1,
+    the last result never looked at).  Here each solve is made to move nothing, so the target is never met."""
+    import robust_phri.epsilon as E
+
+    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.05, 1.0)), FREE_ID, method="scp")
+    theta = np.array(list(SCP_START.values()))
+    solver.init_constraint_grid(theta)
+    target = float(solver.ratio(theta).min()) + 0.1
+    solver._solve_time, solver._iters = 0.0, 0  # as a level solve starts
+    calls = []
+    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(1) or np.zeros(problem.q.size))
+    assert solver._correct(theta, target, steps=steps) is None
+    assert len(calls) == steps and solver._iters == steps
+
+
+def test_scp_correction_crash_is_a_level_status(paper, monkeypatch):
+    """A solver crash inside the second-order correction is recorded as the level's ``solver_error`` status,
+    as in the main subproblem, and the front goes on to the next levels (was: the exception escaped)."""
+    import robust_phri.epsilon as E
+
+    solve = E._solve
+    crashes = []
+
+    def crash_once_in_correct(problem):
+        if sys._getframe(1).f_code.co_name == "_correct" and not crashes:
+            crashes.append(1)
+            raise RuntimeError("boom")
+        return solve(problem)
+
+    monkeypatch.setattr(E, "_solve", crash_once_in_correct)
+    free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
+    fr = epsilon_front(free, FREE_ID, levels=[0.75, 0.7], start=SCP_START, restarts=False)
+    assert crashes and fr["status"].tolist() == ["solver_error: RuntimeError: boom", "refined"]
+    assert fr["iterations"].iloc[0] > 0 and np.isnan(fr["transparency_cost"].iloc[0])
+    assert fr["stable"].iloc[1] and fr["vector_margin"].iloc[1] >= 0.7 - 1e-6
+
+
+def test_scp_with_a_fixed_parameter_is_not_trust_region_limited(paper):
+    """α fixed by its range (lower == upper): its trust radius is 0 and |Δα| = 0 meets it, which made
+    every step count as trust-region limited (73 subproblems); SCP then needs about CCP's number and
+    reaches FOAC(0.4)'s exact front point."""
+    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.4, 0.4)), FREE_ID, method="scp")
+    res = solver.solve_level(0.55, np.array([15.4, 49.0, 0.4]))
+    ccp = epsilon_front(paper, "foac-0.4", levels=[0.55])
+    assert res.status in ("optimal", "refined") and res.theta[2] == 0.4
+    assert res.iterations <= 3 * int(ccp["iterations"][0])
+    # both stop at a relative C change of 1e-6 per step
+    np.testing.assert_allclose(res.transparency_cost, ccp["transparency_cost"][0], rtol=1e-5)
