@@ -138,9 +138,6 @@ def cmd_run(args) -> int:
     from .study import run_study
 
     problem = _load(args)
-    if problem.robustness.worst_case == "box" and not args.no_report:
-        # the report's epsilon-constraint fronts constrain the corner rho only
-        raise UsageError("run: worst_case 'box' needs --no-report (the report's epsilon-constraint fronts use corner constraints)")
     if not args.no_report:
         report_settings(problem)  # bad [report] settings: fail before the long scans
     out = Path(args.out) if args.out else Path("reports") / problem.name
@@ -256,9 +253,6 @@ def cmd_front(args) -> int:
     from .files import write_csv
 
     problem = _load(args)
-    if problem.robustness.worst_case == "box" and args.method == "epsilon":
-        raise UsageError("front: worst_case 'box' is supported by --method grid and weighted-sum only "
-                         "(the epsilon-constraint solver constrains the corner rho)")
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"front {spec.id}")
     if args.method == "epsilon":

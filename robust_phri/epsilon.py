@@ -84,7 +84,7 @@ import pandas as pd
 import scipy.sparse as sp
 
 from .loop import equivalent_impedance
-from .metrics import DesignEvaluator
+from .metrics import DesignEvaluator, box_terms, zonotope_distance, zonotope_nearest
 from .problem import Problem, StructureSpec
 
 __all__ = [
@@ -310,6 +310,11 @@ class EpsilonSolver:
         if constraint not in ("soc", "disc"):
             raise ValueError(f"constraint must be 'soc' or 'disc', got {constraint!r}")
         self.constraint = constraint
+        #: ``worst_case = "box"``: one constraint per frequency on the value set of P Z_eq over the box
+        self.box = self.ev.worst_case == "box"
+        if self.box:
+            # the box constraint is the tangent of a convex distance (an SOC row); it has no disc form
+            self.constraint = "soc"
         self.bounds = self.spec.bounds()
         self.n_p = self.bounds.shape[0]
 
@@ -348,12 +353,20 @@ class EpsilonSolver:
             self._cost_model = (cb.phi0, cb.phi.T)
         self._p_zero = {}
         self.omega_con = np.empty(0)
-        self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
         self._reset_con_model()
 
     # ------------------------------------------------------------- helpers
     def _g(self, s: np.ndarray) -> np.ndarray:
-        """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s)."""
+        """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s).
+
+        Box mode: the centre and the generators of the value set of P Z_eq
+        over the robustness box (:func:`robust_phri.metrics.box_terms`),
+        shape (1 + n_gen, n_s).
+        """
+        if self.box:
+            a0, a = box_terms(self.problem.plant(s), s, self.ev.robustness_box)
+            return np.vstack([a0[None, :], a])
         c = self.rob
         return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
 
@@ -394,7 +407,7 @@ class EpsilonSolver:
     def init_constraint_grid(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
         self.omega_con = np.empty(0)
-        self.g_con = np.empty((self.rob.shape[0], 0), dtype=complex)
+        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
         self._reset_con_model()
         self.add_frequencies(self.omega_dense[:: self.stride])
         self.add_frequencies(self.offending_frequencies(theta, np.inf))
@@ -410,6 +423,8 @@ class EpsilonSolver:
     def ratio(self, theta) -> np.ndarray:
         """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con)."""
         z = self._z_con(theta)
+        if self.box:
+            return self._box_ratio(z, self.g_con)[None, :]
         return np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
 
     def dense_ratio(self, theta) -> np.ndarray:
@@ -420,7 +435,42 @@ class EpsilonSolver:
             z = b.phi0 + theta @ b.phi
         else:
             z = self.structure.impedance(1j * self.omega_dense, theta)
+        if self.box:
+            return self._box_ratio(z, self.g_dense)[None, :]
         return np.abs(1.0 + self.g_dense / z[None, :])
+
+    def _ratio_at(self, omega: np.ndarray, theta) -> np.ndarray:
+        """|1 + L| (corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
+        z = self.structure.impedance(1j * omega, theta)
+        if self.box:
+            return self._box_ratio(z, self._g(1j * omega))[None, :]
+        return np.abs(1.0 + self._g(1j * omega) / z[None, :])
+
+    # --------------------------------------------------------- box worst case
+    @staticmethod
+    def _box_ratio(z: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """min over the box of |Z_c + P Z_eq| / |Z_c| = min |1 + L|, shape of ``z``.
+
+        ``g`` holds the centre and the generators of P Z_eq over the box
+        (rows of :meth:`_g`), broadcast against ``z`` along the last axes.
+        """
+        return zonotope_distance(1.0 + g[0] / z, g[1:] / z[None])
+
+    def _anchor_g(self, z0: np.ndarray) -> np.ndarray:
+        """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0`` (constraint grid).
+
+        Corners: every corner's P Z_eq (``g_con``).  Box: per frequency the
+        point g* of the value set G nearest −Z_c(θ0), shape (1, n_con): with
+        n0 = (z0 + g*)/|z0 + g*|, Re(conj(n0) g*) = min_{g ∈ G} Re(conj(n0) g)
+        (support function), so the corners' tangent row Re(conj(n0)(Z_c +
+        g*)) ≥ ε|Z_c| is min_{g ∈ G} |Z_c + g| ≥ … linearised: an inner
+        approximation valid for every g ∈ G, exact at θ0 (the tangent of the
+        convex distance from −Z_c to G).
+        """
+        if not self.box:
+            return self.g_con
+        g = self.g_con
+        return (zonotope_nearest(z0 + g[0], g[1:]) - z0)[None, :]
 
     def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
         """Dense-grid frequencies near each local minimum of |1 + L| below ``epsilon`` [rad/s].
@@ -481,6 +531,8 @@ class EpsilonSolver:
             z = basis.phi0[idx] + sum(t * basis.phi[k][idx] for k, t in enumerate(theta))
         else:
             z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
+        if self.box:
+            return self._box_ratio(z, g[:, idx]) ** 2
         f = 1.0 + g[corner, idx] / z
         return f.real**2 + f.imag**2
 
@@ -522,10 +574,11 @@ class EpsilonSolver:
         z0c = cc + Bc @ theta0
         cs, Bs = self._model(None, theta0)                         # (M,), (M, n_p)
         z0s = cs + Bs @ theta0
+        g_anchor = self._anchor_g(z0s)
         if active is None:
-            active = np.ones(self.g_con.shape, dtype=bool)
+            active = np.ones(g_anchor.shape, dtype=bool)
         ci, fi = np.nonzero(active)
-        g = self.g_con[ci, fi]
+        g = g_anchor[ci, fi]
         u = z0s[fi] + g
         uh = np.conj(u) / np.abs(u)
         w = 1.0 / np.abs(z0s[fi])                                  # row scaling of each cone
@@ -614,7 +667,8 @@ class EpsilonSolver:
         active = r0 < self.screen * eps_it
         cs, Bs = self._model(None, theta)
         z0 = cs + Bs @ theta
-        u = z0[None, :] + self.g_con
+        g_anchor = self._anchor_g(z0)
+        u = z0[None, :] + g_anchor
         uh = np.conj(u) / np.abs(u)
         while True:
             new = self._step(theta, eps_it, lower, upper, active)
@@ -625,7 +679,7 @@ class EpsilonSolver:
                 nrm = z0[None, :] - centre
                 slack = np.real(np.conj(nrm) / np.abs(nrm) * (z[None, :] - centre)) - radius
             else:
-                slack = np.real(uh * (z[None, :] + self.g_con)) - eps_it * np.abs(z)[None, :]
+                slack = np.real(uh * (z[None, :] + g_anchor)) - eps_it * np.abs(z)[None, :]
             viol = (slack / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
             if not viol.any():
                 return new, self.ratio(new)
@@ -643,12 +697,14 @@ class EpsilonSolver:
         th = theta
         for _ in range(steps + 1):
             z = c + B @ th
-            u = z[None, :] + self.g_con
+            u = z[None, :] + self._anchor_g(z)
             r = np.abs(u) / np.abs(z)[None, :]
             i, j = np.unravel_index(np.argmin(r), r.shape)
             if r[i, j] >= eps_target:
                 return th, r
             zj, uj = z[j], u[i, j]
+            if not abs(uj) > 0:  # 0 on the value set (box): no gradient direction
+                return None
             # d|u|/dθ = Re(conj(u) B)/|u|, d|z|/dθ = Re(conj(z) B)/|z|
             grad = (np.real(np.conj(uj) * B[j]) / abs(uj) - r[i, j] * np.real(np.conj(zj) * B[j]) / abs(zj)) / abs(zj)
             g2 = float(grad @ grad)
@@ -869,8 +925,7 @@ class EpsilonSolver:
             if float(self.ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL:
                 continue
             w_bad = self.offending_frequencies(theta, epsilon)
-            z = self.structure.impedance(1j * w_bad, theta)
-            exact = float(np.abs(1.0 + self._g(1j * w_bad) / z[None, :]).min(initial=np.inf))
+            exact = float(self._ratio_at(w_bad, theta).min(initial=np.inf))
             if res.stable and exact >= epsilon - self.rho_tol:
                 # |1 + L| meets ε at the minimum's samples and at the parabola's
                 # vertex: only the evaluator's parabolic estimate falls short,

@@ -43,6 +43,7 @@ __all__ = [
     "butterworth_weight",
     "transparency_cost",
     "zonotope_distance",
+    "zonotope_nearest",
     "WORST_CASES",
 ]
 
@@ -168,6 +169,27 @@ def zonotope_distance(center, generators) -> np.ndarray:
     ndarray of float, shape (...)
         Distance [-], 0 where 0 lies in the set.
     """
+    return _zonotope_support(center, generators, False)[0]
+
+
+def zonotope_nearest(center, generators) -> np.ndarray:
+    """The point of the zonotope {c + Σ_k t_k g_k : t_k ∈ [−1, 1]} nearest 0.
+
+    d u*, with d and the maximising direction u* of :func:`zonotope_distance`
+    (the same candidates); 0 where 0 lies in the set.  Units and shapes as
+    :func:`zonotope_distance`.
+
+    Returns
+    -------
+    ndarray of complex, shape (...)
+        The nearest point z* (|z*| = d).
+    """
+    d, ur, ui = _zonotope_support(center, generators, True)
+    return d * (ur + 1j * ui)
+
+
+def _zonotope_support(center, generators, direction: bool):
+    """(d, u_r, u_i): distance of :func:`zonotope_distance` and, with ``direction``, its maximising unit u."""
     c = np.asarray(center, dtype=complex)
     g = np.asarray(generators, dtype=complex)
     cr, ci = c.real, c.imag
@@ -181,22 +203,36 @@ def zonotope_distance(center, generators) -> np.ndarray:
         return out
 
     best = np.zeros(np.broadcast_shapes(c.shape, g.shape[1:]))
+    best_r = best_i = None
+    if direction:
+        best_r, best_i = np.zeros_like(best), np.zeros_like(best)
+
+    def keep(v, ur, ui):
+        nonlocal best, best_r, best_i
+        if direction:
+            better = v > best
+            best_r = np.where(better, ur, best_r)
+            best_i = np.where(better, ui, best_i)
+        best = np.fmax(best, v)
+
     with np.errstate(divide="ignore", invalid="ignore"):
         for k in range(n):
             # max(h(n_k), h(−n_k)) = |n_k·c| − Σ|n_k·g| with n_k ⊥ g_k
             norm = np.hypot(gr[k], gi[k])
             nr, ni = -gi[k] / norm, gr[k] / norm
-            v = np.abs(nr * cr + ni * ci)
+            dot = nr * cr + ni * ci
+            v = np.abs(dot)
             for m in range(n):
                 v = v - np.abs(nr * gr[m] + ni * gi[m])
-            best = np.fmax(best, np.where(norm > 0, v, 0.0))
+            sign = np.where(dot < 0, -1.0, 1.0) if direction else 1.0
+            keep(np.where(norm > 0, v, 0.0), sign * nr, sign * ni)
         for signs in itertools.product((1.0, -1.0), repeat=n):
             vr = cr + sum(s * gr[k] for k, s in enumerate(signs))
             vi = ci + sum(s * gi[k] for k, s in enumerate(signs))
             norm = np.hypot(vr, vi)
             v = h(vr / norm, vi / norm)
-            best = np.fmax(best, np.where(norm > 0, v, 0.0))
-    return best
+            keep(np.where(norm > 0, v, 0.0), vr / norm, vi / norm)
+    return best, best_r, best_i
 
 
 def box_terms(plant_response: np.ndarray, s: np.ndarray, box: ImpedanceBounds) -> tuple[np.ndarray, np.ndarray]:
