@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["affine_contour_metrics"]
+__all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_box_margin"]
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -229,5 +229,124 @@ def affine_refine_minima(theta, phi0, phi, g, center, rob, half):  # pragma: no 
                     yb = max(v, 0.0)
             if yb < best:
                 best = yb
+        out[i] = best
+    return out
+
+
+@njit(cache=True, fastmath=False)
+def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
+    """:func:`robust_phri.metrics.zonotope_distance` of one set: centre (cr, ci), generators gr/gi[:n_gen].
+
+    The same candidate directions (the normals ±n_k of every generator, the
+    directions of the 2^n points c ± g_1 ± … ± g_n) and the same arithmetic.
+    """
+    best = 0.0
+    for k in range(n_gen):
+        norm = np.hypot(gr[k], gi[k])
+        if not norm > 0:
+            continue
+        nr = -gi[k] / norm
+        ni = gr[k] / norm
+        v = abs(nr * cr + ni * ci)
+        for m in range(n_gen):
+            v = v - abs(nr * gr[m] + ni * gi[m])
+        if v > best:
+            best = v
+    for mask in range(1 << n_gen):
+        vr = cr
+        vi = ci
+        for k in range(n_gen):
+            if (mask >> k) & 1:
+                vr = vr - gr[k]
+                vi = vi - gi[k]
+            else:
+                vr = vr + gr[k]
+                vi = vi + gi[k]
+        norm = np.hypot(vr, vi)
+        if not norm > 0:
+            continue
+        ur = vr / norm
+        ui = vi / norm
+        v = ur * cr + ui * ci
+        for k in range(n_gen):
+            v = v - abs(ur * gr[k] + ui * gi[k])
+        if v > best:
+            best = v
+    return best
+
+
+@njit(cache=True, fastmath=False)
+def _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, bound):  # pragma: no cover - compiled
+    """min over the box of |1 + L| at sample j: zonotope centre 1 + a0/Z_c, generators a_k/Z_c.
+
+    Returns ``inf`` without the exact distance when its lower bound
+    |c| − Σ|g_k| (``a_abs`` = |a_k|) is not below ``bound``: such a sample
+    cannot be the minimum.
+    """
+    zc = phi0[j]
+    for k in range(theta.shape[1]):
+        zc += theta[i, k] * phi[k, j]
+    inv = 1.0 / zc
+    c = 1.0 + a0[j] * inv
+    n_gen = a.shape[0]
+    spread = 0.0
+    for k in range(n_gen):
+        spread += a_abs[k, j]
+    if abs(c) - spread * abs(inv) >= bound:
+        return np.inf
+    for k in range(n_gen):
+        g = a[k, j] * inv
+        gr[k] = g.real
+        gi[k] = g.imag
+    return _zonotope_distance_at(c.real, c.imag, gr, gi, n_gen)
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # pragma: no cover - compiled
+    """Exact min over ω and over the robustness box of |1 + L(jω)| for an affine structure.
+
+    As ``DesignEvaluator._box_margin``: the zonotope distance on the axis
+    grid, then on the grid ``r`` times denser within ±r fine samples of the
+    sampled minimum (no parabola: the distance is only piecewise smooth).
+
+    Parameters
+    ----------
+    theta : float64 (n, p)
+    phi0, phi : complex128 (n_axis,), (p, n_axis)
+        Affine basis of Z_c on the axis grid.
+    a0, a : complex128 (n_axis,), (n_gen, n_axis)
+        Centre and generators of P Z_eq over the box (``box_terms``).
+    phi0f, phif, a0f, af
+        The same on the fine axis grid.
+    r : int
+        Fine samples per coarse step.
+
+    Returns
+    -------
+    float64 (n,)
+    """
+    n = theta.shape[0]
+    n_axis = phi0.shape[0]
+    n_f = phi0f.shape[0]
+    n_gen = a.shape[0]
+    a_abs = np.abs(a)
+    af_abs = np.abs(af)
+    out = np.empty(n)
+    for i in prange(n):
+        gr = np.empty(max(n_gen, 1))
+        gi = np.empty(max(n_gen, 1))
+        best = np.inf
+        jb = 0
+        for j in range(n_axis):
+            # samples whose lower bound is above the best so far are skipped (the
+            # minimum and where it is are unchanged: skipped samples are not below it)
+            d = _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, best)
+            if d < best:
+                best = d
+                jb = j
+        for jf in range(max(jb * r - r, 0), min(jb * r + r, n_f - 1) + 1):
+            d = _box_distance_at(theta, i, phi0f, phif, a0f, af, af_abs, jf, gr, gi, best)
+            if d < best:
+                best = d
         out[i] = best
     return out

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import affine_contour_metrics, affine_refine_minima
+from ._kernels import affine_box_margin, affine_contour_metrics, affine_refine_minima
 from .impedance import ImpedanceBounds
 from .loop import Plant, equivalent_impedance
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
@@ -488,6 +488,11 @@ class DesignEvaluator:
         s, a0, a = self._box_axis_terms(1)
         sf, a0f, af = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
+        if self._basis is not None:
+            # compiled: the same samples and candidates, about 20x faster than the numpy blocks
+            b, fb = self._basis, self._fine_terms()[0]
+            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a,
+                                     fb.phi0, fb.phi, a0f, af, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
@@ -598,13 +603,17 @@ class DesignEvaluator:
         so a dip narrower than the coarse step is still found when it lies
         next to the corner's best sample.
         """
+        basis, g = self._fine_terms()
+        center = jmin * self.refine_factor
+        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+
+    def _fine_terms(self):
+        """Affine basis of Z_c and P Z_eq per corner on the axis grid ``refine_factor`` times denser (cached)."""
         if self._fine is None:
             omega = self.robustness_grid.denser(self.refine_factor).omega()
             s = 1j * omega
             self._fine = (self.structure.affine_basis(s), self._g(s))
-        basis, g = self._fine
-        center = jmin * self.refine_factor
-        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+        return self._fine
 
     def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_golden: int = 24):
         """Refine min |1 + L|² around the sampled minima by golden-section search.

@@ -15,13 +15,17 @@ import json
 import numpy as np
 import pytest
 
-from robust_phri import DesignEvaluator, parse_problem
+import pandas as pd
+
+from robust_phri import DesignEvaluator, evaluate, parse_problem, scan
 from robust_phri.cli import main
+from robust_phri.epsilon import EpsilonSolver, epsilon_front
 from robust_phri.impedance import ImpedanceBounds
-from robust_phri.metrics import box_terms, zonotope_distance
+from robust_phri.metrics import box_terms, zonotope_distance, zonotope_nearest
+from robust_phri.pareto import min_cost_at_margin
 from robust_phri.problem import ProblemError
 
-from conftest import PAPER, paper_dict
+from conftest import PAPER, coarse_problem, paper_dict
 
 
 def _pair():
@@ -37,6 +41,7 @@ def problems():
 
 
 def test_zonotope_distance_matches_brute_force():
+    """zonotope_distance and zonotope_nearest against sampled members of the set."""
     rng = np.random.default_rng(3)
     for trial in range(150):
         n = int(rng.integers(1, 4))
@@ -47,11 +52,17 @@ def test_zonotope_distance_matches_brute_force():
         if n >= 1 and trial % 7 == 0:
             g[0] = 0.0  # a box of zero width in one parameter
         d = zonotope_distance(np.array(c), g.reshape(n))
-        t = np.array(list(itertools.product(np.linspace(-1, 1, 121), repeat=n))).reshape(-1, n)
-        brute = np.abs(c + t @ g).min()
+        t = np.stack(np.meshgrid(*[np.linspace(-1, 1, 121)] * n, indexing="ij"), axis=-1).reshape(-1, n)
+        members = c + t @ g
+        brute = np.abs(members).min()
         # exact ≤ any sampled member; the sample grid is 1/60 of each half-width fine
         assert d <= brute + 1e-12
         assert d >= brute - np.abs(g).sum() / 60 - 1e-12
+        # the nearest point: |z*| = d, and on the set (within the sample spacing of a member)
+        z = complex(zonotope_nearest(np.array(c), g.reshape(n)))
+        np.testing.assert_allclose(abs(z), d, rtol=1e-12, atol=1e-15)
+        if d > 0:
+            assert np.abs(members - z).min() <= np.abs(g).sum() / 60 + 1e-12
 
 
 def test_zonotope_distance_zero_inside():
@@ -159,8 +170,6 @@ def test_cli_worst_case_option(capsys):
     assert main(args) == 0
     corners = json.loads(capsys.readouterr().out)
     assert box["stable"] and box["vector_margin"] <= corners["vector_margin"] + 1e-12
-    assert main(["front", str(PAPER), "--structure", "ioac", "--out", "x.csv", "--worst-case", "box"]) == 2
-    assert "epsilon" in capsys.readouterr().err
 
 
 def test_default_is_corners(problems):
@@ -184,3 +193,88 @@ def test_report_box_comparison_on_a_coarse_front():
     assert (table["rho_diff_max"] >= 0).all()
     assert (table["designs"] == [len(fronts["ioac"]), len(fronts["foac-0.4"])]).all()
     assert table["stability_disagree"].between(0, table["designs"]).all()
+
+
+# ------------------------------------------------------------------ ε-constraint in box mode
+LEVELS = [0.65, 0.55, 0.45]
+
+
+@pytest.fixture(scope="module")
+def fronts(problems):
+    pc, pb = problems
+    return {sid: (epsilon_front(pc, sid, levels=LEVELS), epsilon_front(pb, sid, levels=LEVELS))
+            for sid in ("ioac", "foac-0.4")}
+
+
+@pytest.mark.parametrize("sid", ["ioac", "foac-0.4"])
+def test_box_epsilon_front_equals_corner_front_on_the_paper_problem(fronts, sid):
+    """Box ρ = corner ρ on the paper problem (the nearest point at the minimising frequency is
+    a corner), so both ε-fronts have the same C; tolerance 2e-4 · max(1, |C|), the CCP stopping
+    noise where C is flat along ρ = ε (see test_epsilon.test_not_worse_than_grid)."""
+    fc, fb = fronts[sid]
+    assert set(fb["status"]) <= {"optimal", "refined"}
+    c, b = fc["transparency_cost"].to_numpy(), fb["transparency_cost"].to_numpy()
+    np.testing.assert_allclose(b, c, rtol=0, atol=2e-4 * max(1.0, np.abs(c).max()))
+
+
+@pytest.mark.parametrize("sid", ["ioac", "foac-0.4"])
+def test_box_epsilon_front_is_verified_by_the_box_evaluator(problems, fronts, sid):
+    """Every box ε-front point: box-stable, box ρ ≥ ε − 1e-6, C and ρ as `evaluate` gives them
+    (rtol 1e-9); C not below the corner front's (the box constraint is the stronger one) and not
+    above the best box grid design with ρ ≥ ε (coarse grid, tolerance 2e-4 · max(1, |C|))."""
+    pc, pb = problems
+    fc, fb = fronts[sid]
+    for _, row in fb.iterrows():
+        e = evaluate(pb, sid, {"m_F": row["m_F"], "b_F": row["b_F"]})
+        assert e.stable
+        assert row["vector_margin"] >= row["epsilon"] - 1e-6
+        np.testing.assert_allclose(row["transparency_cost"], e.transparency_cost, rtol=1e-9)
+        np.testing.assert_allclose(row["vector_margin"], e.vector_margin, rtol=1e-9)
+    c = fb["transparency_cost"].to_numpy()
+    tol = 2e-4 * np.maximum(1.0, np.abs(c))
+    assert np.all(c >= fc["transparency_cost"].to_numpy() - tol)
+    d = paper_dict()
+    d["robustness"]["worst_case"] = "box"
+    for st in d["structures"].values():
+        st["m_F"]["step"], st["b_F"]["step"] = 2.0, 20.0
+    table = scan(parse_problem(d, source="coarse-box"), sid)
+    best = min_cost_at_margin(table[table["stable"]], fb["epsilon"].to_numpy())
+    assert np.all(c <= best + tol), np.c_[fb["epsilon"], c, best]
+
+
+def test_box_constraint_is_an_inner_approximation_exact_at_the_anchor(problems):
+    """The box row Re(conj(n0)(Z_c + g*)) ≥ ε|Z_c| linearised at θ0 (g* the point of the value
+    set nearest −Z_c(θ0)): its left side equals min over the box |Z_c + g| at θ0 (rtol 1e-12) and
+    is below it at every other θ (support function); where the box is strictly below the
+    corners at a frequency, the constraint is the box's, not a corner's."""
+    _, pb = problems
+    solver = EpsilonSolver(pb, "ioac")
+    theta0 = np.array([3.2, 90.0])
+    solver.init_constraint_grid(theta0)
+    solver.add_frequencies(solver.omega_dense)
+    z0 = solver._z_con(theta0)
+    g0 = solver._anchor_g(z0)[0]
+    n0 = (z0 + g0) / np.abs(z0 + g0)
+    exact0 = solver.ratio(theta0)[0] * np.abs(z0)
+    np.testing.assert_allclose(np.real(np.conj(n0) * (z0 + g0)), exact0, rtol=1e-12)
+    rng = np.random.default_rng(2)
+    for theta in rng.uniform([0.2, 0.001], [100.0, 500.0], size=(40, 2)):
+        z = solver._z_con(theta)
+        lin = np.real(np.conj(n0) * (z + g0))
+        true = solver.ratio(theta)[0] * np.abs(z)
+        assert np.all(lin <= true + 1e-9 * np.abs(z))
+    # the corners' |1 + L| at θ0 on the same grid: the box is strictly lower somewhere
+    c = pb.robustness_corners()
+    s = 1j * solver.omega_con
+    corner = np.min(np.abs(1 + pb.plant(s) * (c[:, :1] * s + c[:, 1:2] + c[:, 2:] / s) / z0), axis=0)
+    assert (corner - solver.ratio(theta0)[0]).max() > 0.05
+
+
+def test_cli_front_epsilon_in_box_mode(tmp_path, capsys):
+    out = tmp_path / "front.csv"
+    args = ["front", str(PAPER), "--structure", "ioac", "--method", "epsilon", "--levels", "0.6,0.553",
+            "--worst-case", "box", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    fr = pd.read_csv(out)
+    assert len(fr) == 2 and fr["stable"].all() and (fr["vector_margin"] >= fr["epsilon"] - 1e-6).all()
+    assert set(fr["status"]) <= {"optimal", "refined"}
