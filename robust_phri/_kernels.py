@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_box_margin"]
+__all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_box_margin", "affine_box_stability"]
 
 
 @njit(parallel=True, cache=True, fastmath=False)
@@ -344,9 +344,146 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
             if d < best:
                 best = d
                 jb = j
-        for jf in range(max(jb * r - r, 0), min(jb * r + r, n_f - 1) + 1):
-            d = _box_distance_at(theta, i, phi0f, phif, a0f, af, af_abs, jf, gr, gi, best)
-            if d < best:
-                best = d
-        out[i] = best
+        # the fine window of ±r samples around the coarse minimum
+        out[i] = _box_window_min(theta, i, phi0f, phif, a0f, af, af_abs, max(jb * r - r, 0),
+                                 min(jb * r + r, n_f - 1), gr, gi, best)
     return out
+
+
+@njit(cache=True, fastmath=False)
+def _box_window_min(theta, i, phi0, phi, a0, a, a_abs, lo, hi, gr, gi, best):  # pragma: no cover - compiled
+    """min(``best``, box distance at samples lo..hi)."""
+    for j in range(lo, hi + 1):
+        best = min(best, _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, best))
+    return best
+
+
+@njit(cache=True, fastmath=False)
+def _sec_at(cr, ci, gr, gi, j):  # pragma: no cover - compiled
+    """|second difference| of the centre plus Σ over generators at inner sample j."""
+    v = np.hypot(cr[j + 1] - 2.0 * cr[j] + cr[j - 1], ci[j + 1] - 2.0 * ci[j] + ci[j - 1])
+    for k in range(gr.shape[0]):
+        v += np.hypot(gr[k, j + 1] - 2.0 * gr[k, j] + gr[k, j - 1], gi[k, j + 1] - 2.0 * gi[k, j] + gi[k, j - 1])
+    return v
+
+
+@njit(cache=True, fastmath=False)
+def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma: no cover - compiled
+    """Mark the sample intervals proved free of 0 in one plane (see ``metrics._zero_exclusion``)."""
+    n = cr.shape[0]
+    sec = np.empty(n)
+    for j in range(1, n - 1):
+        sec[j] = _sec_at(cr, ci, gr, gi, j)
+    sec[0] = sec[1]
+    sec[n - 1] = sec[n - 2]
+    # the kink where the indentation arc meets the axis: each side takes its own piece's value
+    sec[n_arc] = min(sec[n_arc - 1], sec[n_arc + 1])
+    for j in range(n - 1):
+        move = np.hypot(cr[j + 1] - cr[j], ci[j + 1] - ci[j])
+        for k in range(gr.shape[0]):
+            move += np.hypot(gr[k, j + 1] - gr[k, j], gi[k, j + 1] - gi[k, j])
+        allow = trust_ratio * max(sec[j], sec[j + 1])
+        if 0.5 * (d[j] + d[j + 1] - move) > allow:
+            proved[j] = True
+
+
+@njit(parallel=True, cache=True, fastmath=False)
+def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # pragma: no cover - compiled
+    """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
+
+    ``DesignEvaluator._box_stability`` on one path (all boxes): per box the
+    value sets in the polynomial plane, s Z_c/P + (m s² + b s + k), and in
+    the f-plane (the same divided by s Z_c/P); an interval between samples
+    is proved free of 0 in either plane as in ``metrics._zero_exclusion``.
+
+    Parameters
+    ----------
+    theta : float64 (n, p)
+    phi0, phi : complex128 (n_path,), (p, n_path)
+        Affine basis of Z_c on the path.
+    sp : complex128 (n_path,)
+        s / P on the path [1/s].
+    z0 : complex128 (n_box, n_path)
+        m̄ s² + b̄ s + k̄ per box [N/m].
+    gz : complex128 (n_box, n_gen, n_path)
+        Half-width generators per box, zero-padded [N/m].
+    n_arc : int
+        Index of the path sample j ε.
+    trust_ratio : float
+
+    Returns
+    -------
+    hit, ok : bool (n,)
+        0 in a sampled value set; 0 proved outside every value set (and
+        every member settled near 1 + L = 1 at the end of the path).
+    """
+    n = theta.shape[0]
+    n_path = phi0.shape[0]
+    n_box = z0.shape[0]
+    n_gen = gz.shape[1]
+    hit = np.zeros(n, dtype=np.bool_)
+    ok = np.zeros(n, dtype=np.bool_)
+    for i in prange(n):
+        czr = np.empty(n_path)
+        czi = np.empty(n_path)
+        gzr = np.empty((n_gen, n_path))
+        gzi = np.empty((n_gen, n_path))
+        cfr = np.empty(n_path)
+        cfi = np.empty(n_path)
+        gfr = np.empty((n_gen, n_path))
+        gfi = np.empty((n_gen, n_path))
+        dz = np.empty(n_path)
+        df = np.empty(n_path)
+        gtr = np.empty(max(n_gen, 1))
+        gti = np.empty(max(n_gen, 1))
+        proved = np.empty(n_path - 1, dtype=np.bool_)
+        h_all = False
+        ok_all = True
+        for b in range(n_box):
+            settled = True
+            for j in range(n_path):
+                zc = phi0[j]
+                for k in range(theta.shape[1]):
+                    zc += theta[i, k] * phi[k, j]
+                w = zc * sp[j]
+                c = w + z0[b, j]
+                inv = 1.0 / w
+                czr[j] = c.real
+                czi[j] = c.imag
+                cf = c * inv
+                cfr[j] = cf.real
+                cfi[j] = cf.imag
+                for k in range(n_gen):
+                    g = gz[b, k, j]
+                    gzr[k, j] = g.real
+                    gzi[k, j] = g.imag
+                    gtr[k] = g.real
+                    gti[k] = g.imag
+                    gf = g * inv
+                    gfr[k, j] = gf.real
+                    gfi[k, j] = gf.imag
+                dz[j] = _zonotope_distance_at(c.real, c.imag, gtr, gti, n_gen)
+                df[j] = dz[j] * abs(inv)
+            if n_path > 0:
+                j = n_path - 1
+                s = np.hypot(cfr[j] - 1.0, cfi[j])
+                for k in range(n_gen):
+                    s += np.hypot(gfr[k, j], gfi[k, j])
+                settled = s < 0.5
+            h_b = False
+            for j in range(n_path):
+                if dz[j] <= 0:
+                    h_b = True
+            for j in range(n_path - 1):
+                proved[j] = False
+            _proved_intervals(czr, czi, gzr, gzi, dz, n_arc, trust_ratio, proved)
+            _proved_intervals(cfr, cfi, gfr, gfi, df, n_arc, trust_ratio, proved)
+            ok_b = settled and not h_b
+            for j in range(n_path - 1):
+                if not proved[j]:
+                    ok_b = False
+            h_all = h_all or h_b
+            ok_all = ok_all and ok_b
+        hit[i] = h_all
+        ok[i] = ok_all and not h_all
+    return hit, ok

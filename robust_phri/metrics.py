@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import affine_box_margin, affine_contour_metrics, affine_refine_minima
+from ._kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima
 from .impedance import ImpedanceBounds
 from .loop import Plant, equivalent_impedance
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
@@ -529,6 +529,24 @@ class DesignEvaluator:
             self._box_cache[key] = (path, path / self.plant(path), terms, n_arc)
         return self._box_cache[key]
 
+    def _box_path_kernel_terms(self, factor: int):
+        """The compiled zero exclusion's inputs on the path ``factor`` times denser (cached).
+
+        Affine basis of Z_c on the path, s/P, and per stability box the
+        midpoint polynomial (n_box, n_path) and the zero-padded generators
+        (n_box, n_gen, n_path).
+        """
+        key = ("kernel", factor)
+        if key not in self._box_cache:
+            path, sp, terms, n_arc = self._box_path_terms(factor)
+            basis = self._basis if factor == 1 else self.structure.affine_basis(path)
+            z0 = np.array([t[0] for t in terms], dtype=complex)
+            gz = np.zeros((len(terms), max(t[1].shape[0] for t in terms), path.size), dtype=complex)
+            for b, (_, g) in enumerate(terms):
+                gz[b, : g.shape[0]] = g
+            self._box_cache[key] = (basis, sp, z0, gz, n_arc)
+        return self._box_cache[key]
+
     def _box_stability(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Zero exclusion of 1 + L over every stability box along the indented contour.
 
@@ -561,6 +579,11 @@ class DesignEvaluator:
         for factor in (1, *self.dense_factors):
             if not todo.size:
                 break
+            if self._basis is not None:
+                basis, sp, z0, gz, n_arc = self._box_path_kernel_terms(factor)
+                hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, n_arc, TRUST_RATIO)
+                todo = todo[~hit[todo] & ~ok[todo]]
+                continue
             path, sp, terms, n_arc = self._box_path_terms(factor)
             block = max(1, self.BOX_BLOCK // path.size)
             for i in range(0, todo.size, block):
