@@ -1,6 +1,6 @@
 """Grid-scan benchmark (issue 6): speed, accuracy against a dense reference, memory, scaling.
 
-Run:  python tests/benchmarks/bench_scan.py [--structure foac-0.4] [--skip-reference] [--skip-scaling]
+Run:  python tests/benchmarks/bench_scan.py [--structure foac-0.4] [--skip-reference] [--skip-scaling] [--skip-box]
 
 Prints
 * the paper-resolution scan time of one structure;
@@ -14,7 +14,10 @@ Prints
   parameter × frequency array on that dense grid (timed on a random subset,
   extrapolated linearly to the whole grid);
 * time and peak RSS of scans of 10^4, 10^5 and 10^6 points (each in a fresh
-  process).
+  process);
+* the same paper-resolution scan with ``worst_case = "box"`` (compiled box
+  margin and zero exclusion), its time beside the corners scan's, the
+  largest corner − box ρ and the number of differing stability verdicts.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import os
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -129,11 +133,30 @@ print(json.dumps({{"points": len(table), "time_s": dt, "peak_rss_mib": int(hwm) 
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def box_scan(sid: str, corners, t_corners: float) -> None:
+    """The paper-resolution scan in box mode, against the corners scan ``corners`` (t_corners s)."""
+    raw = tomllib.load(open(PAPER, "rb"))
+    raw["robustness"]["worst_case"] = "box"
+    pb = rp.parse_problem(raw, source="bench-box")
+    rp.scan(pb, sid, chunk_size=1000)  # warm-up outside the timing
+    t = time.perf_counter()
+    table = rp.scan(pb, sid)
+    t_box = time.perf_counter() - t
+    print(f"paper-resolution box scan of {sid}: {len(table)} points in {t_box:.2f} s "
+          f"(corners {t_corners:.2f} s, ratio {t_box / t_corners:.1f}x)")
+    both = table["stable"].to_numpy() & corners["stable"].to_numpy()
+    diff = corners["vector_margin"].to_numpy()[both] - table["vector_margin"].to_numpy()[both]
+    n_diff = int(np.sum(table["stable"].to_numpy() != corners["stable"].to_numpy()))
+    print(f"box vs corners: max corner - box rho {diff.max():.3g} over {both.sum()} designs stable in both, "
+          f"{n_diff} stability verdicts differ")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--structure", default="foac-0.4")
     ap.add_argument("--skip-reference", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--skip-box", action="store_true")
     args = ap.parse_args()
     sid = args.structure
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
@@ -144,6 +167,9 @@ def main() -> None:
     table = rp.scan(pb, sid)
     t_scan = time.perf_counter() - t
     print(f"paper-resolution scan of {sid}: {len(table)} points in {t_scan:.2f} s (target <= 5 s)")
+
+    if not args.skip_box:
+        box_scan(sid, table, t_scan)
 
     if not args.skip_reference:
         t = time.perf_counter()
