@@ -15,6 +15,15 @@ For each level ε the design problem
   linear row and the largest convex inner approximation (ε < 1);
   ``constraint="soc"`` replaces the convex left side |Z_c + g| by its tangent
   at θ0 instead (an inner second-order cone);
+* with ``worst_case = "box"`` the value set of g = P Z_eq over the box is a
+  zonotope G per frequency, and the constraint is |Z_c + g| ≥ ε|Z_c| for
+  all g ∈ G: with g* the point of G nearest −Z_c(θ0) and n0 = (Z_c(θ0) +
+  g*)/|Z_c(θ0) + g*|, min_{g∈G} |Z_c + g| ≥ Re(conj(n0) Z_c) + min_{g∈G}
+  Re(conj(n0) g) (the support function, = Re(conj(n0) g*)), the tangent
+  of the convex distance from −Z_c to G; requiring it ≥ ε|Z_c| is one SOC
+  per frequency (the nearest edge or vertex at the anchor), an inner
+  approximation exact at θ0 (:meth:`EpsilonSolver._anchor_g`); the
+  screening, refinement and verification use the box distance;
 * log is concave, so C is majorised by Σ_k W_k |Z_c(jω_k; θ)| / |Z_c(jω_k; θ0)|
   / ln b + const, a sum of norms.
 
