@@ -150,7 +150,8 @@ def cmd_run(args) -> int:
         if args.debug:
             print(summary.tracebacks[sid], file=sys.stderr)
     if not args.no_report and summary.done:
-        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "")
+        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "") + (
+            f" --worst-case {args.worst_case}" if args.worst_case else "")
         print(write_report(problem, out, baselines=summary.done, n_levels=args.n_levels,
                            progress_factory=_progress(args), command=cmd))
     return 0 if summary.ok else 1

@@ -624,7 +624,7 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
     for name, b in problem.scenarios.items():
         role = []
         if name == problem.robustness.scenario:
-            role.append(f"rho corners at k_eq = {problem.robustness.k_eq:g} N/m")
+            role.append(f"rho {'box' if problem.robustness.worst_case == 'box' else 'corners'} at k_eq = {problem.robustness.k_eq:g} N/m")
         if name in problem.stability_scenarios:
             role.append("stability")
         sc.append({"scenario": name, "description": problem.scenario_descriptions.get(name, ""),
@@ -638,6 +638,8 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
         {"setting": "transparency reference", "value": f"Z_ref = {tr.z_ref:g} N s/m, log base {tr.log_base:g}"},
         {"setting": "cut-off stiffness k_e", "value": f"{problem.selection_stiffness:g} N/m"},
         {"setting": "weighted-sum step", "value": f"w step {problem.w_step:g}"},
+        {"setting": "worst case", "value": "box (exact over the impedance box)" if problem.robustness.worst_case == "box"
+         else "corners (the paper's conservative rho)"},
     ])
     st = []
     for sid, spec in problem.structures.items():

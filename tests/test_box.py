@@ -278,3 +278,15 @@ def test_cli_front_epsilon_in_box_mode(tmp_path, capsys):
     fr = pd.read_csv(out)
     assert len(fr) == 2 and fr["stable"].all() and (fr["vector_margin"] >= fr["epsilon"] - 1e-6).all()
     assert set(fr["status"]) <= {"optimal", "refined"}
+
+
+def test_report_states_the_worst_case(problems):
+    """The report's settings table and scenario roles name the worst case."""
+    from robust_phri.report import problem_tables
+
+    pc, pb = problems
+    for p, word in ((pc, "corners"), (pb, "box")):
+        t = problem_tables(p)
+        settings = dict(zip(t["settings"]["setting"], t["settings"]["value"]))
+        assert settings["worst case"].startswith(word)
+        assert t["scenarios"]["role"].iloc[0].startswith(f"rho {word} at k_eq")
