@@ -290,3 +290,4 @@ def test_report_states_the_worst_case(problems):
         settings = dict(zip(t["settings"]["setting"], t["settings"]["value"]))
         assert settings["worst case"].startswith(word)
         assert t["scenarios"]["role"].iloc[0].startswith(f"rho {word} at k_eq")
+

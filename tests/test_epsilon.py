@@ -236,14 +236,20 @@ def test_progress_and_default_levels(coarse):
     assert np.all(df["vector_margin"] >= df["epsilon"] - 1e-6)
 
 
-def test_scp_on_non_affine_structure(coarse):
+@pytest.mark.parametrize("worst_case", ["corners", "box"])
+def test_scp_on_non_affine_structure(coarse, worst_case):
     """foac-free-alpha (α a free parameter) has no affine form: method "auto" uses
-    the Jacobian SCP; accepted steps lower the true C and keep ρ ≥ ε."""
+    the Jacobian SCP; accepted steps lower the true C and keep ρ ≥ ε (in box mode
+    the box ρ, with the numpy box path)."""
     if "foac-free-alpha" not in coarse.structures and "foac-free-alpha" not in __import__(
             "robust_phri").available_structures():
         pytest.skip("foac-free-alpha not registered")
+    if worst_case == "box":
+        d = copy.deepcopy(_paper_dict())
+        d["robustness"].update(points_per_decade=50, worst_case="box")
+        coarse = parse_problem(d, source="box-aydin2020")
     solver = EpsilonSolver(coarse, "foac-free-alpha", max_iter=40)
-    assert solver.method == "scp"
+    assert solver.method == "scp" and solver.box == (worst_case == "box")
     theta0, rho0, _ = most_robust_design(solver.ev, solver.bounds, n=9, zooms=4)
     res = solver.solve_level(0.8, theta0)
     assert res.status in ("optimal", "refined", "max_iterations")
