@@ -291,3 +291,55 @@ def test_report_states_the_worst_case(problems):
         assert settings["worst case"].startswith(word)
         assert t["scenarios"]["role"].iloc[0].startswith(f"rho {word} at k_eq")
 
+
+
+def _notch_pair():
+    """A problem where the box ρ is below the corner ρ: a notch-like force filter
+    H = (s² + 0.3 s + 9)/(s² + 4.2 s + 9) makes arg(Z_c/P) peak below 90° near 2.5 rad/s
+    without crossing it, so that min over ω of the box distance sits inside an m_eq edge
+    (k_eq = 45 N/m puts the nearest m_eq there inside [0, 5] kg)."""
+    d = {
+        "problem": {"name": "notch"},
+        "plant": {"G": {"num": [100.0], "den": [1.0, 100.0]}, "H": {"num": [1.0, 0.3, 9.0], "den": [1.0, 4.2, 9.0]}},
+        "scenarios": {"S": {"m_eq": [0.0, 5.0], "b_eq": [0.0, 41.0], "k_eq": [0.0, 45.0]}},
+        "robustness": {"scenario": "S", "k_eq": 45.0, "f_min_hz": 0.01, "f_max_hz": 1000.0, "points_per_decade": 50},
+        "transparency": {"n_points": 21, "z_ref": 1.0},
+        "structures": {"ioac": {"type": "ioac", "m_F": {"lower": 0.2, "upper": 5.0, "step": 0.2},
+                                "b_F": {"lower": 0.5, "upper": 30.0, "step": 1.0}}},
+    }
+    pc = parse_problem(copy.deepcopy(d), source="notch")
+    d["robustness"]["worst_case"] = "box"
+    return pc, parse_problem(d, source="notch-box")
+
+
+def test_box_epsilon_front_where_box_is_below_corners():
+    """Box ρ < corner ρ (up to 0.044 on the grid): every box ε-front point is verified by the box
+    evaluator (stable, ρ ≥ ε − 1e-6, C and ρ as `evaluate`, rtol 1e-9); its C is ≥ the corner
+    front's (the box constraint is stronger) and ≤ the best box grid design with ρ ≥ ε (tolerance
+    2e-4 · max(1, |C|), the CCP stopping noise); at the low levels the corner optimum violates the
+    box constraint, and the box optimum costs more."""
+    pc, pb = _notch_pair()
+    gb = scan(pb, "ioac")
+    gc = scan(pc, "ioac")
+    s = gb["stable"].to_numpy()
+    assert (gc["vector_margin"].to_numpy()[s] - gb["vector_margin"].to_numpy()[s]).max() > 0.03
+    levels = [0.45, 0.31, 0.25, 0.2]
+    fc = epsilon_front(pc, "ioac", levels=levels)
+    fb = epsilon_front(pb, "ioac", levels=levels)
+    assert set(fb["status"]) <= {"optimal", "refined"}
+    for _, row in fb.iterrows():
+        e = evaluate(pb, "ioac", {"m_F": row["m_F"], "b_F": row["b_F"]})
+        assert e.stable and row["vector_margin"] >= row["epsilon"] - 1e-6
+        np.testing.assert_allclose(row["transparency_cost"], e.transparency_cost, rtol=1e-9)
+        np.testing.assert_allclose(row["vector_margin"], e.vector_margin, rtol=1e-9)
+    c_box, c_corner = fb["transparency_cost"].to_numpy(), fc["transparency_cost"].to_numpy()
+    tol = 2e-4 * np.maximum(1.0, np.abs(c_box))
+    assert np.all(c_box >= c_corner - tol)
+    best = min_cost_at_margin(gb[gb["stable"]], fb["epsilon"].to_numpy())
+    assert np.all(c_box <= best + tol), np.c_[fb["epsilon"], c_box, best]
+    # the corner optima of the lowest levels are short of ε in box mode: there the fronts differ
+    low = fc["epsilon"].to_numpy() <= 0.31
+    rho_box_at_corner_optima = [evaluate(pb, "ioac", {"m_F": m, "b_F": b}).vector_margin
+                                for m, b in zip(fc["m_F"][low], fc["b_F"][low])]
+    assert np.all(np.asarray(rho_box_at_corner_optima) < fc["epsilon"].to_numpy()[low] - 1e-3)
+    assert np.all(c_box[low] > c_corner[low] + 1e-3)
