@@ -343,3 +343,22 @@ def test_box_epsilon_front_where_box_is_below_corners():
                                 for m, b in zip(fc["m_F"][low], fc["b_F"][low])]
     assert np.all(np.asarray(rho_box_at_corner_optima) < fc["epsilon"].to_numpy()[low] - 1e-3)
     assert np.all(c_box[low] > c_corner[low] + 1e-3)
+
+
+def test_box_kernels_match_numpy_path_where_edges_are_nearest():
+    """On the notch problem (box ρ below the corners' because an edge is nearest): the compiled
+    box margin equals the numpy path's to 1e-12 and the zero-exclusion verdicts are identical."""
+    pc, pb = _notch_pair()
+    fast = pb.evaluator("ioac")
+    slow = DesignEvaluator(fast.structure, pb.plant, pb.robustness_corners(), pb.stability_corners(),
+                           pb.robustness.grid, pb.transparency, use_kernel=False, worst_case="box",
+                           robustness_box=pb.robustness_box(), stability_boxes=fast.stability_boxes)
+    rng = np.random.default_rng(4)
+    theta = np.column_stack([rng.uniform(0.2, 5.0, 800), rng.uniform(0.5, 30.0, 800)])
+    margin = fast._box_margin(theta)
+    np.testing.assert_allclose(margin, slow._box_margin(theta), rtol=0, atol=1e-12)
+    # not vacuous: for some designs an edge, not a corner, is nearest at the minimum
+    assert (pc.evaluator("ioac").evaluate(theta)["min_return_difference"] - margin).max() > 0.01
+    hit_f, ok_f = fast._box_stability(theta)
+    hit_s, ok_s = slow._box_stability(theta)
+    assert np.array_equal(hit_f, hit_s) and np.array_equal(ok_f, ok_s) and ok_f.any()
