@@ -49,7 +49,13 @@ relative change falls below ``tol``.  Structures without an affine form
 (and, on request, affine ones: ``method="scp"``) are handled by sequential
 convex programming: Z_c is linearised with :meth:`Structure.jacobian`, a
 box trust region bounds the step, and a step is accepted only when the true
-C decreases and the true constraint holds on the constraint grid.
+C decreases and the true constraint holds on the constraint grid.  The step
+ends on the linearised constraint, which the curvature of Z_c misses; a
+second-order correction (:meth:`EpsilonSolver._correct`, least-norm moves
+onto the re-linearised constraints) puts it back before the test, so that
+steps are not rejected for that (foac-free-alpha at ρ = 0.75 from the
+α-sweep's best design: 8 subproblems instead of 400 without reaching
+convergence).
 
 The constraint grid is a subset of the evaluator's robustness grid; every
 accepted point is verified with :meth:`DesignEvaluator.evaluate` (dense
@@ -92,6 +98,7 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
+from ._kernels import affine_offending
 from .loop import equivalent_impedance
 from .metrics import DesignEvaluator, box_terms, zonotope_distance, zonotope_nearest
 from .problem import Problem, StructureSpec
@@ -115,6 +122,17 @@ ProgressCallback = Callable[[int, int], None]
 #: Allowed violation of |1 + L| ≥ ε at a constraint point by a returned
 #: subproblem solution (Clarabel's default feasibility tolerance is 1e-8) [-].
 FEAS_TOL = 1e-7
+
+#: Relative size of C differences between descents that reach the same local
+#: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
+#: max(1, |C|)); a restart counts as another branch only when it wins by more,
+#: and a restart descent that cannot win by more is abandoned [-].
+STOP_NOISE = 1e-4
+
+#: A level may stop after its first CCP step only when that step changed C by
+#: at most EARLY_STOP_CAP · tol · max(1, |C|) (see :func:`epsilon_front`'s
+#: ``early_stop``) [-].
+EARLY_STOP_CAP = 30.0
 
 _OK = {clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved}
 _INFEASIBLE = {clarabel.SolverStatus.PrimalInfeasible, clarabel.SolverStatus.AlmostPrimalInfeasible}
@@ -361,7 +379,13 @@ class EpsilonSolver:
             cb = self._cost_basis
             self._cost_model = (cb.phi0, cb.phi.T)
         self._p_zero = {}
+        #: (r, d): contraction rate of ΔC per CCP step observed at neighbouring
+        #: levels and the first-step decrease of C at the previous level [-]
+        #: (set by :func:`epsilon_front`); lets a level stop after one step
+        #: (see :meth:`_iterate`).  None: always confirm by a second step.
+        self.rate_hint: tuple[float, float] | None = None
         self.omega_con = np.empty(0)
+        self._con_sorted = np.empty(0)
         self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
         self._reset_con_model()
 
@@ -403,7 +427,14 @@ class EpsilonSolver:
     def add_frequencies(self, omega) -> int:
         """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
         omega = np.asarray(omega, dtype=float).ravel()
-        new = np.setdiff1d(omega, self.omega_con)
+        # membership by binary search in a sorted copy of the grid: setdiff1d
+        # (sort and unique of the whole grid) cost more than the rest of a
+        # step's bookkeeping
+        known = self._con_sorted
+        k = np.minimum(np.searchsorted(known, omega), max(known.size - 1, 0))
+        new = np.unique(omega[known[k] != omega] if known.size else omega)
+        if new.size:
+            self._con_sorted = np.sort(np.concatenate([known, new]))
         if new.size:
             self.omega_con = np.concatenate([self.omega_con, new])
             self.g_con = np.concatenate([self.g_con, self._g(1j * new)], axis=1)
@@ -416,6 +447,7 @@ class EpsilonSolver:
     def init_constraint_grid(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
         self.omega_con = np.empty(0)
+        self._con_sorted = np.empty(0)
         self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
         self._reset_con_model()
         self.add_frequencies(self.omega_dense[:: self.stride])
@@ -486,18 +518,28 @@ class EpsilonSolver:
 
         For each such minimum the sample, its two neighbours and the vertex of
         the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
-        With ``epsilon = inf`` the global minimum of each corner is used.
+        Each corner's global minimum is always included (the evaluator
+        refines ρ there); with ``epsilon = inf`` only those.
         """
         w = self.omega_dense
+        # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
+        if self._omega_fine is not None and self._dense_basis is not None and not self.box:
+            g_f, basis_f = self._fine_terms()
+            b = self._dense_basis
+            near, vertex = affine_offending(np.asarray(theta, dtype=float), b.phi0, b.phi, self.g_dense,
+                                            basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
+            return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
         y = self.dense_ratio(theta) ** 2
         if np.isinf(epsilon):
             idx = np.zeros_like(y, dtype=bool)
-            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         else:
             # local minima (ends compared with their one neighbour), no padding copy
             idx = y < epsilon**2
             idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
             idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+        # each corner's smallest sample always: the evaluator refines ρ around
+        # it, where a dip between samples can be far deeper than the samples
+        idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         rows, cols = np.nonzero(idx)
         inner = (cols > 0) & (cols < w.size - 1)
         r, c = rows[inner], cols[inner]
@@ -526,13 +568,39 @@ class EpsilonSolver:
             vertex = np.exp(lw[c] + k * h / q)
         return np.unique(np.concatenate([w[near], vertex]))
 
-    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
-        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+    def _crossing(self) -> np.ndarray:
+        """First design found unstable along the last descent's path of iterates (32 steps per segment)."""
+        path = np.array(self._path)
+        k = int(np.argmin(self.ev.evaluate(path)["stable"]))
+        if k == 0:
+            return path[-1]
+        seg = path[k - 1][None, :] + np.linspace(0.0, 1.0, 33)[1:, None] * (path[k] - path[k - 1])[None, :]
+        return seg[int(np.argmin(self.ev.evaluate(seg)["stable"]))]
+
+    def _fine_window(self, theta, level: float) -> np.ndarray:
+        """Fine-grid frequencies within one dense step of each local minimum of |1 + L| below ``level`` [rad/s]."""
+        if self._omega_fine is None:
+            return self.offending_frequencies(theta, level)
+        y = self.dense_ratio(theta)
+        idx = y < level
+        idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
+        idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+        cols = np.unique(np.nonzero(idx)[1])
+        q = self._fine_factor
+        J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
+        return self._omega_fine[np.unique(J)]
+
+    def _fine_terms(self):
+        """(P Z_eq per constraint corner, affine basis or None) on the fine grid, built on first use."""
         if self._fine_cache is None:
             s = 1j * self._omega_fine
             basis = self.structure.affine_basis(s) if self.structure.is_affine else None
             self._fine_cache = (self._g(s), basis)
-        g, basis = self._fine_cache
+        return self._fine_cache
+
+    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
+        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+        g, basis = self._fine_terms()
         theta = np.asarray(theta, dtype=float)
         if basis is not None:
             # only the samples asked for (a product over the whole fine grid
@@ -637,9 +705,11 @@ class EpsilonSolver:
         # arithmetic above): n_p dense columns, then one −1 per t_k column
         n_rows = A_theta.shape[0]
         t_rows = n_lin + 3 * np.arange(K)
+        # (int32 indices: scipy would otherwise check and convert them)
         data = np.concatenate([A_theta.T.ravel(), -np.ones(K)])
-        indices = np.concatenate([np.tile(np.arange(n_rows), n_p), t_rows])
-        indptr = np.concatenate([np.arange(n_p + 1) * n_rows, n_p * n_rows + np.arange(1, K + 1)])
+        indices = np.concatenate([np.tile(np.arange(n_rows, dtype=np.int32), n_p), t_rows.astype(np.int32)])
+        indptr = np.concatenate([np.arange(n_p + 1, dtype=np.int32) * n_rows,
+                                 n_p * n_rows + np.arange(1, K + 1, dtype=np.int32)])
         A = sp.csc_matrix((data, indices, indptr), shape=(n_rows, n_p + K))
         q = np.concatenate([np.zeros(n_p), self.cost_scale])
         return ConicProblem(q, A, b, cones)
@@ -723,6 +793,54 @@ class EpsilonSolver:
             th = np.minimum(np.maximum(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo), up)
         return None
 
+    def _correct(self, theta, eps_target, steps: int = 4):
+        """SCP second-order correction: move ``theta`` onto |1 + L| ≥ ``eps_target`` on the constraint grid.
+
+        Each step is the least-norm move (in units of each parameter's
+        range, within the bounds) that satisfies the linearisation at the
+        current point of every constraint point below ``screen`` · target, a
+        small SOCP; the Jacobian is re-evaluated at each step.  (Moving one
+        point at a time zig-zags between corners whose minima are active
+        together; a least-squares step over the violated points misses when
+        they outnumber the parameters.)  Returns (θ, ratio) or None when
+        ``steps`` steps do not reach the target.
+        """
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        D = np.maximum(up - lo, 1e-12)
+        n = self.n_p
+        th = theta
+        for _ in range(steps + 1):
+            c, B = self._model(None, th)
+            z = c + B @ th
+            u = z[None, :] + self._anchor_g(z)
+            r = np.abs(u) / np.abs(z)[None, :]
+            if float(r.min(initial=np.inf)) >= eps_target:
+                return th, r
+            ci, fj = np.nonzero(r < self.screen * eps_target)
+            uk, zk, Bk = u[ci, fj], z[fj], B[fj]
+            # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g
+            grad = (np.real(np.conj(uk)[:, None] * Bk) / np.abs(uk)[:, None]
+                    - (r[ci, fj] / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
+            # aim a little above the target: the step is exact only to first order
+            need = eps_target - r[ci, fj] + 1e-9 * eps_target
+            # x = (ξ, t), move D ξ: min t s.t. grad D ξ ≥ need, bounds, ‖ξ‖ ≤ t
+            G = grad * D[None, :]
+            eye = np.eye(n + 1)
+            A = np.vstack([np.hstack([-G, np.zeros((G.shape[0], 1))]),
+                           np.hstack([-np.eye(n), np.zeros((n, 1))]), np.hstack([np.eye(n), np.zeros((n, 1))]),
+                           -eye[[n, *range(n)]]])
+            b = np.concatenate([-need, (th - lo) / D, (up - th) / D, np.zeros(n + 1)])
+            cones = [clarabel.NonnegativeConeT(G.shape[0] + 2 * n), clarabel.SecondOrderConeT(n + 1)]
+            t0 = time.perf_counter()
+            try:
+                x = _solve(ConicProblem(eye[n], sp.csc_matrix(A), b, cones))
+            except SubproblemError:
+                return None
+            finally:
+                self._solve_time += time.perf_counter() - t0
+            th = np.minimum(np.maximum(th + D * x[:n], lo), up)
+        return None
+
     def _extrapolate(self, theta, new, r_new, c_new, eps_it, epsilon):
         """Safeguarded extrapolation of a CCP step along new − theta (speeds up slow CCP).
 
@@ -772,9 +890,10 @@ class EpsilonSolver:
         """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter).
 
         With ``beat`` (a C to improve on) the descent is abandoned
-        (``self._abandoned``) once C − beat exceeds ten times the last
-        decrease: C decreases monotonically and, converging at least
-        linearly with rate ≤ 0.9, the remaining decrease is below that.  It
+        (``self._abandoned``) once C − beat + ``STOP_NOISE`` · max(1, |beat|)
+        exceeds ten times the last decrease: C decreases monotonically and,
+        converging at least linearly with rate ≤ 0.9, the remaining decrease
+        is below that, so it cannot win by more than the stopping noise.  It
         is also abandoned when the iterate comes within 0.1 % of
         ``beat_theta`` (the design that has C = beat) with C ≥ beat: it is
         descending into the same minimum.
@@ -784,6 +903,7 @@ class EpsilonSolver:
         theta = np.asarray(theta0, dtype=float).copy()
         c_old = self.cost(theta)
         hist = [c_old]
+        self._path = [theta]  # accepted iterates, for locating a lost stability
         r_theta = self.ratio(theta)
         # never ask for more margin than the anchor has on the grid: the anchor
         # must be feasible for the subproblem
@@ -799,8 +919,16 @@ class EpsilonSolver:
             else:
                 box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)
                 new, r_new = self._screened_step(theta, eps_it, box_lo, box_up, r_theta)
+                if float(r_new.min(initial=np.inf)) < eps_it:
+                    # the step ends on the linearised constraint, which the
+                    # curvature of Z_c(θ) (s^α in α) makes the true one miss
+                    back = self._correct(new, eps_it)
+                    if back is not None:
+                        new, r_new = back
                 c_new = self.cost(new)
-                feasible = float(r_new.min(initial=np.inf)) >= eps_it - FEAS_TOL
+                # no FEAS_TOL here: accepting such shortfalls step after step
+                # would ratchet eps_it (and the level) down
+                feasible = float(r_new.min(initial=np.inf)) >= eps_it
                 if not (c_new <= c_old and feasible):
                     radius = radius * 0.25
                     if np.all(radius <= 1e-10 * (up - lo)):
@@ -810,23 +938,55 @@ class EpsilonSolver:
                     # the step was limited by the trust region: not converged, enlarge
                     radius = radius * 2.0
                     theta, r_theta, c_old = new, r_new, c_new
+                    self._path.append(theta)
                     hist.append(c_new)
                     continue
             converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            if (not converged and len(hist) == 1 and beat is None and self.rate_hint is not None
+                    and self.method == "ccp"):
+                # CCP contracts ΔC by about rate_hint per step here (measured at
+                # the neighbouring levels): the decrease still to come after
+                # this first step, ΔC·r/(1 − r), with a safety factor of 10, is
+                # below the tolerance, so the confirming subproblem is skipped
+                # (only for a small first decrease, ≤ 30 tol, in line with the
+                # previous level's: the neighbours' rate describes the local
+                # convergence; a larger step may change the active constraints,
+                # e.g. where the front switches branch — seen on a 16-level
+                # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C; and at
+                # ε = 0.443 of the 100-level front a decrease of 2.6e-5 · C
+                # was followed by 9e-5 · C more)
+                r, d_prev = self.rate_hint
+                scale = self.tol * max(1.0, abs(c_old))
+                converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
+                             and c_old - c_new <= min(2.0 * d_prev, EARLY_STOP_CAP * scale))
             if self.method == "ccp" and self.extrapolate and not converged:
                 # only a step that still makes progress is extended: otherwise
                 # solver round-off, amplified and moved back onto ρ = ε by
                 # _restore, would creep along the boundary instead of stopping
                 new, r_new, c_new = self._extrapolate(theta, new, r_new, c_new, eps_it, epsilon)
             theta = new
+            self._path.append(theta)
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
                 r_new = self.ratio(theta)
+                if (self.method == "ccp" and float(r_new.min(initial=np.inf)) < eps_level - FEAS_TOL
+                        and not converged):
+                    # the new samples show the iterate below the level (the
+                    # minimum moved between samples during a long step): the
+                    # next anchor would have to lower ε for good; move it back
+                    # onto the level instead when that keeps C below the last
+                    # iterate's and the evaluator verifies it stable
+                    back = self._restore(theta, eps_level)
+                    if back is not None:
+                        c_back = self.cost(back[0])
+                        if c_back <= c_old and self.ev.evaluate(back[0][None, :])["stable"][0]:
+                            theta, r_new, c_new = back[0], back[1], c_back
+                            self._path.append(theta)
             r_theta = r_new
             hist.append(c_new)
             done = converged or abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
-            if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) or (
+            if beat is not None and (c_new - beat > 10.0 * (c_old - c_new) - STOP_NOISE * max(1.0, abs(beat)) or (
                     c_new >= beat and np.allclose(theta, beat_theta, rtol=1e-3, atol=1e-3 * (up - lo)))):
                 self._abandoned = True
                 done = True
@@ -926,6 +1086,15 @@ class EpsilonSolver:
                 res.status = "max_iterations" if maxed else ("refined" if attempt else "optimal")
                 break
             res.status = "short" if res.stable else "unstable"
+            if not res.stable:
+                # the path crossed −1 between constraint samples (possible when
+                # ε is small against the curve's motion per sample): the
+                # fine-grid samples around the deep minima of |1 + L| where it
+                # first crossed join the grid; when there is nothing to add,
+                # retrying would repeat the path
+                if not self.add_frequencies(self._fine_window(self._crossing(), max(10.0 * epsilon, 0.1))):
+                    break
+                continue
             # the minima of |1 + L| at the short design (fine-grid samples at
             # their vertices) may be missing from the constraint grid, or were
             # added only after the last subproblem: then the grid, not ε, is
@@ -1032,6 +1201,8 @@ def epsilon_front(
     restart_window: float = 0.05,
     restart_every: int = 4,
     predict: bool = True,
+    early_stop: bool = True,
+    rate_age: int = 8,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -1073,7 +1244,7 @@ def epsilon_front(
         Where the front is smooth (the warm-started level converged in at
         most five subproblems without refinement) the restart is tried only
         at every ``restart_every``-th level (and at the last); at the other
-        levels always.  When a restart wins by more than 1e-4 · max(1, |C|)
+        levels always.  When a restart wins by more than ``STOP_NOISE`` · max(1, |C|)
         (a branch switch, not CCP stopping noise) the deferred levels since
         the previous restart are tried too.  ``1``: at every level.
     predict : bool
@@ -1081,6 +1252,19 @@ def epsilon_front(
         last (up to three) verified designs when the evaluator verifies it
         stable with ρ ≥ ε (:meth:`EpsilonSolver.predict`); otherwise from
         the last verified design.
+    early_stop : bool
+        Stop a level after its first CCP step when the contraction rate r of
+        ΔC per step measured last (at most ``rate_age`` levels ago) predicts
+        a remaining decrease 10 · r/(1 − r) · ΔC below ``tol`` · max(1, |C|)
+        and ΔC is at most twice the previous level's first decrease and at
+        most ``EARLY_STOP_CAP`` (30) · ``tol`` · max(1, |C|), and the anchor
+        is a verified prediction
+        (on the smooth part of the paper fronts r ≈ 1e-5…3e-3: CCP converges
+        about quadratically there); otherwise, and for restarts, a level
+        stops only when a step changes C by less than that.
+    rate_age : int
+        Levels after which a measured rate expires (then a level is again
+        confirmed by a second step, which measures it anew).
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -1120,8 +1304,15 @@ def epsilon_front(
 
     solver.init_constraint_grid(theta_start)
     if restarts:
-        # candidate anchors: a 41 × 41 grid evaluated once (about 0.1 s)
-        _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+        # candidate anchors: a 41 × 41 grid evaluated once, without the dense
+        # re-sampling of undecided designs (those next to the stability
+        # boundary: poor anchors, simply left out), which would take 3/4 of
+        # the time (0.08 vs 0.03 s for foac-0.4; 1 of 1681 designs dropped)
+        dense, solver.ev.dense_factors = solver.ev.dense_factors, ()
+        try:
+            _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+        finally:
+            solver.ev.dense_factors = dense
         c_ok = cand["stable"]
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
     anchor = theta_start
@@ -1146,7 +1337,9 @@ def epsilon_front(
         # C has several local minima along ρ = ε (the front switches
         # branches); also descend from the best candidate, keep the better;
         # abandoned early when it cannot beat the warm-started result
+        hint, solver.rate_hint = solver.rate_hint, None
         alt = solver._solve_level(eps, t2, res if res.ok else None)
+        solver.rate_hint = hint
         alt.iterations += res.iterations
         alt.solve_time_s += res.solve_time_s
         if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
@@ -1156,21 +1349,77 @@ def epsilon_front(
             lost.add(k2)
         return res
 
+    def backtrack(i: int, theta) -> None:
+        """Carry a branch that won at level ``i`` up to the levels above while it wins there.
+
+        Its design is feasible only for ε ≤ ε_i: it is moved onto ρ ≥ ε_j
+        on the constraint grid (:meth:`EpsilonSolver._restore`), verified,
+        and the level is solved again from it; kept when it beats the
+        level's result by more than the CCP's stopping noise.
+        """
+        if not solver.structure.is_affine or solver.method != "ccp":
+            return
+        for j in range(i - 1, -1, -1):
+            e, old = float(levels[j]), results[j]
+            start = None
+            for target in (e * (1 + 1e-3), e * (1 + 1e-2)):
+                back = solver._restore(theta, target, steps=12)
+                if back is not None:
+                    v = solver.ev.evaluate(back[0][None, :])
+                    if v["stable"][0] and v["vector_margin"][0] >= e:
+                        start = back[0]
+                        break
+            if start is None:
+                return
+            hint, solver.rate_hint = solver.rate_hint, None
+            alt = solver._solve_level(e, start, old if old.ok else None)
+            solver.rate_hint = hint
+            alt.iterations += old.iterations
+            alt.solve_time_s += old.solve_time_s
+            if not (alt.ok and (not old.ok or old.transparency_cost - alt.transparency_cost
+                                > STOP_NOISE * max(1.0, abs(old.transparency_cost)))):
+                old.iterations, old.solve_time_s = alt.iterations, alt.solve_time_s
+                return
+            results[j] = alt
+            theta = alt.theta
+
     pending: list[int] = []  # smooth levels whose restart was deferred
+    rates: list[tuple[int, float]] = []  # (level, ΔC contraction per CCP step)
+    d_first = 0.0  # first-step decrease of C at the previous level
     for i, eps in enumerate(levels):
+        predicted = False
         if predict:
+            previous = anchor
             anchor = solver.predict(trace, float(eps), anchor)
+            predicted = anchor is not previous
+        # the contraction rate measured last, within ``rate_age`` levels, lets the
+        # level stop after one CCP step; older ones expire, so that every few
+        # levels a confirming step measures it again
+        r_hint = rates[-1][1] if rates and i - rates[-1][0] <= rate_age else None
+        # (only from a predicted anchor: a step from elsewhere is long and the
+        # neighbours' rate says nothing about it)
+        solver.rate_hint = ((r_hint, d_first) if early_stop and predicted and r_hint is not None and d_first > 0
+                            else None)
         res = warm = solver.solve_level(float(eps), anchor)
+        d = -np.diff(warm.cost_history)
+        d_first = float(d[0]) if warm.status == "optimal" and d.size else 0.0
+        if warm.status == "optimal" and d.size >= 2 and np.all(d[:-1] > 0):
+            # (floored: a second step that changed nothing says "fast", not "exact")
+            r = max(float(np.max(d[1:] / d[:-1])), 1e-4)
+            if r < 0.1:
+                rates.append((i, r))
         warm_iterations = warm.iterations
         smooth = warm.status == "optimal" and warm_iterations <= 5
         if restarts and (not smooth or len(pending) + 1 >= restart_every or i == levels.size - 1):
             res = restart(float(eps), res)
-            if res is not warm and warm.ok and (
-                    warm.transparency_cost - res.transparency_cost > 1e-4 * max(1.0, abs(warm.transparency_cost))):
-                # another branch won by more than the CCP's stopping noise: it
-                # may have been lower at the deferred levels too
+            if res is not warm and res.ok and (not warm.ok or (
+                    warm.transparency_cost - res.transparency_cost > STOP_NOISE * max(1.0, abs(warm.transparency_cost)))):
+                # another branch won by more than the CCP's stopping noise (or
+                # where the warm start failed): it may have been lower at the
+                # deferred levels and at the levels above too
                 for j in pending:
                     results[j] = restart(float(levels[j]), results[j])
+                backtrack(i, res.theta)
             pending = []
         elif restarts:
             pending.append(i)

@@ -24,6 +24,7 @@ Everything is vectorised over parameter sets and frequencies; there is no I/O.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from dataclasses import dataclass
@@ -291,8 +292,10 @@ class DesignEvaluator:
         Density multipliers of the fallback grids, tried in turn for the
         contours the coarser grid could not decide.
     use_kernel : bool
-        Use the compiled kernel for affine structures (False: numpy path,
-        which the tests use as the cross-check).
+        Use the compiled kernel for affine structures, and for structures
+        that are affine within groups of designs (``affine_sections``, see
+        :meth:`_evaluate_sections`); False: numpy path, which the tests use
+        as the cross-check.
     worst_case : {"corners", "box"}
         ``"corners"``: the paper's conservative ρ over ``robustness_corners``
         and stability at ``stability_corners``.  ``"box"``: ρ is the exact
@@ -345,12 +348,18 @@ class DesignEvaluator:
         self.g_path = self._g(self.path)
         self.p_rhp = plant.rhp_poles()
         self._basis = structure.affine_basis(self.path) if structure.is_affine and use_kernel else None
+        # non-affine structures that are affine once some parameters are fixed
+        # (foac-free-alpha at fixed α): one compiled evaluator per group
+        self._sections = {} if (use_kernel and not structure.is_affine
+                                and hasattr(structure, "affine_sections")) else None
         self._dense: dict[int, tuple] = {}
         self._fine = None
+        self._fine_g = None  # (s, P Z_eq) on the refinement grid, shared by the section evaluators
         self.refine_factor = 64
 
         self.s_cost = 1j * transparency.omega()
         self.p_cost_abs = np.abs(plant(self.s_cost))
+        self._cost_terms = None
         self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
 
         if worst_case not in WORST_CASES:
@@ -382,7 +391,14 @@ class DesignEvaluator:
             z_abs = np.hypot(zr, zi)
         else:
             z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
-        return transparency_cost(z_abs, self.p_cost_abs, self.transparency)
+        if self._cost_terms is None:
+            # the weights and the θ-independent offset, once (same operations
+            # as :func:`transparency_cost`, so the same numbers)
+            w = self.transparency.weights()
+            self._cost_terms = (w, np.log(self.p_cost_abs * self.transparency.z_ref) @ w,
+                                math.log(self.transparency.log_base))
+        w, offset, ln_base = self._cost_terms
+        return (np.log(z_abs) @ w - offset) / ln_base
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
         """Stability, ρ and C of every parameter set.
@@ -405,6 +421,8 @@ class DesignEvaluator:
             boundary; reported not stable).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if self._sections is not None:
+            return self._evaluate_sections(theta)
         n_c = self.corners.shape[0]
         rob = np.zeros(n_c, dtype=bool)
         rob[self.rob_idx] = True
@@ -462,6 +480,50 @@ class DesignEvaluator:
             "rhp_poles": np.where(undecided, -1, rhp),
             "marginal": undecided,
         }
+
+    #: Section evaluators kept (an SCP front meets a new α at nearly every design).
+    SECTION_CACHE = 32
+
+    def _evaluate_sections(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` through the structure's affine sections (compiled kernel per group).
+
+        The structure's ``affine_sections(theta)`` returns ``(keys, inverse,
+        reduced)``: designs with equal ``keys[inverse]`` are designs
+        ``reduced`` of the affine ``section_structure(key)`` (for
+        foac-free-alpha: FOAC(α) in (m_F, b_F)).  Each group is evaluated by
+        an evaluator of that structure sharing this one's θ-independent data,
+        so a design gets exactly the metrics of the fixed-α structure, at the
+        kernel's speed.
+        """
+        keys, inverse, reduced = self.structure.affine_sections(theta)
+        out: dict[str, np.ndarray] = {}
+        # a loop over distinct groups (α values), each evaluated vectorised
+        for k, key in enumerate(keys):
+            rows = np.flatnonzero(inverse == k)
+            r = self._section(key).evaluate(reduced[rows])
+            for name, v in r.items():
+                if name not in out:
+                    out[name] = np.empty(theta.shape[0], dtype=v.dtype)
+                out[name][rows] = v
+        return out
+
+    def _section(self, key) -> "DesignEvaluator":
+        """The cached evaluator of ``section_structure(key)`` (θ-independent arrays shared)."""
+        sub = self._sections.pop(key, None)
+        if sub is None:
+            st = self.structure.section_structure(key)
+            sub = copy.copy(self)
+            sub.structure, sub._sections, sub._dense = st, None, {}
+            sub._basis = st.affine_basis(self.path)
+            sub._cost_basis = st.affine_basis(self.s_cost)
+            if self._fine_g is None:
+                s_fine = 1j * self.robustness_grid.denser(self.refine_factor).omega()
+                self._fine_g = (s_fine, self._g(s_fine))
+            sub._fine = (st.affine_basis(self._fine_g[0]), self._fine_g[1])
+            while len(self._sections) >= self.SECTION_CACHE:
+                self._sections.pop(next(iter(self._sections)))
+        self._sections[key] = sub  # most recently used last
+        return sub
 
     # ------------------------------------------------------------ box worst case
     #: Largest number of (set, frequency) samples per numpy block of the box metrics.
@@ -539,13 +601,19 @@ class DesignEvaluator:
         key = ("kernel", factor)
         if key not in self._box_cache:
             path, sp, terms, n_arc = self._box_path_terms(factor)
-            basis = self._basis if factor == 1 else self.structure.affine_basis(path)
             z0 = np.array([t[0] for t in terms], dtype=complex)
             gz = np.zeros((len(terms), max(t[1].shape[0] for t in terms), path.size), dtype=complex)
             for b, (_, g) in enumerate(terms):
                 gz[b, : g.shape[0]] = g
-            self._box_cache[key] = (basis, sp, z0, gz, n_arc)
-        return self._box_cache[key]
+            self._box_cache[key] = (path, sp, z0, gz, n_arc)
+        path, sp, z0, gz, n_arc = self._box_cache[key]
+        # the basis belongs to this evaluator's structure (``_box_cache`` is shared with
+        # the affine-section evaluators of foac-free-alpha; ``_dense`` is not)
+        if factor == 1:
+            return self._basis, sp, z0, gz, n_arc
+        if ("box", factor) not in self._dense:
+            self._dense[("box", factor)] = self.structure.affine_basis(path)
+        return self._dense[("box", factor)], sp, z0, gz, n_arc
 
     def _box_stability(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Zero exclusion of 1 + L over every stability box along the indented contour.

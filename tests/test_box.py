@@ -362,3 +362,38 @@ def test_box_kernels_match_numpy_path_where_edges_are_nearest():
     hit_f, ok_f = fast._box_stability(theta)
     hit_s, ok_s = slow._box_stability(theta)
     assert np.array_equal(hit_f, hit_s) and np.array_equal(ok_f, ok_s) and ok_f.any()
+
+
+def test_box_free_alpha_sections_are_the_fixed_alpha_box_evaluators(problems):
+    """foac-free-alpha in box mode: each α group is evaluated by a FOAC(α) section evaluator that
+    shares the θ-independent box terms but uses its own basis in the compiled box kernels: the
+    same numbers as the FOAC(α) box evaluator bit for bit, and the numpy path's verdicts."""
+    from robust_phri.order import FREE_ID, _free_problem
+    from robust_phri.structures.foac import FOAC
+
+    _, pb = problems
+    free = _free_problem(pb, "foac-0.4", (0.05, 1.0))
+    rng = np.random.default_rng(3)
+    mb = np.column_stack([rng.uniform(0.2, 100.0, 60), rng.uniform(0.001, 500.0, 60)])
+    alphas = np.array([0.2, 0.5, 0.9])[np.arange(60) % 3]
+    ev = free.evaluator(FREE_ID)
+    got = ev.evaluate(np.column_stack([mb, alphas]))
+    again = ev.evaluate(np.column_stack([mb, alphas])[::-1])  # cached sections, another order
+    box = dict(worst_case="box", robustness_box=pb.robustness_box(), stability_boxes=ev.stability_boxes)
+    args = (pb.plant, pb.robustness_corners(), pb.stability_corners(), pb.robustness.grid, pb.transparency)
+    for a in (0.2, 0.5, 0.9):
+        rows = alphas == a
+        want = DesignEvaluator(FOAC(a), *args, **box).evaluate(mb[rows])
+        for key, v in want.items():
+            np.testing.assert_array_equal(got[key][rows], v, err_msg=key)
+            np.testing.assert_array_equal(again[key][::-1][rows], v, err_msg=key)
+        # the compiled zero exclusion's bases are the section's own (on the axis path and on a dense one)
+        sub = ev._section(next(k for k in ev._sections if np.isclose(k, a)))
+        for factor in (1, 16):
+            basis = sub._box_path_kernel_terms(factor)[0]
+            path = sub._box_path_terms(factor)[0]
+            np.testing.assert_allclose(basis.phi, FOAC(a).affine_basis(path).phi, rtol=1e-14)
+    slow = DesignEvaluator(free.structure(FREE_ID).structure, *args, use_kernel=False, **box).evaluate(
+        np.column_stack([mb, alphas]))
+    np.testing.assert_array_equal(slow["stable"], got["stable"])
+    np.testing.assert_allclose(slow["vector_margin"], got["vector_margin"], rtol=0, atol=1e-6, equal_nan=True)
