@@ -240,7 +240,7 @@ def test_progress_and_default_levels(coarse):
 def test_scp_on_non_affine_structure(coarse, worst_case):
     """foac-free-alpha (α a free parameter) has no affine form: method "auto" uses
     the Jacobian SCP; accepted steps lower the true C and keep ρ ≥ ε (in box mode
-    the box ρ, with the numpy box path)."""
+    the box ρ)."""
     if "foac-free-alpha" not in coarse.structures and "foac-free-alpha" not in __import__(
             "robust_phri").available_structures():
         pytest.skip("foac-free-alpha not registered")
