@@ -173,9 +173,6 @@ def cmd_run(args) -> int:
     from .study import run_study
 
     problem = _load(args)
-    if problem.robustness.worst_case == "box" and not args.no_report:
-        # the report's epsilon-constraint fronts constrain the corner rho only
-        raise UsageError("run: worst_case 'box' needs --no-report (the report's epsilon-constraint fronts use corner constraints)")
     if not args.no_report:
         report_settings(problem)  # bad [report] settings: fail before the long scans
     out = Path(args.out) if args.out else Path("reports") / problem.name
@@ -188,7 +185,8 @@ def cmd_run(args) -> int:
         if args.debug:
             print(summary.tracebacks[sid], file=sys.stderr)
     if not args.no_report and summary.done:
-        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "")
+        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "") + (
+            f" --worst-case {args.worst_case}" if args.worst_case else "")
         print(write_report(problem, out, baselines=summary.done, n_levels=args.n_levels,
                            progress_factory=_progress(args), command=cmd))
     return 0 if summary.ok else 1
@@ -291,9 +289,6 @@ def cmd_front(args) -> int:
     from .files import write_csv
 
     problem = _load(args)
-    if problem.robustness.worst_case == "box" and args.method == "epsilon":
-        raise UsageError("front: worst_case 'box' is supported by --method grid and weighted-sum only "
-                         "(the epsilon-constraint solver constrains the corner rho)")
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"front {spec.id}")
     if args.method == "epsilon":

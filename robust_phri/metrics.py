@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import affine_contour_metrics, affine_refine_minima
+from ._kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima
 from .impedance import ImpedanceBounds
 from .loop import Plant, equivalent_impedance
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
@@ -44,6 +44,7 @@ __all__ = [
     "butterworth_weight",
     "transparency_cost",
     "zonotope_distance",
+    "zonotope_nearest",
     "WORST_CASES",
 ]
 
@@ -169,6 +170,27 @@ def zonotope_distance(center, generators) -> np.ndarray:
     ndarray of float, shape (...)
         Distance [-], 0 where 0 lies in the set.
     """
+    return _zonotope_support(center, generators, False)[0]
+
+
+def zonotope_nearest(center, generators) -> np.ndarray:
+    """The point of the zonotope {c + Σ_k t_k g_k : t_k ∈ [−1, 1]} nearest 0.
+
+    d u*, with d and the maximising direction u* of :func:`zonotope_distance`
+    (the same candidates); 0 where 0 lies in the set.  Units and shapes as
+    :func:`zonotope_distance`.
+
+    Returns
+    -------
+    ndarray of complex, shape (...)
+        The nearest point z* (|z*| = d).
+    """
+    d, ur, ui = _zonotope_support(center, generators, True)
+    return d * (ur + 1j * ui)
+
+
+def _zonotope_support(center, generators, direction: bool):
+    """(d, u_r, u_i): distance of :func:`zonotope_distance` and, with ``direction``, its maximising unit u."""
     c = np.asarray(center, dtype=complex)
     g = np.asarray(generators, dtype=complex)
     cr, ci = c.real, c.imag
@@ -182,22 +204,36 @@ def zonotope_distance(center, generators) -> np.ndarray:
         return out
 
     best = np.zeros(np.broadcast_shapes(c.shape, g.shape[1:]))
+    best_r = best_i = None
+    if direction:
+        best_r, best_i = np.zeros_like(best), np.zeros_like(best)
+
+    def keep(v, ur, ui):
+        nonlocal best, best_r, best_i
+        if direction:
+            better = v > best
+            best_r = np.where(better, ur, best_r)
+            best_i = np.where(better, ui, best_i)
+        best = np.fmax(best, v)
+
     with np.errstate(divide="ignore", invalid="ignore"):
         for k in range(n):
             # max(h(n_k), h(−n_k)) = |n_k·c| − Σ|n_k·g| with n_k ⊥ g_k
             norm = np.hypot(gr[k], gi[k])
             nr, ni = -gi[k] / norm, gr[k] / norm
-            v = np.abs(nr * cr + ni * ci)
+            dot = nr * cr + ni * ci
+            v = np.abs(dot)
             for m in range(n):
                 v = v - np.abs(nr * gr[m] + ni * gi[m])
-            best = np.fmax(best, np.where(norm > 0, v, 0.0))
+            sign = np.where(dot < 0, -1.0, 1.0) if direction else 1.0
+            keep(np.where(norm > 0, v, 0.0), sign * nr, sign * ni)
         for signs in itertools.product((1.0, -1.0), repeat=n):
             vr = cr + sum(s * gr[k] for k, s in enumerate(signs))
             vi = ci + sum(s * gi[k] for k, s in enumerate(signs))
             norm = np.hypot(vr, vi)
             v = h(vr / norm, vi / norm)
-            best = np.fmax(best, np.where(norm > 0, v, 0.0))
-    return best
+            keep(np.where(norm > 0, v, 0.0), vr / norm, vi / norm)
+    return best, best_r, best_i
 
 
 def box_terms(plant_response: np.ndarray, s: np.ndarray, box: ImpedanceBounds) -> tuple[np.ndarray, np.ndarray]:
@@ -521,6 +557,11 @@ class DesignEvaluator:
         s, a0, a = self._box_axis_terms(1)
         sf, a0f, af = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
+        if self._basis is not None:
+            # compiled: the same samples and candidates, about 20x faster than the numpy blocks
+            b, fb = self._basis, self._fine_terms()[0]
+            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a,
+                                     fb.phi0, fb.phi, a0f, af, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
@@ -557,6 +598,30 @@ class DesignEvaluator:
             self._box_cache[key] = (path, path / self.plant(path), terms, n_arc)
         return self._box_cache[key]
 
+    def _box_path_kernel_terms(self, factor: int):
+        """The compiled zero exclusion's inputs on the path ``factor`` times denser (cached).
+
+        Affine basis of Z_c on the path, s/P, and per stability box the
+        midpoint polynomial (n_box, n_path) and the zero-padded generators
+        (n_box, n_gen, n_path).
+        """
+        key = ("kernel", factor)
+        if key not in self._box_cache:
+            path, sp, terms, n_arc = self._box_path_terms(factor)
+            z0 = np.array([t[0] for t in terms], dtype=complex)
+            gz = np.zeros((len(terms), max(t[1].shape[0] for t in terms), path.size), dtype=complex)
+            for b, (_, g) in enumerate(terms):
+                gz[b, : g.shape[0]] = g
+            self._box_cache[key] = (path, sp, z0, gz, n_arc)
+        path, sp, z0, gz, n_arc = self._box_cache[key]
+        # the basis belongs to this evaluator's structure (``_box_cache`` is shared with
+        # the affine-section evaluators of foac-free-alpha; ``_dense`` is not)
+        if factor == 1:
+            return self._basis, sp, z0, gz, n_arc
+        if ("box", factor) not in self._dense:
+            self._dense[("box", factor)] = self.structure.affine_basis(path)
+        return self._dense[("box", factor)], sp, z0, gz, n_arc
+
     def _box_stability(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Zero exclusion of 1 + L over every stability box along the indented contour.
 
@@ -589,6 +654,11 @@ class DesignEvaluator:
         for factor in (1, *self.dense_factors):
             if not todo.size:
                 break
+            if self._basis is not None:
+                basis, sp, z0, gz, n_arc = self._box_path_kernel_terms(factor)
+                hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, n_arc, TRUST_RATIO)
+                todo = todo[~hit[todo] & ~ok[todo]]
+                continue
             path, sp, terms, n_arc = self._box_path_terms(factor)
             block = max(1, self.BOX_BLOCK // path.size)
             for i in range(0, todo.size, block):
@@ -631,13 +701,17 @@ class DesignEvaluator:
         so a dip narrower than the coarse step is still found when it lies
         next to the corner's best sample.
         """
+        basis, g = self._fine_terms()
+        center = jmin * self.refine_factor
+        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+
+    def _fine_terms(self):
+        """Affine basis of Z_c and P Z_eq per corner on the axis grid ``refine_factor`` times denser (cached)."""
         if self._fine is None:
             omega = self.robustness_grid.denser(self.refine_factor).omega()
             s = 1j * omega
             self._fine = (self.structure.affine_basis(s), self._g(s))
-        basis, g = self._fine
-        center = jmin * self.refine_factor
-        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+        return self._fine
 
     def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_golden: int = 24):
         """Refine min |1 + L|² around the sampled minima by golden-section search.
