@@ -151,7 +151,32 @@ def _one_thread():
     count is per calling thread, and it is restored on exit.
     """
     n = numba.get_num_threads()
+    _outer_threads.append(n)
     numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        _outer_threads.pop()
+        numba.set_num_threads(n)
+
+
+#: numba thread counts in force when :func:`_one_thread` was entered (innermost last).
+_outer_threads: list[int] = []
+
+
+@contextlib.contextmanager
+def _outer_thread_count():
+    """Inside :func:`_one_thread`: the caller's thread count again, for a batch of designs.
+
+    The start and candidate grids of :func:`epsilon_front` evaluate
+    thousands of designs in one call, where the parallel kernels pay off
+    (setup of the foac-0.4 front 0.062 → 0.040 s on 2 idle cores).
+    """
+    if not _outer_threads:
+        yield
+        return
+    n = numba.get_num_threads()
+    numba.set_num_threads(_outer_threads[-1])
     try:
         yield
     finally:
@@ -1331,7 +1356,8 @@ def epsilon_front(
     solver = EpsilonSolver(problem, structure_id, method=method, **options)
     coarse = None
     if start is None:
-        theta_start, rho_start, coarse = most_robust_design(solver.ev, solver.bounds)
+        with _outer_thread_count():
+            theta_start, rho_start, coarse = most_robust_design(solver.ev, solver.bounds)
         if not np.isfinite(rho_start):
             raise ValueError(f"structure {structure_id!r}: no stable design on the start grid")
     else:
@@ -1357,7 +1383,8 @@ def epsilon_front(
         # the time (0.08 vs 0.03 s for foac-0.4; 1 of 1681 designs dropped)
         dense, solver.ev.dense_factors = solver.ev.dense_factors, ()
         try:
-            _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
+            with _outer_thread_count():
+                _, _, cand = most_robust_design(solver.ev, solver.bounds, n=41, zooms=0)
         finally:
             solver.ev.dense_factors = dense
         c_ok = cand["stable"]
