@@ -360,6 +360,8 @@ class DesignEvaluator:
         self.s_cost = 1j * transparency.omega()
         self.p_cost_abs = np.abs(plant(self.s_cost))
         self._cost_terms = None
+        self._cost_parts = None  # real and imaginary parts of the cost basis, contiguous
+        self._masks = None  # (robustness, stability) corner masks, built on first use
         self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
 
         if worst_case not in WORST_CASES:
@@ -382,12 +384,16 @@ class DesignEvaluator:
         if self._cost_basis is not None:
             # real arithmetic, one parameter at a time: several times faster than a
             # complex theta @ phi with its inner dimension of 2 or 3
-            b = self._cost_basis
-            zr = np.broadcast_to(b.phi0.real, (theta.shape[0], b.phi0.size)).copy()
-            zi = np.broadcast_to(b.phi0.imag, (theta.shape[0], b.phi0.size)).copy()
-            for k in range(theta.shape[1]):
-                zr += theta[:, k : k + 1] * b.phi[k].real
-                zi += theta[:, k : k + 1] * b.phi[k].imag
+            if self._cost_parts is None:
+                b = self._cost_basis
+                self._cost_parts = (np.ascontiguousarray(b.phi0.real), np.ascontiguousarray(b.phi0.imag),
+                                    np.ascontiguousarray(b.phi.real), np.ascontiguousarray(b.phi.imag))
+            p0r, p0i, pr, pi = self._cost_parts
+            zr = p0r + theta[:, 0:1] * pr[0]
+            zi = p0i + theta[:, 0:1] * pi[0]
+            for k in range(1, theta.shape[1]):
+                zr += theta[:, k : k + 1] * pr[k]
+                zi += theta[:, k : k + 1] * pi[k]
             z_abs = np.hypot(zr, zi)
         else:
             z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
@@ -423,11 +429,14 @@ class DesignEvaluator:
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if self._sections is not None:
             return self._evaluate_sections(theta)
-        n_c = self.corners.shape[0]
-        rob = np.zeros(n_c, dtype=bool)
-        rob[self.rob_idx] = True
-        stab = np.zeros(n_c, dtype=bool)
-        stab[self.stab_idx] = True
+        if self._masks is None:
+            n_c = self.corners.shape[0]
+            rob = np.zeros(n_c, dtype=bool)
+            rob[self.rob_idx] = True
+            stab = np.zeros(n_c, dtype=bool)
+            stab[self.stab_idx] = True
+            self._masks = (rob, stab)
+        rob, stab = self._masks
         if self._basis is not None:
             ymin, jmin, wind, ok = affine_contour_metrics(
                 theta, self._basis.phi0, self._basis.phi, self.g_path, self.n_arc, rob, stab, TRUST_RATIO
@@ -441,7 +450,7 @@ class DesignEvaluator:
             rho2 = self._refine_margin(theta, ymin, jmin, rob, candidate_ratio=np.inf)
         if self.rob_trivial:
             rho2 = np.minimum(rho2, 1.0)
-        for c in np.flatnonzero(stab):
+        for c in (np.flatnonzero(stab) if not ok[:, stab].all() else ()):
             for factor in self.dense_factors:
                 bad = np.flatnonzero(~ok[:, c])
                 if not bad.size:
