@@ -1186,12 +1186,14 @@ class EpsilonSolver:
         return res
 
 
-def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 8):
+def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
 
     The first grid is log-spaced over each positive range (linear when the
     lower bound is ≤ 0), ``n`` points per parameter; each zoom re-grids
-    ±2 cells around the best point.
+    ±2 cells around the best point, i.e. shrinks the window to 4/(n − 1) of
+    the last (after 5 zooms of n = 15 the step is 2e-3 of the first grid's;
+    ρ of foac-0.4's start differs from 8 zooms' by 1e-6).
 
     Returns
     -------
