@@ -784,8 +784,11 @@ def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.Da
                 L = problem.plant(1j * omega) * equivalent_impedance(1j * omega, m, b, k) / zc
                 rows.append(pd.DataFrame({"design": lab, "m_eq": m, "b_eq": b, "k_eq": k, "omega": omega,
                                           "re_L": L.real, "im_L": L.imag, "rho": rho}))
+        touch = ("The curves touch the circle at the worst corner." if problem.robustness.worst_case == "corners" else
+                 "ρ is the exact worst case over the whole box (worst_case = \"box\"): the corner curves touch the "
+                 "circle only where a corner is the box's nearest point.")
         out["nyquist"] = (fig, "Nyquist plots of L at the robustness corners for the selected designs (dotted: negative "
-                          "frequencies); dashed circle: |1 + L| = ρ around −1. The curves touch the circle at the worst corner.",
+                          "frequencies); dashed circle: |1 + L| = ρ around −1. " + touch,
                           {"nyquist": pd.concat(rows, ignore_index=True)})
     return out
 
@@ -1034,8 +1037,8 @@ def write_report(
     # exact worst case over the box vs the paper's corners, on the fronts (issue: beyond the paper)
     t0 = time.perf_counter()
     box = box_comparison(problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
-    comp.timings["box vs corners"] = time.perf_counter() - t0
     if not box.empty:
+        comp.timings["box vs corners"] = time.perf_counter() - t0
         doc.h(2, "Corners vs the exact worst case over the impedance box")
         doc.p("The paper's ρ is the minimum of |1 + L| over the four (m_eq, b_eq) corners at the robustness stiffness, "
               "and its stability is checked at the scenario's corners. Here every design of each front is re-evaluated "
