@@ -1082,12 +1082,17 @@ class EpsilonSolver:
         # back towards the fallback, all verified in one evaluator call
         t = np.array([1.0, 0.995, 0.98, 0.95, 0.9, 0.75, 0.5])
         cand = fallback[None, :] + t[:, None] * (pred - fallback)[None, :]
-        r = self.ev.evaluate(cand)
+        # the prediction itself first (usually feasible), the pulled-back
+        # points only when it is not: the same choice, mostly a smaller call
+        r = self.ev.evaluate(cand[:1])
+        excess = float(r["vector_margin"][0]) - epsilon
         ok = np.flatnonzero(r["stable"] & (r["vector_margin"] >= epsilon))
+        if not ok.size:
+            r = self.ev.evaluate(cand[1:])
+            ok = 1 + np.flatnonzero(r["stable"] & (r["vector_margin"] >= epsilon))
         if not ok.size:
             return fallback
         pred = cand[ok[0]]
-        excess = float(r["vector_margin"][0]) - epsilon
         if ok[0] == 0 and excess > 0:
             # the polynomial is on the feasible side, ρ(pred) = ε + δ: along
             # the front dρ/dε = 1, so the polynomial at ε − δ lies nearer
