@@ -76,6 +76,20 @@ back onto the constraint grid's ρ ≥ ε by Newton steps (verified by the
 evaluator), and the constraint grid follows each minimum of |1 + L| on the
 evaluator's fine refinement grid, so that verified designs are rarely short.
 
+Near the optimum CCP converges about quadratically on the paper fronts
+(ΔC contracts by 1e-5…3e-3 per step), so a level started from a verified
+prediction stops after one subproblem when the rate measured at the
+neighbouring levels says the rest is below ``tol`` (``early_stop`` of
+:func:`epsilon_front`; capped so that the first step itself changed C by at
+most ``EARLY_STOP_CAP`` · tol).  When a restart finds another branch, it is
+carried back up to the levels above while it wins there (``backtrack``);
+without that the 100-level foac-0.7 front stayed 0.080 above the
+paper-resolution grid at ε = 0.038.  A level whose verified design is
+unstable (the path crossed −1 between constraint samples, seen at ε = 0.001)
+adds the fine samples where the path first lost stability; a level whose ε
+must be raised (the evaluator's parabolic ρ below the samples) raises its
+anchor onto it too, else the attempt would repeat.
+
 Speed: the ε-front evaluates one to a few designs at a time, for which a
 parallel launch of the evaluator's numba kernels costs far more than the
 work (11 ms vs 0.09 ms per one-design :meth:`DesignEvaluator.evaluate` on a
