@@ -103,6 +103,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -165,17 +166,23 @@ def _one_thread():
     count is per calling thread, and it is restored on exit.
     """
     n = numba.get_num_threads()
-    _outer_threads.append(n)
+    _outer.counts.append(n)
     numba.set_num_threads(1)
     try:
         yield
     finally:
-        _outer_threads.pop()
+        _outer.counts.pop()
         numba.set_num_threads(n)
 
 
-#: numba thread counts in force when :func:`_one_thread` was entered (innermost last).
-_outer_threads: list[int] = []
+class _OuterThreads(threading.local):
+    """Per Python thread: numba thread counts in force when :func:`_one_thread` was entered (innermost last)."""
+
+    def __init__(self) -> None:
+        self.counts: list[int] = []
+
+
+_outer = _OuterThreads()
 
 
 @contextlib.contextmanager
@@ -186,11 +193,11 @@ def _outer_thread_count():
     thousands of designs in one call, where the parallel kernels pay off
     (setup of the foac-0.4 front 0.062 → 0.040 s on 2 idle cores).
     """
-    if not _outer_threads:
+    if not _outer.counts:
         yield
         return
     n = numba.get_num_threads()
-    numba.set_num_threads(_outer_threads[-1])
+    numba.set_num_threads(_outer.counts[-1])
     try:
         yield
     finally:
@@ -881,7 +888,10 @@ class EpsilonSolver:
                 return th, r
             if k == steps:
                 break
-            ci, fj = np.nonzero(r < self.screen * eps_target)
+            # (a sample inside the value set, |u| = 0, has no gradient direction)
+            ci, fj = np.nonzero((r < self.screen * eps_target) & (np.abs(u) > 0))
+            if not ci.size:
+                break
             uk, zk, Bk = u[ci, fj], z[fj], B[fj]
             # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g
             grad = (np.real(np.conj(uk)[:, None] * Bk) / np.abs(uk)[:, None]
@@ -978,7 +988,10 @@ class EpsilonSolver:
         eps_level = min(epsilon, float(r_theta.min(initial=np.inf)))
         radius = self.trust_radius * (up - lo)
         for _ in range(self.max_iter):
-            eps_it = min(eps_level, float(r_theta.min(initial=np.inf)))
+            # the anchor's shortfall within the solver's tolerance is no reason
+            # to lower ε: step after step that would slide the level down
+            r_min = float(r_theta.min(initial=np.inf))
+            eps_it = eps_level if r_min >= eps_level - FEAS_TOL else r_min
             if self.method == "ccp":
                 new, r_new = self._screened_step(theta, eps_it, lo, up, r_theta)
                 c_new = self.cost(new)
@@ -1034,12 +1047,18 @@ class EpsilonSolver:
                 # solver round-off, amplified and moved back onto ρ = ε by
                 # _restore, would creep along the boundary instead of stopping
                 new, r_new, c_new = self._extrapolate(theta, new, r_new, c_new, eps_it, epsilon)
+            previous = theta
             theta = new
             self._path.append(theta)
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
                 r_new = self.ratio(theta)
+                if not float(r_new.min(initial=np.inf)) > 0:
+                    # a new sample lies in the value set of 1 + L (box mode):
+                    # no descent can go on from there; the last iterate stands
+                    self._path.pop()
+                    return previous, hist, False
                 if (self.method == "ccp" and float(r_new.min(initial=np.inf)) < eps_level - FEAS_TOL
                         and not converged):
                     # the new samples show the iterate below the level (the
@@ -1079,6 +1098,10 @@ class EpsilonSolver:
         solved and verified from it.
         """
         fallback = np.asarray(fallback, dtype=float)
+        if len(trace) < 2:
+            return fallback
+        # (a repeated level would make the Lagrange weights divide by zero)
+        trace = list({t[0]: t for t in trace}.values())
         if len(trace) < 2:
             return fallback
         e = np.array([t[0] for t in trace])
@@ -1175,8 +1198,8 @@ class EpsilonSolver:
             # their vertices) may be missing from the constraint grid, or were
             # added only after the last subproblem: then the grid, not ε, is
             # what needs refining
-            self.add_frequencies(self.offending_frequencies(theta, self.track * epsilon))
-            if float(self.ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL:
+            if (self.add_frequencies(self.offending_frequencies(theta, self.track * epsilon))
+                    and float(self.ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL):
                 continue
             w_bad = self.offending_frequencies(theta, epsilon)
             exact = float(self._ratio_at(w_bad, theta).min(initial=np.inf))
@@ -1188,10 +1211,12 @@ class EpsilonSolver:
                 # only in part where a dip is sharp)
                 step = 1.5 * (epsilon - res.vector_margin)
                 if last is not None and res.vector_margin > last[1] and eps_solve > last[0]:
-                    step = max(step, 1.2 * (epsilon - res.vector_margin) * (eps_solve - last[0])
-                               / (res.vector_margin - last[1]))
+                    # (at most 5 times the plain raise: ρ that barely moves
+                    # would otherwise ask for an ε no anchor can reach)
+                    step = min(max(step, 1.2 * (epsilon - res.vector_margin) * (eps_solve - last[0])
+                                   / (res.vector_margin - last[1])), 5.0 * step)
                 last = (eps_solve, res.vector_margin)
-                eps_solve += step
+                eps_solve = min(eps_solve + step, 0.5 * (eps_solve + 1.0))
             self.add_frequencies(w_bad)
             if self.method == "ccp" and float(self.ratio(theta0).min(initial=np.inf)) < eps_solve:
                 # the descent never asks for more than its anchor has, so a

@@ -397,3 +397,14 @@ def test_box_free_alpha_sections_are_the_fixed_alpha_box_evaluators(problems):
         np.column_stack([mb, alphas]))
     np.testing.assert_array_equal(slow["stable"], got["stable"])
     np.testing.assert_allclose(slow["vector_margin"], got["vector_margin"], rtol=0, atol=1e-6, equal_nan=True)
+
+
+def test_box_front_at_small_epsilon_stays_verified_and_bounded():
+    """ioac in box mode at ε = 0.01: a tracked sample can fall inside the value
+    set of 1 + L (box ratio 0); the descent then keeps its last iterate instead
+    of going on at ε = 0 (which took 946 subproblems and ended unstable)."""
+    problem = coarse_problem(worst_case="box")
+    front = epsilon_front(problem, "ioac", levels=[0.3, 0.01])
+    assert front["stable"].all(), front
+    assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
+    assert front["iterations"].sum() < 200

@@ -367,3 +367,14 @@ def test_branch_switch_is_carried_to_the_levels_above(paper):
     assert row["stable"] and row["vector_margin"] >= levels[1] - 1e-6
     assert row["transparency_cost"] <= grid_best.transparency_cost + 2e-4 * max(1.0, abs(grid_best.transparency_cost))
     assert row["m_F"] > 10.0, row
+
+
+def test_level_does_not_slide_below_epsilon(coarse):
+    """Without the predictor and with a restart at every level, the descent
+    at ε = 0.3 once let each step sit the solver's tolerance below the last
+    (ε sliding to 0.2999991) and ended `short` after repeating identical
+    attempts; the level is now held at ε."""
+    levels = np.linspace(0.92, 0.3, 100)
+    front = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1)
+    assert set(front["status"]) <= {"optimal", "refined"}, front["status"].value_counts()
+    assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
