@@ -241,6 +241,58 @@ def _settings() -> clarabel.DefaultSettings:
     return settings
 
 
+@functools.lru_cache(maxsize=None)
+def _fast_settings() -> clarabel.DefaultSettings:
+    """:func:`_settings` without iterative refinement of the KKT solves.
+
+    The subproblems are small with O(1) entries (see ``EpsilonSolver.build``):
+    refinement took a third of the solve time (0.120 → 0.076 s over the 202
+    subproblems of the foac-0.4 front, same interior-point iterations,
+    solutions within 3e-6).  :func:`_solve` checks the solution's residual
+    and solves again with refinement when it is not clean.
+    """
+    settings = _settings()
+    fast = clarabel.DefaultSettings()
+    for name in ("verbose", "tol_gap_abs", "tol_gap_rel"):
+        setattr(fast, name, getattr(settings, name))
+    fast.iterative_refinement_enable = False
+    return fast
+
+
+#: Largest violation of a cone by b − A x accepted from a solve without
+#: iterative refinement (in the rows' O(1) scaling; a third of ``FEAS_TOL``,
+#: so that accepted steps stay within the subproblem's own tolerance); a
+#: larger one is solved again with refinement (about 1 in 10 subproblems).
+RESIDUAL_TOL = 0.3 * FEAS_TOL
+
+
+def _residual_ok(problem: ConicProblem, x: np.ndarray) -> bool:
+    """b − A x in the cones (nonnegative and second-order) to within ``RESIDUAL_TOL``."""
+    r = problem.b - problem.A @ x
+    tol = RESIDUAL_TOL
+    cones = problem.cones
+    n_lin = cones[0].dim if isinstance(cones[0], clarabel.NonnegativeConeT) else -1
+    if n_lin >= 0 and r.size - n_lin == 3 * (len(cones) - 1):
+        # the layout of ``EpsilonSolver.build``: nonnegative rows, then SOC(3) blocks
+        soc = r[n_lin:].reshape(-1, 3)
+        return bool(r[:n_lin].min(initial=np.inf) >= -tol
+                    and np.all(soc[:, 0] - np.hypot(soc[:, 1], soc[:, 2]) >= -tol))
+    k = 0
+    for cone in cones:
+        d = cone.dim
+        part = r[k : k + d]
+        if isinstance(cone, clarabel.NonnegativeConeT):
+            ok = part.min(initial=np.inf) >= -tol
+        elif isinstance(cone, clarabel.SecondOrderConeT):
+            ok = part[0] - np.linalg.norm(part[1:]) >= -tol
+        else:  # a cone this check does not know: refine
+            return False
+        if not ok:
+            return False
+        k += d
+    return True
+
+
 @functools.lru_cache(maxsize=8)
 def _zero_p(n: int) -> sp.csc_matrix:
     """The zero quadratic term (the subproblems are linear-conic)."""
@@ -258,8 +310,12 @@ def _solve(problem: ConicProblem) -> np.ndarray:
         ``"infeasible"`` or ``"solver_error: <Clarabel status>"``.
     """
     n = problem.q.size
-    solver = clarabel.DefaultSolver(_zero_p(n), problem.q, problem.A, problem.b, problem.cones, _settings())
-    sol = solver.solve()
+    sol = clarabel.DefaultSolver(_zero_p(n), problem.q, problem.A, problem.b, problem.cones, _fast_settings()).solve()
+    if sol.status in _OK:
+        x = np.asarray(sol.x, dtype=float)
+        if _residual_ok(problem, x):
+            return x
+    sol = clarabel.DefaultSolver(_zero_p(n), problem.q, problem.A, problem.b, problem.cones, _settings()).solve()
     if sol.status in _OK:
         return np.asarray(sol.x, dtype=float)
     if sol.status in _INFEASIBLE:

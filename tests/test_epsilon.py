@@ -378,3 +378,24 @@ def test_level_does_not_slide_below_epsilon(coarse):
     front = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1)
     assert set(front["status"]) <= {"optimal", "refined"}, front["status"].value_counts()
     assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
+
+
+def test_fast_solve_falls_back_to_refined_solve(coarse, monkeypatch):
+    """Subproblems are solved without iterative refinement first; a solution
+    whose residual leaves a cone by more than RESIDUAL_TOL is solved again with
+    refinement.  Both give the same ξ (to the solver's accuracy), and a
+    perturbed solution fails the residual check."""
+    solver = EpsilonSolver(coarse, SID)
+    theta0, _, _ = most_robust_design(solver.ev, solver.bounds)
+    solver.init_constraint_grid(theta0)
+    prob = solver.build(theta0, 0.7, solver.bounds[:, 0], solver.bounds[:, 1])
+    x_fast = eps_mod._solve(prob)
+    assert eps_mod._residual_ok(prob, x_fast)
+    bad = x_fast.copy()
+    bad[: solver.n_p] += 10.0  # far outside the box rows 0 ≤ ξ ≤ 1
+    assert not eps_mod._residual_ok(prob, bad)
+    calls = []
+    monkeypatch.setattr(eps_mod, "_residual_ok", lambda p, x: calls.append(1) and False)
+    x_refined = eps_mod._solve(prob)
+    assert calls
+    np.testing.assert_allclose(x_refined[: solver.n_p], x_fast[: solver.n_p], atol=1e-5)
