@@ -316,6 +316,12 @@ def _design_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
 
 
+def _worst_case_argument(s: argparse.ArgumentParser) -> None:
+    """--worst-case corners|box, overriding the problem file's robustness.worst_case."""
+    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
+                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
@@ -328,8 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("evaluate", help="stability, rho, C and cut-off of one design")
     _design_arguments(s)
-    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
-                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
+    _worst_case_argument(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_evaluate)
 
@@ -340,8 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on")
     s.add_argument("--resume", action="store_true", help="reuse the finished chunks of an interrupted scan in OUT/chunks")
-    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
-                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
+    _worst_case_argument(s)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_scan)
 
@@ -353,8 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n-levels", type=int, default=100, help="number of epsilon levels (default 100)")
     s.add_argument("--levels", help="comma-separated epsilon levels instead of --n-levels")
     s.add_argument("--rho-min", type=float, default=None, help="lowest epsilon level")
-    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
-                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
+    _worst_case_argument(s)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_front)
 
@@ -363,8 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (default reports/<problem name>)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--no-report", action="store_true", help="only the grid baselines, no comparison report")
-    s.add_argument("--worst-case", choices=["corners", "box"], default=None,
-                   help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
+    _worst_case_argument(s)
     s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.set_defaults(func=cmd_run)
 

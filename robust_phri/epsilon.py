@@ -373,6 +373,14 @@ class LevelResult:
         return self.status in ("optimal", "refined", "max_iterations")
 
 
+def _local_minima(y: np.ndarray, level: float) -> np.ndarray:
+    """Mask of the samples of each row that are local minima below ``level`` (ends compared with their one neighbour)."""
+    idx = y < level
+    idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
+    idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+    return idx
+
+
 class EpsilonSolver:
     """Solver state for one structure of a problem: evaluator, grids, constraint set.
 
@@ -482,11 +490,6 @@ class EpsilonSolver:
             cb = self._cost_basis
             self._cost_model = (cb.phi0, cb.phi.T)
         self._p_zero = {}
-        #: (r, d): contraction rate of ΔC per CCP step observed at neighbouring
-        #: levels and the first-step decrease of C at the previous level [-]
-        #: (set by :func:`epsilon_front`); lets a level stop after one step
-        #: (see :meth:`_iterate`).  None: always confirm by a second step.
-        self.rate_hint: tuple[float, float] | None = None
         self.omega_con = np.empty(0)
         self._con_sorted = np.empty(0)
         self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
@@ -633,13 +636,7 @@ class EpsilonSolver:
                                             basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
             return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
         y = self.dense_ratio(theta) ** 2
-        if np.isinf(epsilon):
-            idx = np.zeros_like(y, dtype=bool)
-        else:
-            # local minima (ends compared with their one neighbour), no padding copy
-            idx = y < epsilon**2
-            idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
-            idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+        idx = np.zeros_like(y, dtype=bool) if np.isinf(epsilon) else _local_minima(y, epsilon**2)
         # each corner's smallest sample always: the evaluator refines ρ around
         # it, where a dip between samples can be far deeper than the samples
         idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
@@ -684,11 +681,7 @@ class EpsilonSolver:
         """Fine-grid frequencies within one dense step of each local minimum of |1 + L| below ``level`` [rad/s]."""
         if self._omega_fine is None:
             return self.offending_frequencies(theta, level)
-        y = self.dense_ratio(theta)
-        idx = y < level
-        idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
-        idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
-        cols = np.unique(np.nonzero(idx)[1])
+        cols = np.unique(np.nonzero(_local_minima(self.dense_ratio(theta), level))[1])
         q = self._fine_factor
         J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
         return self._omega_fine[np.unique(J)]
@@ -896,6 +889,17 @@ class EpsilonSolver:
             th = np.minimum(np.maximum(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo), up)
         return None
 
+    def _verified_restore(self, theta, eps_target, steps: int = 6, rho_min: float = -np.inf):
+        """:meth:`_restore`, kept only when the evaluator verifies the design stable with ρ ≥ ``rho_min``.
+
+        Returns (θ, ratio on the constraint grid) or None.
+        """
+        back = self._restore(theta, eps_target, steps)
+        if back is None:
+            return None
+        v = self.ev.evaluate(back[0][None, :])
+        return back if v["stable"][0] and v["vector_margin"][0] >= rho_min else None
+
     def _correct(self, theta, eps_target, steps: int = 4):
         """SCP second-order correction: move ``theta`` onto |1 + L| ≥ ``eps_target`` on the constraint grid.
 
@@ -1020,8 +1024,13 @@ class EpsilonSolver:
             new, r_new, c_new = trials[n_ok - 1]
         return new, r_new, c_new
 
-    def _iterate(self, theta0, epsilon, beat=None, beat_theta=None):
+    def _iterate(self, theta0, epsilon, beat=None, beat_theta=None, rate_hint=None):
         """CCP (or SCP) from ``theta0`` at level ``epsilon``; returns (θ, C history, hit max_iter).
+
+        ``rate_hint`` (r, d): the contraction of ΔC per CCP step measured at
+        the neighbouring levels and the previous level's first decrease of C
+        [-]; with it the descent may stop after its first step (see
+        :func:`epsilon_front`'s ``early_stop``).
 
         With ``beat`` (a C to improve on) the descent is abandoned
         (``self._abandoned``) once C − beat + ``STOP_NOISE`` · max(1, |beat|)
@@ -1081,7 +1090,7 @@ class EpsilonSolver:
                     hist.append(c_new)
                     continue
             converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
-            if (not converged and len(hist) == 1 and beat is None and self.rate_hint is not None
+            if (not converged and len(hist) == 1 and beat is None and rate_hint is not None
                     and self.method == "ccp"):
                 # CCP contracts ΔC by about rate_hint per step here (measured at
                 # the neighbouring levels): the decrease still to come after
@@ -1094,7 +1103,7 @@ class EpsilonSolver:
                 # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C; and at
                 # ε = 0.443 of the 100-level front a decrease of 2.6e-5 · C
                 # was followed by 9e-5 · C more)
-                r, d_prev = self.rate_hint
+                r, d_prev = rate_hint
                 scale = self.tol * max(1.0, abs(c_old))
                 converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
                              and c_old - c_new <= min(2.0 * d_prev, EARLY_STOP_CAP * scale))
@@ -1122,12 +1131,10 @@ class EpsilonSolver:
                     # next anchor would have to lower ε for good; move it back
                     # onto the level instead when that keeps C below the last
                     # iterate's and the evaluator verifies it stable
-                    back = self._restore(theta, eps_level)
-                    if back is not None:
-                        c_back = self.cost(back[0])
-                        if c_back <= c_old and self.ev.evaluate(back[0][None, :])["stable"][0]:
-                            theta, r_new, c_new = back[0], back[1], c_back
-                            self._path.append(theta)
+                    back = self._verified_restore(theta, eps_level)
+                    if back is not None and self.cost(back[0]) <= c_old:
+                        theta, r_new, c_new = back[0], back[1], self.cost(back[0])
+                        self._path.append(theta)
             r_theta = r_new
             hist.append(c_new)
             done = converged or abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
@@ -1202,16 +1209,19 @@ class EpsilonSolver:
         self.add_frequencies(self.offending_frequencies(pred, self.track * epsilon))
         return pred
 
-    def solve_level(self, epsilon: float, theta0) -> LevelResult:
+    def solve_level(self, epsilon: float, theta0, rate_hint: tuple[float, float] | None = None) -> LevelResult:
         """Solve one level from the anchor ``theta0`` (feasible: ρ(θ0) ≥ ε), verify, refine.
+
+        ``rate_hint``: see :meth:`_iterate` (None: every descent is confirmed
+        by a second step).
 
         Returns
         -------
         LevelResult
         """
-        return self._solve_level(epsilon, theta0)
+        return self._solve_level(epsilon, theta0, rate_hint=rate_hint)
 
-    def _solve_level(self, epsilon: float, theta0, beat=None) -> LevelResult:
+    def _solve_level(self, epsilon: float, theta0, beat=None, rate_hint=None) -> LevelResult:
         """:meth:`solve_level`; with ``beat`` (a :class:`LevelResult`), status
         ``"abandoned"`` when the descent cannot get below its C (see :meth:`_iterate`)."""
         self._solve_time, self._iters = 0.0, 0
@@ -1223,8 +1233,9 @@ class EpsilonSolver:
         last = None  # (ε asked for, verified ρ) of the last raise
         for attempt in range(self.max_refine + 1):
             try:
-                theta, hist, maxed = self._iterate(theta0, eps_solve, *(
-                    (beat.transparency_cost, beat.theta) if beat is not None else ()))
+                theta, hist, maxed = self._iterate(
+                    theta0, eps_solve, *((beat.transparency_cost, beat.theta) if beat is not None else (None, None)),
+                    rate_hint=rate_hint)
             except SubproblemError as exc:
                 res.status = exc.status
                 break
@@ -1278,8 +1289,8 @@ class EpsilonSolver:
                 # the descent never asks for more than its anchor has, so a
                 # raised ε needs an anchor raised onto it (else the attempt
                 # repeats the last one); verified stable, as every anchor
-                back = self._restore(theta0, eps_solve)
-                if back is None or not self.ev.evaluate(back[0][None, :])["stable"][0]:
+                back = self._verified_restore(theta0, eps_solve)
+                if back is None:
                     break
                 theta0 = back[0]
         res.iterations, res.solve_time_s = self._iters, self._solve_time
@@ -1513,9 +1524,7 @@ def epsilon_front(
         # C has several local minima along ρ = ε (the front switches
         # branches); also descend from the best candidate, keep the better;
         # abandoned early when it cannot beat the warm-started result
-        hint, solver.rate_hint = solver.rate_hint, None
         alt = solver._solve_level(eps, t2, res if res.ok else None)
-        solver.rate_hint = hint
         alt.iterations += res.iterations
         alt.solve_time_s += res.solve_time_s
         if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
@@ -1539,17 +1548,13 @@ def epsilon_front(
             e, old = float(levels[j]), results[j]
             start = None
             for target in (e * (1 + 1e-3), e * (1 + 1e-2)):
-                back = solver._restore(theta, target, steps=12)
+                back = solver._verified_restore(theta, target, steps=12, rho_min=e)
                 if back is not None:
-                    v = solver.ev.evaluate(back[0][None, :])
-                    if v["stable"][0] and v["vector_margin"][0] >= e:
-                        start = back[0]
-                        break
+                    start = back[0]
+                    break
             if start is None:
                 return
-            hint, solver.rate_hint = solver.rate_hint, None
             alt = solver._solve_level(e, start, old if old.ok else None)
-            solver.rate_hint = hint
             alt.iterations += old.iterations
             alt.solve_time_s += old.solve_time_s
             if not (alt.ok and (not old.ok or old.transparency_cost - alt.transparency_cost
@@ -1574,9 +1579,8 @@ def epsilon_front(
         r_hint = rates[-1][1] if rates and i - rates[-1][0] <= rate_age else None
         # (only from a predicted anchor: a step from elsewhere is long and the
         # neighbours' rate says nothing about it)
-        solver.rate_hint = ((r_hint, d_first) if early_stop and predicted and r_hint is not None and d_first > 0
-                            else None)
-        res = warm = solver.solve_level(float(eps), anchor)
+        hint = (r_hint, d_first) if early_stop and predicted and r_hint is not None and d_first > 0 else None
+        res = warm = solver.solve_level(float(eps), anchor, rate_hint=hint)
         d = -np.diff(warm.cost_history)
         d_first = float(d[0]) if warm.status == "optimal" and d.size else 0.0
         if warm.status == "optimal" and d.size >= 2 and np.all(d[:-1] > 0):

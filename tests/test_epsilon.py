@@ -187,9 +187,9 @@ def test_failure_is_recorded_and_trace_continues(coarse, monkeypatch):
 
     orig = EpsilonSolver.solve_level
 
-    def tagged(self, epsilon, theta0):
+    def tagged(self, epsilon, theta0, **kw):
         calls["level"] = epsilon
-        return orig(self, epsilon, theta0)
+        return orig(self, epsilon, theta0, **kw)
 
     monkeypatch.setattr(eps_mod, "_solve", flaky)
     monkeypatch.setattr(EpsilonSolver, "solve_level", tagged)

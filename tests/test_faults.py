@@ -38,9 +38,9 @@ def test_solver_failure_at_one_level_is_recorded_and_the_trace_goes_on(coarse, m
     real_solve, real_level = eps_mod._solve, EpsilonSolver.solve_level
     current = {"eps": None}
 
-    def solve_level(self, epsilon, theta0):
+    def solve_level(self, epsilon, theta0, **kw):
         current["eps"] = float(epsilon)
-        return real_level(self, epsilon, theta0)
+        return real_level(self, epsilon, theta0, **kw)
 
     def solve(problem):
         if current["eps"] == levels[1]:  # every subproblem of the 2nd level fails

@@ -131,6 +131,11 @@ def _sample_metrics(problem, spec):
 def test_mutated_problem_loads_or_fails_cleanly(data):
     d = copy.deepcopy(_PAPER)
     paths = _mutate(data, d)
+    _load_or_fail_cleanly(d, paths)
+
+
+def _load_or_fail_cleanly(d, paths):
+    """A mutated problem either loads with finite metrics or raises a ProblemError naming a mutated field."""
     try:
         problem = parse_problem(d, source=SOURCE)
     except ProblemError as exc:
@@ -185,17 +190,7 @@ def test_rescaled_problem_loads_or_fails_cleanly(data):
                             "negate": lambda: -old, "zero": lambda: 0.0, "tiny": lambda: 1e-300,
                             "huge": lambda: 1e11}[op]()
         paths.append(path)
-    try:
-        problem = parse_problem(d, source=SOURCE)
-    except ProblemError as exc:
-        _check_error(exc, paths)
-        OUTCOMES["ProblemError"] += 1
-        return
-    except Exception as exc:  # pragma: no cover
-        OUTCOMES["other"] += 1
-        raise AssertionError(f"mutations {paths} raised {type(exc).__name__}: {exc}") from exc
-    _assert_finite(problem, paths)
-    OUTCOMES["loaded"] += 1
+    _load_or_fail_cleanly(d, paths)
 
 
 # ------------------------------------------------------------- targeted cases
