@@ -308,7 +308,13 @@ class DesignEvaluator:
         ``robustness_corners``.
     stability_boxes : sequence of ImpedanceBounds, optional
         Boxes that must be stable for ``worst_case="box"``; default the
-        bounding box of ``stability_corners``.
+        bounding box of ``stability_corners`` (with ``stability_groups``:
+        the bounding box of each group's corners).
+    stability_groups : mapping of str to ndarray, optional
+        Scenario name → its (m_eq, b_eq, k_eq) corners, shape (n, 3).
+        :meth:`evaluate` then also returns ``stable_<name>`` per group.  In
+        box mode group i's verdict takes ``stability_boxes[i]`` (same order)
+        for its zero exclusion.
     """
 
     def __init__(
@@ -324,6 +330,7 @@ class DesignEvaluator:
         worst_case: str = "corners",
         robustness_box: ImpedanceBounds | None = None,
         stability_boxes=None,
+        stability_groups=None,
     ) -> None:
         self.structure = structure
         self.plant = plant
@@ -332,14 +339,19 @@ class DesignEvaluator:
         self.dense_factors = tuple(dense_factors)
         rob = np.atleast_2d(np.asarray(robustness_corners, dtype=float))
         stab = np.atleast_2d(np.asarray(stability_corners, dtype=float))
-        corners = np.unique(np.vstack([rob, stab]), axis=0)
+        groups = {str(k): np.atleast_2d(np.asarray(v, dtype=float)) for k, v in (stability_groups or {}).items()}
+        corners = np.unique(np.vstack([rob, stab, *groups.values()]), axis=0)
         # a corner with Z_eq ≡ 0 gives L ≡ 0: always stable, |1 + L| = 1
         self.corners = corners
         self.rob_idx = np.array([_row_index(corners, c) for c in rob])
-        self.stab_idx = np.array([_row_index(corners, c) for c in stab if np.any(c != 0)], dtype=int)
+        self.stab_idx = _stab_index(corners, stab)
         # at the corner Z_eq ≡ 0 there is no feedback: the loop is stable iff open-loop stable
         self.stab_zero = bool(np.any(np.all(stab == 0, axis=1)))
         self.rob_trivial = bool(np.any(np.all(rob == 0, axis=1)))
+        #: name -> (corner indices, has the Z_eq ≡ 0 corner) of every stability group
+        self.stability_groups = {k: (_stab_index(corners, v), bool(np.any(np.all(v == 0, axis=1))))
+                                 for k, v in groups.items()}
+        self._group_corners = groups
 
         omega = robustness_grid.omega()
         self.omega = omega
@@ -369,8 +381,17 @@ class DesignEvaluator:
         self.worst_case = worst_case
         if worst_case == "box":
             self.robustness_box = robustness_box or _bounding_box(rob)
-            self.stability_boxes = tuple(stability_boxes) if stability_boxes is not None else (_bounding_box(stab),)
+            if stability_boxes is not None:
+                self.stability_boxes = tuple(stability_boxes)
+            elif groups:
+                self.stability_boxes = tuple(_bounding_box(v) for v in groups.values())
+            else:
+                self.stability_boxes = (_bounding_box(stab),)
+            if groups and len(self.stability_boxes) != len(groups):
+                raise ValueError(f"{len(groups)} stability groups need as many stability boxes, "
+                                 f"got {len(self.stability_boxes)}")
             self._box_cache: dict = {}
+        self._stable_at: dict = {}  # corners -> evaluator of stable_at (cached)
 
     # ------------------------------------------------------------------ parts
     def _g(self, s: np.ndarray) -> np.ndarray:
@@ -435,6 +456,8 @@ class DesignEvaluator:
             rob[self.rob_idx] = True
             stab = np.zeros(n_c, dtype=bool)
             stab[self.stab_idx] = True
+            for idx, _ in self.stability_groups.values():
+                stab[idx] = True
             self._masks = (rob, stab)
         rob, stab = self._masks
         if self._basis is not None:
@@ -456,19 +479,11 @@ class DesignEvaluator:
                 if not bad.size:
                     break
                 wind[bad, c], ok[bad, c] = self._dense_winding(theta[bad], c, factor)
-        p_ol = (self.p_rhp + self.structure.rhp_impedance_zeros(theta))[:, None]
-        z = p_ol - wind[:, stab]
-        decided = ok[:, stab] & (z >= 0)
-        unstable = (decided & (z > 0)).any(axis=1)
-        # undecided only when no corner already proves instability
-        undecided = ~decided.all(axis=1) & ~unstable
-        rhp = np.where(decided, z, 0).max(axis=1, initial=0)
-        if self.stab_zero:
-            rhp = np.maximum(rhp, p_ol[:, 0])
-            unstable |= p_ol[:, 0] > 0
-            undecided &= ~unstable
+        p_ol = self.p_rhp + self.structure.rhp_impedance_zeros(theta)
+        stable, undecided, rhp = self._verdict(wind, ok, p_ol, self.stab_idx, self.stab_zero)
         rho = np.sqrt(rho2)
-        stable = (rhp == 0) & ~undecided
+        groups = {name: self._verdict(wind, ok, p_ol, idx, zero)
+                  for name, (idx, zero) in self.stability_groups.items()}
         if self.worst_case == "box":
             # the corners are members of the box: the box margin is never above theirs
             rho = np.minimum(rho, self._box_margin(theta))
@@ -476,12 +491,10 @@ class DesignEvaluator:
                 rho = np.minimum(rho, 1.0)
             # zero exclusion: a family with one stable member (here: every corner) is
             # stable iff 0 is outside its value set on the whole contour
-            idx = np.flatnonzero(stable)
-            hit, box_ok = self._box_stability(theta[idx])
-            box_undecided = ~hit & ~box_ok
-            stable[idx] = box_ok
-            undecided[idx] = box_undecided
-        return {
+            self._box_verdict(theta, stable, undecided, None)
+            for b, g in enumerate(groups.values()):
+                self._box_verdict(theta, g[0], g[1], [b])
+        out = {
             "stable": stable,
             "vector_margin": np.where(stable, rho, np.nan),
             "min_return_difference": rho,
@@ -489,6 +502,63 @@ class DesignEvaluator:
             "rhp_poles": np.where(undecided, -1, rhp),
             "marginal": undecided,
         }
+        for name, g in groups.items():
+            out[f"stable_{name}"] = g[0]
+        return out
+
+    def _verdict(self, wind, ok, p_ol, idx, zero):
+        """(stable, undecided, rhp) at the contour corners ``idx`` (and the Z_eq ≡ 0 corner when ``zero``).
+
+        ``p_ol`` (n_sets,) are the open-loop RHP poles of L (plant plus RHP
+        zeros of Z_c), −1 where Z_c has a zero on the imaginary axis: such a
+        design is never decided stable (marginal).
+        """
+        axis = (p_ol < 0)[:, None]
+        z = p_ol[:, None] - wind[:, idx]
+        decided = ok[:, idx] & (z >= 0) & ~axis
+        unstable = (decided & (z > 0)).any(axis=1)
+        # undecided only when no corner already proves instability
+        undecided = (~decided.all(axis=1) | axis[:, 0]) & ~unstable
+        rhp = np.where(decided, z, 0).max(axis=1, initial=0)
+        if zero:
+            rhp = np.maximum(rhp, p_ol)
+            unstable |= p_ol > 0
+            undecided &= ~unstable
+        return (rhp == 0) & ~undecided, undecided, rhp
+
+    def _box_verdict(self, theta, stable, undecided, boxes) -> None:
+        """Zero exclusion of ``boxes`` (indices, None: all) for the designs ``stable`` at their corners, in place."""
+        idx = np.flatnonzero(stable)
+        hit, box_ok = self._box_stability(theta[idx], boxes)
+        stable[idx] = box_ok
+        undecided[idx] = ~hit & ~box_ok
+
+    def stable_at(self, theta, corners) -> np.ndarray:
+        """Closed-loop stable (decided, not marginal) at every given corner.
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, n_params)
+        corners : array_like, shape (n, 3)
+            (m_eq, b_eq, k_eq) [kg, N s/m, N/m], e.g. ``[[0, 0, k_e]]`` for
+            the loop of T_disp at environment stiffness k_e.
+
+        Returns
+        -------
+        ndarray of bool, shape (n_sets,)
+        """
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        corners = np.atleast_2d(np.asarray(corners, dtype=float))
+        key = corners.tobytes()
+        ev = self._stable_at.get(key)
+        if ev is None:
+            # the same grids and kernel choice, the corner test only (corners mode)
+            ev = DesignEvaluator(self.structure, self.plant, corners, corners, self.robustness_grid,
+                                 self.transparency, self.dense_factors,
+                                 use_kernel=self._basis is not None or self._sections is not None)
+            self._stable_at[key] = ev
+        ev.dense_factors = self.dense_factors
+        return ev.evaluate(theta)["stable"]
 
     #: Section evaluators kept (an SCP front meets a new α at nearly every design).
     SECTION_CACHE = 32
@@ -631,8 +701,8 @@ class DesignEvaluator:
             self._dense[("box", factor)] = self.structure.affine_basis(path)
         return self._dense[("box", factor)], sp, z0, gz, n_arc
 
-    def _box_stability(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Zero exclusion of 1 + L over every stability box along the indented contour.
+    def _box_stability(self, theta: np.ndarray, boxes=None) -> tuple[np.ndarray, np.ndarray]:
+        """Zero exclusion of 1 + L over the stability boxes along the indented contour.
 
         For s on the contour, 0 is in the value set of 1 + L = 1 + P Z_eq/Z_c
         over a box iff it is in the value set of s Z_c/P + (m s² + b s + k),
@@ -647,6 +717,12 @@ class DesignEvaluator:
         the delay turns s Z_c/P quickly but L is small; the polynomial plane
         suits the indentation, where k_eq/s is large).  Undecided sets are
         re-sampled on the dense grids (``dense_factors``).
+
+        Parameters
+        ----------
+        theta : ndarray, shape (n_sets, n_params)
+        boxes : sequence of int, optional
+            Indices into ``stability_boxes`` to test; default all.
 
         Returns
         -------
@@ -665,10 +741,14 @@ class DesignEvaluator:
                 break
             if self._basis is not None:
                 basis, sp, z0, gz, n_arc = self._box_path_kernel_terms(factor)
+                if boxes is not None:
+                    z0, gz = np.ascontiguousarray(z0[boxes]), np.ascontiguousarray(gz[boxes])
                 hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, n_arc, TRUST_RATIO)
                 todo = todo[~hit[todo] & ~ok[todo]]
                 continue
             path, sp, terms, n_arc = self._box_path_terms(factor)
+            if boxes is not None:
+                terms = [terms[b] for b in boxes]
             block = max(1, self.BOX_BLOCK // path.size)
             for i in range(0, todo.size, block):
                 sel = todo[i : i + block]
@@ -812,7 +892,9 @@ class DesignEvaluator:
 
         The first grid frequency where |T_disp| < |T_disp(0)|/√2, refined by
         linear interpolation of ln|T_disp| in ln f.  NaN when |T_disp| never
-        falls 3 dB on the grid.
+        falls 3 dB on the grid, and where the loop of T_disp (Z_eq = k_e/s)
+        is not closed-loop stable (:meth:`stable_at` at ``[[0, 0, k_e]]``):
+        the magnitude of an unstable T_disp is no bandwidth.
 
         Parameters
         ----------
@@ -850,7 +932,8 @@ class DesignEvaluator:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip((target - y0) / (y1 - y0), 0.0, 1.0)
         lf = np.log(f[i - 1]) + t * np.log(f[i] / f[i - 1])
-        return np.where(found, np.exp(lf), np.nan)
+        stable = self.stable_at(theta, [[0.0, 0.0, float(k_e)]])
+        return np.where(found & stable, np.exp(lf), np.nan)
 
 
 def _zero_exclusion(w: np.ndarray, z0: np.ndarray, gz: np.ndarray, n_arc: int) -> tuple[np.ndarray, np.ndarray]:
@@ -900,6 +983,11 @@ def _bounding_box(corners: np.ndarray) -> ImpedanceBounds:
     """The (m_eq, b_eq, k_eq) box spanned by corners, shape (n, 3)."""
     lo, hi = corners.min(axis=0), corners.max(axis=0)
     return ImpedanceBounds((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (float(lo[2]), float(hi[2])))
+
+
+def _stab_index(corners: np.ndarray, stab: np.ndarray) -> np.ndarray:
+    """Indices into ``corners`` of the rows of ``stab`` with Z_eq ≢ 0 (the zero corner needs no contour)."""
+    return np.array([_row_index(corners, c) for c in stab if np.any(c != 0)], dtype=int)
 
 
 def _row_index(rows: np.ndarray, row: np.ndarray) -> int:

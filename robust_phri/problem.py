@@ -148,8 +148,13 @@ class Problem:
         return StructureSpec(name, struct, tuple(struct.parameters), name)
 
     def evaluator(self, name: str, stability_scenarios: tuple[str, ...] | None = None) -> DesignEvaluator:
-        """A :class:`DesignEvaluator` of structure ``name`` with this problem's settings."""
+        """A :class:`DesignEvaluator` of structure ``name`` with this problem's settings.
+
+        One stability group per stability scenario, so that ``evaluate``
+        also returns ``stable_<scenario>`` for each.
+        """
         spec = self.structure(name)
+        names = tuple(dict.fromkeys(stability_scenarios or self.stability_scenarios))
         return DesignEvaluator(
             spec.structure,
             self.plant,
@@ -159,7 +164,8 @@ class Problem:
             self.transparency,
             worst_case=self.robustness.worst_case,
             robustness_box=self.robustness_box(),
-            stability_boxes=[self.scenarios[s] for s in (stability_scenarios or self.stability_scenarios)],
+            stability_boxes=[self.scenarios[s] for s in names],
+            stability_groups={s: self.scenarios[s].corners() for s in names},
         )
 
     def robustness_box(self) -> ImpedanceBounds:
