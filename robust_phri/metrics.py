@@ -25,6 +25,7 @@ Everything is vectorised over parameter sets and frequencies; there is no I/O.
 from __future__ import annotations
 
 import copy
+import inspect
 import itertools
 import math
 from dataclasses import dataclass
@@ -479,7 +480,7 @@ class DesignEvaluator:
                 if not bad.size:
                     break
                 wind[bad, c], ok[bad, c] = self._dense_winding(theta[bad], c, factor)
-        p_ol = self.p_rhp + self.structure.rhp_impedance_zeros(theta)
+        p_ol = self._open_loop_poles(theta)
         stable, undecided, rhp = self._verdict(wind, ok, p_ol, self.stab_idx, self.stab_zero)
         rho = np.sqrt(rho2)
         groups = {name: self._verdict(wind, ok, p_ol, idx, zero)
@@ -506,23 +507,57 @@ class DesignEvaluator:
             out[f"stable_{name}"] = g[0]
         return out
 
+    #: Radii of the zeros of Z_c that the contour surely encloses, as multiples of
+    #: (ε, ω_max): beyond ω_max/10 the implicit closing arc may pass near a zero.
+    VISIBLE_RADII = (2.0, 0.1)
+
+    def _open_loop_poles(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """Open-loop RHP poles of L: plant poles plus RHP zeros of Z_c, (all, surely inside the contour).
+
+        A zero of Z_c inside the indentation (|s| < ε) or beyond the grid
+        is a pole of L that the contour does not enclose: counted in the
+        first array, not in the second.  Structures whose
+        ``rhp_impedance_zeros`` takes no ``radii`` are taken to have their
+        zeros inside the contour.
+        """
+        count = self.structure.rhp_impedance_zeros
+        total = np.asarray(count(theta), dtype=int)
+        try:
+            takes_radii = "radii" in inspect.signature(count).parameters
+        except (TypeError, ValueError):
+            takes_radii = False
+        if not takes_radii:
+            return self.p_rhp + total, self.p_rhp + total
+        lo, hi = self.VISIBLE_RADII
+        inner = np.asarray(count(theta, radii=(lo * self.omega[0], hi * self.omega[-1])), dtype=int)
+        return _add_counts(self.p_rhp, total), _add_counts(self.p_rhp, inner)
+
     def _verdict(self, wind, ok, p_ol, idx, zero):
         """(stable, undecided, rhp) at the contour corners ``idx`` (and the Z_eq ≡ 0 corner when ``zero``).
 
-        ``p_ol`` (n_sets,) are the open-loop RHP poles of L (plant plus RHP
-        zeros of Z_c), −1 where Z_c has a zero on the imaginary axis: such a
-        design is never decided stable (marginal).
+        ``p_ol`` = (all, inside) open-loop RHP poles of L per design (see
+        :meth:`_open_loop_poles`), −1 where Z_c has a zero on the imaginary
+        axis: such a design is never decided stable (marginal).  With
+        W the winding number, inside − W ≤ Z_enclosed ≤ all − W: a corner is
+        decided unstable when the lower bound is > 0, and decided at all only
+        when the bounds agree or prove instability.
         """
-        axis = (p_ol < 0)[:, None]
-        z = p_ol[:, None] - wind[:, idx]
-        decided = ok[:, idx] & (z >= 0) & ~axis
+        p_all, p_in = p_ol
+        axis = ((p_all < 0) | (p_in < 0))[:, None]
+        z = p_all[:, None] - wind[:, idx]
+        z_lo = p_in[:, None] - wind[:, idx]
+        exact = (p_all == p_in)[:, None]
+        proved = ok[:, idx] & ~axis & (z_lo > 0)
+        decided = (ok[:, idx] & ~axis & exact & (z >= 0)) | proved
+        z = np.where(exact, z, z_lo)
         unstable = (decided & (z > 0)).any(axis=1)
         # undecided only when no corner already proves instability
         undecided = (~decided.all(axis=1) | axis[:, 0]) & ~unstable
         rhp = np.where(decided, z, 0).max(axis=1, initial=0)
         if zero:
-            rhp = np.maximum(rhp, p_ol)
-            unstable |= p_ol > 0
+            # no feedback: every unstable pole of P and Y counts, wherever it lies
+            rhp = np.maximum(rhp, p_all)
+            unstable |= p_all > 0
             undecided &= ~unstable
         return (rhp == 0) & ~undecided, undecided, rhp
 
@@ -983,6 +1018,11 @@ def _bounding_box(corners: np.ndarray) -> ImpedanceBounds:
     """The (m_eq, b_eq, k_eq) box spanned by corners, shape (n, 3)."""
     lo, hi = corners.min(axis=0), corners.max(axis=0)
     return ImpedanceBounds((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])), (float(lo[2]), float(hi[2])))
+
+
+def _add_counts(p_plant: int, zeros: np.ndarray) -> np.ndarray:
+    """Plant RHP poles plus RHP zeros of Z_c; −1 (a zero on the imaginary axis) stays −1."""
+    return np.where(zeros < 0, -1, p_plant + zeros)
 
 
 def _stab_index(corners: np.ndarray, stab: np.ndarray) -> np.ndarray:

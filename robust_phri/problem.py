@@ -593,7 +593,6 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         if key is None:
             cx.fail(f"{path}.type", f"structure cannot be made: {msg}", stype)
         cx.fail(_join(path, key), msg, settings[key])
-    allow_negative = type(struct).rhp_impedance_zeros is not Structure.rhp_impedance_zeros
     params = []
     n_total = 1.0
     for pname, default in defaults.items():
@@ -609,11 +608,8 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         if not isinstance(spacing, str) or spacing not in ("linear", "log"):
             cx.fail(f"{pp}.spacing", "must be 'linear' or 'log'", spacing)
         step = cx.number(pt.get("step", default.step), f"{pp}.step", lo=0.0, lo_open=True)
-        if lower < 0 and default.lower >= 0 and not allow_negative:
-            cx.fail(f"{pp}.lower", f"must be >= 0 (structure {stype!r} does not count right-half-plane zeros "
-                    "of Z_c, which negative values can create)", lower)
-        if upper < 0 and default.lower >= 0 and not allow_negative:
-            cx.fail(f"{pp}.upper", "must be >= 0", upper)
+        # negative values are valid for every structure: the stability test counts the
+        # right-half-plane zeros of Z_c they create (Structure.rhp_impedance_zeros)
         if lower > upper:
             cx.fail(f"{pp}.upper", f"must be >= lower = {lower:g}", upper)
         if spacing == "log":

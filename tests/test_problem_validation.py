@@ -240,7 +240,6 @@ CASES = [
     ("NaN stiffness", _set(("scenarios", "S1", "k_eq"), [0.0, math.nan]), "scenarios.S1.k_eq[1]", "nan"),
     ("NaN parameter bound", _set(FOAC + ("b_F", "lower"), math.nan), "structures.foac-0.7.b_F.lower", "nan"),
     ("inf parameter bound", _set(FOAC + ("b_F", "upper"), math.inf), "structures.foac-0.7.b_F.upper", "inf"),
-    ("negative controller mass", _set(("structures", "ioac", "m_F", "lower"), -0.2), "structures.ioac.m_F.lower", "-0.2"),
     ("huge mass", _set(("scenarios", "S1", "m_eq"), [0.0, 1e300]), "scenarios.S1.m_eq[1]", "1e+300"),
     ("huge integer", _set(("selection", "stiffness"), 10**400), "selection.stiffness", None),
     ("zero controller impedance", _set(("structures", "ioac"), {"m_F": {"lower": 0.0, "upper": 1.0, "step": 0.5},

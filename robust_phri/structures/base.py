@@ -216,19 +216,52 @@ class Structure:
         """Optional vectorised Z_c(s_i; θ_i), shape (n,); None to use diagonal blocks."""
         return None
 
-    def rhp_impedance_zeros(self, theta) -> np.ndarray:
+    def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """Number of zeros of Z_c (poles of Y) in the open right half-plane.
 
         The argument-principle stability test adds these to the plant's
-        unstable poles.  The default, 0, is right for controllers that are
-        open-loop stable; structures that are not must override it.
+        unstable poles.  This default counts them numerically: the argument
+        principle on Z_c itself along the boundary of the half-annulus
+        {r_min < |s| < r_max, Re s > 0} (the imaginary axis indented around
+        s = 0, closed by a large semicircle), sampled as
+        :func:`robust_phri.stability.winding_from_samples` samples the
+        Nyquist contour and trusted on the same test; without ``radii`` the
+        count is that of the widest half-annulus, 1e-12 < |s| < 1e13 rad/s,
+        kept when widening it from 1e-9 < |s| < 1e10 did not change it (zeros
+        beyond those radii are not seen; a zero at s = 0 is detected by
+        |Z_c(r)| still falling as r → 0).  It assumes that Z_c is analytic in the open
+        right half-plane (no RHP poles) and has real coefficients
+        (Z_c(s̄) = conj Z_c(s)), which every structure built from s^α on the
+        principal branch, polynomials and 1/s satisfies.  Structures that
+        know their zeros should override it (the built-ins do).
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, n_params) or (n_params,)
+        radii : (float, float), optional
+            Count only zeros with r_min < |s| < r_max [rad/s] (the region a
+            sampled Nyquist contour can see); default the whole half-plane.
 
         Returns
         -------
         ndarray of int, shape (n_sets,)
+            The count; −1 where Z_c has a zero on the imaginary axis
+            (including s = 0) or on a circle of ``radii``, or the samples
+            cannot decide the count: such designs are marginal, never stable.
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        return np.zeros(theta.shape[0], dtype=int)
+        if radii is not None:
+            return _zero_count(self, theta, float(radii[0]), float(radii[1]))
+        # the widest half-annulus, trusted when the last widening left the count unchanged
+        inner, outer = (_zero_count(self, theta, *r) for r in _RADII[-2:])
+        count = np.where((inner == outer) & (outer >= 0), outer, -1)
+        # a zero at s = 0 hides inside every indentation: |Z_c(r)| still falling as r → 0
+        small = np.array([_RADII[-1][0], 10.0 * _RADII[-1][0]], dtype=complex)
+        with np.errstate(all="ignore"):
+            z = np.abs(self.impedance(small, theta))
+            slope = np.log10(z[:, 1] / z[:, 0])
+        count[~(slope < 1e-2) | ~np.isfinite(slope)] = -1
+        return count
 
     # ------------------------------------------------------- for subclasses
     def _impedance(self, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -274,3 +307,63 @@ class Structure:
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.settings.items())
         return f"{type(self).__name__}({args})"
+
+
+#: Radii (r_min, r_max) [rad/s] of the half-annuli of the numerical zero count, growing.
+_RADII = ((1e-9, 1e10), (1e-12, 1e13))
+#: Samples per decade along the axis and per quarter circle, and the density factors tried in turn.
+_PER_DECADE, _PER_ARC, _REFINE = 12, 16, (1, 8)
+
+
+def _half_annulus(r_min: float, r_max: float, density: int) -> np.ndarray:
+    """Upper half of the boundary of {r_min < |s| < r_max, Re s > 0}, counter-clockwise.
+
+    From r_max (real) along the large quarter circle to j r_max, down the
+    imaginary axis to j r_min, back along the small quarter circle to r_min.
+    """
+    n_arc = _PER_ARC * density
+    n_axis = max(int(np.ceil(np.log10(r_max / r_min) * _PER_DECADE * density)), 2)
+    t = np.linspace(0.0, np.pi / 2, n_arc + 1)
+    big = r_max * np.exp(1j * t)
+    axis = 1j * np.geomspace(r_max, r_min, n_axis)[1:-1]
+    small = r_min * np.exp(1j * t[::-1])
+    big[0], big[-1], small[0], small[-1] = r_max, 1j * r_max, 1j * r_min, r_min
+    return np.concatenate([big, axis, small])
+
+
+def _zero_count(struct: Structure, theta: np.ndarray, r_min: float, r_max: float) -> np.ndarray:
+    """Zeros of Z_c in the half-annulus by the argument principle, −1 where the samples cannot decide."""
+    from ..stability import TRUST_RATIO  # the stability module imports nothing from here
+
+    out = np.full(theta.shape[0], -1)
+    todo = np.arange(theta.shape[0])
+    for density in _REFINE:
+        if not todo.size:
+            break
+        path = _half_annulus(r_min, r_max, density)
+        chunk = max(1, 2_000_000 // path.size)
+        for i in range(0, todo.size, chunk):
+            rows = todo[i : i + chunk]
+            with np.errstate(all="ignore"):
+                z = struct.impedance(path, theta[rows])
+                # the arg of Z_c along the upper half, from the ratios of successive samples;
+                # with real coefficients the lower half adds the same, so N = Δarg / π
+                step = np.angle(z[:, 1:] / z[:, :-1])
+                total = step.sum(axis=1) / np.pi
+                n = np.rint(total)
+                # trusted: every step far below a half turn, the chord clear of 0 for
+                # the local curvature (as the Nyquist test), and an integral count
+                re, im = z.real, z.imag
+                d_re, d_im = np.diff(re, axis=1), np.diff(im, axis=1)
+                d2 = d_re**2 + d_im**2
+                tt = np.clip(-(re[:, :-1] * d_re + im[:, :-1] * d_im) / d2, 0.0, 1.0)
+                tt = np.where(d2 > 0, tt, 0.0)
+                clear2 = (re[:, :-1] + tt * d_re) ** 2 + (im[:, :-1] + tt * d_im) ** 2
+                sec = z[:, 2:] - 2.0 * z[:, 1:-1] + z[:, :-2]
+                sec2 = sec.real**2 + sec.imag**2
+                ok = np.all(np.isfinite(z), axis=1) & np.all(np.abs(step) < np.pi / 4, axis=1)
+                ok &= np.all(sec2 <= TRUST_RATIO**2 * np.minimum(clear2[:, :-1], clear2[:, 1:]), axis=1)
+                ok &= (clear2.min(axis=1) > 0) & (np.abs(total - n) < 0.05) & (n >= 0)
+            out[rows] = np.where(ok, n, -1).astype(int)
+        todo = todo[out[todo] < 0]
+    return out

@@ -6,13 +6,50 @@ import numpy as np
 
 from .base import Parameter, Structure
 
-__all__ = ["FOAC", "fractional_power"]
+__all__ = ["FOAC", "fractional_power", "power_law_rhp_zeros"]
 
 #: α range in which the argument-principle test of robust_phri is valid:
-#: for 0 < α < 2 the zeros of m_F s^α + b_F (m_F, b_F > 0) lie off the
-#: principal sheet's right half-plane, so Y adds no unstable open-loop pole
-#: and |Z_c| grows without bound along the imaginary axis.
+#: for 0 < α < 2 the zeros of m_F s^α + b_F are counted exactly by
+#: :func:`power_law_rhp_zeros` (none for m_F b_F > 0, so Y adds no unstable
+#: open-loop pole) and none lies on the imaginary axis except s = 0 for b_F = 0.
 ALPHA_RANGE = (0.0, 2.0)
+
+
+def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
+    """Zeros of m s^α + b (principal branch, 0 < α < 2) in the open right half-plane.
+
+    s^α = −b/m needs α arg s = arg(−b/m) + 2πk with |arg s| < π.  For
+    m b < 0 (arg 0) only k = 0 fits: one zero, s = |b/m|^(1/α) > 0.  For
+    m b > 0 (arg π) the candidates have |arg s| = π/α·|2k + 1| ≥ π/α > π/2
+    (α < 2): in the left half-plane or off the principal sheet.  b = 0 puts
+    the zero at s = 0, on the contour (and m = b = 0 makes Z_c ≡ 0): −1.
+    m = 0, b ≠ 0 is a constant: no zero.
+
+    Parameters
+    ----------
+    m, b : array_like, shape (n,)
+        m_F [kg s^(α-1)] and b_F [N s/m].
+    alpha : float or array_like of shape (n,)
+        Order α, 0 < α < 2 [-].
+    radii : (float, float), optional
+        Count only zeros with r_min < |s| < r_max [rad/s]; a zero on either
+        circle gives −1.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        0 or 1; −1 where a zero is on the imaginary axis (marginal).
+    """
+    m, b, alpha = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (m, b, alpha)))
+    count = ((m * b) < 0).astype(int)
+    if radii is not None:
+        with np.errstate(all="ignore"):
+            # compare in logs: |b/m|^(1/α) over- or underflows for tiny α
+            log_r = (np.log(np.abs(b)) - np.log(np.abs(m))) / alpha
+        lo, hi = np.log(radii[0]), np.log(radii[1])
+        count = np.where((count == 1) & ~((log_r > lo) & (log_r < hi)), 0, count)
+        count = np.where((m * b < 0) & ((log_r == lo) | (log_r == hi)), -1, count)
+    return np.where(b == 0, -1, count)
 
 
 def fractional_power(s: np.ndarray, alpha: float) -> np.ndarray:
@@ -62,3 +99,8 @@ class FOAC(Structure):
 
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([fractional_power(s, self.alpha), np.ones_like(s)])
+
+    def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
+        """RHP zeros of m_F s^α + b_F (:func:`power_law_rhp_zeros`): one iff m_F b_F < 0, −1 for b_F = 0."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return power_law_rhp_zeros(theta[:, 0], theta[:, 1], self.alpha, radii)

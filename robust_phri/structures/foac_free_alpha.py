@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
-from .foac import ALPHA_RANGE, FOAC, fractional_power
+from .foac import ALPHA_RANGE, FOAC, fractional_power, power_law_rhp_zeros
 
 __all__ = ["FOACFreeAlpha"]
 
@@ -29,12 +29,11 @@ class FOACFreeAlpha(Structure):
     b_F : N s/m
         Virtual damper.
     alpha : -
-        Integration order, strictly inside ``ALPHA_RANGE`` = (0, 2).  There,
-        for m_F, b_F > 0, m_F s^α + b_F has no zero on the principal sheet
-        in the closed right half-plane (|arg s^α| < π only for
-        |arg s| < π/α, and the zero needs arg s^α = π) and |Z_c| → ∞ along
-        the imaginary axis, which the argument-principle test of
-        :mod:`robust_phri.stability` assumes.  :meth:`impedance` rejects
+        Integration order, strictly inside ``ALPHA_RANGE`` = (0, 2).  There
+        the right-half-plane zeros of m_F s^α + b_F are counted exactly
+        (:meth:`rhp_impedance_zeros`: one iff m_F b_F < 0, none on the
+        imaginary axis unless b_F = 0), as the argument-principle test of
+        :mod:`robust_phri.stability` needs.  :meth:`impedance` rejects
         α outside that interval instead of returning a silently wrong
         stability verdict.
 
@@ -108,6 +107,12 @@ class FOACFreeAlpha(Structure):
             Z_c = m_F s^α + b_F, affine in its parameters (m_F, b_F).
         """
         return FOAC(alpha=float(alpha))
+
+    def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
+        """RHP zeros of m_F s^α + b_F, α per row (:func:`~robust_phri.structures.foac.power_law_rhp_zeros`)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        self._check_alpha(theta[:, 2])
+        return power_law_rhp_zeros(theta[:, 0], theta[:, 1], theta[:, 2], radii)
 
     def _impedance(self, s, theta):
         m, b, alpha = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]

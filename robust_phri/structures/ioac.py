@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
+from .foac import power_law_rhp_zeros
 
 __all__ = ["IOAC"]
 
@@ -28,3 +29,8 @@ class IOAC(Structure):
 
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([s, np.ones_like(s)])
+
+    def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
+        """RHP zeros of m_F s + b_F: one (s = −b_F/m_F) iff m_F b_F < 0; −1 for b_F = 0 (zero at s = 0)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return power_law_rhp_zeros(theta[:, 0], theta[:, 1], 1.0, radii)

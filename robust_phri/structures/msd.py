@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
+from .foac import power_law_rhp_zeros
 
 __all__ = ["MassSpringDamper"]
 
@@ -42,7 +43,8 @@ class MassSpringDamper(Structure):
     the pole of Z_c at s = 0 cancels the pole of Z_eq there, so L is finite
     on the indentation around s = 0 and the argument principle needs no
     special case.  The open-loop poles of Y = s / (m_F s² + b_F s + k_F)
-    are counted by :meth:`rhp_impedance_zeros` (none for m_F, b_F, k_F > 0).
+    are counted by :meth:`rhp_impedance_zeros` (none for m_F, b_F, k_F > 0;
+    any signs allowed).
 
     Cut-off frequency.  With k_F > 0 the DC gain of T_disp is
     1/(k_F/P(0) + k_e) instead of 1/k_e; the cut-off of
@@ -65,13 +67,52 @@ class MassSpringDamper(Structure):
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([s, np.ones_like(s), 1.0 / s])
 
-    def rhp_impedance_zeros(self, theta) -> np.ndarray:
-        """RHP zeros of Z_c = roots of m_F s² + b_F s + k_F in Re s > 0.
+    def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
+        """RHP zeros of Z_c = (m_F s² + b_F s + k_F)/s.
 
-        By the Routh criterion for a quadratic: the number of sign changes
-        in (m_F, b_F, k_F) (zeros counted as positive; those cases put roots
-        on the imaginary axis, which the winding test flags as marginal).
+        k_F = 0: the IOAC's m_F s + b_F.  Otherwise the roots of
+        q = m_F s² + b_F s + k_F (none at s = 0): for m_F = 0 the root
+        −k_F/b_F (none when b_F = 0 too); for m_F ≠ 0 the product of the
+        roots k_F/m_F and their sum −b_F/m_F decide (Routh): product < 0,
+        one; product > 0, two when −b_F/m_F > 0, none when < 0, and a pair
+        ±j√(k_F/m_F) on the imaginary axis when b_F = 0 (−1, marginal).
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, 3)
+        radii : (float, float), optional
+            Count only zeros with r_min < |s| < r_max [rad/s].
+
+        Returns
+        -------
+        ndarray of int, shape (n_sets,)
+            0, 1 or 2; −1 where a zero is on the imaginary axis (or on a
+            circle of ``radii``).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        sign = np.where(theta >= 0, 1, -1)
-        return np.sum(sign[:, 1:] != sign[:, :-1], axis=1).astype(int)
+        m, b, k = theta[:, 0], theta[:, 1], theta[:, 2]
+        with np.errstate(all="ignore"):
+            # the roots of q (for the radii): a complex pair has |s|² = k/m; real roots
+            # by the cancellation-free formula r1 = c/m, r2 = k/c, c = −(b + sign(b)√Δ)/2
+            disc = b * b - 4.0 * m * k
+            c = -0.5 * (b + np.where(b < 0, -1.0, 1.0) * np.sqrt(np.abs(disc)))
+            pair = (disc < 0) & (m != 0)
+            r1 = np.where(pair, np.sqrt(np.abs(k / m)), np.where(m != 0, c / m, -k / b))
+            r2 = np.where(pair, np.sqrt(np.abs(k / m)) * (-b / m > 0), np.where(m != 0, k / c, np.nan))
+            re1 = np.where(pair, -b / (2 * m), r1)
+            re2 = np.where(pair, -b / (2 * m), r2)
+            roots = np.stack([re1, re2], axis=1), np.stack([np.abs(r1), np.abs(r2)], axis=1)
+        re, mod = roots
+        # m_F = b_F = 0: Z_c = k_F/s has no zero at all
+        rhp = (np.nan_to_num(re, nan=-1.0) > 0) & ~((m == 0) & (b == 0))[:, None]
+        if radii is not None:
+            inside = (mod > radii[0]) & (mod < radii[1])
+            on_circle = rhp & ((mod == radii[0]) | (mod == radii[1]))
+            count = np.sum(rhp & inside, axis=1)
+            count = np.where(on_circle.any(axis=1), -1, count)
+        else:
+            count = np.sum(rhp, axis=1)
+        # k_F = 0: Z_c = m_F s + b_F; b_F = 0 and k_F/m_F > 0: the pair ±j√(k_F/m_F)
+        count = np.where(k == 0, power_law_rhp_zeros(m, b, 1.0, radii), count)
+        count = np.where((k != 0) & (m != 0) & (b == 0) & (k / np.where(m == 0, 1.0, m) > 0), -1, count)
+        return count.astype(int)
