@@ -446,7 +446,9 @@ class DesignEvaluator:
             decided corners, −1 where undecided), ``marginal`` (bool: no
             corner proves instability but one stays undecided even on the
             dense grid, i.e. the design is on or next to the stability
-            boundary; reported not stable).
+            boundary, or Z_c has a zero on the imaginary axis or one the
+            contour cannot see; reported not stable), and with
+            ``stability_groups`` one ``stable_<name>`` (bool) per group.
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if self._sections is not None:
