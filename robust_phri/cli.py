@@ -78,12 +78,12 @@ def _parse_levels(text: str) -> list[float]:
 
 def _load(args):
     """The problem file; ``--worst-case`` re-parses it with ``robustness.worst_case`` replaced."""
-    problem = load_problem(args.problem)
+    problem = load_problem(args.problem, trusted=args.trusted)
     wc = getattr(args, "worst_case", None)
     if wc and wc != problem.robustness.worst_case:
         raw = dict(problem.raw)
         raw["robustness"] = {**raw["robustness"], "worst_case": wc}
-        problem = parse_problem(raw, source=problem.path)
+        problem = parse_problem(raw, source=problem.path, trusted=args.trusted, base_dir=Path(args.problem).parent)
     return problem
 
 
@@ -195,7 +195,7 @@ def cmd_run(args) -> int:
 def cmd_compare(args) -> int:
     from .report import write_report
 
-    problem = load_problem(args.problem)
+    problem = load_problem(args.problem, trusted=args.trusted)
     out = Path(args.out) if args.out else Path("reports") / problem.name
     cmd = f"robust-phri compare {args.problem} --out {out}" + (f" --n-levels {args.n_levels}" if args.n_levels else "")
     path = write_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args), command=cmd)
@@ -221,7 +221,7 @@ def cmd_select(args) -> int:
             raise UsageError(f"--{name.replace('_', '-')}: must be finite, got {v!r}")
     if args.stiffness is not None and not args.stiffness > 0:
         raise UsageError(f"--stiffness: must be > 0 N/m, got {args.stiffness!r}")
-    problem = load_problem(args.problem) if args.problem else None
+    problem = load_problem(args.problem, trusted=args.trusted) if args.problem else None
     if "structure" in front:
         groups = list(front.groupby("structure", sort=False))
     elif args.structure:
@@ -268,7 +268,7 @@ def cmd_simulate(args) -> int:
     from .files import write_csv
     from .simulate import METRIC_UNITS, simulate
 
-    problem = load_problem(args.problem)
+    problem = load_problem(args.problem, trusted=args.trusted)
     res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
     if args.out:
         write_csv(res.data, Path(args.out) / "simulation.csv")
@@ -322,11 +322,24 @@ def _worst_case_argument(s: argparse.ArgumentParser) -> None:
                    help="override robustness.worst_case: corners (paper) or box (exact over the impedance box)")
 
 
+def _global_arguments(p: argparse.ArgumentParser, default) -> None:
+    """--debug and --trusted; on the main parser and every subcommand (accepted anywhere on the line)."""
+    p.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
+    p.add_argument("--trusted", action="store_true", default=default,
+                   help="trust the problem file: allow 'module:Class' structures (imports code) and data files "
+                        "outside its folder")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    _global_arguments(p, False)
+    common = argparse.ArgumentParser(add_help=False)
+    # SUPPRESS: a subcommand without the flag leaves the main parser's value alone
+    _global_arguments(common, argparse.SUPPRESS)
     sub = p.add_subparsers(dest="command", required=True)
+    _add = sub.add_parser
+    sub.add_parser = lambda *a, **kw: _add(*a, parents=[common], **kw)  # type: ignore[method-assign]
 
     s = sub.add_parser("structures", help="list the available controller structures")
     s.add_argument("--json", action="store_true")
@@ -407,6 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse has printed its message
         return int(exc.code or 0)
     args.debug = getattr(args, "debug", False)
+    args.trusted = getattr(args, "trusted", False)
     try:
         return args.func(args)
     except (ProblemError, StructureLoadError, UsageError) as exc:

@@ -10,7 +10,58 @@ from typing import Callable
 
 import pandas as pd
 
-__all__ = ["atomic_write", "write_csv", "write_parquet", "write_text", "write_json", "write_figure"]
+__all__ = ["atomic_write", "write_csv", "write_parquet", "write_text", "write_json", "write_figure",
+           "OutputPathError", "check_output_dir", "safe_path"]
+
+
+class OutputPathError(ValueError):
+    """An output path that cannot be used (CLI exit 2); the message is one line."""
+
+
+def check_output_dir(path: str | Path | None, field: str = "--out") -> Path:
+    """``path`` as an output folder that exists or can be made, and is writable.
+
+    Refused (:class:`OutputPathError`, one line naming ``field``): an empty
+    path, an existing non-folder, a folder (or nearest existing parent) that is
+    not writable, and a ``chunks`` entry inside it that is not a folder.  The
+    folder itself is not created here.
+    """
+    if path is None or not str(path).strip():
+        raise OutputPathError(f"{field}: must name a folder (got an empty path)")
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{field}: {str(p)!r} exists and is not a folder")
+    probe = p
+    while not probe.exists():  # the nearest existing ancestor is where the folder would be made
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise OutputPathError(f"{field}: {str(probe)!r} is not a folder, so {str(p)!r} cannot be made")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{field}: {str(probe)!r} is not writable")
+    chunks = p / "chunks"
+    if chunks.exists() and not chunks.is_dir():
+        raise OutputPathError(f"{field}: {str(chunks)!r} exists and is not a folder (scan chunks go there)")
+    return p
+
+
+def safe_path(root: str | Path, *parts: str) -> Path:
+    """``root / parts...``, refused (:class:`OutputPathError`) when the result leaves ``root``.
+
+    Symbolic links are resolved for the check; the returned path is the
+    unresolved join.
+    """
+    root = Path(root)
+    out = root.joinpath(*[str(p) for p in parts])
+    for part in parts:
+        if not str(part) or Path(str(part)).is_absolute():
+            raise OutputPathError(f"output path component {str(part)!r} under {str(root)!r} must be a relative name")
+    base = root.resolve()
+    target = out.resolve()
+    if target != base and base not in target.parents:
+        raise OutputPathError(f"output path {str(out)!r} leaves its output folder {str(root)!r}")
+    return out
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

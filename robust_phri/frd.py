@@ -29,7 +29,43 @@ import numpy as np
 
 from .loop import DelayedTransferFunction, Plant
 
-__all__ = ["MeasuredPlant", "read_frd_csv", "write_frd_csv", "plant_from_control"]
+__all__ = ["MeasuredPlant", "read_frd_csv", "write_frd_csv", "plant_from_control", "read_regular_file",
+           "MAX_FRD_BYTES"]
+
+#: Largest FRD file read [bytes] (64 MiB: about a million samples of three 17-digit columns).
+MAX_FRD_BYTES = 64 * 2**20
+
+
+def read_regular_file(path: str | Path, max_bytes: int) -> bytes:
+    """The bytes of ``path``, refused (``ValueError``, one line) unless a regular file of at most ``max_bytes``.
+
+    The file is opened without blocking and checked with ``fstat`` on the open
+    descriptor, so a FIFO, a device (``/dev/zero``) or a socket is refused
+    without reading, and a file that grows meanwhile is cut at the limit.
+    """
+    import os
+    import stat
+
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{path}: not a regular file (a device, FIFO or socket is not read)")
+        if st.st_size > max_bytes:
+            raise ValueError(f"{path}: {st.st_size} bytes, larger than the limit of {max_bytes} bytes")
+        with os.fdopen(fd, "rb", closefd=True) as fh:
+            fd = -1
+            data = fh.read(max_bytes + 1)
+    finally:
+        if fd >= 0:
+            os.close(fd)
+    if len(data) > max_bytes:
+        raise ValueError(f"{path}: larger than the limit of {max_bytes} bytes")
+    return data
 
 
 class MeasuredPlant:

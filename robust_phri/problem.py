@@ -3,6 +3,14 @@
 ``load_problem(path)`` reads and validates a file; every error is a
 :class:`ProblemError` whose one-line message names the file, the field path
 (e.g. ``structures.foac-0.7.m_F.upper``) and the offending value.
+
+A problem file is data.  Untrusted (the default), it can name only
+structures registered as ``robust_phri.structures`` entry points (no
+``module:Class``, which would import code) and read data files (``plant.frd``,
+``report.published``) only inside its own folder.  ``trusted=True`` (CLI
+``--trusted``) lifts both.  Ids that become file names (``problem.name``,
+structure ids, scenario names, ``report.selection`` rule names) must be safe
+names (:data:`SAFE_NAME`).
 """
 
 from __future__ import annotations
@@ -10,6 +18,7 @@ from __future__ import annotations
 import inspect
 import itertools
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -117,6 +126,19 @@ class Problem:
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     #: [simulation] table (robust_phri.simulate.SimulationSettings), None when absent
     simulation: Any = field(default=None, repr=False, compare=False)
+    #: every setting that changes a number: (field_path, value, defaulted) rows, in file order
+    settings: tuple = field(default=(), repr=False, compare=False)
+    #: True when loaded with the opt-in for module:Class structures and data files outside the folder
+    trusted: bool = False
+    #: data files the problem reads, by field path ("plant.frd", "report.published"), resolved
+    data_files: Mapping[str, Path] = field(default_factory=dict, repr=False, compare=False)
+    #: how a derived default was obtained, by field path (e.g. "selection.stiffness")
+    default_rules: Mapping[str, str] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def defaulted(self) -> frozenset:
+        """Field paths of the settings that took a default (rows of :attr:`settings`)."""
+        return frozenset(p for p, _, d in self.settings if d)
 
     def robustness_corners(self) -> np.ndarray:
         """(m_eq, b_eq, k_eq) corners over which ρ is minimised, shape (n, 3)."""
@@ -138,9 +160,15 @@ class Problem:
         if name in self.structures:
             return self.structures[name]
         try:
-            cls = get_structure_class(name)
+            cls = get_structure_class(name, trusted=self.trusted)
             struct = cls()
-        except (StructureLoadError, TypeError, ValueError) as exc:
+        except TypeError as exc:
+            req = sorted(_settings_signature(cls)[0])
+            hint = (f"it needs the setting {', '.join(req)}: add a [structures.<id>] entry with type = {name!r} and "
+                    f"{req[0]} = <value> to the problem" if req else str(exc))
+            raise ProblemError(f"{self.path or self.name}: structure {name!r} is not in the problem "
+                               f"(it has: {', '.join(self.structures)}); {hint}") from None
+        except (StructureLoadError, ValueError) as exc:
             raise ProblemError(
                 f"{self.path or self.name}: structure {name!r} is not in the problem "
                 f"(it has: {', '.join(self.structures)}) and cannot be made from the registry: {exc}"
@@ -198,6 +226,10 @@ MAX_COST_POINTS = 100_000
 MIN_W_STEP = 1e-6
 
 _PLAIN_KEY = re.compile(r"[A-Za-z0-9_.\-]+")
+#: A name that becomes a file-name component: letters, digits, '_', '-', '.', not starting with '-' or '.'.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}")
+#: How to opt in to code and files outside the problem's folder (quoted by messages).
+TRUSTED_HINT = "load it as trusted (robust-phri --trusted, or load_problem(..., trusted=True)) if you trust the file"
 
 
 def _key(k: Any) -> str:
@@ -221,8 +253,54 @@ def _short_repr(v: Any, limit: int = 120) -> str:
 
 
 class _Ctx:
-    def __init__(self, source: str) -> None:
+    def __init__(self, source: str, trusted: bool = False, base_dir: Path | None = None, located: bool = True) -> None:
         self.source = source
+        #: False for a dict parsed without a folder: optional data files are then only checked for containment
+        self.located = located
+        self.trusted = trusted
+        self.base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+        self.settings: list[tuple[str, Any, bool]] = []
+        self.data_files: dict[str, Path] = {}
+
+    def record(self, path: str, value: Any, defaulted: bool) -> Any:
+        """Note a setting that changes a number (Problem.settings); returns ``value``."""
+        self.settings.append((path, value, bool(defaulted)))
+        return value
+
+    def opt(self, t: Mapping, key: str, default: Any, path: str, convert) -> Any:
+        """``convert(t[key] or default, path)``, recorded with whether it was defaulted."""
+        return self.record(path, convert(t.get(key, default), path), key not in t)
+
+    def safe_name(self, v: Any, path: str) -> str:
+        if not isinstance(v, str) or not SAFE_NAME.fullmatch(v):
+            self.fail(path, "must be a safe name (letters, digits, '_', '-', '.'; not starting with '-' or '.'; "
+                      "at most 100 characters): it becomes part of file names", v)
+        return v
+
+    def data_file(self, v: Any, path: str, required: bool = True) -> Path | None:
+        """A data file named by the problem: relative to its folder, inside it unless trusted; a regular file.
+
+        ``required=False`` (report.published): a problem parsed without a folder
+        (``parse_problem`` of a dict, no ``base_dir``) checks containment only.
+        """
+        name = self.string(v, path)
+        if "\0" in name:
+            self.fail(path, "must be a file name", name)
+        p = Path(name) if Path(name).is_absolute() else self.base_dir / name
+        resolved = p.resolve()
+        base = self.base_dir.resolve()
+        if not self.trusted and base not in resolved.parents:
+            self.fail(path, f"names a file outside the problem's folder {str(base)!r}; {TRUSTED_HINT}", name)
+        if not resolved.exists() and not required and not self.located:
+            return None
+        if not resolved.exists():
+            self.fail(path, "file not found", name)
+        if not resolved.is_file():
+            self.fail(path, "must be a regular file", name)
+        if not os.access(resolved, os.R_OK):
+            self.fail(path, "file is not readable", name)
+        self.data_files[path] = resolved
+        return resolved
 
     def fail(self, path: str, msg: str, value: Any = ...) -> NoReturn:
         got = "" if value is ... else f" (got {_short_repr(value)})"
@@ -292,8 +370,19 @@ class _Ctx:
         return a, b
 
 
-def load_problem(path: str | Path) -> Problem:
+#: Largest problem file read [bytes]
+MAX_PROBLEM_BYTES = 16 * 2**20
+
+
+def load_problem(path: str | Path, *, trusted: bool = False) -> Problem:
     """Read and validate a problem file.
+
+    Parameters
+    ----------
+    path : path
+    trusted : bool
+        Allow ``module:Class`` structures (imports code) and data files
+        outside the problem file's folder.
 
     Raises
     ------
@@ -302,18 +391,29 @@ def load_problem(path: str | Path) -> Problem:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        from .frd import read_regular_file
+
+        text = read_regular_file(path, MAX_PROBLEM_BYTES).decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ProblemError(f"{path}: cannot be read: {getattr(exc, 'strerror', None) or exc}") from None
+    except ValueError as exc:
+        raise ProblemError(" ".join(str(exc).split())) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(" ".join(f"{path}: not valid TOML: {exc}".split())) from None
-    return parse_problem(data, source=str(path))
+    except RecursionError:
+        raise ProblemError(f"{path}: not valid TOML: nested too deeply") from None
+    return parse_problem(data, source=str(path), trusted=trusted, base_dir=path.parent)
 
 
-def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem:
+def parse_problem(data: Mapping[str, Any], source: str = "<problem>", *, trusted: bool = False,
+                  base_dir: str | Path | None = None) -> Problem:
     """Validate a problem given as the dict a TOML file parses to.
+
+    ``trusted`` allows ``module:Class`` structures and data files outside
+    ``base_dir`` (default: the folder of ``source``; the current directory
+    for a bare name), where relative data-file paths resolve.
 
     Besides types, keys and ranges, the checks make every later computation
     well defined: magnitudes at most :data:`MAX_MAGNITUDE`, frequencies within
@@ -329,12 +429,23 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     ProblemError
         One-line message naming the source, the field path and the value.
     """
-    cx = _Ctx(source)
+    located = base_dir is not None or Path(source).is_file()
+    if base_dir is None:  # as before: data files relative to the source's folder (a worker re-parsing sees the same)
+        base_dir = Path(source).parent
+    cx = _Ctx(source, trusted, base_dir, located)
+    try:
+        return _parse(cx, data)
+    except RecursionError:
+        raise ProblemError(f"{source}: nested too deeply") from None
+
+
+def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
+    source = cx.source
     required = {"problem", "plant", "scenarios", "robustness", "transparency", "structures"}
     data = cx.table(data, "", required, _TOP_KEYS - required)
 
     meta = cx.table(data["problem"], "problem", {"name"}, {"title", "source", "description"})
-    name = cx.string(meta["name"], "problem.name")
+    name = cx.safe_name(meta["name"], "problem.name")
     for k in ("title", "source", "description"):
         if k in meta:
             cx.text(meta[k], f"problem.{k}")
@@ -352,6 +463,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     descriptions: dict[str, str] = {}
     for sname, st in scen_t.items():
         p = _join("scenarios", sname)
+        cx.safe_name(sname, p)
         st = cx.table(st, p, {"m_eq", "b_eq", "k_eq"}, {"description"})
         scenarios[sname] = ImpedanceBounds(
             cx.interval(st["m_eq"], f"{p}.m_eq"), cx.interval(st["b_eq"], f"{p}.b_eq"), cx.interval(st["k_eq"], f"{p}.k_eq")
@@ -363,9 +475,13 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     rs = cx.string(rob_t["scenario"], "robustness.scenario")
     if rs not in scenarios:
         cx.fail("robustness.scenario", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", rs)
-    rk = cx.number(rob_t["k_eq"], "robustness.k_eq", lo=0.0)
+    cx.record("robustness.scenario", rs, False)
+    rk = cx.record("robustness.k_eq", cx.number(rob_t["k_eq"], "robustness.k_eq", lo=0.0), False)
+    k_lo, k_hi = scenarios[rs].k_eq
+    if not k_lo <= rk <= k_hi:
+        cx.fail("robustness.k_eq", f"must lie within scenario {rs}'s k_eq range [{k_lo:g}, {k_hi:g}] N/m", rk)
     grid = _grid(cx, rob_t, "robustness", 0.01, 1000.0, 100)
-    worst = rob_t.get("worst_case", "corners")
+    worst = cx.opt(rob_t, "worst_case", "corners", "robustness.worst_case", lambda v, p: v)
     if not isinstance(worst, str) or worst not in ("corners", "box"):
         cx.fail("robustness.worst_case", "must be 'corners' or 'box'", worst)
     robustness = RobustnessSettings(rs, rk, grid, worst)
@@ -377,13 +493,19 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     for i, s in enumerate(stab):
         if not isinstance(s, str) or s not in scenarios:
             cx.fail(f"stability.scenarios[{i}]", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", s)
+    cx.record("stability.scenarios", tuple(stab), "stability" not in data)
 
     tr_t = cx.table(data["transparency"], "transparency", set(),
                     {"f_min_hz", "f_max_hz", "n_points", "log_base", "z_ref", "weight_order", "weight_cutoff_hz"})
-    tf_lo = cx.frequency(tr_t.get("f_min_hz", 0.01), "transparency.f_min_hz")
-    tf_hi = cx.frequency(tr_t.get("f_max_hz", 30.0), "transparency.f_max_hz")
+    tf_lo = cx.opt(tr_t, "f_min_hz", 0.01, "transparency.f_min_hz", cx.frequency)
+    tf_hi = cx.opt(tr_t, "f_max_hz", 30.0, "transparency.f_max_hz", cx.frequency)
     if tf_lo >= tf_hi:
         cx.fail("transparency.f_max_hz", f"must be > f_min_hz = {tf_lo:g} (empty frequency range)", tr_t.get("f_max_hz", 30.0))
+    n_cost = cx.opt(tr_t, "n_points", 21, "transparency.n_points",
+                    lambda v, p: cx.number(v, p, lo=2, hi=MAX_COST_POINTS, integer=True))
+    if "z_ref" not in tr_t:
+        cx.fail("transparency.z_ref", "missing: the reference impedance of C [N s/m] sets its scale and sign "
+                "(C sums log(|Z_c|/|P| / z_ref)); the paper problem states 34.9")
     base = tr_t.get("log_base", "e")
     if isinstance(base, str) and base == "e":
         base_v = math.e
@@ -393,31 +515,46 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         base_v = cx.number(base, "transparency.log_base", lo=0.0, lo_open=True)
         if abs(math.log(base_v)) < 1e-9:
             cx.fail("transparency.log_base", "must not be 1", base)
+    cx.record("transparency.log_base", base, "log_base" not in tr_t)
     transparency = TransparencySettings(
         f_min_hz=tf_lo,
         f_max_hz=tf_hi,
-        n_points=cx.number(tr_t.get("n_points", 21), "transparency.n_points", lo=2, hi=MAX_COST_POINTS, integer=True),
+        n_points=n_cost,
         log_base=base_v,
-        z_ref=cx.number(tr_t.get("z_ref", 1.0), "transparency.z_ref", lo=0.0, lo_open=True),
-        weight_order=cx.number(tr_t.get("weight_order", 5), "transparency.weight_order", lo=1, hi=100, integer=True),
-        weight_cutoff_hz=cx.frequency(tr_t.get("weight_cutoff_hz", 5.0), "transparency.weight_cutoff_hz"),
+        # required: z_ref sets the scale (and the sign) of C; the paper problem states 34.9 N s/m
+        z_ref=cx.opt(tr_t, "z_ref", None, "transparency.z_ref", lambda v, p: cx.number(v, p, lo=0.0, lo_open=True)),
+        weight_order=cx.opt(tr_t, "weight_order", 5, "transparency.weight_order",
+                            lambda v, p: cx.number(v, p, lo=1, hi=100, integer=True)),
+        weight_cutoff_hz=cx.opt(tr_t, "weight_cutoff_hz", 5.0, "transparency.weight_cutoff_hz", cx.frequency),
     )
 
     _check_plant_response(cx, plant, grid, transparency)
 
     sel_t = cx.table(data.get("selection", {}), "selection", set(), {"stiffness"})
-    stiffness = cx.number(sel_t.get("stiffness", 610.0), "selection.stiffness", lo=0.0, lo_open=True)
+    default_rules: dict[str, str] = {}
+    if "stiffness" in sel_t:
+        stiffness = cx.record("selection.stiffness", cx.number(sel_t["stiffness"], "selection.stiffness",
+                                                               lo=0.0, lo_open=True), False)
+    else:
+        stiffness, rule = _default_stiffness(cx, scenarios, robustness)
+        cx.record("selection.stiffness", stiffness, True)
+        default_rules["selection.stiffness"] = rule
     ws_t = cx.table(data.get("weighted_sum", {}), "weighted_sum", set(), {"w_step"})
-    w_step = cx.number(ws_t.get("w_step", 0.001), "weighted_sum.w_step", lo=MIN_W_STEP, hi=1.0)
+    w_step = cx.opt(ws_t, "w_step", 0.001, "weighted_sum.w_step",
+                    lambda v, p: cx.number(v, p, lo=MIN_W_STEP, hi=1.0))
 
     # [report]: settings of the comparison report; checked in depth by robust_phri.report
     cx.table(data.get("report", {}), "report", set(), {"published", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection"})
+    _report_files_and_names(cx, data.get("report", {}))
 
     st_t = data["structures"]
     if not isinstance(st_t, Mapping) or not st_t:
         cx.fail("structures", "must be a table with at least one structure", st_t)
     probe_s = _probe_points(grid)
-    structures = {sid: _structure(cx, sid, st, probe_s) for sid, st in st_t.items()}
+    structures = {}
+    for sid, st in st_t.items():
+        cx.safe_name(sid, _join("structures", sid))
+        structures[sid] = _structure(cx, sid, st, probe_s)
     simulation = _simulation(cx, data["simulation"], scenarios, structures, plant) if "simulation" in data else None
 
     return Problem(
@@ -436,15 +573,46 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
         path=source,
         raw=dict(data),
         simulation=simulation,
+        settings=tuple(cx.settings),
+        trusted=cx.trusted,
+        data_files=dict(cx.data_files),
+        default_rules=default_rules,
     )
 
 
+def _default_stiffness(cx: _Ctx, scenarios: Mapping[str, ImpedanceBounds],
+                       robustness: RobustnessSettings) -> tuple[float, str]:
+    """selection.stiffness when omitted: derived from the scenarios (no paper constant), with its rule."""
+    contact = [(b.k_eq[0], n) for n, b in scenarios.items() if b.k_eq[0] > 0]
+    if contact:
+        k, n = min(contact)
+        return k, f"lowest k_eq of the contact scenarios (scenario {n})"
+    k = scenarios[robustness.scenario].k_eq[1]
+    if k > 0:
+        return k, f"upper k_eq of the robustness scenario {robustness.scenario}"
+    cx.fail("selection.stiffness", "missing: no scenario has a positive k_eq to derive the cut-off stiffness "
+            "k_e from; state it [N/m]")
+
+
+def _report_files_and_names(cx: _Ctx, r: Any) -> None:
+    """[report]: the published file exists and is readable (before any computation), rule names are safe."""
+    if not isinstance(r, Mapping):
+        return
+    if "published" in r:
+        cx.data_file(r["published"], "report.published", required=False)
+    sel = r.get("selection", {})
+    if isinstance(sel, Mapping):
+        for rule in sel:
+            cx.safe_name(rule, _join("report.selection", rule))
+
+
 def _grid(cx: _Ctx, t: dict, path: str, lo: float, hi: float, ppd: int) -> FrequencyGrid:
-    f_lo = cx.frequency(t.get("f_min_hz", lo), f"{path}.f_min_hz")
-    f_hi = cx.frequency(t.get("f_max_hz", hi), f"{path}.f_max_hz")
+    f_lo = cx.opt(t, "f_min_hz", lo, f"{path}.f_min_hz", cx.frequency)
+    f_hi = cx.opt(t, "f_max_hz", hi, f"{path}.f_max_hz", cx.frequency)
     if f_lo >= f_hi:
         cx.fail(f"{path}.f_max_hz", f"must be > f_min_hz = {f_lo:g} (empty frequency range)", t.get("f_max_hz", hi))
-    n = cx.number(t.get("points_per_decade", ppd), f"{path}.points_per_decade", lo=4, hi=100000, integer=True)
+    n = cx.opt(t, "points_per_decade", ppd, f"{path}.points_per_decade",
+               lambda v, p: cx.number(v, p, lo=4, hi=100000, integer=True))
     total = math.log10(f_hi / f_lo) * n + 1
     if total > MAX_FREQ_POINTS:
         cx.fail(f"{path}.points_per_decade",
@@ -468,7 +636,7 @@ def _transfer_function(cx: _Ctx, t: Any, path: str) -> DelayedTransferFunction:
     den = _coefficients(cx, t["den"], f"{path}.den")
     if den[0] == 0:
         cx.fail(f"{path}.den[0]", "leading coefficient must be nonzero (drop leading zeros)", t["den"])
-    delay = cx.number(t.get("delay", 0.0), f"{path}.delay", lo=0.0, hi=MAX_DELAY_S)
+    delay = cx.opt(t, "delay", 0.0, f"{path}.delay", lambda v, p: cx.number(v, p, lo=0.0, hi=MAX_DELAY_S))
     tf = DelayedTransferFunction(num, den, delay)
     if tf.relative_degree < 0:
         cx.fail(f"{path}.num", f"improper transfer function (numerator degree > denominator degree {len(den) - 1})", list(num))
@@ -489,12 +657,12 @@ def _measured_plant(cx: _Ctx, t: Mapping, source: str):
 
     t = cx.table(t, "plant", {"frd", "rhp_poles"})
     name = cx.string(t["frd"], "plant.frd")
-    rhp = cx.number(t["rhp_poles"], "plant.rhp_poles", lo=0, hi=1000, integer=True)
-    path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+    rhp = cx.record("plant.rhp_poles", cx.number(t["rhp_poles"], "plant.rhp_poles", lo=0, hi=1000, integer=True), False)
+    path = cx.data_file(name, "plant.frd")
     try:
         return read_frd_csv(path, rhp)
     except ValueError as exc:
-        cx.fail("plant.frd", str(exc), name)
+        cx.fail("plant.frd", str(exc))
 
 
 def _check_plant_response(cx: _Ctx, plant: Plant, grid: FrequencyGrid, transparency: TransparencySettings) -> None:
@@ -561,8 +729,11 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
     if not isinstance(t, Mapping):
         cx.fail(path, "must be a table", t)
     stype = cx.string(t.get("type", sid), f"{path}.type")
+    if ":" in stype and not cx.trusted:
+        cx.fail(f"{path}.type", "a 'module:Class' structure imports code, refused for an untrusted problem; name a "
+                f"structure registered as a robust_phri.structures entry point, or {TRUSTED_HINT}", stype)
     try:
-        cls = get_structure_class(stype)
+        cls = get_structure_class(stype, trusted=cx.trusted)
     except StructureLoadError as exc:
         cx.fail(f"{path}.type", str(exc))
     try:
@@ -575,7 +746,7 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         if not anyk and k not in req | opt:
             allowed = ["type", *defaults, *sorted(req | opt)]
             cx.fail(_join(path, k), f"unknown key; allowed: {', '.join(allowed)}")
-        cx.number(v, _join(path, k))
+        cx.record(_join(path, k), cx.number(v, _join(path, k)), False)
     missing = sorted(req - set(settings))
     if missing:
         cx.fail(_join(path, missing[0]), f"missing (a setting of structure {stype!r})")
@@ -628,8 +799,25 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         sizes = " x ".join(f"{_grid_count(cx, '', p.lower, p.upper, p.step, p.spacing):g}" for p in params)
         cx.fail(path, f"the parameter grid has {n_total:.3g} points ({sizes}); at most {MAX_GRID_POINTS} "
                 "fit a scan: use larger steps or smaller ranges")
+    _record_structure(cx, path, cls, opt - set(settings), params, t)
     _probe_impedance(cx, path, stype, struct, params, probe_s)
     return StructureSpec(sid, struct, tuple(params), stype)
+
+
+def _record_structure(cx: _Ctx, path: str, cls, omitted: set[str], params: list[Parameter], t: Mapping) -> None:
+    """Settings rows of a structure: its omitted settings' class defaults, and every range field."""
+    try:
+        sig = inspect.signature(cls.__init__).parameters
+    except (TypeError, ValueError):
+        sig = {}
+    for k in sorted(omitted):
+        if k in sig:
+            cx.record(_join(path, k), sig[k].default, True)
+    for p in params:
+        pt = t.get(p.name, {})
+        pt = pt if isinstance(pt, Mapping) else {}
+        for k in ("lower", "upper", "step", "spacing"):
+            cx.record(_join(_join(path, p.name), k), getattr(p, k), k not in pt)
 
 
 def _probe_impedance(cx: _Ctx, path: str, stype: str, struct: Structure, params: list[Parameter],
@@ -680,7 +868,7 @@ def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], stru
     t = cx.table(t, "simulation", set(), keys)
 
     def num(k, **kw):
-        return cx.number(t.get(k, getattr(d, k)), f"simulation.{k}", **kw)
+        return cx.opt(t, k, getattr(d, k), f"simulation.{k}", lambda v, p: cx.number(v, p, **kw))
 
     k1 = num("k1", lo=0.0, lo_open=True)
     k2 = num("k2", lo=0.0)
@@ -703,10 +891,10 @@ def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], stru
     diverge = num("diverge_m", lo=0.0, lo_open=True)
     if diverge <= target * 1e-3:
         cx.fail("simulation.diverge_m", f"must be > target_mm = {target:g} mm", diverge)
-    ff = t.get("feedforward", d.feedforward)
+    ff = cx.opt(t, "feedforward", d.feedforward, "simulation.feedforward", lambda v, p: v)
     if not isinstance(ff, bool):
         cx.fail("simulation.feedforward", "must be true or false", ff)
-    hs = t.get("human_scenario", d.human_scenario)
+    hs = cx.opt(t, "human_scenario", d.human_scenario, "simulation.human_scenario", lambda v, p: v)
     if not isinstance(hs, str) or hs not in scenarios:
         cx.fail("simulation.human_scenario", f"unknown scenario; defined: {', '.join(map(str, scenarios))}", hs)
     box = scenarios[hs]

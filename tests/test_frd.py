@@ -113,7 +113,7 @@ def test_no_extrapolation(tmp_path, pair):
     tf, _ = pair
     path = write_frd_csv(tmp_path / "short.csv", tf.plant, np.logspace(-1, 3, 201))
     with pytest.raises(ProblemError, match=r"plant\.frd: does not cover the robustness grid: .*0\.01 Hz, outside the measured range \[0\.1, 1000\] Hz"):
-        parse_problem(_frd_dict(str(path)), source="x")
+        parse_problem(_frd_dict(str(path)), source="x", base_dir=tmp_path)
     with pytest.raises(ValueError, match="outside the measured range"):
         read_frd_csv(path, 0)(2j * np.pi * 2000.0)
 
@@ -123,7 +123,7 @@ def test_frd_problem_validation():
         d = _frd_dict()
         del d["plant"]["rhp_poles"]
         parse_problem(d, source="x")
-    with pytest.raises(ProblemError, match=r"plant\.frd: .*cannot be read"):
+    with pytest.raises(ProblemError, match=r"plant\.frd: file not found \(got 'nope.csv'\)"):
         parse_problem(_frd_dict("nope.csv"), source="x")
 
 
@@ -255,7 +255,7 @@ def test_report_keeps_to_a_narrow_measured_range(tmp_path, pair, f_data, robustn
     d["robustness"].update(robustness)
     d["transparency"].update(transparency)
     d["report"] = {"boundary_scenarios": [], "selection": {"r": {"rho_min": 0.3, "objective": "minimize_cost"}}}
-    pb = parse_problem(d, source=str(tmp_path / "narrow.toml"))
+    pb = parse_problem(d, source=str(tmp_path / "narrow.toml"), base_dir=tmp_path)
     out = write_report(pb, tmp_path / "rep", n_levels=3).parent
     bode = pd.read_csv(out / "data" / "parasitic_impedance.csv")
     np.testing.assert_allclose(bode["f_hz"].iloc[[0, -1]], f_data, rtol=1e-12)

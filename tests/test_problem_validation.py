@@ -351,6 +351,8 @@ def test_toml_nan_inf_and_syntax(tmp_path):
 def _bad_file(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text(PAPER.read_text().replace("step = 0.1 }", "step = 0.0 }", 1))
+    # the published file is checked at load time too: the one beside the paper problem
+    (tmp_path / "aydin2020_published.toml").write_bytes((PAPER.parent / "aydin2020_published.toml").read_bytes())
     return p
 
 

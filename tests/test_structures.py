@@ -302,7 +302,7 @@ def _plugin_problem(structures: dict):
     data = _problem_dict(structures)
     # a coarse ρ / argument-principle grid keeps the end-to-end runs fast
     data["robustness"]["points_per_decade"] = 40
-    return parse_problem(data, source="plugin-test")
+    return parse_problem(data, source="plugin-test", trusted=True)  # module:Class entries need the opt-in
 
 
 def test_plugin_is_discovered_without_installation(plugin_env):

@@ -118,14 +118,22 @@ def available_structures() -> dict[str, type[Structure] | StructureLoadError]:
     return out
 
 
-def get_structure_class(name: str) -> type[Structure]:
+def get_structure_class(name: str, *, trusted: bool = True) -> type[Structure]:
     """The structure class registered as ``name``, or named ``"module:Class"``.
+
+    ``trusted=False`` (what an untrusted problem file passes) refuses
+    ``"module:Class"`` before importing anything: only registered entry
+    points are loaded.
 
     Raises
     ------
     StructureLoadError
-        Unknown name (the message lists the known ones) or a broken plugin.
+        Unknown name (the message lists the known ones), a broken plugin, or
+        ``module:Class`` when not trusted.
     """
+    if ":" in name and not trusted:
+        raise StructureLoadError(f"structure {name!r}: 'module:Class' imports code and needs the trusted opt-in "
+                                 "(robust-phri --trusted, or load_problem(..., trusted=True))")
     if ":" in name:
         module, _, attr = name.partition(":")
         try:
