@@ -34,6 +34,12 @@ __all__ = ["MeasuredPlant", "read_frd_csv", "write_frd_csv", "plant_from_control
 
 #: Largest FRD file read [bytes] (64 MiB: about a million samples of three 17-digit columns).
 MAX_FRD_BYTES = 64 * 2**20
+#: Largest phase turn between neighbouring samples [deg]: the phase is interpolated (and, from
+#: real/imag data, unwrapped) between samples, which is ambiguous as a turn nears 180°.
+MAX_PHASE_STEP_DEG = 150.0
+#: Largest relative difference |P_ri - P_mp| / |P_ri| of a file that gives both real/imag and
+#: magnitude/phase_deg (both must describe the same response; the real/imag values are used).
+CONSISTENCY_RTOL = 1e-6
 
 
 def read_regular_file(path: str | Path, max_bytes: int) -> bytes:
@@ -97,10 +103,29 @@ class MeasuredPlant:
             raise ValueError(f"{where}frequencies must be finite and > 0 Hz")
         if not (np.all(np.isfinite(p)) and np.all(p != 0)):
             raise ValueError(f"{where}the response must be finite and nonzero")
-        order = np.argsort(f)
+        from .problem import PLANT_RESPONSE_LIMITS  # the limits a transfer-function plant gets
+
+        lo, hi = PLANT_RESPONSE_LIMITS
+        mag = np.abs(p)
+        bad = ~((mag >= lo) & (mag <= hi))
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{where}row {i + 1}: |P| = {mag[i]:.3g} is outside [{lo:g}, {hi:g}] (the limits of a "
+                             "transfer-function plant)")
+        order = np.argsort(f, kind="stable")
         f, p = f[order], p[order]
         if np.any(np.diff(f) <= 0):
             raise ValueError(f"{where}frequencies must be distinct")
+        # a stated phase_deg may be wrapped or not: either way its turn between neighbours, modulo 360 deg,
+        # is the unwrapped step; a turn of more than 180 deg would be taken the other way round
+        phase = np.unwrap(np.angle(p))
+        step = np.degrees(np.abs(np.diff(phase)))
+        if np.any(step > MAX_PHASE_STEP_DEG):
+            i = int(np.argmax(step > MAX_PHASE_STEP_DEG))
+            rows = order[[i, i + 1]] + 1
+            raise ValueError(f"{where}the phase turns by {step[i]:.4g} deg between rows {rows[0]} and {rows[1]} "
+                             f"({f[i]:.6g} and {f[i + 1]:.6g} Hz), more than {MAX_PHASE_STEP_DEG:g} deg: the turn is "
+                             "ambiguous; give denser data")
         if isinstance(rhp_poles, bool) or int(rhp_poles) != rhp_poles or rhp_poles < 0:
             raise ValueError(f"{where}rhp_poles must be an integer >= 0 (got {rhp_poles!r})")
         self.f_hz = f
@@ -109,8 +134,8 @@ class MeasuredPlant:
         self._rhp = int(rhp_poles)
         self._lf = np.log(f)
         self._lmag = np.log(np.abs(p))
-        # unwrapped phase: the data must be dense enough that it turns < π between samples
-        self._phase = np.unwrap(np.angle(p))
+        # unwrapped phase: the data are dense enough that it turns < MAX_PHASE_STEP_DEG between samples
+        self._phase = phase
 
     @property
     def frequency_range_hz(self) -> tuple[float, float]:
@@ -168,23 +193,50 @@ def read_frd_csv(path: str | Path, rhp_poles: int) -> MeasuredPlant:
     ValueError
         Missing columns, or data that :class:`MeasuredPlant` rejects.
     """
+    import io
+
     import pandas as pd
 
     path = Path(path)
+    data = read_regular_file(path, MAX_FRD_BYTES)
     try:
-        df = pd.read_csv(path, comment="#")
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot be read as CSV: {exc}") from None
+        df = pd.read_csv(io.BytesIO(data), comment="#", dtype=str, keep_default_na=False, skip_blank_lines=True)
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        # messages name the file and the position, never its content
+        import re
+
+        at = re.search(r"line (\d+)", str(exc))
+        raise ValueError(f"{path}: cannot be read as CSV" + (f" (line {at.group(1)})" if at else "")) from None
     cols = set(df.columns)
     if "frequency_hz" not in cols:
-        raise ValueError(f"{path}: missing column 'frequency_hz' (have: {', '.join(map(str, df.columns))})")
-    if {"real", "imag"} <= cols:
-        resp = df["real"].to_numpy(float) + 1j * df["imag"].to_numpy(float)
-    elif {"magnitude", "phase_deg"} <= cols:
-        resp = df["magnitude"].to_numpy(float) * np.exp(1j * np.deg2rad(df["phase_deg"].to_numpy(float)))
-    else:
+        raise ValueError(f"{path}: missing column 'frequency_hz' (the header needs frequency_hz and real, imag "
+                         "or magnitude, phase_deg)")
+
+    def column(name: str) -> np.ndarray:
+        x = pd.to_numeric(df[name].str.strip(), errors="coerce").to_numpy(float)
+        bad = ~np.isfinite(x)
+        if np.any(bad):
+            raise ValueError(f"{path}: row {int(np.flatnonzero(bad)[0]) + 1} of the data, column {name!r}: "
+                             "not a finite number")
+        return x
+
+    has_ri, has_mp = {"real", "imag"} <= cols, {"magnitude", "phase_deg"} <= cols
+    if not (has_ri or has_mp):
         raise ValueError(f"{path}: needs columns real, imag or magnitude, phase_deg besides frequency_hz")
-    return MeasuredPlant(df["frequency_hz"].to_numpy(float), resp, rhp_poles, source=str(path))
+    f = column("frequency_hz")
+    if has_mp:
+        mag, phase = column("magnitude"), np.deg2rad(column("phase_deg"))
+        resp = mag * np.exp(1j * phase)
+    if has_ri:
+        ri = column("real") + 1j * column("imag")
+        if has_mp:
+            diff = np.abs(ri - resp) > CONSISTENCY_RTOL * np.abs(ri)
+            if np.any(diff):
+                i = int(np.flatnonzero(diff)[0])
+                raise ValueError(f"{path}: row {i + 1} of the data: real, imag and magnitude, phase_deg describe "
+                                 f"different responses (relative difference above {CONSISTENCY_RTOL:g}); give one pair")
+        resp = ri
+    return MeasuredPlant(f, resp, rhp_poles, source=str(path))
 
 
 def write_frd_csv(path: str | Path, plant, f_hz, comment: str = "") -> Path:

@@ -101,7 +101,8 @@ def test_python_control_systems(pair):
 
 def test_magnitude_phase_columns(tmp_path, pair):
     tf, _ = pair
-    f = np.logspace(-2, 3, 101)
+    # dense enough that the delay's phase turns < MAX_PHASE_STEP_DEG between samples (101 points: 150.6 deg, refused)
+    f = np.logspace(-2, 3, 1001)
     p = tf.plant(2j * np.pi * f)
     path = tmp_path / "mp.csv"
     lines = ["frequency_hz,magnitude,phase_deg"] + [f"{float(a)!r},{float(abs(b))!r},{float(np.degrees(np.angle(b)))!r}" for a, b in zip(f, p)]
@@ -111,7 +112,7 @@ def test_magnitude_phase_columns(tmp_path, pair):
 
 def test_no_extrapolation(tmp_path, pair):
     tf, _ = pair
-    path = write_frd_csv(tmp_path / "short.csv", tf.plant, np.logspace(-1, 3, 201))
+    path = write_frd_csv(tmp_path / "short.csv", tf.plant, np.logspace(-1, 3, 801))  # dense: phase steps < MAX_PHASE_STEP_DEG
     with pytest.raises(ProblemError, match=r"plant\.frd: does not cover the robustness grid: .*0\.01 Hz, outside the measured range \[0\.1, 1000\] Hz"):
         parse_problem(_frd_dict(str(path)), source="x", base_dir=tmp_path)
     with pytest.raises(ValueError, match="outside the measured range"):
