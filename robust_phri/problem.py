@@ -197,7 +197,7 @@ class Problem:
 
 
 # ---------------------------------------------------------------- parsing
-_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation"}
+_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation", "limits"}
 
 #: Largest magnitude of a physical quantity in a problem file (masses, dampings,
 #: stiffnesses, parameter bounds, settings): far beyond any pHRI loop, and small
@@ -556,6 +556,11 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
         cx.safe_name(sid, _join("structures", sid))
         structures[sid] = _structure(cx, sid, st, probe_s)
     simulation = _simulation(cx, data["simulation"], scenarios, structures, plant) if "simulation" in data else None
+    lim_t = cx.table(data.get("limits", {}), "limits", set(), {"memory_gib"})
+    budget = cx.opt(lim_t, "memory_gib", default_memory_gib(), "limits.memory_gib",
+                    lambda v, p: cx.number(v, p, lo=0.0, lo_open=True, max_abs=1e6, min_abs=None))
+    _check_memory(cx, budget, "limits" in data and "memory_gib" in lim_t, grid, transparency, robustness, scenarios,
+                  structures, w_step, simulation)
 
     return Problem(
         name=name,
@@ -578,6 +583,82 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
         data_files=dict(cx.data_files),
         default_rules=default_rules,
     )
+
+
+#: Default memory budget: this fraction of the machine's physical memory.
+MEMORY_FRACTION = 0.5
+#: Rows of a grid-front estimate per grid-axis point (the weighted-sum array is weights x front rows;
+#: the front of a 2-D grid is a curve through it, of the order of the axes' sizes).
+FRONT_ROWS_PER_AXIS_POINT = 10
+#: Points per parameter of the epsilon-front's start grid (robust_phri.epsilon.most_robust_design's
+#: default n; not imported here, which would load the solvers: a test keeps the two equal).
+EPSILON_START_POINTS = 15
+#: Bytes per (row, frequency) sample of the metric arrays: complex Z_c or L plus temporaries (abs, log).
+_SAMPLE_BYTES = 48
+
+
+def default_memory_gib() -> float:
+    """MEMORY_FRACTION of the physical memory [GiB] (os.sysconf); 4 GiB where it cannot be read."""
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return 4.0
+    return MEMORY_FRACTION * total / 2**30 if total > 0 else 4.0
+
+
+def memory_estimates(grid: FrequencyGrid, transparency: TransparencySettings, robustness: RobustnessSettings,
+                     scenarios: Mapping[str, ImpedanceBounds], structures: Mapping[str, StructureSpec],
+                     w_step: float, simulation: Any = None) -> list[tuple[str, str, float]]:
+    """(field, what, bytes) of the largest arrays sized from the problem, per process.
+
+    Chunk sizes are the scan's and the ε-front's own defaults (read from their
+    signatures); the estimates count a complex sample and its temporaries as
+    :data:`_SAMPLE_BYTES` bytes.
+    """
+    from .metrics import DesignEvaluator
+    from .scan import scan
+
+    chunk = int(inspect.signature(scan).parameters["chunk_size"].default)
+    n_start = EPSILON_START_POINTS
+    dense = max(inspect.signature(DesignEvaluator).parameters["dense_factors"].default)
+    n_freq = grid.omega().size
+    n_cost = transparency.n_points
+    n_corners = 4 * len(scenarios) + 4
+    out = []
+    for sid, spec in structures.items():
+        rows = spec.grid_size()
+        c = min(chunk, rows)
+        p = _join("structures", sid)
+        out.append(("transparency.n_points", f"scan of {sid}: chunk of {c} designs x {n_cost} cost frequencies",
+                    c * n_cost * _SAMPLE_BYTES))
+        out.append(("robustness.points_per_decade", f"scan of {sid}: chunk of {c} designs x {n_freq} robustness "
+                    "frequencies", c * n_freq * _SAMPLE_BYTES))
+        out.append((p, f"scan table of {sid}: {rows} rows", rows * (len(spec.parameters) + 8) * 8 * 2))
+        axes = sum(a.size for a in spec.grid_axes())
+        front = min(rows, FRONT_ROWS_PER_AXIS_POINT * axes)
+        n_w = int(round(1.0 / w_step)) + 1
+        out.append(("weighted_sum.w_step", f"weighted sum of {sid}: {n_w} weights x about {front} front rows",
+                    n_w * front * 8 * 3))
+        n_eps = n_start ** len(spec.parameters)
+        out.append((p, f"epsilon-front start grid of {sid}: {n_eps} designs x {n_freq + n_cost} frequencies",
+                    n_eps * (n_freq + n_cost) * _SAMPLE_BYTES))
+    out.append(("robustness.points_per_decade", f"dense fallback contour: {dense} x {n_freq} samples at "
+                f"{n_corners} corners", dense * n_freq * (n_corners + 2) * _SAMPLE_BYTES))
+    if simulation is not None:
+        steps = (simulation.target_mm / simulation.speed_mm_s + simulation.hold_s) / simulation.dt
+        mem = simulation.gl_memory_s / simulation.dt
+        out.append(("simulation.dt", f"simulation: {steps:.0f} steps, {mem:.0f} memory samples",
+                    (steps * 16 + mem * 4) * 8))
+    return out
+
+
+def _check_memory(cx: _Ctx, budget_gib: float, stated: bool, *args) -> None:
+    """Refuse, up front, a setting whose largest array exceeds the memory budget (naming field and estimate)."""
+    for fld, what, nbytes in memory_estimates(*args):
+        if nbytes > budget_gib * 2**30:
+            origin = "limits.memory_gib" if stated else f"{MEMORY_FRACTION:g} of the physical memory; [limits] memory_gib"
+            cx.fail(fld, f"needs about {nbytes / 2**30:.3g} GiB ({what}), more than the memory budget of "
+                    f"{budget_gib:.3g} GiB ({origin})")
 
 
 def _default_stiffness(cx: _Ctx, scenarios: Mapping[str, ImpedanceBounds],
