@@ -17,7 +17,8 @@ import numpy as np
 
 from . import __version__
 from ._progress import ProgressBar
-from .problem import ProblemError, load_problem, parse_problem
+from .files import OutputPathError, check_output_dir
+from .problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
 from .structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
@@ -39,6 +40,11 @@ def _parse_params(items: list[str]) -> dict[str, float]:
             raise UsageError(f"--param {name}: not a number: {value!r}") from None
         if not math.isfinite(v):
             raise UsageError(f"--param {name}: must be finite, got {value!r}")
+        if abs(v) > MAX_MAGNITUDE or (v != 0 and abs(v) < MIN_MAGNITUDE):
+            raise UsageError(f"--param {name}={value}: magnitude must be 0 or within [{MIN_MAGNITUDE:g}, "
+                             f"{MAX_MAGNITUDE:g}] (the problem file's limit)")
+        if name in out:
+            raise UsageError(f"--param {name}: given twice ({name}={out[name]:g} and {item}); give each parameter once")
         out[name] = v
     return out
 
@@ -52,13 +58,26 @@ def _design_params(problem, structure: str, items: list[str]) -> dict[str, float
     spec = problem.structure(structure)
     if set(params) != set(spec.param_names):
         return params
+    from .problem import _probe_points
+
+    theta = np.array([[params[n] for n in spec.param_names]])
+    given = ", ".join(f"--param {n}={params[n]:g}" for n in spec.param_names)
     try:
-        # Z_c at one frequency: where a structure checks its parameters' valid ranges
-        spec.structure.impedance(np.array([1j]), np.array([[params[n] for n in spec.param_names]]))
+        # Z_c on the contour's probe points: where a structure checks its parameters' valid ranges
+        with np.errstate(all="ignore"):
+            z = np.asarray(spec.structure.impedance(_probe_points(problem.robustness.grid), theta), dtype=complex)
     except ValueError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         names = [n for n in spec.param_names if n in msg] or list(spec.param_names)
         raise UsageError(", ".join(f"--param {n}={params[n]:g}" for n in names) + f": {msg}") from None
+    if not np.all(np.isfinite(z) & (z != 0)):
+        what = "zero" if np.all(np.isfinite(z)) else "not finite"
+        raise UsageError(f"{given}: Z_c is {what} there (Y = 1/Z_c is undefined); choose other values")
+    outside = [f"{p.name} = {params[p.name]:g} outside [{p.lower:g}, {p.upper:g}]" for p in spec.parameters
+               if not p.lower <= params[p.name] <= p.upper]
+    if outside:
+        print(f"robust-phri: warning: {'; '.join(outside)} (the declared range of structure {spec.id!r}); "
+              "the result is computed all the same", file=sys.stderr)
     return params
 
 
@@ -127,10 +146,13 @@ def cmd_evaluate(args) -> int:
     from .scan import evaluate
 
     problem = _load(args)
-    result = evaluate(problem, args.structure, _design_params(problem, args.structure, args.param))
-    d = result.to_dict()
+    params = _design_params(problem, args.structure, args.param)
+    with np.errstate(all="ignore"):  # a design's numbers, not numpy's warnings: NaN where undefined
+        result = evaluate(problem, args.structure, params)
+        d = {**result.to_dict(), **_evaluate_details(problem, result)}
     if args.json:
-        print(json.dumps(d))
+        clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731
+        print(json.dumps({k: clean(v) for k, v in d.items()}))
         return 0
     print(f"structure          {d['structure']}")
     for k, v in d["params"].items():
@@ -138,8 +160,29 @@ def cmd_evaluate(args) -> int:
     print(f"stable             {d['stable']}" + ("  (marginal)" if d["marginal"] else ""))
     print(f"vector_margin      {_fmt(result.vector_margin)}   conservative rho [-]")
     print(f"transparency_cost  {_fmt(result.transparency_cost)}   C [-]")
-    print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]")
+    for k, v in d.items():
+        if k.startswith("stable_"):
+            print(f"{k:<18} {v}")
+    print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]"
+          + (f"  ({d['cutoff_note']})" if d.get("cutoff_note") else ""))
     return 0
+
+
+def _evaluate_details(problem, result) -> dict:
+    """Per-scenario verdicts ``stable_<scenario>`` (I1) and why ``cutoff_hz`` is missing (``cutoff_note``)."""
+    spec = problem.structure(result.structure)
+    theta = np.array([[result.params[n] for n in spec.param_names]])
+    ev = problem.evaluator(result.structure)
+    out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith("stable_")}
+    k_e = problem.selection_stiffness
+    note = None
+    if not math.isfinite(result.cutoff_hz):
+        if hasattr(ev, "stable_at") and not bool(ev.stable_at(theta, [[0.0, 0.0, k_e]])[0]):
+            note = f"closed loop unstable at k_e = {k_e:g} N/m"
+        else:
+            note = f"no 3 dB drop of T_disp on the robustness grid at k_e = {k_e:g} N/m"
+    out["cutoff_note"] = note
+    return out
 
 
 def cmd_scan(args) -> int:
@@ -270,7 +313,7 @@ def cmd_simulate(args) -> int:
 
     problem = load_problem(args.problem, trusted=args.trusted)
     res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
-    if args.out:
+    if args.out is not None:
         write_csv(res.data, Path(args.out) / "simulation.csv")
     m = {k: (None if not math.isfinite(v) else float(v)) for k, v in res.metrics.items()}
     if args.json:
@@ -412,6 +455,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Subcommands whose --out is a folder, and those whose --out is a file.
+_OUT_FOLDER = {"run", "compare", "simulate"}
+_OUT_FILE = {"front"}
+
+
+def _check_outputs(args) -> None:
+    """--out usable before any computation (files.check_output_dir): exit 2 with one line otherwise."""
+    out = getattr(args, "out", None)
+    if out is None:
+        return
+    if args.command in _OUT_FOLDER:
+        check_output_dir(out)
+    elif args.command in _OUT_FILE:
+        if not str(out).strip():
+            raise OutputPathError("--out: must name a file (got an empty path)")
+        if Path(out).is_dir():
+            raise OutputPathError(f"--out: {str(out)!r} is a folder; name the CSV file to write")
+        parent = Path(out).parent
+        if parent.exists() and not parent.is_dir():
+            raise OutputPathError(f"--out: {str(parent)!r} is not a folder")
+        if parent.exists():
+            check_output_dir(parent)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     parser = build_parser()
@@ -422,8 +489,9 @@ def main(argv: list[str] | None = None) -> int:
     args.debug = getattr(args, "debug", False)
     args.trusted = getattr(args, "trusted", False)
     try:
+        _check_outputs(args)
         return args.func(args)
-    except (ProblemError, StructureLoadError, UsageError) as exc:
+    except (ProblemError, StructureLoadError, UsageError, OutputPathError) as exc:
         if args.debug:
             traceback.print_exc()
         print(f"robust-phri: error: {exc}", file=sys.stderr)
