@@ -561,7 +561,8 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
     for sid, st in st_t.items():
         cx.safe_name(sid, _join("structures", sid))
         structures[sid] = _structure(cx, sid, st, probe_s)
-    simulation = _simulation(cx, data["simulation"], scenarios, structures, plant) if "simulation" in data else None
+    simulation = (_simulation(cx, data["simulation"], scenarios, structures, plant, probe_s)
+                  if "simulation" in data else None)
     lim_t = cx.table(data.get("limits", {}), "limits", set(), {"memory_gib"})
     budget = cx.opt(lim_t, "memory_gib", default_memory_gib(), "limits.memory_gib",
                     lambda v, p: cx.number(v, p, lo=0.0, lo_open=True, max_abs=1e6, min_abs=None))
@@ -945,7 +946,7 @@ MAX_SIM_STEPS = 5_000_000
 
 
 def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], structures: Mapping[str, StructureSpec],
-                plant: Plant):
+                plant: Plant, probe_s: np.ndarray | None = None):
     """[simulation]: the virtual experiment of :mod:`robust_phri.simulate` (paper Sec. IV)."""
     from .simulate import SimulationDesign, SimulationSettings, admittance_form
 
@@ -1006,6 +1007,11 @@ def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], stru
         dd = cx.table(dd, p, {"structure", *spec.param_names}, {"label"})
         label = cx.text(dd.get("label", ""), f"{p}.label")
         params = {n: cx.number(dd[n], f"{p}.{n}") for n in spec.param_names}
+        if probe_s is not None:  # Y = 1/Z_c of the design must exist (m_F = b_F = 0 would divide by zero)
+            with np.errstate(all="ignore"):
+                z = np.asarray(spec.structure.impedance(probe_s, np.array([[params[n] for n in spec.param_names]])))
+            if not np.all(np.isfinite(z) & (z != 0)):
+                cx.fail(p, "Z_c of this design is zero or not finite (Y = 1/Z_c undefined)", params)
         try:
             admittance_form(spec, params)
         except (ValueError, KeyError) as exc:

@@ -437,3 +437,20 @@ def test_stiffness_cannot_be_derived():
         parse_problem(d, source="x")
     d["selection"] = {"stiffness": 100.0}
     assert parse_problem(copy.deepcopy(d), source="x").selection_stiffness == 100.0
+
+
+def test_simulation_design_with_zero_impedance_refused():
+    d = paper_dict()
+    d["simulation"]["designs"][0].update(m_F=0.0, b_F=0.0)
+    with pytest.raises(ProblemError, match=r"^x: simulation\.designs\[0\]: Z_c of this design is zero"):
+        parse_problem(d, source="x")
+
+
+def test_problem_file_must_be_a_regular_file(tmp_path, capsys):
+    fifo = tmp_path / "p.toml"
+    os.mkfifo(fifo)
+    for p in (fifo, "/dev/zero"):
+        with pytest.raises(ProblemError, match="not a regular file"):
+            load_problem(p)
+    assert main(["evaluate", str(fifo), "--structure", "ioac", *DESIGN]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

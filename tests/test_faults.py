@@ -157,6 +157,8 @@ def _coarse_toml(tmp_path: Path, m_step: float, b_step: float, name: str = "coar
     text = PAPER.read_text().replace("step = 0.1 }", f"step = {m_step} }}").replace("step = 1.0 }", f"step = {b_step} }}")
     p = tmp_path / name
     p.write_text(text)
+    for data in PAPER.parent.glob("aydin2020_*"):  # report.published is checked at load time
+        (tmp_path / data.name).write_bytes(data.read_bytes())
     return p
 
 
