@@ -101,7 +101,8 @@ def test_python_control_systems(pair):
 
 def test_magnitude_phase_columns(tmp_path, pair):
     tf, _ = pair
-    f = np.logspace(-2, 3, 101)
+    # dense enough that the delay's phase turns < MAX_PHASE_STEP_DEG between samples (101 points: 150.6 deg, refused)
+    f = np.logspace(-2, 3, 1001)
     p = tf.plant(2j * np.pi * f)
     path = tmp_path / "mp.csv"
     lines = ["frequency_hz,magnitude,phase_deg"] + [f"{float(a)!r},{float(abs(b))!r},{float(np.degrees(np.angle(b)))!r}" for a, b in zip(f, p)]
@@ -111,9 +112,9 @@ def test_magnitude_phase_columns(tmp_path, pair):
 
 def test_no_extrapolation(tmp_path, pair):
     tf, _ = pair
-    path = write_frd_csv(tmp_path / "short.csv", tf.plant, np.logspace(-1, 3, 201))
+    path = write_frd_csv(tmp_path / "short.csv", tf.plant, np.logspace(-1, 3, 801))  # dense: phase steps < MAX_PHASE_STEP_DEG
     with pytest.raises(ProblemError, match=r"plant\.frd: does not cover the robustness grid: .*0\.01 Hz, outside the measured range \[0\.1, 1000\] Hz"):
-        parse_problem(_frd_dict(str(path)), source="x")
+        parse_problem(_frd_dict(str(path)), source="x", base_dir=tmp_path)
     with pytest.raises(ValueError, match="outside the measured range"):
         read_frd_csv(path, 0)(2j * np.pi * 2000.0)
 
@@ -123,7 +124,7 @@ def test_frd_problem_validation():
         d = _frd_dict()
         del d["plant"]["rhp_poles"]
         parse_problem(d, source="x")
-    with pytest.raises(ProblemError, match=r"plant\.frd: .*cannot be read"):
+    with pytest.raises(ProblemError, match=r"plant\.frd: file not found \(got 'nope.csv'\)"):
         parse_problem(_frd_dict("nope.csv"), source="x")
 
 
@@ -255,7 +256,7 @@ def test_report_keeps_to_a_narrow_measured_range(tmp_path, pair, f_data, robustn
     d["robustness"].update(robustness)
     d["transparency"].update(transparency)
     d["report"] = {"boundary_scenarios": [], "selection": {"r": {"rho_min": 0.3, "objective": "minimize_cost"}}}
-    pb = parse_problem(d, source=str(tmp_path / "narrow.toml"))
+    pb = parse_problem(d, source=str(tmp_path / "narrow.toml"), base_dir=tmp_path)
     out = write_report(pb, tmp_path / "rep", n_levels=3).parent
     bode = pd.read_csv(out / "data" / "parasitic_impedance.csv")
     np.testing.assert_allclose(bode["f_hz"].iloc[[0, -1]], f_data, rtol=1e-12)
