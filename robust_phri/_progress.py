@@ -21,6 +21,7 @@ class ProgressBar:
         self.start = time.perf_counter()
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self._last_decile = -1
+        self._open = False  # a terminal line drawn without its newline
 
     def __call__(self, done: int, total: int) -> None:
         frac = 1.0 if total <= 0 else min(done / total, 1.0)
@@ -35,6 +36,14 @@ class ProgressBar:
         )
         if self.tty:
             self.stream.write("\r" + line + ("\n" if done >= total else ""))
+            self._open = done < total
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
+
+    def abort(self) -> None:
+        """End an unfinished terminal line (before a message such as "interrupted ...")."""
+        if self._open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._open = False

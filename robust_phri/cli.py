@@ -143,29 +143,106 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_scan(args) -> int:
-    from .study import baseline, write_baseline
+    """``scan``: grid scan of one structure into ``--out`` (locked while it runs).
 
+    Exit 130 on Ctrl-C (finished chunks kept for ``--resume``); 1 when the
+    grid has no stable design (``grid.parquet`` is written, the fronts are
+    empty); 2 for bad arguments, a folder another scan holds, or chunks that
+    ``--resume`` cannot use.
+    """
+    import time
+
+    import pandas as pd
+
+    from . import executor as ex
+    from .files import write_csv, write_parquet
+    from .pareto import grid_front, weighted_sum_front
+    from .scan import scan
+
+    def notice(msg: str) -> None:
+        print(f"robust-phri: scan: {msg}", file=sys.stderr)
+
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.chunk_size < 1:
+        raise UsageError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
+    if args.scheduler is not None:
+        try:
+            ex.check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    out = _scan_out_dir(args.out)
     problem = _load(args)
     spec = problem.structure(args.structure)
+    workers = args.workers
+    cores = ex.available_cores()
+    if args.scheduler is None and workers > cores and not args.allow_oversubscribe:
+        notice(f"--workers {workers} capped at the {cores} available cores (add --allow-oversubscribe to run {workers})")
+        workers = cores
     bar = None if args.quiet else ProgressBar(f"scan {spec.id}")
-    chunks = Path(args.out) / "chunks"
-    result = baseline(problem, spec.id, bar, workers=args.workers, scheduler=args.scheduler,
-                      chunk_dir=chunks, resume=args.resume)
-    paths = write_baseline(result, args.out)
-    from .executor import clear_chunks
-
-    clear_chunks(chunks)
+    chunks = out / "chunks"
+    t0 = time.perf_counter()
+    try:
+        with ex.OutputLock(out, notice, what=f"--out {out}"):
+            table = scan(problem, spec.id, progress=bar, workers=workers, scheduler=args.scheduler,
+                         chunk_dir=chunks, resume=args.resume, chunk_size=args.chunk_size, notice=notice)
+            dt = time.perf_counter() - t0
+            # the evaluated grid first: whatever happens to the fronts, it is kept
+            paths = [write_parquet(table, out / "grid.parquet")]
+            front = grid_front(table)
+            if len(front):
+                ws = weighted_sum_front(table, spec.param_names, problem.w_step)
+            else:  # no stable design: empty fronts, a stated result
+                ws = pd.DataFrame(columns=["w", *spec.param_names, "transparency_cost", "vector_margin",
+                                           "cost_normalised", "margin_normalised"])
+            paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
+            ex.clear_chunks(chunks)
+    except ex.ScanInterrupted as exc:
+        if bar is not None:
+            bar.abort()
+        notice(str(exc))
+        return 130
+    except KeyboardInterrupt:
+        notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
+        return 130
+    except (ex.OutputLocked, ex.ResumeError) as exc:
+        raise UsageError(str(exc)) from None
+    except ex.SchedulerError as exc:
+        notice(str(exc))
+        return 1
+    n_stable = int(table["stable"].sum())
     if not args.quiet:
-        fr = result.front_grid
-        print(
-            f"{spec.id}: {len(result.grid)} grid points, {int(result.grid['stable'].sum())} stable, "
-            f"{len(fr)} on the grid front (rho {fr['vector_margin'].min():.4f}..{fr['vector_margin'].max():.4f}), "
-            f"{result.scan_time_s:.1f} s",
-            file=sys.stderr,
-        )
+        rho = (f" (rho {front['vector_margin'].min():.4f}..{front['vector_margin'].max():.4f})" if len(front) else "")
+        print(f"{spec.id}: {len(table)} grid points, {n_stable} stable, {len(front)} on the grid front{rho}, "
+              f"{dt:.1f} s", file=sys.stderr)
     for p in paths:
         print(p)
+    if not len(front):
+        notice(f"{spec.id}: no stable design among the {len(table)} grid points: the fronts are empty "
+               f"({out / 'grid.parquet'} holds the evaluated grid)")
+        return 1
     return 0
+
+
+def _scan_out_dir(path: str) -> Path:
+    """``scan --out``, checked before any computation (exit 2 with one line)."""
+    try:
+        from .files import check_output_dir
+    except ImportError:  # until fix-valid's files.check_output_dir (interface I5) is merged
+        def check_output_dir(path, field="--out"):
+            p = Path(path)
+            if not str(path).strip():
+                raise ValueError(f"{field}: empty path")
+            if p.exists() and not p.is_dir():
+                raise ValueError(f"{field}: {path} exists and is not a directory")
+            if (p / "chunks").exists() and not (p / "chunks").is_dir():
+                raise ValueError(f"{field}: {p / 'chunks'} exists and is not a directory")
+            return p
+
+    try:
+        return check_output_dir(path, field="--out")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_run(args) -> int:
@@ -342,9 +419,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem")
     s.add_argument("--structure", required=True)
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
-    s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on")
-    s.add_argument("--resume", action="store_true", help="reuse the finished chunks of an interrupted scan in OUT/chunks")
+    s.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (default 1; at most the available cores unless --allow-oversubscribe)")
+    s.add_argument("--allow-oversubscribe", action="store_true", help="run --workers N even when N exceeds the cores")
+    s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on (tcp://HOST:PORT)")
+    s.add_argument("--resume", action="store_true",
+                   help="reuse the finished chunks of an interrupted scan in OUT/chunks (without it: start afresh)")
+    s.add_argument("--chunk-size", type=int, default=50_000, help="designs per chunk (default 50000)")
     _worst_case_argument(s)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_scan)

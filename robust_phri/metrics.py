@@ -140,8 +140,23 @@ def transparency_cost(z_c_abs: np.ndarray, p_abs: np.ndarray, settings: Transpar
         Σ_k W_k log_base(|Z_c| / (|P| Z_ref)) [-].
     """
     w = settings.weights()
-    offset = np.log(p_abs * settings.z_ref) @ w  # the θ-independent part, once
-    return (np.log(z_c_abs) @ w - offset) / math.log(settings.log_base)
+    offset = _weighted_log_sum(p_abs * settings.z_ref, w)  # the θ-independent part, once
+    return (_weighted_log_sum(z_c_abs, w) - offset) / math.log(settings.log_base)
+
+
+def _weighted_log_sum(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Σ_k w_k ln x[..., k], summed in the order k = 0, 1, … [-].
+
+    Not ``np.log(x) @ w``: BLAS splits a matrix product across its threads,
+    and the rounding of the sum then depends on the thread count (C differed
+    by 1.4e-14 between OPENBLAS_NUM_THREADS=1 and 2).  The fixed order makes
+    C bit-identical however many threads BLAS or numba use, locally or on Dask.
+    """
+    lx = np.log(x)
+    acc = lx[..., 0] * w[0]
+    for k in range(1, w.shape[0]):  # over the few cost frequencies, vectorised over designs
+        acc += lx[..., k] * w[k]
+    return acc
 
 
 def zonotope_distance(center, generators) -> np.ndarray:
@@ -401,10 +416,10 @@ class DesignEvaluator:
             # the weights and the θ-independent offset, once (same operations
             # as :func:`transparency_cost`, so the same numbers)
             w = self.transparency.weights()
-            self._cost_terms = (w, np.log(self.p_cost_abs * self.transparency.z_ref) @ w,
+            self._cost_terms = (w, _weighted_log_sum(self.p_cost_abs * self.transparency.z_ref, w),
                                 math.log(self.transparency.log_base))
         w, offset, ln_base = self._cost_terms
-        return (np.log(z_abs) @ w - offset) / ln_base
+        return (_weighted_log_sum(z_abs, w) - offset) / ln_base
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
         """Stability, ρ and C of every parameter set.

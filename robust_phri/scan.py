@@ -10,6 +10,10 @@ Columns of a scan table (one row per grid point)
     Parameter values, in the structure's units.
 stable : bool
     Closed-loop stable at every corner of the problem's stability scenarios.
+stable_<scenario> : bool
+    One column per stability scenario (e.g. ``stable_S1``,
+    ``stable_contact``), right after ``stable``: stable at every corner of
+    that scenario (in box mode: over its whole box).  ``stable`` is their AND.
 vector_margin : float
     Conservative ρ [-]; NaN where not stable.
 transparency_cost : float
@@ -17,6 +21,11 @@ transparency_cost : float
 marginal : bool
     The stability test could not decide even on its dense grid (the design
     is on or next to the stability boundary); such rows are not stable.
+
+A scan's output does not depend on how it ran: serially, in ``workers``
+local processes or on a Dask cluster, with any BLAS or numba thread count,
+resumed or not, its table is the same bit for bit (the reductions over
+frequencies run in a fixed order, see :func:`robust_phri.metrics.transparency_cost`).
 """
 
 from __future__ import annotations
@@ -32,9 +41,17 @@ from .metrics import DesignEvaluator, FrequencyGrid
 from .problem import Problem, ProblemError, StructureSpec
 from .stability import d_decomposition
 
-__all__ = ["Evaluation", "evaluate", "evaluate_table", "parameter_grid", "scan", "SCAN_COLUMNS"]
+__all__ = ["Evaluation", "evaluate", "evaluate_table", "parameter_grid", "scan", "scan_columns", "SCAN_COLUMNS"]
 
+#: Metric columns of every scan table (besides the ``stable_<scenario>`` ones, see :func:`scan_columns`).
 SCAN_COLUMNS = ("stable", "vector_margin", "transparency_cost", "marginal")
+
+
+def scan_columns(result: Mapping[str, np.ndarray]) -> list[str]:
+    """Metric columns of a scan table from an evaluator's result: :data:`SCAN_COLUMNS`
+    with every per-scenario ``stable_<scenario>`` verdict right after ``stable``."""
+    per_scenario = [k for k in result if k.startswith("stable_")]
+    return ["stable", *per_scenario, *SCAN_COLUMNS[1:]]
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -145,7 +162,7 @@ def evaluate_table(problem: Problem, structure: str, theta, cutoff: bool = False
     ev = problem.evaluator(structure)
     r = ev.evaluate(theta)
     out = pd.DataFrame(theta, columns=list(spec.param_names))
-    for k in SCAN_COLUMNS:
+    for k in scan_columns(r):
         out[k] = r[k]
     if cutoff:
         out["cutoff_hz"] = ev.cutoff_hz(theta, problem.selection_stiffness)
@@ -172,13 +189,15 @@ def scan(
     scheduler: str | None = None,
     chunk_dir=None,
     resume: bool = False,
+    notice: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
     """Evaluate the structure's whole parameter grid.
 
     The grid is evaluated in chunks of ``chunk_size`` rows (memory stays
     flat whatever the grid size); chunks are independent tasks, run here,
-    in ``workers`` local processes or on a Dask cluster, and gathered in
-    order, so the table is the same whichever way it ran.
+    in ``workers`` local processes or on a Dask cluster (each receives the
+    problem value, data files already read), and gathered in order, so the
+    table is the same whichever way it ran.
 
     Parameters
     ----------
@@ -190,37 +209,51 @@ def scan(
     progress : callable, optional
         Called as ``progress(done, total)`` after each chunk.
     workers : int
-        Local worker processes.
+        Local worker processes (>= 1).
     scheduler : str, optional
         Address of a Dask scheduler (``robust_phri[dask]`` extra).
     chunk_dir : path, optional
-        Keep finished chunks there (see :mod:`robust_phri.executor`).
+        Keep finished chunks there, locked while the scan runs (see
+        :mod:`robust_phri.executor`).
     resume : bool
-        Reuse the chunks already in ``chunk_dir``.
+        Reuse the chunks of this same scan already in ``chunk_dir``.
+    notice : callable, optional
+        Called with one-line notices (a torn chunk recomputed, a stale lock
+        taken over); default a :class:`robust_phri.executor.ChunkNotice` warning.
 
     Returns
     -------
     DataFrame
-        Parameters and :data:`SCAN_COLUMNS`, one row per grid point.
+        Parameters and the metric columns (:func:`scan_columns`), one row per grid point.
+
+    Raises
+    ------
+    robust_phri.executor.ScanInterrupted
+        On Ctrl-C (a KeyboardInterrupt); the finished chunks stay in ``chunk_dir``.
+    robust_phri.executor.OutputLocked
+        Another live process scans into ``chunk_dir``.
+    robust_phri.executor.ResumeError
+        ``resume`` and ``chunk_dir`` holds another scan's chunks or an unreadable ``scan.json``.
     """
-    from .executor import chunk_ranges, problem_fingerprint, run_chunks
+    from .executor import chunk_ranges, fingerprint_parts, run_chunks
 
     spec = problem.structure(structure)
     theta = parameter_grid(spec)
-    raw = dict(problem.raw)
-    if not raw:
-        raise ProblemError(f"scan: problem {problem.name!r} has no source dict (make it with load_problem or parse_problem)")
     ranges = chunk_ranges(theta.shape[0], chunk_size)
     parts = run_chunks(
-        raw, problem.path or problem.name, spec.id, ranges,
+        problem, spec.id, ranges,
         workers=workers, scheduler=scheduler, chunk_dir=chunk_dir, resume=resume,
-        fingerprint=problem_fingerprint(raw, spec.id, chunk_size), progress=progress,
+        fingerprint=fingerprint_parts(problem, spec.id, chunk_size, theta.shape[0]),
+        progress=progress, notice=notice,
     )
     out = pd.DataFrame(theta, columns=list(spec.param_names))
-    for k in SCAN_COLUMNS:
-        out[k] = np.concatenate([p[k] for p in parts]) if parts else np.array([], dtype=float)
-    out["stable"] = out["stable"].astype(bool)
-    out["marginal"] = out["marginal"].astype(bool)
+    if not parts:  # an empty grid: the columns of an evaluation of no design
+        parts = [problem.evaluator(spec.id).evaluate(theta[:0])]
+    for k in scan_columns(parts[0]):
+        out[k] = np.concatenate([p[k] for p in parts])
+    for k in out.columns[len(spec.param_names):]:
+        if k == "marginal" or k.startswith("stable"):
+            out[k] = out[k].astype(bool)
     return out
 
 

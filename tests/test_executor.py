@@ -24,18 +24,31 @@ def serial(problem):
 
 
 def test_chunk_size_does_not_change_the_table(problem, serial):
-    assert_frame_equal(rp.scan(problem, "foac-0.7", chunk_size=137), serial)
+    assert_frame_equal(rp.scan(problem, "foac-0.7", chunk_size=137), serial, check_exact=True)
 
 
 def test_local_processes_equal_serial(problem, serial):
-    assert_frame_equal(rp.scan(problem, "foac-0.7", chunk_size=50, workers=2), serial)
+    assert_frame_equal(rp.scan(problem, "foac-0.7", chunk_size=50, workers=2), serial, check_exact=True)
 
 
-def test_dask_local_cluster_equals_serial(problem, serial):
+def test_dask_local_cluster_equals_serial(problem, serial, tmp_path, monkeypatch):
+    """Bit-identical to the serial scan; a relative plant.frd is the client's file, not the workers' folder's."""
     distributed = pytest.importorskip("dask.distributed")
+    from test_scan_reliability import frd_problem_file, scale_frd
+
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir()
+    frd_problem_file(tmp_path / "a")
+    frd_problem_file(tmp_path / "b")
+    scale_frd(tmp_path / "b" / "aydin2020_reference_frd.csv", 1.2)  # another folder's CSV of the same name
+    monkeypatch.chdir(tmp_path / "a")
+    frd = rp.load_problem("coarse_frd.toml")
+    frd_serial = rp.scan(frd, "ioac", chunk_size=25)
+    monkeypatch.chdir(tmp_path / "b")  # the workers start here
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         table = rp.scan(problem, "foac-0.7", chunk_size=50, scheduler=cluster.scheduler_address)
-    assert_frame_equal(table, serial)
+        frd_table = rp.scan(frd, "ioac", chunk_size=25, scheduler=cluster.scheduler_address)
+    assert_frame_equal(table, serial, check_exact=True)
+    assert_frame_equal(frd_table, frd_serial, check_exact=True)
 
 
 def test_resume_after_interrupt_loses_no_chunk(problem, serial, tmp_path, monkeypatch):
@@ -59,7 +72,7 @@ def test_resume_after_interrupt_loses_no_chunk(problem, serial, tmp_path, monkey
     calls.clear()
     table = rp.scan(problem, "foac-0.7", chunk_size=50, chunk_dir=tmp_path, resume=True)
     assert len(calls) == n_chunks - 3  # only the missing chunks were computed
-    assert_frame_equal(table, serial)
+    assert_frame_equal(table, serial, check_exact=True)
 
 
 def test_resume_refuses_chunks_of_another_scan(problem, tmp_path):
