@@ -214,7 +214,7 @@ def cmd_scan(args) -> int:
             ex.check_scheduler_address(args.scheduler)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-    out = _scan_out_dir(args.out)
+    out = check_output_dir(args.out, field="--out")  # before any computation (exit 2)
     problem = _load(args)
     spec = problem.structure(args.structure)
     workers = args.workers
@@ -265,27 +265,6 @@ def cmd_scan(args) -> int:
                f"({out / 'grid.parquet'} holds the evaluated grid)")
         return 1
     return 0
-
-
-def _scan_out_dir(path: str) -> Path:
-    """``scan --out``, checked before any computation (exit 2 with one line)."""
-    try:
-        from .files import check_output_dir
-    except ImportError:  # until fix-valid's files.check_output_dir (interface I5) is merged
-        def check_output_dir(path, field="--out"):
-            p = Path(path)
-            if not str(path).strip():
-                raise ValueError(f"{field}: empty path")
-            if p.exists() and not p.is_dir():
-                raise ValueError(f"{field}: {path} exists and is not a directory")
-            if (p / "chunks").exists() and not (p / "chunks").is_dir():
-                raise ValueError(f"{field}: {p / 'chunks'} exists and is not a directory")
-            return p
-
-    try:
-        return check_output_dir(path, field="--out")
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
 
 
 def cmd_run(args) -> int:

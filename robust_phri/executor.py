@@ -69,8 +69,10 @@ CHUNK_FORMAT = 2
 #: Parquet metadata key of a chunk's identity.
 _META_KEY = b"robust_phri.chunk"
 #: Problem fields that do not change a scan row (names, texts, report and selection settings).
+#: (``data_files`` holds paths: the data themselves are digested where they are used, e.g. in the plant.)
 _NOT_IN_CHUNKS = frozenset({"name", "title", "source", "path", "raw", "scenario_descriptions", "simulation",
-                            "structures", "selection_stiffness", "w_step", "settings", "defaulted", "trusted"})
+                            "structures", "selection_stiffness", "w_step", "settings", "defaulted", "trusted",
+                            "data_files", "default_rules"})
 
 #: Attributes of data-holding objects that only say where the data came from.
 _LABELS = frozenset({"source", "path"})

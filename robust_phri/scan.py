@@ -10,10 +10,6 @@ Columns of a scan table (one row per grid point)
     Parameter values, in the structure's units.
 stable : bool
     Closed-loop stable at every corner of the problem's stability scenarios.
-stable_<scenario> : bool
-    One column per stability scenario (e.g. ``stable_S1``,
-    ``stable_contact``), right after ``stable``: stable at every corner of
-    that scenario (in box mode: over its whole box).  ``stable`` is their AND.
 vector_margin : float
     Conservative ρ [-]; NaN where not stable.
 transparency_cost : float
@@ -21,6 +17,11 @@ transparency_cost : float
 marginal : bool
     The stability test could not decide even on its dense grid (the design
     is on or next to the stability boundary); such rows are not stable.
+stable_<scenario> : bool
+    One column per stability scenario, in the problem's order (e.g.
+    ``stable_S1``, ``stable_contact``; after ``marginal``): stable at every
+    corner of that scenario (in box mode: over its whole box).  ``stable``
+    is their AND.
 
 A scan's output does not depend on how it ran: serially, in ``workers``
 local processes or on a Dask cluster, with any BLAS or numba thread count,
@@ -48,10 +49,9 @@ SCAN_COLUMNS = ("stable", "vector_margin", "transparency_cost", "marginal")
 
 
 def scan_columns(result: Mapping[str, np.ndarray]) -> list[str]:
-    """Metric columns of a scan table from an evaluator's result: :data:`SCAN_COLUMNS`
-    with every per-scenario ``stable_<scenario>`` verdict right after ``stable``."""
-    per_scenario = [k for k in result if k.startswith("stable_")]
-    return ["stable", *per_scenario, *SCAN_COLUMNS[1:]]
+    """Metric columns of a scan table from an evaluator's result: :data:`SCAN_COLUMNS`, then every
+    per-scenario ``stable_<scenario>`` verdict (after them, so the older columns keep their places)."""
+    return [*SCAN_COLUMNS, *(k for k in result if k.startswith("stable_"))]
 
 ProgressCallback = Callable[[int, int], None]
 

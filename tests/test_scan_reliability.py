@@ -33,7 +33,8 @@ TIMEOUT_S = 180  # bound of every subprocess (never reached when things work)
 def frd_problem_file(folder: Path, m_step: float = 10.0, b_step: float = 50.0) -> Path:
     """problems/aydin2020_frd.toml with a coarse grid, and its CSV, in ``folder``."""
     src = PAPER.parent / "aydin2020_frd.toml"
-    (folder / "aydin2020_reference_frd.csv").write_bytes((PAPER.parent / "aydin2020_reference_frd.csv").read_bytes())
+    for data in ("aydin2020_reference_frd.csv", "aydin2020_published.toml"):
+        (folder / data).write_bytes((PAPER.parent / data).read_bytes())
     text = src.read_text().replace("step = 0.1 }", f"step = {m_step} }}").replace("step = 1.0 }", f"step = {b_step} }}")
     path = folder / "coarse_frd.toml"
     path.write_text(text)
@@ -429,3 +430,23 @@ def test_scan_bit_identical_whatever_the_thread_counts(tmp_path):
     assert_frame_equal(*(pd.read_parquet(o / "grid.parquet") for o in outs), check_exact=True)
     for name in ("grid.parquet", "front_grid.csv", "front_weighted_sum.csv"):
         assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+
+
+# ------------------------------------------------------------ per-scenario verdicts (issue 13 item 3, I1)
+def test_scan_tables_carry_a_stable_column_per_scenario(pb, tmp_path):
+    text = pb.read_text()
+    assert 'scenarios = ["S1"]' in text
+    pb.write_text(text.replace('scenarios = ["S1"]', 'scenarios = ["S1", "S3"]'))
+    out = tmp_path / "out"
+    assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "30"]) == 0
+    grid = pd.read_parquet(out / "grid.parquet")
+    assert list(grid.columns) == ["m_F", "b_F", "stable", "vector_margin", "transparency_cost", "marginal",
+                                  "stable_S1", "stable_S3"]
+    assert grid["stable_S1"].dtype == bool and grid["stable_S3"].dtype == bool
+    np.testing.assert_array_equal(grid["stable"], grid["stable_S1"] & grid["stable_S3"])
+    assert grid["stable_S1"].sum() > grid["stable"].sum() > 0  # S3 (stiff contact) removes designs
+    front = pd.read_csv(out / "front_grid.csv")
+    assert {"stable_S1", "stable_S3"} <= set(front.columns) and front["stable_S3"].all()
+    problem = rp.load_problem(pb)
+    table = rp.evaluate_table(problem, "ioac", grid[["m_F", "b_F"]].to_numpy())
+    assert_frame_equal(table, grid, check_exact=True)
