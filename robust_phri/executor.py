@@ -78,6 +78,8 @@ _NOT_IN_CHUNKS = frozenset({"name", "title", "source", "path", "raw", "scenario_
 _LABELS = frozenset({"source", "path"})
 
 _CACHE: dict = {}
+#: Folders this process holds an OutputLock on (a folder inside one needs no lock of its own).
+_HELD: set = set()
 
 
 class ChunkNotice(UserWarning):
@@ -348,6 +350,7 @@ class OutputLock:
             os.pwrite(fd, (json.dumps(self._me()) + "\n").encode(), 0)
             os.fsync(fd)
             self._fd = fd
+            _HELD.add(self.folder.resolve())
             return
         raise OutputLocked(f"{self.what}: cannot lock {self.path} (it keeps changing)")  # pragma: no cover
 
@@ -370,6 +373,7 @@ class OutputLock:
     def release(self) -> None:
         if self._fd is None:
             return
+        _HELD.discard(self.folder.resolve())
         try:
             self.path.unlink(missing_ok=True)  # while still holding it: a waiter re-checks the inode
         finally:
@@ -441,7 +445,7 @@ def _prepare_chunk_dir(cdir: Path, meta: dict, resume: bool, ranges, notice) -> 
     """Results of the reusable chunks in ``cdir`` (all None unless resuming); stamps ``scan.json``."""
     results: list[dict | None] = [None] * len(ranges)
     stamp = cdir / "scan.json"
-    if resume and stamp.exists():
+    if resume and stamp.exists():  # without it (deleted) every chunk is judged by its own fingerprint
         try:
             old = json.loads(stamp.read_text())
             if not isinstance(old, dict):
@@ -455,6 +459,7 @@ def _prepare_chunk_dir(cdir: Path, meta: dict, resume: bool, ranges, notice) -> 
             changed = [k for k, v in meta["parts"].items() if old_parts.get(k) != v] or ["fingerprint"]
             raise ResumeError(f"--resume: {cdir} holds chunks of another scan ({', '.join(changed)} "
                               "differ); rerun without --resume to start afresh")
+    if resume:
         for k, (a, b) in enumerate(ranges):
             p = _chunk_path(cdir, k)
             if p.exists():
@@ -525,7 +530,9 @@ def run_chunks(
         fingerprint = fingerprint_parts(problem, structure, (ranges[0][1] - ranges[0][0]) if ranges else 1, total)
     fp = hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()[:16]
     cdir = Path(chunk_dir) if chunk_dir is not None else None
-    lock = OutputLock(cdir, notice) if cdir is not None else None
+    # a chunk folder inside a folder this process has locked (scan --out) is covered by that lock
+    covered = cdir is not None and any(d in _HELD for d in (cdir.resolve(), *cdir.resolve().parents))
+    lock = OutputLock(cdir, notice) if cdir is not None and not covered else None
     if lock is not None:
         lock.acquire()
     try:
@@ -617,7 +624,26 @@ def clear_chunks(chunk_dir: str | Path) -> None:
     for p in cdir.glob("chunk_*.parquet"):
         p.unlink()
     (cdir / "scan.json").unlink(missing_ok=True)
+    _remove_stale_lock(cdir)
     try:
         os.rmdir(cdir)
     except OSError:
         pass
+
+
+def _remove_stale_lock(folder: Path) -> None:
+    """Delete the lock file a killed process left in ``folder`` (none is removed that a live process holds)."""
+    path = folder / LOCK_NAME
+    if fcntl is None or folder.resolve() in _HELD or not path.exists():
+        return
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

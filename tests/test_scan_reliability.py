@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import os
@@ -85,29 +86,38 @@ def partial_scan(problem, structure, chunk_dir, n_chunks, chunk_size):
 
 
 # ------------------------------------------------------------ lock
-def test_second_writer_is_refused_naming_the_holder(pb, tmp_path, capsys):
-    out = tmp_path / "out"
-    out.mkdir()
-    # another process holding the lock as OutputLock does (flock + holder record), without importing robust_phri
+@contextlib.contextmanager
+def lock_held_elsewhere(folder: Path):
+    """Another process holding ``folder``'s lock as OutputLock does (flock + holder record); yields its pid.
+
+    It does not import robust_phri (fast to start).
+    """
+    folder.mkdir(parents=True, exist_ok=True)
     holder = subprocess.Popen(
         [sys.executable, "-c", "import fcntl, json, os, socket, sys; "
-         f"fd = os.open({str(out / executor.LOCK_NAME)!r}, os.O_RDWR | os.O_CREAT); fcntl.flock(fd, fcntl.LOCK_EX); "
+         f"fd = os.open({str(folder / executor.LOCK_NAME)!r}, os.O_RDWR | os.O_CREAT); fcntl.flock(fd, fcntl.LOCK_EX); "
          "os.write(fd, json.dumps({'pid': os.getpid(), 'host': socket.gethostname(), "
          "'started': '2026-12-16T16:00:00+00:00'}).encode()); print('locked', flush=True); sys.stdin.read()"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "locked"
-        assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 2
-        line = one_line(capsys.readouterr().err)
-        assert f"pid {holder.pid} on {socket.gethostname()} since 2026-12-16T16:00:00+00:00" in line, line
-        assert "in use by another scan" in line
-        assert not (out / "grid.parquet").exists()
+        yield holder.pid
     finally:
         holder.stdin.close()
         holder.wait(TIMEOUT_S)
+
+
+def test_second_writer_is_refused_naming_the_holder(pb, tmp_path, capsys):
+    out = tmp_path / "out"
+    with lock_held_elsewhere(out) as pid:
+        assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 2
+        line = one_line(capsys.readouterr().err)
+        assert f"pid {pid} on {socket.gethostname()} since 2026-12-16T16:00:00+00:00" in line, line
+        assert "in use by another scan" in line
+        assert not (out / "grid.parquet").exists()
     # the holder is gone (its record stays): the scan takes the lock over and runs
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 0
-    assert f"taking over the stale lock of pid {holder.pid}" in one_line(capsys.readouterr().err)
+    assert f"taking over the stale lock of pid {pid}" in one_line(capsys.readouterr().err)
     assert not (out / executor.LOCK_NAME).exists()
 
 
@@ -135,8 +145,8 @@ def test_lock_of_another_host_is_refused(pb, tmp_path, capsys):
 
 def test_api_scan_locks_its_chunk_dir(tmp_path):
     problem = rp.load_problem(coarse_problem_file(tmp_path))
-    with executor.OutputLock(tmp_path / "chunks"):
-        with pytest.raises(executor.OutputLocked, match=f"pid {os.getpid()} on "):
+    with lock_held_elsewhere(tmp_path / "chunks") as pid:
+        with pytest.raises(executor.OutputLocked, match=f"pid {pid} on "):
             rp.scan(problem, "ioac", chunk_dir=tmp_path / "chunks")
 
 
@@ -450,3 +460,18 @@ def test_scan_tables_carry_a_stable_column_per_scenario(pb, tmp_path):
     problem = rp.load_problem(pb)
     table = rp.evaluate_table(problem, "ioac", grid[["m_F", "b_F"]].to_numpy())
     assert_frame_equal(table, grid, check_exact=True)
+
+
+def test_resume_without_scan_json_reuses_the_fingerprinted_chunks(pb, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    problem = rp.load_problem(pb)
+    partial_scan(problem, "ioac", out / "chunks", 3, 20)
+    (out / "chunks" / "scan.json").unlink()
+    (out / "chunks" / executor.LOCK_NAME).write_text("{}")  # as a killed API scan leaves it
+    calls, real = [], executor.evaluate_chunk
+    monkeypatch.setattr(executor, "evaluate_chunk", lambda *a: calls.append(a) or real(*a))
+    argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "20", "--resume"]
+    assert main(argv) == 0
+    assert len(calls) == 5 - 3 and capsys.readouterr().err == ""
+    assert_frame_equal(pd.read_parquet(out / "grid.parquet"), rp.scan(problem, "ioac"), check_exact=True)
+    assert not (out / "chunks").exists()
