@@ -64,6 +64,8 @@ def _design_params(problem, structure: str, items: list[str]) -> dict[str, float
 
 def _parse_levels(text: str) -> list[float]:
     """``--levels``: comma-separated robustness levels, each finite and > 0 [-]."""
+    if not text.strip():
+        raise UsageError("--levels: no level given (expected comma-separated numbers, e.g. 0.6,0.5)")
     levels = []
     for item in text.split(","):
         try:
@@ -206,7 +208,7 @@ def cmd_compare(args) -> int:
 def cmd_select(args) -> int:
     import pandas as pd
 
-    from .selection import add_cutoff, select_design
+    from .selection import add_cutoff, add_stability, select_design
 
     try:
         front = pd.read_csv(args.front)
@@ -215,10 +217,26 @@ def cmd_select(args) -> int:
     missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
     if missing:
         raise UsageError(f"{args.front}: missing column {missing[0]!r}")
+    for col in ("transparency_cost", "vector_margin"):
+        # text in a numeric column is bad input, not "infeasible" (an empty cell is a failed level: NaN)
+        num = pd.to_numeric(front[col], errors="coerce")
+        bad = num.isna() & front[col].notna()
+        if bad.any():
+            raise UsageError(f"{args.front}: column {col!r}: not a number: {front[col][bad].iloc[0]!r}")
+        front[col] = num.astype(float)
+    from .selection import _bool_column
+
+    for col in [c for c in front.columns if c == "stable" or str(c).startswith("stable_")]:
+        try:
+            front[col] = _bool_column(front, col)
+        except ValueError as exc:
+            raise UsageError(f"{args.front}: {exc}") from None
     for name in ("rho_min", "cost_max", "cutoff_min_hz", "stiffness"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
             raise UsageError(f"--{name.replace('_', '-')}: must be finite, got {v!r}")
+    if args.rho_min is not None and args.rho_min < 0:
+        raise UsageError(f"--rho-min: must be >= 0, got {args.rho_min!r}")
     if args.stiffness is not None and not args.stiffness > 0:
         raise UsageError(f"--stiffness: must be > 0 N/m, got {args.stiffness!r}")
     problem = load_problem(args.problem) if args.problem else None
@@ -236,6 +254,9 @@ def cmd_select(args) -> int:
     objective = "minimize_cost" if args.minimize else "maximize_margin"
     rows, failed = [], []
     for sid, fr in groups:
+        if problem is not None and sid and all(n in fr for n in problem.structure(sid).param_names):
+            # each stability scenario's verdict, beside the overall one
+            fr = add_stability(fr, problem, sid)
         if problem is not None and need_cutoff:
             if not sid:
                 raise UsageError(f"{args.front}: no structure column; name the structure with --structure")
@@ -245,8 +266,9 @@ def cmd_select(args) -> int:
                 raise UsageError(f"{args.front}: missing parameter column {miss[0]!r} of structure {sid!r}")
             k = args.stiffness if args.stiffness is not None else problem.selection_stiffness
             fr = add_cutoff(fr, problem, sid, k)
+        k = args.stiffness if args.stiffness is not None else (problem.selection_stiffness if problem else None)
         sel = select_design(fr, cost_max=args.cost_max, rho_min=args.rho_min, cutoff_min_hz=args.cutoff_min_hz,
-                            objective=objective)
+                            objective=objective, stiffness=k)
         if sel.ok:
             d = sel.design.to_dict()
             d = {"structure": sid or d.get("structure", ""), **{k: v for k, v in d.items() if k != "structure"}}
@@ -288,14 +310,25 @@ def cmd_simulate(args) -> int:
 def cmd_front(args) -> int:
     from .files import write_csv
 
+    if args.n_levels is not None and not args.n_levels > 0:
+        raise UsageError(f"--n-levels: must be a positive integer, got {args.n_levels}")
+    if args.rho_min is not None and not (math.isfinite(args.rho_min) and args.rho_min > 0):
+        raise UsageError(f"--rho-min: must be finite and > 0, got {args.rho_min!r}")
+    if args.method != "epsilon":
+        given = [o for o, v in (("--levels", args.levels), ("--n-levels", args.n_levels), ("--rho-min", args.rho_min))
+                 if v is not None]
+        if given:
+            raise UsageError(f"{given[0]}: applies to --method epsilon only (the {args.method} front is every "
+                             "non-dominated design of the grid scan)")
+    levels = _parse_levels(args.levels) if args.levels is not None else None
     problem = _load(args)
     spec = problem.structure(args.structure)
     bar = None if args.quiet else ProgressBar(f"front {spec.id}")
     if args.method == "epsilon":
         from .epsilon import epsilon_front
 
-        levels = _parse_levels(args.levels) if args.levels else None
-        front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels, rho_min=args.rho_min, progress=bar)
+        front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels or 100, rho_min=args.rho_min,
+                              progress=bar)
     else:
         from .study import baseline
 
@@ -304,8 +337,16 @@ def cmd_front(args) -> int:
     write_csv(front, args.out)
     print(args.out)
     failed = front[~front["status"].isin(["optimal", "refined"])] if "status" in front else front.iloc[:0]
+    rho_max = front.attrs.get("rho_max")
     for row in failed.itertuples():
-        print(f"robust-phri: front: level epsilon={row.epsilon:.6g} {row.status}", file=sys.stderr)
+        if row.status == "unreachable":
+            print(f"robust-phri: front: level epsilon={row.epsilon:.6g} unreachable: above the largest rho of "
+                  f"{spec.id}, {rho_max:.6g} (its most robust design); not solved", file=sys.stderr)
+        else:
+            print(f"robust-phri: front: level epsilon={row.epsilon:.6g} {row.status}", file=sys.stderr)
+    note = front.attrs.get("coverage")
+    if note:
+        print(f"robust-phri: front: {note}", file=sys.stderr)
     return 1 if len(failed) else 0
 
 
@@ -354,9 +395,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--structure", required=True)
     s.add_argument("--method", choices=["epsilon", "grid", "weighted-sum"], default="epsilon")
     s.add_argument("--out", required=True, help="output CSV")
-    s.add_argument("--n-levels", type=int, default=100, help="number of epsilon levels (default 100)")
+    s.add_argument("--n-levels", type=int, default=None, help="number of epsilon levels (default 100)")
     s.add_argument("--levels", help="comma-separated epsilon levels instead of --n-levels")
-    s.add_argument("--rho-min", type=float, default=None, help="lowest epsilon level")
+    s.add_argument("--rho-min", type=float, default=None,
+                   help="lowest epsilon level (default: the low end of the grid front, estimated)")
     _worst_case_argument(s)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_front)

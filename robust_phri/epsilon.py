@@ -139,6 +139,16 @@ ProgressCallback = Callable[[int, int], None]
 #: subproblem solution (Clarabel's default feasibility tolerance is 1e-8) [-].
 FEAS_TOL = 1e-7
 
+#: Smallest |1 + L| required on the constraint grid at a stability corner that
+#: is not a robustness corner (e.g. a contact scenario's), while ε ≥ it; below
+#: that level such corners need ε, like the robustness corners [-].  These rows
+#: keep the segment from a stable anchor off −1 at those corners on the
+#: samples (as the ρ rows do at theirs), so that the verified design stays
+#: stable in every stability scenario; the margin only needs to exceed the
+#: linearisation error: 0.02 is well below the contact margins of the optimal
+#: designs of problems/franka_contact.toml (it costs no C there).
+STABILITY_MARGIN = 0.02
+
 #: Relative size of C differences between descents that reach the same local
 #: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
 #: max(1, |C|)); a restart counts as another branch only when it wins by more,
@@ -430,7 +440,8 @@ class EpsilonSolver:
     def __init__(self, problem: Problem, structure_id: str, *, method: str = "auto", tol: float = 1e-6,
                  rho_tol: float = 1e-6, max_iter: int = 200, max_refine: int = 5, stride: int = 4,
                  trust_radius: float = 0.05, screen: float = 1.05, extrapolate: bool = True,
-                 constraint: str = "disc", track: float = 1.25) -> None:
+                 constraint: str = "disc", track: float = 1.25,
+                 stability_margin: float = STABILITY_MARGIN) -> None:
         self.problem = problem
         self.spec: StructureSpec = problem.structure(structure_id)
         self.structure = self.spec.structure
@@ -460,6 +471,21 @@ class EpsilonSolver:
         rob = ev.corners[ev.rob_idx]
         # a corner with Z_eq ≡ 0 has |1 + L| ≡ 1: no constraint for ε ≤ 1
         self.rob = rob[np.any(rob != 0, axis=1)]
+        # the corners of the stability scenarios other than the robustness one
+        # (e.g. contact) that are not robustness corners: constraint rows
+        # |1 + L| ≥ min(stability_margin, ε) after the ρ rows.  The robustness
+        # scenario's own other corners stay with the verification, as before
+        # (its fronts are unchanged); the box mode's stability is its zero
+        # exclusion, verified.
+        others = tuple(n for n in problem.stability_scenarios if n != problem.robustness.scenario)
+        stab = problem.stability_corners(others) if others and not self.box else np.empty((0, 3))
+        stab = stab[np.any(stab != 0, axis=1)]
+        self.stab_rows = stab[~(stab[:, None, :] == self.rob[None, :, :]).all(axis=2).any(axis=1)]
+        self.n_rob = self.rob.shape[0]
+        self.stability_margin = float(stability_margin)
+        #: per constraint row, the factor κ of the scaled ratio κ|1 + L| ≥ ε (1 on the ρ rows)
+        self._kappa = np.ones(self.n_rob + self.stab_rows.shape[0])
+        self._stab_req = self.stability_margin  # |1 + L| required at those rows at the current level
         self.omega_dense = ev.omega
         self._log_omega_dense = np.log(ev.omega)
         # the evaluator refines ρ on a grid refine_factor times denser (its
@@ -506,8 +532,32 @@ class EpsilonSolver:
         if self.box:
             a0, a = box_terms(self.problem.plant(s), s, self.ev.robustness_box)
             return np.vstack([a0[None, :], a])
-        c = self.rob
+        c = np.vstack([self.rob, self.stab_rows]) if self.stab_rows.size else self.rob
         return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
+
+    def _fit_stability_rows(self, r: np.ndarray, epsilon: float) -> np.ndarray:
+        """Lower the stability rows' requirement to what the current iterate has, when it has less.
+
+        ``r``: :meth:`ratio` at the iterate (rescaled in place and returned).
+        The iterate (a stable anchor, or reached from one inside the convex
+        set) keeps its contact margin; without this its shortfall at a
+        stability row would lower ε of the ρ rows too (``_iterate`` never asks
+        more than the anchor has), and the level would slide.
+        """
+        if not self.stab_rows.size or self.box:
+            return r
+        m = float(r[self.n_rob :].min(initial=np.inf))
+        if 0.0 < m < epsilon:
+            f = m / epsilon
+            self._kappa[self.n_rob :] /= f
+            self._stab_req *= f
+            r[self.n_rob :] /= f
+        return r
+
+    def set_level(self, epsilon: float) -> None:
+        """Scale the stability rows for level ``epsilon``: κ|1 + L| ≥ ε ⇔ |1 + L| ≥ min(stability_margin, ε)."""
+        self._stab_req = min(self.stability_margin, float(epsilon))
+        self._kappa[self.n_rob :] = max(1.0, float(epsilon) / self.stability_margin)
 
     def costs(self, theta) -> np.ndarray:
         """True C of designs ``theta`` (n_sets, n_params) [-], exactly as the evaluator computes it."""
@@ -568,14 +618,21 @@ class EpsilonSolver:
         return self.structure.impedance(1j * self.omega_con, theta)
 
     def ratio(self, theta) -> np.ndarray:
-        """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con)."""
+        """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con).
+
+        The stability rows (after the ρ rows) are scaled by κ (:meth:`set_level`),
+        so that every row's constraint reads ratio ≥ ε.
+        """
         z = self._z_con(theta)
         if self.box:
             return self._box_ratio(z, self.g_con)[None, :]
-        return np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
+        r = np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
+        if self.stab_rows.size:
+            r[self.n_rob :] *= self._kappa[self.n_rob :, None]
+        return r
 
     def dense_ratio(self, theta) -> np.ndarray:
-        """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega)."""
+        """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega) (stability rows unscaled)."""
         theta = np.asarray(theta, dtype=float)
         if self._dense_basis is not None:
             b = self._dense_basis
@@ -587,11 +644,11 @@ class EpsilonSolver:
         return np.abs(1.0 + self.g_dense / z[None, :])
 
     def _ratio_at(self, omega: np.ndarray, theta) -> np.ndarray:
-        """|1 + L| (corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
+        """|1 + L| (ρ corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
         z = self.structure.impedance(1j * omega, theta)
         if self.box:
             return self._box_ratio(z, self._g(1j * omega))[None, :]
-        return np.abs(1.0 + self._g(1j * omega) / z[None, :])
+        return np.abs(1.0 + self._g(1j * omega)[: self.n_rob] / z[None, :])
 
     # --------------------------------------------------------- box worst case
     @staticmethod
@@ -625,24 +682,43 @@ class EpsilonSolver:
         For each such minimum the sample, its two neighbours and the vertex of
         the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
         Each corner's global minimum is always included (the evaluator
-        refines ρ there); with ``epsilon = inf`` only those.
+        refines ρ there); with ``epsilon = inf`` only those.  The stability
+        rows are treated alike, unscaled (|1 + L| below ``epsilon``): the
+        samples must follow the minima where a contact loop could cross −1
+        between them, not only those near its requirement.
+        """
+        return self._offending(np.asarray(theta, dtype=float), float(epsilon), None, True)
+
+    def _offending(self, theta, epsilon: float, rows, always: bool) -> np.ndarray:
+        """:meth:`offending_frequencies` of constraint rows ``rows`` (None: all) [rad/s].
+
+        ``always``: each row's global minimum too (the compiled pass always
+        includes it, so rows without a minimum below ``epsilon`` must not be
+        passed with ``always=False``).
         """
         w = self.omega_dense
         # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
         if self._omega_fine is not None and self._dense_basis is not None and not self.box:
             g_f, basis_f = self._fine_terms()
+            g_d = self.g_dense
+            if rows is not None:
+                g_d, g_f = np.ascontiguousarray(g_d[rows]), np.ascontiguousarray(g_f[rows])
             b = self._dense_basis
-            near, vertex = affine_offending(np.asarray(theta, dtype=float), b.phi0, b.phi, self.g_dense,
+            near, vertex = affine_offending(theta, b.phi0, b.phi, g_d,
                                             basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
             return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
         y = self.dense_ratio(theta) ** 2
+        row_id = np.arange(y.shape[0])
+        if rows is not None:
+            y, row_id = y[rows], row_id[rows]
         idx = np.zeros_like(y, dtype=bool) if np.isinf(epsilon) else _local_minima(y, epsilon**2)
-        # each corner's smallest sample always: the evaluator refines ρ around
-        # it, where a dip between samples can be far deeper than the samples
-        idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
-        rows, cols = np.nonzero(idx)
+        if always:
+            # each corner's smallest sample always: the evaluator refines ρ around
+            # it, where a dip between samples can be far deeper than the samples
+            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
+        rows_i, cols = np.nonzero(idx)
         inner = (cols > 0) & (cols < w.size - 1)
-        r, c = rows[inner], cols[inner]
+        r, c = rows_i[inner], cols[inner]
         y0, y1, y2 = y[r, c - 1], y[r, c], y[r, c + 1]
         curv = y0 - 2 * y1 + y2
         lw = self._log_omega_dense
@@ -658,7 +734,7 @@ class EpsilonSolver:
             # rarely short when verified
             wf = self._omega_fine
             J = np.clip(c[:, None] * q + np.arange(-q, q + 1)[None, :], 0, wf.size - 1)
-            yf = self._fine_ratio2(theta, r[:, None], J)
+            yf = self._fine_ratio2(theta, row_id[r][:, None], J)
             j = J[np.arange(J.shape[0]), np.argmin(yf, axis=1)]
             vertex = wf[np.clip(np.concatenate([j - 1, j, j + 1]), 0, wf.size - 1)]
         else:
@@ -752,6 +828,8 @@ class EpsilonSolver:
             active = np.ones(g_anchor.shape, dtype=bool)
         ci, fi = np.nonzero(active)
         g = g_anchor[ci, fi]
+        # each row's own level: ε on the ρ rows, ε/κ on the stability rows
+        eps_row = epsilon / self._kappa[ci] if self.stab_rows.size else epsilon
         u = z0s[fi] + g
         uh = np.conj(u) / np.abs(u)
         w = 1.0 / np.abs(z0s[fi])                                  # row scaling of each cone
@@ -764,8 +842,8 @@ class EpsilonSolver:
             # radius ε|g|/(1−ε²); its supporting half-plane at the point nearest
             # Z_c(θ0) is the largest convex inner approximation: a linear row
             # Re(conj(n)(Z_c − centre)) − radius ≥ 0, n = unit normal
-            centre = -g / (1.0 - epsilon**2)
-            radius = epsilon * np.abs(g) / (1.0 - epsilon**2)
+            centre = -g / (1.0 - eps_row**2)
+            radius = eps_row * np.abs(g) / (1.0 - eps_row**2)
             nrm = z0s[fi] - centre
             nh = np.conj(nrm) / np.abs(nrm)
             lin_b = np.real(nh * (c_s - centre * w)) - radius * w
@@ -792,8 +870,9 @@ class EpsilonSolver:
             cones = [clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * K
         else:
             n_lin = 2 * n_p
-            con_A = np.stack([-lB, -epsilon * B_s.real, -epsilon * B_s.imag], axis=1)
-            con_b = np.stack([lc, epsilon * c_s.real, epsilon * c_s.imag], axis=1)
+            e = eps_row[:, None] if self.stab_rows.size else epsilon
+            con_A = np.stack([-lB, -e * B_s.real, -e * B_s.imag], axis=1)
+            con_b = np.stack([lc, eps_row * c_s.real, eps_row * c_s.imag], axis=1)
             A_theta = np.vstack([box_A, cost_A.reshape(-1, n_p), con_A.reshape(-1, n_p)])
             b = np.concatenate([box_b, cost_b.ravel(), con_b.ravel()])
             cones = [clarabel.NonnegativeConeT(n_lin)] + [clarabel.SecondOrderConeT(3)] * (K + ci.size)
@@ -848,13 +927,14 @@ class EpsilonSolver:
         while True:
             new = self._step(theta, eps_it, lower, upper, active)
             z = cs + Bs @ new
+            e = eps_it / self._kappa[:, None] if self.stab_rows.size else eps_it
             if self.constraint == "disc" and eps_it < 1.0:
-                centre = -self.g_con / (1.0 - eps_it**2)
-                radius = eps_it * np.abs(self.g_con) / (1.0 - eps_it**2)
+                centre = -self.g_con / (1.0 - e**2)
+                radius = e * np.abs(self.g_con) / (1.0 - e**2)
                 nrm = z0[None, :] - centre
                 slack = np.real(np.conj(nrm) / np.abs(nrm) * (z[None, :] - centre)) - radius
             else:
-                slack = np.real(uh * (z[None, :] + g_anchor)) - eps_it * np.abs(z)[None, :]
+                slack = np.real(uh * (z[None, :] + g_anchor)) - e * np.abs(z)[None, :]
             viol = (slack / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
             if not viol.any():
                 return new, self.ratio(new)
@@ -874,14 +954,23 @@ class EpsilonSolver:
             z = c + B @ th
             u = z[None, :] + self._anchor_g(z)
             r = np.abs(u) / np.abs(z)[None, :]
+            kappa = 1.0
+            if self.stab_rows.size:
+                r_plain = r.copy()
+                r[self.n_rob :] *= self._kappa[self.n_rob :, None]
             i, j = np.unravel_index(np.argmin(r), r.shape)
             if r[i, j] >= eps_target:
                 return th, r
             zj, uj = z[j], u[i, j]
             if not abs(uj) > 0:  # 0 on the value set (box): no gradient direction
                 return None
-            # d|u|/dθ = Re(conj(u) B)/|u|, d|z|/dθ = Re(conj(z) B)/|z|
-            grad = (np.real(np.conj(uj) * B[j]) / abs(uj) - r[i, j] * np.real(np.conj(zj) * B[j]) / abs(zj)) / abs(zj)
+            r_ij = r[i, j]
+            if self.stab_rows.size:
+                kappa, r_ij = self._kappa[i], r_plain[i, j]
+            # d|u|/dθ = Re(conj(u) B)/|u|, d|z|/dθ = Re(conj(z) B)/|z| (times κ on a stability row)
+            grad = (np.real(np.conj(uj) * B[j]) / abs(uj) - r_ij * np.real(np.conj(zj) * B[j]) / abs(zj)) / abs(zj)
+            if kappa != 1.0:
+                grad = kappa * grad
             g2 = float(grad @ grad)
             if not g2 > 0:
                 return None
@@ -944,6 +1033,8 @@ class EpsilonSolver:
             z = c + B @ th
             u = z[None, :] + self._anchor_g(z)
             r = np.abs(u) / np.abs(z)[None, :]
+            kap = self._kappa[:, None] if self.stab_rows.size else 1.0
+            r = r * kap if self.stab_rows.size else r
             if float(r.min(initial=np.inf)) >= eps_target:
                 return th, r
             if k == steps:
@@ -953,9 +1044,12 @@ class EpsilonSolver:
             if not ci.size:
                 break
             uk, zk, Bk = u[ci, fj], z[fj], B[fj]
-            # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g
+            kk = self._kappa[ci] if self.stab_rows.size else 1.0
+            # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g (times κ on a stability row)
             grad = (np.real(np.conj(uk)[:, None] * Bk) / np.abs(uk)[:, None]
-                    - (r[ci, fj] / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
+                    - (r[ci, fj] / kk / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
+            if self.stab_rows.size:
+                grad = grad * kk[:, None]
             # aim a little above the target: the step is exact only to first order
             need = eps_target - r[ci, fj] + 1e-9 * eps_target
             # x = (ξ, t), move D ξ: min t s.t. grad D ξ ≥ need, bounds, ‖ξ‖ ≤ t
@@ -1047,7 +1141,7 @@ class EpsilonSolver:
         c_old = self.cost(theta)
         hist = [c_old]
         self._path = [theta]  # accepted iterates, for locating a lost stability
-        r_theta = self.ratio(theta)
+        r_theta = self._fit_stability_rows(self.ratio(theta), epsilon)
         # never ask for more margin than the anchor has on the grid: the anchor
         # must be feasible for the subproblem
         eps_level = min(epsilon, float(r_theta.min(initial=np.inf)))
@@ -1118,7 +1212,7 @@ class EpsilonSolver:
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.add_frequencies(self.offending_frequencies(theta, self.track * eps_it)):
-                r_new = self.ratio(theta)
+                r_new = self._fit_stability_rows(self.ratio(theta), eps_level)
                 if not float(r_new.min(initial=np.inf)) > 0:
                     # a new sample lies in the value set of 1 + L (box mode):
                     # no descent can go on from there; the last iterate stands
@@ -1226,6 +1320,7 @@ class EpsilonSolver:
         ``"abandoned"`` when the descent cannot get below its C (see :meth:`_iterate`)."""
         self._solve_time, self._iters = 0.0, 0
         theta0 = np.asarray(theta0, dtype=float)
+        self.set_level(epsilon)
         if self.omega_con.size == 0:
             self.init_constraint_grid(theta0)
         res = LevelResult(float(epsilon), np.full(self.n_p, np.nan))
@@ -1546,6 +1641,7 @@ def epsilon_front(
             return
         for j in range(i - 1, -1, -1):
             e, old = float(levels[j]), results[j]
+            solver.set_level(e)
             start = None
             for target in (e * (1 + 1e-3), e * (1 + 1e-2)):
                 back = solver._verified_restore(theta, target, steps=12, rho_min=e)
@@ -1569,6 +1665,7 @@ def epsilon_front(
     d_first = 0.0  # first-step decrease of C at the previous level
     for i, eps in enumerate(levels):
         predicted = False
+        solver.set_level(float(eps))
         if predict:
             previous = anchor
             anchor = solver.predict(trace, float(eps), anchor)

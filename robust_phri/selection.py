@@ -3,10 +3,18 @@
 Selection (the paper's Sec. III-F): constraints are applied *after* the
 front is computed, in this fixed order, to every structure alike:
 
-1. ``stable``               rows whose ``stable`` column is False are dropped (if present);
+1. ``stable``               rows whose ``stable_<scenario>`` columns (one per
+                            stability scenario, :func:`add_stability`), then
+                            ``stable`` column, are False are dropped (if present);
 2. ``C <= cost_max``        transparency cost upper bound [-];
-3. ``rho >= rho_min``       vector-margin lower bound [-];
-4. ``omega_c >= cutoff_min_hz`` at the environment stiffness k_e [Hz].
+3. ``rho >= rho_min``       vector-margin lower bound [-], met within
+                            :data:`MARGIN_TOLERANCE` (the ε-front's allowed
+                            shortfall, so a level's row never fails a selection
+                            at the same level);
+4. ``omega_c >= cutoff_min_hz`` at the environment stiffness k_e [Hz]; a design
+                            whose T_disp loop is unstable at k_e has no ω_c
+                            (NaN, ``cutoff_stable`` False, :func:`add_cutoff`)
+                            and is infeasible, named as such.
 
 The first constraint that leaves no row is reported (``Selection.emptied_by``).
 Among the remaining rows the rule is explicit: maximise ``vector_margin``
@@ -32,6 +40,8 @@ from .pareto import hypervolume, nondominated_mask
 
 __all__ = [
     "CONSTRAINT_ORDER",
+    "MARGIN_TOLERANCE",
+    "add_stability",
     "Selection",
     "add_cutoff",
     "select_design",
@@ -48,6 +58,31 @@ __all__ = [
 CONSTRAINT_ORDER = ("stable", "cost_max", "rho_min", "cutoff_min_hz")
 
 COST, RHO = "transparency_cost", "vector_margin"
+
+#: Tolerance on ρ shared by ``front`` and ``select`` [-]: an ε level is met when
+#: the verified ρ ≥ ε − MARGIN_TOLERANCE (the ε-solver's default ``rho_tol``),
+#: and ``select --rho-min r`` keeps the rows with ρ ≥ r − MARGIN_TOLERANCE.
+MARGIN_TOLERANCE = 1e-6
+
+
+def add_stability(front: pd.DataFrame, problem, structure: str) -> pd.DataFrame:
+    """A copy of ``front`` with one ``stable_<scenario>`` column per stability scenario of ``problem``.
+
+    Columns already present are kept; rows with NaN parameters get False.
+    """
+    spec = problem.structure(structure)
+    out = front.copy()
+    names = [n for n in problem.stability_scenarios if f"stable_{n}" not in out]
+    if not names:
+        return out
+    theta = out[list(spec.param_names)].to_numpy(dtype=float)
+    ok = np.all(np.isfinite(theta), axis=1)
+    for n in names:
+        col = np.zeros(len(out), dtype=bool)
+        if ok.any():
+            col[ok] = problem.evaluator(structure, (n,)).evaluate(theta[ok])["stable"]
+        out[f"stable_{n}"] = col
+    return out
 
 
 def add_cutoff(front: pd.DataFrame, problem, structure: str, stiffness: float, column: str = "cutoff_hz") -> pd.DataFrame:
@@ -71,10 +106,32 @@ def add_cutoff(front: pd.DataFrame, problem, structure: str, stiffness: float, c
     theta = out[list(spec.param_names)].to_numpy(dtype=float)
     ok = np.all(np.isfinite(theta), axis=1)
     wc = np.full(len(out), np.nan)
+    closed = np.zeros(len(out), dtype=bool)
     if ok.any():
-        wc[ok] = problem.evaluator(structure).cutoff_hz(theta[ok], float(stiffness))
+        ev = problem.evaluator(structure)
+        closed[ok] = _stable_at_stiffness(ev, theta[ok], float(stiffness))
+        wc[ok] = np.where(closed[ok], ev.cutoff_hz(theta[ok], float(stiffness)), np.nan)
     out[column] = wc
+    # the T_disp loop's verdict at k_e: ω_c of an unstable loop means nothing
+    out[_stable_column(column)] = closed
     return out
+
+
+def _stable_column(cutoff_column: str) -> str:
+    """Name of the T_disp stability column beside a cut-off column (``cutoff_hz`` → ``cutoff_stable``)."""
+    return cutoff_column.replace("_hz", "") + "_stable" if cutoff_column.endswith("_hz") else cutoff_column + "_stable"
+
+
+def _stable_at_stiffness(ev, theta: np.ndarray, k_e: float) -> np.ndarray:
+    """Closed-loop stable with Z_eq = k_e/s (the T_disp loop), per design."""
+    corner = np.array([[0.0, 0.0, k_e]])
+    if hasattr(ev, "stable_at"):
+        return np.asarray(ev.stable_at(theta, corner), dtype=bool)
+    # (before DesignEvaluator.stable_at: an evaluator whose one stability corner is the spring)
+    from .metrics import DesignEvaluator
+
+    one = DesignEvaluator(ev.structure, ev.plant, corner, corner, ev.robustness_grid, ev.transparency)
+    return one.evaluate(theta)["stable"]
 
 
 @dataclass
@@ -110,6 +167,10 @@ class Selection:
         if self.ok:
             return f"{self.rule}: selected C = {self.design[COST]:.4g}, rho = {self.design[RHO]:.4g}"
         steps = ", ".join(f"{c}: {n}" for c, n in self.remaining)
+        if self.emptied_by and self.emptied_by.startswith("closed loop stable"):
+            # ω_c is defined only for a stable T_disp loop: say so, not "cutoff_hz"
+            why = self.emptied_by.replace("closed loop stable", "closed loop unstable", 1)
+            return f"no feasible design: {why} for every remaining design, no omega_c (rows after each constraint: {steps})"
         return f"no feasible design: constraint '{self.emptied_by}' left no design (rows after each constraint: {steps})"
 
 
@@ -121,6 +182,7 @@ def select_design(
     cutoff_min_hz: float | None = None,
     cutoff_column: str = "cutoff_hz",
     objective: str = "maximize_margin",
+    stiffness: float | None = None,
 ) -> Selection:
     """Apply constraints after the fact and pick one design of a front.
 
@@ -137,6 +199,9 @@ def select_design(
         Lower bound on ω_c [Hz] (the column must be computed at the wanted k_e).
     objective : {"maximize_margin", "minimize_cost"}
         Maximise ρ (ties → lower C) or minimise C (ties → higher ρ).
+    stiffness : float, optional
+        k_e of the cut-off column [N/m], named in the reason when the T_disp
+        loop is unstable there.
 
     Returns
     -------
@@ -154,20 +219,24 @@ def select_design(
     rows = front[np.isfinite(front[COST].to_numpy(float)) & np.isfinite(front[RHO].to_numpy(float))]
     remaining: list = []
     emptied = None
-    steps = []
-    if "stable" in rows:
-        steps.append(("stable", rows["stable"].astype(bool).to_numpy()))
+    # each scenario's verdict first (it names the scenario that empties the front), then the overall one
+    names = [c for c in rows.columns if str(c).startswith("stable_")] + (["stable"] if "stable" in rows else [])
+    for name in names:
+        rows = rows[_bool_column(rows, name)]
+        remaining.append((name, len(rows)))
+        if rows.empty and emptied is None:
+            emptied = name
+    stable_col = _stable_column(cutoff_column)
     checks = [
         (cost_max, lambda r: r[COST].to_numpy(float) <= cost_max, f"C <= {cost_max:g}" if cost_max is not None else ""),
-        (rho_min, lambda r: r[RHO].to_numpy(float) >= rho_min, f"rho >= {rho_min:g}" if rho_min is not None else ""),
-        (cutoff_min_hz, lambda r: r[cutoff_column].to_numpy(float) >= cutoff_min_hz,
-         f"cutoff_hz >= {cutoff_min_hz:g}" if cutoff_min_hz is not None else ""),
+        (rho_min, lambda r: r[RHO].to_numpy(float) >= rho_min - MARGIN_TOLERANCE,
+         f"rho >= {rho_min:g}" if rho_min is not None else ""),
     ]
-    for i, (stable_name, mask) in enumerate(steps):
-        rows = rows[mask]
-        remaining.append((stable_name, len(rows)))
-        if rows.empty and emptied is None:
-            emptied = stable_name
+    if cutoff_min_hz is not None and stable_col in rows:
+        k_text = f" at k_e = {stiffness:g} N/m" if stiffness is not None else ""
+        checks.append((cutoff_min_hz, lambda r: _bool_column(r, stable_col), f"closed loop stable{k_text}"))
+    checks.append((cutoff_min_hz, lambda r: r[cutoff_column].to_numpy(float) >= cutoff_min_hz,
+                   f"cutoff_hz >= {cutoff_min_hz:g}" if cutoff_min_hz is not None else ""))
     for bound, test, text in checks:
         if bound is None:
             continue
@@ -182,12 +251,24 @@ def select_design(
     else:
         rule = "minimise C (ties: higher rho)"
         order = rows.sort_values([COST, RHO], ascending=[True, False], kind="stable")
-    cons = [t for b, _, t in checks if b is not None]
+    cons = [t for b, _, t in checks if b is not None and not t.startswith("closed loop")]
     rule = (" and ".join(cons) + ", " if cons else "") + rule
     design = order.iloc[0] if len(order) else None
     if design is None and emptied is None:  # the front itself was empty
         emptied = "front is empty"
     return Selection(design, rows, remaining, emptied, rule)
+
+
+def _bool_column(rows: pd.DataFrame, name: str) -> np.ndarray:
+    """Column ``name`` as bool; a column that is not boolean is a ValueError naming it and its first bad value."""
+    col = rows[name]
+    if col.dtype == bool:
+        return col.to_numpy()
+    text = col.astype(str).str.strip().str.lower()
+    good = text.isin(["true", "false", "1", "0", "1.0", "0.0"])
+    if not good.all():
+        raise ValueError(f"column {name!r}: not a boolean: {col[~good].iloc[0]!r}")
+    return text.isin(["true", "1", "1.0"]).to_numpy()
 
 
 def weight_of_design(weighted_sum: pd.DataFrame, cost: float, margin: float, rtol: float = 1e-9) -> dict:
