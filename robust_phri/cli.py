@@ -318,8 +318,8 @@ def cmd_front(args) -> int:
         given = [o for o, v in (("--levels", args.levels), ("--n-levels", args.n_levels), ("--rho-min", args.rho_min))
                  if v is not None]
         if given:
-            raise UsageError(f"{given[0]}: applies to --method epsilon only (the {args.method} front is every "
-                             "non-dominated design of the grid scan)")
+            raise UsageError(f"{given[0]}: applies to --method epsilon only (the {args.method} front comes from "
+                             "the grid scan and has no levels)")
     levels = _parse_levels(args.levels) if args.levels is not None else None
     problem = _load(args)
     spec = problem.structure(args.structure)
@@ -337,13 +337,14 @@ def cmd_front(args) -> int:
     write_csv(front, args.out)
     print(args.out)
     failed = front[~front["status"].isin(["optimal", "refined"])] if "status" in front else front.iloc[:0]
-    rho_max = front.attrs.get("rho_max")
-    for row in failed.itertuples():
-        if row.status == "unreachable":
-            print(f"robust-phri: front: level epsilon={row.epsilon:.6g} unreachable: above the largest rho of "
-                  f"{spec.id}, {rho_max:.6g} (its most robust design); not solved", file=sys.stderr)
-        else:
-            print(f"robust-phri: front: level epsilon={row.epsilon:.6g} {row.status}", file=sys.stderr)
+    unreachable = failed[failed["status"] == "unreachable"]
+    if len(unreachable):
+        eps = ", ".join(f"{e:.6g}" for e in unreachable["epsilon"])
+        print(f"robust-phri: front: level{'s' if len(unreachable) > 1 else ''} epsilon={eps} unreachable: above "
+              f"the largest rho of {spec.id}, {front.attrs.get('rho_max', float('nan')):.6g} (its most robust "
+              "design); not solved", file=sys.stderr)
+    for row in failed[failed["status"] != "unreachable"].itertuples():
+        print(f"robust-phri: front: level epsilon={row.epsilon:.6g} {row.status}", file=sys.stderr)
     note = front.attrs.get("coverage")
     if note:
         print(f"robust-phri: front: {note}", file=sys.stderr)

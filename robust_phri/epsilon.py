@@ -1483,6 +1483,7 @@ def epsilon_front(
     predict: bool = True,
     early_stop: bool = True,
     rate_age: int = 8,
+    kind: str | None = None,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -1502,9 +1503,12 @@ def epsilon_front(
     n_levels : int
         Number of default levels.
     rho_min : float, optional
-        Lowest default level [-].  Default: the lowest ρ of the front of
-        the coarse start grid, i.e. the ρ of its lowest-C stable design
-        (below it the grid has nothing to compare with).
+        Lowest default level [-].  Default: an estimate of the low end of
+        the grid front, the smallest ρ of the lowest-C stable designs of the
+        coarse start grid and of the 41 × 41 candidate grid (the grid front
+        itself reaches the stability boundary, where ρ → 0; e.g. IOAC of the
+        paper: 0.044, the paper's grid front 0.002, the 15 × 15 start grid
+        alone 0.364).
     start : dict or array_like, optional
         Most robust design to start from (name → value or column order).
     progress : callable, optional
@@ -1545,6 +1549,9 @@ def epsilon_front(
     rate_age : int
         Levels after which a measured rate expires (then a level is again
         confirmed by a second step, which measures it anew).
+    kind : str, optional
+        When given, a ``kind`` column with this value (e.g. ``"front"`` for
+        the requested levels, ``"selection"`` for levels a report adds).
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -1559,7 +1566,11 @@ def epsilon_front(
         (verified C [-]), ``vector_margin`` (verified ρ [-], NaN if
         unstable), ``stable`` (bool), ``iterations`` (convex subproblems
         solved), ``solve_time_s`` (time in the solver [s]), ``status``
-        (see :class:`LevelResult`).
+        (see :class:`LevelResult`; ``"unreachable"``: ε above the most
+        robust design's ρ + ``MARGIN_TOLERANCE``, not solved).  ``attrs``:
+        ``rho_max`` (ρ of the start design) and ``coverage`` (one line: the
+        ρ range covered, where the default low end came from, and where the
+        front stops early and why).
     """
     solver = EpsilonSolver(problem, structure_id, method=method, **options)
     coarse = None
@@ -1574,17 +1585,18 @@ def epsilon_front(
         rho_start = float(r["vector_margin"][0])
         if not r["stable"][0]:
             raise ValueError(f"structure {structure_id!r}: the start design is not stable")
-    if levels is None:
-        if rho_min is None:
-            if coarse is None:
+    low_end = None
+    if levels is None and rho_min is None:
+        if coarse is None:
+            with _outer_thread_count():
                 _, _, coarse = most_robust_design(solver.ev, solver.bounds, zooms=0)
-            ok = coarse["stable"]
-            rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
-        levels = np.linspace(rho_start, rho_min, n_levels)
-    levels = np.sort(np.asarray(levels, dtype=float))[::-1]
+        ok = coarse["stable"]
+        rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
+        low_end = "the lowest-C stable design of the 15 x 15 start grid"
+    levels_given = levels is not None
 
     solver.init_constraint_grid(theta_start)
-    if restarts:
+    if restarts or low_end is not None:
         # candidate anchors: a 41 × 41 grid evaluated once, without the dense
         # re-sampling of undecided designs (those next to the stability
         # boundary: poor anchors, simply left out), which would take 3/4 of
@@ -1597,6 +1609,22 @@ def epsilon_front(
             solver.ev.dense_factors = dense
         c_ok = cand["stable"]
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
+        if low_end is not None and c_ok.any():
+            # the denser candidate grid reaches further down the front's low-C end
+            r_low = float(c_rho[np.argmin(c_cost)])
+            if r_low < rho_min:
+                rho_min, low_end = r_low, "the lowest-C stable design of the 41 x 41 candidate grid"
+    if not levels_given:
+        if rho_min > rho_start:
+            raise ValueError(f"rho_min = {rho_min:g} is above the largest rho of structure {structure_id!r}, "
+                             f"{rho_start:.6g} (its most robust design)")
+        levels = np.linspace(rho_start, rho_min, n_levels)
+    levels = np.sort(np.asarray(levels, dtype=float))[::-1]
+    from .selection import MARGIN_TOLERANCE
+
+    # a level above the most robust design's ρ cannot be met from any anchor
+    n_above = int(np.sum(levels > rho_start + MARGIN_TOLERANCE))
+    above, levels = levels[:n_above], levels[n_above:]
     anchor = theta_start
     lost: set[int] = set()
     results = []
@@ -1711,6 +1739,8 @@ def epsilon_front(
         if progress:
             progress(i + 1, levels.size)
 
+    results = [LevelResult(float(e), np.full(solver.n_p, np.nan), status="unreachable") for e in above] + results
+    levels = np.concatenate([above, levels])
     out = pd.DataFrame({"structure": solver.spec.id, "epsilon": levels})
     thetas = np.array([r.theta for r in results]).reshape(levels.size, solver.n_p)
     for j, name in enumerate(solver.spec.param_names):
@@ -1721,4 +1751,27 @@ def epsilon_front(
     out["iterations"] = np.array([r.iterations for r in results], dtype=int)
     out["solve_time_s"] = [r.solve_time_s for r in results]
     out["status"] = [r.status for r in results]
+    if kind is not None:
+        out["kind"] = kind
+    out.attrs["rho_max"] = float(rho_start)
+    out.attrs["coverage"] = _coverage(out, low_end, rho_min)
     return out
+
+
+def _coverage(out: pd.DataFrame, low_end: str | None, rho_min: float) -> str:
+    """One line: the ρ range a front covers, where its default low end came from, and where it stops early."""
+    ok = out["status"].isin(["optimal", "refined", "max_iterations"]).to_numpy()
+    sid = out["structure"].iloc[0] if len(out) else ""
+    if not ok.any():
+        return f"{sid}: no level solved"
+    rho = out["vector_margin"].to_numpy(float)[ok]
+    text = f"{sid}: covers rho in [{rho.min():.4g}, {rho.max():.4g}]"
+    if low_end is not None:
+        text += f", levels down to {rho_min:.4g} ({low_end}, an estimate of the grid front's low end)"
+    last = int(np.flatnonzero(ok)[-1])
+    tail = out["status"].iloc[last + 1 :]
+    if len(tail):
+        counts = ", ".join(f"{n} {s}" for s, n in tail.value_counts().items())
+        text += (f"; stops early at epsilon = {out['epsilon'].iloc[last]:.4g}: the {len(tail)} levels below "
+                 f"failed ({counts})")
+    return text

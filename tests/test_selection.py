@@ -174,3 +174,81 @@ def test_select_cli_missing_column(tmp_path, capsys):
     pd.DataFrame({"a": [1]}).to_csv(p, index=False)
     assert main(["select", str(p)]) == 2
     assert "transparency_cost" in capsys.readouterr().err
+
+
+# ------------------------------------------------ issue 13 items 3, 4, 5, 8; issue 14
+def test_margin_tolerance_a_level_row_passes_its_own_level():
+    """Item 5: front's row at ε = 0.5 has ρ = 0.49999954 (within the solver's rho_tol); select at 0.5 keeps it."""
+    from robust_phri.epsilon import EpsilonSolver
+    from robust_phri.selection import MARGIN_TOLERANCE
+
+    assert MARGIN_TOLERANCE == 1e-6
+    fr = pd.DataFrame({"transparency_cost": [10.0, 9.0], "vector_margin": [0.49999954, 0.5 - 2e-6], "stable": True})
+    sel = select_design(fr, rho_min=0.5)
+    assert sel.ok and sel.design["vector_margin"] == 0.49999954 and len(sel.feasible) == 1
+    # the ε-solver's default shortfall is the same tolerance
+    import inspect
+
+    assert inspect.signature(EpsilonSolver).parameters["rho_tol"].default == MARGIN_TOLERANCE
+
+
+def test_select_json_and_text_exit_codes_agree(front_csv, capsys):
+    """Item 8: nothing feasible is exit 1 with and without --json; something feasible 0 with both."""
+    for extra in ([], ["--json"]):
+        assert main(["select", str(front_csv), "--rho-min", "0.9", *extra]) == 1
+        assert main(["select", str(front_csv), "--rho-min", "0.5", *extra]) == 0
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("column,value", [("vector_margin", "abc"), ("transparency_cost", "high"),
+                                          ("stable", "maybe"), ("stable_S1", "yes please")])
+def test_select_cli_text_in_a_column_is_exit_2(tmp_path, capsys, column, value):
+    """Issue 14: text in a numeric or boolean column: exit 2, one line naming the column and the value."""
+    fr = pd.DataFrame({"m_F": [3.0, 4.0], "b_F": [80.0, 90.0], "transparency_cost": [15.0, 16.0],
+                       "vector_margin": [0.5, 0.6], "stable": [True, True], "stable_S1": [True, True]})
+    fr[column] = fr[column].astype(object)
+    fr.loc[1, column] = value
+    p = tmp_path / "f.csv"
+    fr.to_csv(p, index=False)
+    assert main(["select", str(p), "--rho-min", "0.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and column in err and value in err
+
+
+def test_select_rho_min_negative_is_exit_2(front_csv, capsys):
+    assert main(["select", str(front_csv), "--rho-min", "-0.1"]) == 2
+    assert "--rho-min" in capsys.readouterr().err
+
+
+def test_select_unstable_tdisp_loop_is_infeasible_with_the_reason(tmp_path, capsys):
+    """Item 4: IOAC (3.2, 90) of the paper is stable in S1, but T_disp at k_e = 3000 N/m is unstable
+    (the old cut-off read 4.39 Hz off the magnitude); select names the reason."""
+    p = tmp_path / "f.csv"
+    pd.DataFrame({"m_F": [3.2], "b_F": [90.0], "transparency_cost": [16.8], "vector_margin": [0.552],
+                  "stable": [True]}).to_csv(p, index=False)
+    argv = ["select", str(p), "--problem", str(PAPER), "--structure", "ioac", "--cutoff-min-hz", "1"]
+    assert main([*argv, "--stiffness", "3000"]) == 1
+    err = capsys.readouterr().err
+    assert "closed loop unstable at k_e = 3000 N/m" in err
+    assert main([*argv, "--stiffness", "610", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)["selected"][0]
+    assert d["cutoff_stable"] is True and abs(d["cutoff_hz"] - 2.297) < 0.005
+    fr = add_cutoff(pd.read_csv(p), __import__("robust_phri").load_problem(PAPER), "ioac", 3000.0)
+    assert np.isnan(fr["cutoff_hz"].iloc[0]) and not fr["cutoff_stable"].iloc[0]
+
+
+def test_select_shows_each_scenario_verdict(tmp_path, capsys):
+    """Item 3 (selection): with --problem, stable_<scenario> columns; a contact-unstable row is dropped, named."""
+    from conftest import ROOT
+
+    p = tmp_path / "f.csv"
+    # IOAC (2.2, 34.5) on the contact problem: stable in free motion, unstable in contact; (10, 100) stable in both
+    pd.DataFrame({"structure": "ioac", "m_F": [2.2, 10.0], "b_F": [34.5, 100.0], "transparency_cost": [22.2, 40.9],
+                  "vector_margin": [0.6, 0.729], "stable": [True, True]}).to_csv(p, index=False)
+    problem = str(ROOT / "problems" / "franka_contact.toml")
+    assert main(["select", str(p), "--problem", problem, "--minimize", "transparency_cost", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)["selected"][0]
+    assert (d["m_F"], d["stable_free"], d["stable_contact"]) == (10.0, True, True)
+    pd.read_csv(p).iloc[:1].to_csv(p, index=False)
+    assert main(["select", str(p), "--problem", problem]) == 1
+    assert "constraint 'stable_contact' left no design" in capsys.readouterr().err
