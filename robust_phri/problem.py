@@ -148,8 +148,13 @@ class Problem:
         return StructureSpec(name, struct, tuple(struct.parameters), name)
 
     def evaluator(self, name: str, stability_scenarios: tuple[str, ...] | None = None) -> DesignEvaluator:
-        """A :class:`DesignEvaluator` of structure ``name`` with this problem's settings."""
+        """A :class:`DesignEvaluator` of structure ``name`` with this problem's settings.
+
+        One stability group per stability scenario, so that ``evaluate``
+        also returns ``stable_<scenario>`` for each.
+        """
         spec = self.structure(name)
+        names = tuple(dict.fromkeys(stability_scenarios or self.stability_scenarios))
         return DesignEvaluator(
             spec.structure,
             self.plant,
@@ -159,7 +164,8 @@ class Problem:
             self.transparency,
             worst_case=self.robustness.worst_case,
             robustness_box=self.robustness_box(),
-            stability_boxes=[self.scenarios[s] for s in (stability_scenarios or self.stability_scenarios)],
+            stability_boxes=[self.scenarios[s] for s in names],
+            stability_groups={s: self.scenarios[s].corners() for s in names},
         )
 
     def robustness_box(self) -> ImpedanceBounds:
@@ -587,7 +593,6 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         if key is None:
             cx.fail(f"{path}.type", f"structure cannot be made: {msg}", stype)
         cx.fail(_join(path, key), msg, settings[key])
-    allow_negative = type(struct).rhp_impedance_zeros is not Structure.rhp_impedance_zeros
     params = []
     n_total = 1.0
     for pname, default in defaults.items():
@@ -603,11 +608,8 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
         if not isinstance(spacing, str) or spacing not in ("linear", "log"):
             cx.fail(f"{pp}.spacing", "must be 'linear' or 'log'", spacing)
         step = cx.number(pt.get("step", default.step), f"{pp}.step", lo=0.0, lo_open=True)
-        if lower < 0 and default.lower >= 0 and not allow_negative:
-            cx.fail(f"{pp}.lower", f"must be >= 0 (structure {stype!r} does not count right-half-plane zeros "
-                    "of Z_c, which negative values can create)", lower)
-        if upper < 0 and default.lower >= 0 and not allow_negative:
-            cx.fail(f"{pp}.upper", "must be >= 0", upper)
+        # negative values are valid for every structure: the stability test counts the
+        # right-half-plane zeros of Z_c they create (Structure.rhp_impedance_zeros)
         if lower > upper:
             cx.fail(f"{pp}.upper", f"must be >= lower = {lower:g}", upper)
         if spacing == "log":
