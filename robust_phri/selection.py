@@ -77,11 +77,15 @@ def add_stability(front: pd.DataFrame, problem, structure: str) -> pd.DataFrame:
         return out
     theta = out[list(spec.param_names)].to_numpy(dtype=float)
     ok = np.all(np.isfinite(theta), axis=1)
+    cols = {n: np.zeros(len(out), dtype=bool) for n in names}
+    if ok.any():
+        r = problem.evaluator(structure).evaluate(theta[ok])
+        for n in names:
+            # the evaluator's own per-scenario verdict (I1), else one evaluator per scenario
+            key = f"stable_{n}"
+            cols[n][ok] = r[key] if key in r else problem.evaluator(structure, (n,)).evaluate(theta[ok])["stable"]
     for n in names:
-        col = np.zeros(len(out), dtype=bool)
-        if ok.any():
-            col[ok] = problem.evaluator(structure, (n,)).evaluate(theta[ok])["stable"]
-        out[f"stable_{n}"] = col
+        out[f"stable_{n}"] = cols[n]
     return out
 
 
@@ -124,14 +128,7 @@ def _stable_column(cutoff_column: str) -> str:
 
 def _stable_at_stiffness(ev, theta: np.ndarray, k_e: float) -> np.ndarray:
     """Closed-loop stable with Z_eq = k_e/s (the T_disp loop), per design."""
-    corner = np.array([[0.0, 0.0, k_e]])
-    if hasattr(ev, "stable_at"):
-        return np.asarray(ev.stable_at(theta, corner), dtype=bool)
-    # (before DesignEvaluator.stable_at: an evaluator whose one stability corner is the spring)
-    from .metrics import DesignEvaluator
-
-    one = DesignEvaluator(ev.structure, ev.plant, corner, corner, ev.robustness_grid, ev.transparency)
-    return one.evaluate(theta)["stable"]
+    return np.asarray(ev.stable_at(theta, np.array([[0.0, 0.0, k_e]])), dtype=bool)
 
 
 @dataclass
