@@ -90,6 +90,24 @@ adds the fine samples where the path first lost stability; a level whose ε
 must be raised (the evaluator's parabolic ρ below the samples) raises its
 anchor onto it too, else the attempt would repeat.
 
+Stability scenarios other than the robustness one (e.g. contact, k_eq up
+to 3000 N/m in problems/franka_contact.toml) add constraint rows after the
+ρ rows: at each of their corners that is not a robustness corner,
+|1 + L| ≥ min(``STABILITY_MARGIN``, ε) on the constraint grid, linearised
+at the anchor exactly like the ρ rows (so the segment from a stable anchor
+stays off −1 on the samples), screened, and tracked at their local minima
+(:meth:`EpsilonSolver.offending_frequencies`).  They are written as
+κ|1 + L| ≥ ε with κ = max(1, ε/margin) (:meth:`EpsilonSolver.set_level`),
+so that every comparison with ε holds for them unchanged; an anchor with
+less contact margin than that lowers only their requirement
+(:meth:`EpsilonSolver._fit_stability_rows`), never ε of the ρ rows.  The
+verification (:meth:`DesignEvaluator.evaluate`) decides stability at every
+stability corner.  A problem whose stability scenarios are the robustness
+scenario (the paper's: S1) has no such rows: its fronts are bitwise those
+without this.  On the contact problem every level from ρ ≈ 0.73 down was
+``unstable`` before (the free-motion optimum is unstable in contact); now
+each returns the least-C design stable in both scenarios, verified.
+
 Speed: the ε-front evaluates one to a few designs at a time, for which a
 parallel launch of the evaluator's numba kernels costs far more than the
 work (11 ms vs 0.09 ms per one-design :meth:`DesignEvaluator.evaluate` on a

@@ -92,3 +92,12 @@ def test_paper_problem_has_no_stability_rows():
     solver = EpsilonSolver(load_problem(PAPER), "ioac")
     assert solver.stab_rows.shape == (0, 3)
     assert EpsilonSolver(load_problem(CONTACT), SID).stab_rows.shape == (8, 3)
+
+
+def test_scp_path_enforces_contact_too(contact):
+    """The SCP linearisation (any structure) carries the stability rows as well (κ in the correction steps)."""
+    fr = epsilon_front(contact, "foac-0.5", levels=[0.8, 0.75, 0.7], method="scp", restarts=False)
+    assert set(fr["status"]) <= {"optimal", "refined"}
+    theta = fr[["m_F", "b_F"]].to_numpy()
+    for name in ("free", "contact"):
+        assert contact.evaluator("foac-0.5", (name,)).evaluate(theta)["stable"].all(), name
