@@ -169,14 +169,16 @@ def cmd_scan(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .report import report_settings, write_report
+    import shlex
+
+    from .report import build_report, outcome_messages, validate_report_settings
     from .study import run_study
 
     problem = _load(args)
-    if not args.no_report:
-        report_settings(problem)  # bad [report] settings: fail before the long scans
+    # every [report] setting and every file it names, before any computation
+    settings = None if args.no_report else validate_report_settings(problem)
     out = Path(args.out) if args.out else Path("reports") / problem.name
-    summary = run_study(problem, out, _progress(args))
+    summary = run_study(problem, out, _progress(args))  # scans written to disk before any report work
     if not args.quiet and summary.done:
         print(summary.table().to_string(index=False), file=sys.stderr)
     print(out)
@@ -184,23 +186,36 @@ def cmd_run(args) -> int:
         print(f"robust-phri: run: structure {sid} failed: {msg}", file=sys.stderr)
         if args.debug:
             print(summary.tracebacks[sid], file=sys.stderr)
-    if not args.no_report and summary.done:
-        cmd = f"robust-phri run {args.problem}" + (f" --out {args.out}" if args.out else "") + (
-            f" --worst-case {args.worst_case}" if args.worst_case else "")
-        print(write_report(problem, out, baselines=summary.done, n_levels=args.n_levels,
-                           progress_factory=_progress(args), command=cmd))
-    return 0 if summary.ok else 1
+    messages = [f"structure {sid}: no stable design on the grid (empty front)" for sid in summary.empty]
+    if not args.no_report:
+        words = ["robust-phri", "run", str(args.problem)] + (["--out", str(args.out)] if args.out else []) + (
+            ["--worst-case", args.worst_case] if args.worst_case else [])
+        comp = build_report(problem, out, baselines=summary.done, scan_failures=summary.failures, n_levels=args.n_levels,
+                            progress_factory=_progress(args), command=shlex.join(words), settings=settings)
+        print(comp.report_path)
+        messages = outcome_messages(comp, scans=False)  # scan failures: printed above
+    for m in messages:
+        print(f"robust-phri: run: {m}", file=sys.stderr)
+    return 0 if summary.ok and not messages else 1
 
 
 def cmd_compare(args) -> int:
-    from .report import write_report
+    import shlex
 
-    problem = load_problem(args.problem)
+    from .report import build_report, outcome_messages, validate_report_settings
+
+    problem = _load(args)
+    settings = validate_report_settings(problem)  # every [report] setting and file, before any computation
     out = Path(args.out) if args.out else Path("reports") / problem.name
-    cmd = f"robust-phri compare {args.problem} --out {out}" + (f" --n-levels {args.n_levels}" if args.n_levels else "")
-    path = write_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args), command=cmd)
-    print(path)
-    return 0
+    words = ["robust-phri", "compare", str(args.problem), "--out", str(out)] + (
+        ["--n-levels", str(args.n_levels)] if args.n_levels else [])
+    comp = build_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args),
+                        command=shlex.join(words), settings=settings)
+    print(comp.report_path)
+    messages = outcome_messages(comp)
+    for m in messages:
+        print(f"robust-phri: compare: {m}", file=sys.stderr)
+    return 1 if messages else 0
 
 
 def cmd_select(args) -> int:

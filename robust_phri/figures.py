@@ -104,7 +104,9 @@ def map_figure(
 
     Parameters
     ----------
-    tables : mapping structure → scan table (C order, first parameter slowest)
+    tables : mapping structure → scan rows over two parameters (the first two of
+        ``param_names``; any others constant: a slice, see
+        :func:`robust_phri.report.map_tables`)
     value : {"transparency_cost", "vector_margin"}
         ρ is NaN (white) where the design is unstable in the stability scenario.
     boundaries : mapping structure → {legend label → :func:`robust_phri.scan.stability_boundary` table}
@@ -117,8 +119,13 @@ def map_figure(
     styles = [dict(color="lime", marker="o", s=3), dict(color="cyan", marker="x", s=6), dict(color="white", marker="+", s=6)]
     for ax, (sid, t) in zip(axes, tables.items()):
         p0, p1 = param_names[sid][:2]
-        a0, a1 = np.unique(t[p0].to_numpy()), np.unique(t[p1].to_numpy())
-        z = t[value].to_numpy(float).reshape(a0.size, a1.size)
+        others = [n for n in param_names[sid][2:] if t[n].nunique() > 1]
+        if others:
+            raise ValueError(f"map of {sid}: {', '.join(others)} not fixed (a map shows two parameters; pass a slice)")
+        # pivot, not reshape: the rows may come in any order
+        grid = t.pivot(index=p0, columns=p1, values=value).sort_index().sort_index(axis=1)
+        a0, a1 = grid.index.to_numpy(float), grid.columns.to_numpy(float)
+        z = grid.to_numpy(float)
         # C → −∞ towards m_F, b_F → 0: a colour scale from the 2nd percentile keeps the contrast
         # where the designs are (lower values saturate, shown by the colour bar's arrow)
         lo = float(np.nanpercentile(z, 2)) if value == "transparency_cost" else None

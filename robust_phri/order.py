@@ -360,7 +360,7 @@ class OrderStudy:
         :func:`grid_order` (grid envelope over a finer α list).
     fronts : DataFrame
         One row per level, ε increasing: ``epsilon``, ``cost_alpha_<α>`` (C
-        [-] of the fixed-α fronts of :data:`COMPARED_ALPHAS` that were
+        [-] of the fixed-α fronts of ``compared_alphas`` that were
         swept), ``cost_envelope``, ``alpha_envelope`` (the sweep's C*, α*),
         ``cost_free``, ``alpha_free`` (free-α front), ``cost_grid``,
         ``alpha_grid`` (grid envelope).
@@ -396,6 +396,7 @@ def order_study(
     at: float = 0.55,
     n_m: int = 100,
     n_b: int = 101,
+    compared_alphas: Sequence[float] = COMPARED_ALPHAS,
 ) -> OrderStudy:
     """Which FOAC order is optimal, by three methods, and how much it gains over the base's α.
 
@@ -414,6 +415,8 @@ def order_study(
         Level of the headline numbers [-] (nearest level taken).
     n_m, n_b : int
         Grid points of m_F and b_F of the grid check.
+    compared_alphas : sequence of float
+        Orders listed as ``cost_alpha_<α>`` columns of ``fronts`` (those swept).
 
     Returns
     -------
@@ -424,7 +427,7 @@ def order_study(
     grid = grid_order(problem, base, grid_alphas, levels, n_m=n_m, n_b=n_b)
     sa, ga = sweep.attrs["alphas"], grid.attrs["alphas"]
     fronts = pd.DataFrame({"epsilon": sweep["epsilon"]})
-    for a in COMPARED_ALPHAS:
+    for a in compared_alphas:
         i = np.flatnonzero(np.isclose(sa, a))
         if i.size:
             fronts[f"cost_alpha_{a:g}"] = sweep.attrs["cost"][i[0]]

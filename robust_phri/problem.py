@@ -411,7 +411,7 @@ def parse_problem(data: Mapping[str, Any], source: str = "<problem>") -> Problem
     w_step = cx.number(ws_t.get("w_step", 0.001), "weighted_sum.w_step", lo=MIN_W_STEP, hi=1.0)
 
     # [report]: settings of the comparison report; checked in depth by robust_phri.report
-    cx.table(data.get("report", {}), "report", set(), {"published", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection"})
+    cx.table(data.get("report", {}), "report", set(), {"published", "paper", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection", "optimal_order"})
 
     st_t = data["structures"]
     if not isinstance(st_t, Mapping) or not st_t:

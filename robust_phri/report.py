@@ -54,6 +54,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import shlex
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -68,6 +69,7 @@ from .files import write_csv, write_figure, write_text
 from .loop import Plant
 from .pareto import min_cost_at_margin
 from .problem import Problem, ProblemError
+from .study import EMPTY_FRONT, output_path
 from .selection import (
     add_cutoff,
     best_intervals,
@@ -83,7 +85,10 @@ __all__ = [
     "SelectionRule",
     "ReportSettings",
     "Comparison",
+    "OrderSettings",
+    "PAPERS",
     "report_settings",
+    "validate_report_settings",
     "load_published",
     "compare",
     "problem_tables",
@@ -92,6 +97,10 @@ __all__ = [
     "reproduction_table",
     "report_figures",
     "write_report",
+    "build_report",
+    "outcome_messages",
+    "settings_table",
+    "map_tables",
 ]
 
 _OK_STATUS = ("optimal", "refined", "max_iterations")
@@ -127,15 +136,59 @@ class SelectionRule:
     objective: str = "maximize_margin"
 
 
+#: Papers whose captions, lines and tables a problem can ask for with ``[report] paper = "<key>"``.
+PAPERS = {"aydin2020": "Aydin, Tokatli, Patoglu, Basdogan, IEEE T-RO 2020"}
+
+#: Keys of ``[report.optimal_order]``.
+ORDER_KEYS = ("base", "levels", "n_levels", "alphas", "grid_alphas", "compared_alphas", "at")
+
+
+@dataclass(frozen=True)
+class OrderSettings:
+    """The ``[report.optimal_order]`` table: the optimal-order section is run only when it is present.
+
+    Attributes
+    ----------
+    base : str
+        FOAC structure whose (m_F, b_F) ranges are used and whose α is the reference.
+    levels : tuple of float or None
+        Robustness levels ε [-]; None: ``n_levels`` inside the ρ range of the base's own front.
+    n_levels : int
+    alphas, grid_alphas : tuple of float
+        Orders of the fixed-α ε-sweep and of the grid check [-].
+    compared_alphas : tuple of float
+        Orders whose fronts get a ``cost_alpha_<α>`` column (default: the α of the
+        problem's FOAC structures, and 1 for an IOAC).
+    at : float or None
+        Level of the headline numbers [-] (None: the middle level).
+    """
+
+    base: str
+    levels: tuple[float, ...] | None
+    n_levels: int
+    alphas: tuple[float, ...]
+    grid_alphas: tuple[float, ...]
+    compared_alphas: tuple[float, ...]
+    at: float | None
+
+
 @dataclass(frozen=True)
 class ReportSettings:
-    """The ``[report]`` table of a problem file, validated (see the module docstring)."""
+    """The ``[report]`` table of a problem file, validated (see the module docstring).
+
+    ``published_data`` is the published file, already read and parsed;
+    ``defaulted`` the ``report.*`` keys that took their default.
+    """
 
     published: Path | None
     cutoff_stiffness: tuple[float, ...]
     boundary_scenarios: tuple[str, ...]
     epsilon_levels: int
     rules: tuple[SelectionRule, ...]
+    paper: str | None = None
+    published_data: dict | None = None
+    optimal_order: OrderSettings | None = None
+    defaulted: frozenset = frozenset()
 
 
 def _num(v, path: str, source: str, lo: float | None = None) -> float:
@@ -144,24 +197,88 @@ def _num(v, path: str, source: str, lo: float | None = None) -> float:
     return float(v)
 
 
-def report_settings(problem: Problem) -> ReportSettings:
-    """Validate the problem's ``[report]`` table.
+def _num_list(v, path: str, source: str, lo: float, hi: float) -> tuple[float, ...]:
+    """A non-empty list of numbers in (lo, hi), sorted, without repeats."""
+    if not isinstance(v, list) or not v:
+        raise ProblemError(f"{source}: {path}: must be a non-empty list of numbers (got {v!r})")
+    out = [_num(x, f"{path}[{i}]", source) for i, x in enumerate(v)]
+    bad = next((x for x in out if not lo < x < hi), None)
+    if bad is not None:
+        raise ProblemError(f"{source}: {path}: every value must lie in ({lo:g}, {hi:g}) (got {bad!r})")
+    return tuple(sorted(set(out)))
+
+
+def _published_file(problem: Problem, pub, src: str) -> Path:
+    """The published-values file: resolved inside the problem's folder (issue 14, I5) unless trusted."""
+    if not isinstance(pub, str) or not pub:
+        raise ProblemError(f"{src}: report.published: must be a file name (got {pub!r})")
+    base = Path(problem.path).parent if problem.path else Path(".")
+    path = base / pub
+    if not getattr(problem, "trusted", True):  # untrusted (fix-valid's I5): the file must lie in the problem's folder
+        root, real = base.resolve(), path.resolve()
+        if root not in real.parents:
+            raise ProblemError(f"{src}: report.published: must lie inside the problem's folder {str(base)!r} "
+                               f"(got {pub!r}; --trusted allows other paths)")
+    if not path.is_file():
+        raise ProblemError(f"{src}: report.published: file not found (got {str(path)!r})")
+    return path
+
+
+def _order_settings(problem: Problem, t, src: str) -> OrderSettings:
+    p = "report.optimal_order"
+    if t is True:
+        t = {}
+    if not isinstance(t, dict):
+        raise ProblemError(f"{src}: {p}: must be a table (got {t!r})")
+    bad = set(t) - set(ORDER_KEYS)
+    if bad:
+        raise ProblemError(f"{src}: {p}.{sorted(bad)[0]}: unknown key; allowed: {', '.join(ORDER_KEYS)}")
+    foacs = [sid for sid, s in problem.structures.items() if s.type == "foac"]
+    if not foacs:
+        raise ProblemError(f"{src}: {p}: needs a structure of type 'foac' (the problem has: "
+                           f"{', '.join(f'{k} ({s.type})' for k, s in problem.structures.items())})")
+    base = t.get("base", foacs[0])
+    if base not in foacs:
+        raise ProblemError(f"{src}: {p}.base: must name a 'foac' structure of the problem ({', '.join(foacs)}) (got {base!r})")
+    levels = None if "levels" not in t else _num_list(t["levels"], f"{p}.levels", src, 0.0, 2.0)
+    n = t.get("n_levels", 13)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise ProblemError(f"{src}: {p}.n_levels: must be an integer >= 2 (got {n!r})")
+    own = sorted({float(s.structure.settings["alpha"]) for s in problem.structures.values() if s.type == "foac"}
+                 | ({1.0} if any(s.type == "ioac" for s in problem.structures.values()) else set()), reverse=True)
+    compared = tuple(sorted(_num_list(t["compared_alphas"], f"{p}.compared_alphas", src, 0.0, 2.0), reverse=True)
+                     ) if "compared_alphas" in t else tuple(own)
+    # the sweep always contains the compared orders: their columns come from it
+    sweep = _num_list(t["alphas"], f"{p}.alphas", src, 0.0, 2.0) if "alphas" in t else tuple(np.round(np.arange(0.05, 1.0001, 0.05), 3))
+    sweep = tuple(sorted(set(sweep) | set(compared)))
+    grid = _num_list(t["grid_alphas"], f"{p}.grid_alphas", src, 0.0, 2.0) if "grid_alphas" in t else tuple(np.round(np.arange(0.05, 1.0001, 0.025), 3))
+    at = None if "at" not in t else _num(t["at"], f"{p}.at", src, 0.0)
+    return OrderSettings(base, levels, int(n), tuple(float(a) for a in sweep), tuple(float(a) for a in grid), compared, at)
+
+
+def validate_report_settings(problem: Problem) -> ReportSettings:
+    """Validate the problem's ``[report]`` table and read every file it names, before any computation.
 
     Raises
     ------
     ProblemError
-        One line naming the field and the value.
+        One line naming the field and the value (a published file that is
+        missing or does not parse as TOML included).
     """
     src = problem.path or problem.name
     r = dict(problem.raw.get("report", {}))
-    pub = r.get("published")
+    paper = r.get("paper")
+    if paper is not None and paper not in PAPERS:
+        raise ProblemError(f"{src}: report.paper: must be one of {', '.join(map(repr, PAPERS))} (got {paper!r})")
+    pub, pub_data = r.get("published"), None
     if pub is not None:
-        if not isinstance(pub, str) or not pub:
-            raise ProblemError(f"{src}: report.published: must be a file name (got {pub!r})")
-        base = Path(problem.path).parent if problem.path else Path(".")
-        pub = base / pub
-        if not pub.is_file():
-            raise ProblemError(f"{src}: report.published: file not found (got {str(pub)!r})")
+        pub = _published_file(problem, pub, src)
+        try:
+            pub_data = tomllib.loads(pub.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            # the position only, never the file's content
+            raise ProblemError(f"{src}: report.published: {pub.name} cannot be read as TOML "
+                               f"({type(exc).__name__}{_toml_position(exc)})") from None
     ks = r.get("cutoff_stiffness", [problem.selection_stiffness])
     if not isinstance(ks, list) or not ks:
         raise ProblemError(f"{src}: report.cutoff_stiffness: must be a non-empty list of stiffnesses [N/m] (got {ks!r})")
@@ -202,17 +319,29 @@ def report_settings(problem: Problem) -> ReportSettings:
             rho_min_from=frm, cutoff_min_hz=opt("cutoff_min_hz", 0.0),
             stiffness=opt("stiffness", 1e-12) or problem.selection_stiffness, objective=obj,
         ))
-    return ReportSettings(pub, ks, tuple(bs), int(n), tuple(rules))
+    order = None if r.get("optimal_order") is None else _order_settings(problem, r["optimal_order"], src)
+    defaulted = frozenset(f"report.{k}" for k in ("cutoff_stiffness", "boundary_scenarios", "epsilon_levels") if k not in r)
+    return ReportSettings(pub, ks, tuple(bs), int(n), tuple(rules), paper, pub_data, order, defaulted)
+
+
+#: The former name of :func:`validate_report_settings`.
+report_settings = validate_report_settings
+
+
+def _toml_position(exc: Exception) -> str:
+    """", line L, column C" of a TOML error, never the text it quotes."""
+    line, col = getattr(exc, "lineno", None), getattr(exc, "colno", None)
+    if line is None:
+        import re
+
+        m = re.search(r"line (\d+), column (\d+)", str(exc))
+        line, col = (m.group(1), m.group(2)) if m else (None, None)
+    return f", line {line}, column {col}" if line is not None else ""
 
 
 def load_published(settings: ReportSettings) -> dict | None:
-    """The published-values file as a dict (None when the problem names none)."""
-    if settings.published is None:
-        return None
-    try:
-        return tomllib.loads(settings.published.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ProblemError(f"{settings.published}: cannot be read as TOML: {exc}") from None
+    """The published-values file as a dict (None when the problem names none); read by the validation."""
+    return settings.published_data
 
 
 # ------------------------------------------------------------------ computation
@@ -229,6 +358,8 @@ class Comparison:
     boundaries : dict (structure, scenario) → stability-boundary DataFrame at the scenario's upper k_eq
     failures : dict "what" → one-line error (a failed part is reported, the rest still shown)
     timings : dict "what" → wall time [s]
+    empty : dict structure → statement, for structures without a stable grid design (a result)
+    notes : dict figure name → why it is not shown
     """
 
     problem: Problem
@@ -238,6 +369,9 @@ class Comparison:
     boundaries: dict = field(default_factory=dict)
     failures: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    empty: dict = field(default_factory=dict)
+    notes: dict = field(default_factory=dict)
+    report_path: Path | None = None
 
     def fronts(self, kind: str) -> dict[str, pd.DataFrame]:
         """Usable front of each structure: ``kind`` "grid", "weighted_sum" or "epsilon"."""
@@ -273,6 +407,10 @@ def compare(
     baselines: Mapping | None = None,
     n_levels: int | None = None,
     progress_factory: Callable[[str], Callable[[int, int], None] | None] | None = None,
+    *,
+    scan_failures: Mapping[str, str] | None = None,
+    on_epsilon: Callable[[str, pd.DataFrame], None] | None = None,
+    settings: ReportSettings | None = None,
 ) -> Comparison:
     """Compute the grid baselines (unless given), ε-fronts and stability boundaries.
 
@@ -285,16 +423,27 @@ def compare(
         ε levels per structure (default: the ``[report]`` setting).
     progress_factory : callable, optional
         ``progress_factory(label)`` → progress callback or None.
+    scan_failures : mapping structure → one-line error, optional
+        Structures whose scan already failed: recorded, not scanned again.
+    on_epsilon : callable, optional
+        ``on_epsilon(structure, front)`` as soon as a structure's ε-front is
+        computed (the writer saves it before the next one starts).
+    settings : ReportSettings, optional
+        Already validated ``[report]`` settings.
     """
     from .epsilon import epsilon_front
     from .scan import stability_boundary
     from .study import baseline
 
-    settings = report_settings(problem)
+    settings = settings or validate_report_settings(problem)
     comp = Comparison(problem, settings, dict(baselines or {}))
     n_levels = n_levels or settings.epsilon_levels
     pf = progress_factory or (lambda label: None)
+    for sid, msg in (scan_failures or {}).items():
+        comp.failures[f"scan {sid}"] = msg
     for sid in problem.structures:
+        if sid in (scan_failures or {}):
+            continue
         if sid not in comp.baselines:
             t0 = time.perf_counter()
             try:
@@ -304,9 +453,14 @@ def compare(
             comp.timings[f"scan {sid}"] = time.perf_counter() - t0
         else:
             comp.timings[f"scan {sid}"] = comp.baselines[sid].scan_time_s
+        if sid in comp.baselines and comp.baselines[sid].empty_front:
+            comp.empty[sid] = EMPTY_FRONT  # a result: no ε-front can start without a stable design
+            continue
         t0 = time.perf_counter()
         try:
             comp.epsilon[sid] = epsilon_front(problem, sid, n_levels=n_levels, progress=pf(f"epsilon {sid}"))
+            if on_epsilon is not None:
+                on_epsilon(sid, comp.epsilon[sid])
         except Exception as exc:
             comp.failures[f"epsilon {sid}"] = _one_line(exc)
         comp.timings[f"epsilon {sid}"] = time.perf_counter() - t0
@@ -319,7 +473,13 @@ def compare(
                 except Exception as exc:
                     comp.failures[f"boundary {sid} {sc}"] = _one_line(exc)
             comp.timings[f"boundaries {sid}"] = time.perf_counter() - t0
-    _refine_epsilon_for_rules(comp, n_extra=8)
+    try:
+        _refine_epsilon_for_rules(comp, n_extra=8)
+    except Exception as exc:  # the fronts computed so far are kept
+        comp.failures["epsilon refinement for the selection rules"] = _one_line(exc)
+    if on_epsilon is not None:
+        for sid, e in comp.epsilon.items():
+            on_epsilon(sid, e)
     return comp
 
 
@@ -409,7 +569,9 @@ def selection_table(comp: Comparison, rule: SelectionRule, kind: str = "grid", p
         row: dict[str, Any] = {"structure": sid, "front": kind}
         for n in pnames:
             row[n] = np.nan
-        row.update(vector_margin=np.nan, transparency_cost=np.nan, cutoff_hz=np.nan, w_min=np.nan, w_max=np.nan, note="")
+        row.update(vector_margin=np.nan, transparency_cost=np.nan)
+        row.update({f"stable_{sc}": np.nan for sc in problem.stability_scenarios})
+        row.update(cutoff_hz=np.nan, w_min=np.nan, w_max=np.nan, note="")
         front = fronts.get(sid)
         if rho_min is None and rule.rho_min_from is not None:
             row["note"] = f"no rho_min: rule {rule.rho_min_from[0]} selected nothing for {rule.rho_min_from[1]}"
@@ -427,12 +589,17 @@ def selection_table(comp: Comparison, rule: SelectionRule, kind: str = "grid", p
                 row["transparency_cost"] = float(d["transparency_cost"])
                 k = rule.stiffness if rule.cutoff_min_hz is not None else problem.selection_stiffness
                 th = np.array([[float(d[n]) for n in problem.structures[sid].param_names]])
-                row["cutoff_hz"] = float(problem.evaluator(sid).cutoff_hz(th, k)[0])
+                row.update(scenario_verdicts(problem, sid, th))
+                hz, why = cutoff_with_reason(problem, sid, th, k)
+                row["cutoff_hz"] = hz
+                if why:
+                    row["note"] = why
                 if kind == "grid" and sid in comp.baselines:  # the scan's weights refer to grid designs
                     w = weight_of_design(comp.baselines[sid].front_weighted_sum, row["transparency_cost"], row["vector_margin"])
                     row["w_min"], row["w_max"] = w["w_min"], w["w_max"]
                     if not w["exact"]:
-                        row["note"] = f"not a weighted-sum minimiser; w of the nearest (distance {w['distance']:.3g})"
+                        row["note"] = "; ".join(x for x in (row["note"], "not a weighted-sum minimiser; w of the nearest "
+                                                            f"(distance {w['distance']:.3g})") if x)
         if pub:
             p = pub.get(sid, {})
             ok = True
@@ -453,6 +620,40 @@ def selection_table(comp: Comparison, rule: SelectionRule, kind: str = "grid", p
     if pub:
         out = out.drop(columns=[c for c in out if c.startswith("d_w")], errors="ignore")
     return out
+
+
+def scenario_verdicts(problem: Problem, sid: str, theta: np.ndarray) -> dict[str, bool]:
+    """``stable_<scenario>`` of one design (``theta`` shape (1, n)) for every stability scenario.
+
+    The evaluator's own per-scenario columns (interface I1) where it gives
+    them, else one evaluator per scenario.
+    """
+    r = problem.evaluator(sid).evaluate(theta)
+    out = {}
+    for sc in problem.stability_scenarios:
+        key = f"stable_{sc}"
+        v = r[key] if key in r else problem.evaluator(sid, stability_scenarios=(sc,)).evaluate(theta)["stable"]
+        out[key] = bool(np.asarray(v)[0])
+    return out
+
+
+def cutoff_with_reason(problem: Problem, sid: str, theta: np.ndarray, k_e: float) -> tuple[float, str]:
+    """ω_c [Hz] of T_disp at ``k_e`` [N/m] of one design, NaN with the reason where that loop is unstable (I2)."""
+    from .metrics import DesignEvaluator
+
+    ev = problem.evaluator(sid)
+    corner = np.array([[0.0, 0.0, float(k_e)]])
+    if hasattr(ev, "stable_at"):
+        stable = bool(np.asarray(ev.stable_at(theta, corner))[0])
+    else:  # before I2: the loop with Z_eq = k_e / s alone as the stability corner
+        spec = problem.structure(sid)
+        one = DesignEvaluator(spec.structure, problem.plant, problem.robustness_corners(), corner,
+                              problem.robustness.grid, problem.transparency)
+        stable = bool(one.evaluate(theta)["stable"][0])
+    if not stable:
+        return float("nan"), f"omega_c: none, the closed loop is unstable at k_e = {k_e:g} N/m"
+    hz = float(ev.cutoff_hz(theta, k_e)[0])
+    return hz, "" if math.isfinite(hz) else f"omega_c: not found at k_e = {k_e:g} N/m"
 
 
 # ------------------------------------------------------------------ comparison
@@ -668,6 +869,64 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
     return {"plant": plant, "scenarios": pd.DataFrame(sc), "settings": settings, "structures": pd.DataFrame(st)}
 
 
+def _raw_has(raw: Mapping, path: str) -> bool:
+    node = raw
+    for part in path.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def _problem_setting_rows(problem: Problem) -> list[tuple[str, Any, bool]]:
+    """``(field path, value, defaulted)`` of every problem setting that changes a number.
+
+    ``Problem.settings`` (interface I4) where the problem has it; else built
+    from the parsed fields, "defaulted" meaning absent from the file.
+    """
+    rows = getattr(problem, "settings", None)
+    if rows is not None:
+        return [(str(f), v, bool(d)) for f, v, d in rows]
+    rb, g, tr = problem.robustness, problem.robustness.grid, problem.transparency
+    values = [
+        ("robustness.scenario", rb.scenario), ("robustness.k_eq", rb.k_eq), ("robustness.worst_case", rb.worst_case),
+        ("robustness.f_min_hz", g.f_min_hz), ("robustness.f_max_hz", g.f_max_hz),
+        ("robustness.points_per_decade", g.points_per_decade),
+        ("stability.scenarios", ", ".join(problem.stability_scenarios)),
+        ("transparency.f_min_hz", tr.f_min_hz), ("transparency.f_max_hz", tr.f_max_hz),
+        ("transparency.n_points", tr.n_points), ("transparency.log_base", tr.log_base), ("transparency.z_ref", tr.z_ref),
+        ("transparency.weight_order", tr.weight_order), ("transparency.weight_cutoff_hz", tr.weight_cutoff_hz),
+        ("selection.stiffness", problem.selection_stiffness), ("weighted_sum.w_step", problem.w_step),
+    ]
+    raw = problem.raw or {}
+    return [(f, v, not _raw_has(raw, f)) for f, v in values]
+
+
+def settings_table(problem: Problem, settings: ReportSettings | None = None) -> pd.DataFrame:
+    """Every setting that changes a number: ``setting`` (field path), ``value``, ``default`` ("(default)" or "").
+
+    The problem's settings (:func:`_problem_setting_rows`), then the
+    ``[report]`` ones (ε levels, cut-off stiffnesses, boundary scenarios).
+    """
+    rows = _problem_setting_rows(problem)
+    if settings is not None:
+        rows += [("report.epsilon_levels", settings.epsilon_levels, "report.epsilon_levels" in settings.defaulted),
+                 ("report.cutoff_stiffness", ", ".join(f"{k:g}" for k in settings.cutoff_stiffness),
+                  "report.cutoff_stiffness" in settings.defaulted),
+                 ("report.boundary_scenarios", ", ".join(settings.boundary_scenarios) or "(none)",
+                  "report.boundary_scenarios" in settings.defaulted)]
+
+    def fmt(v):
+        if isinstance(v, float):
+            return "e" if v == math.e else f"{v:g}"
+        if isinstance(v, (tuple, list)):
+            return ", ".join(map(str, v))
+        return str(v)
+
+    return pd.DataFrame([{"setting": f, "value": fmt(v), "default": "(default)" if d else ""} for f, v, d in rows],
+                        columns=["setting", "value", "default"])
+
+
 # ------------------------------------------------------------------ figures
 def _bode_frequencies(plant, n: int = 401) -> np.ndarray:
     """Frequencies of the parasitic-impedance figure [Hz], shape (n,), increasing.
@@ -682,125 +941,270 @@ def _bode_frequencies(plant, n: int = 401) -> np.ndarray:
     return np.logspace(math.log10(f_lo), math.log10(f_hi), n)
 
 
-def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.DataFrame]]) -> dict[str, tuple[Any, str, dict[str, pd.DataFrame]]]:
-    """All figures: name → (Figure, caption, {csv name → data behind it}).
+def _cite(comp: Comparison, where: str) -> str:
+    """``" (paper <where>)"`` when the problem asks for the paper's references (``[report] paper``), else ""."""
+    return f" (paper {where})" if comp.settings.paper else ""
 
-    ``selections`` maps rule → {front kind → :func:`selection_table`}.
+
+def _grid_selection(selections, rule: str, sid: str | None = None) -> pd.DataFrame:
+    """Rows of ``rule``'s grid-front selection table with a selected design (of ``sid`` only, if given)."""
+    t = (selections.get(rule) or {}).get("grid")
+    if t is None:
+        return pd.DataFrame()
+    keep = np.isfinite(t["transparency_cost"].to_numpy(float))
+    if sid is not None:
+        keep &= (t["structure"] == sid).to_numpy()
+    return t[keep]
+
+
+def _slice_design(comp: Comparison, selections, sid: str) -> tuple[pd.Series | None, str]:
+    """The design a map slice of ``sid`` goes through: the first rule's grid selection, else the most robust grid design."""
+    for rule in comp.settings.rules:
+        t = _grid_selection(selections, rule.name, sid)
+        if len(t):
+            return t.iloc[0], f"design selected by rule {rule.name}"
+    fr = comp.fronts("grid").get(sid)
+    if fr is None or fr.empty:
+        return None, "no stable grid design"
+    return fr.iloc[int(np.argmax(fr["vector_margin"].to_numpy()))], "most robust stable grid design"
+
+
+def map_tables(comp: Comparison, selections) -> tuple[dict[str, pd.DataFrame], dict[str, str], list[str]]:
+    """The 2-D tables the maps show: the whole grid of 2-parameter structures, a slice of the others.
+
+    A structure with more than two parameters is shown over its first two,
+    the others fixed at the grid values nearest the design of
+    :func:`_slice_design` (the selected, else the most robust, design).
+
+    Returns
+    -------
+    tables : dict structure → scan rows of the map
+    slices : dict structure → the slice, in words (structures with > 2 parameters)
+    skipped : list of "structure: reason"
     """
+    problem = comp.problem
+    tables, slices, skipped = {}, {}, []
+    for sid, b in comp.baselines.items():
+        spec = problem.structures[sid]
+        names = list(spec.param_names)
+        if len(names) < 2:
+            skipped.append(f"{sid}: one parameter, nothing to map")
+            continue
+        if len(names) == 2:
+            tables[sid] = b.grid
+            continue
+        design, why = _slice_design(comp, selections, sid)
+        if design is None:
+            skipped.append(f"{sid}: {len(names)} parameters and {why}, so no design to slice through")
+            continue
+        t, keep, fixed = b.grid, np.ones(len(b.grid), bool), []
+        for p in spec.parameters[2:]:
+            col = t[p.name].to_numpy(float)
+            axis = np.unique(col)
+            v = axis[int(np.argmin(np.abs(axis - float(design[p.name]))))]
+            keep &= col == v
+            fixed.append(f"{p.name} = {v:.4g}" + (f" {p.unit}" if p.unit not in ("", "-") else ""))
+        tables[sid] = t[keep]
+        slices[sid] = (f"{sid}: slice at {', '.join(fixed)}, through the {why} "
+                       f"({', '.join(f'{n} = {float(design[n]):.4g}' for n in names)})")
+    return tables, slices, skipped
+
+
+def _pareto(comp, selections):
     from . import figures as F
 
-    problem, st = comp.problem, comp.settings
-    labels = comp.labels()
-    out: dict[str, tuple[Any, str, dict]] = {}
+    st, problem = comp.settings, comp.problem
     grid, ws, eps = comp.fronts("grid"), comp.fronts("weighted_sum"), comp.fronts("epsilon")
     fr = {sid: {"grid": grid.get(sid), "weighted_sum": ws.get(sid), "epsilon": eps.get(sid)} for sid in problem.structures}
     first = st.rules[0] if st.rules else None
-    sel_grid = {}
-    if first is not None:
-        t = selections[first.name]["grid"]
-        sel_grid = {sid: t[(t["structure"] == sid) & np.isfinite(t["transparency_cost"])] for sid in problem.structures}
+    sel_grid = {sid: _grid_selection(selections, first.name, sid) for sid in problem.structures} if first else {}
     cmax = next((r.cost_max for r in st.rules if r.cost_max is not None), None)
     rmin = next((r.rho_min for r in st.rules if r.rho_min is not None), None)
-    fig = F.pareto_figure(fr, labels, sel_grid, cmax, rmin)
+    fig = F.pareto_figure(fr, comp.labels(), sel_grid, cmax, rmin)
     cap = ("Pareto fronts of every structure: ε-constraint fronts (lines), non-dominated grid points (dots), "
-           "weighted-sum minimisers (open markers)" + (f"; filled: designs selected by rule {first.name}" if first else "") + ".")
-    out["pareto_fronts"] = (fig, cap, {})
+           "weighted-sum minimisers (open markers)" + (f"; filled: designs selected by rule {first.name}" if first else "")
+           + _cite(comp, "Figs. 5–6") + ".")
+    return {"pareto_fronts": (fig, cap, {})}
 
-    tables = {sid: b.grid for sid, b in comp.baselines.items()}
+
+def _maps(comp, selections):
+    from . import figures as F
+
+    problem, st = comp.problem, comp.settings
+    tables, slices, skipped = map_tables(comp, selections)
+    for line in skipped:
+        comp.notes.setdefault("maps", []).append(line)
+    if not tables:
+        return {}
+    labels = comp.labels()
+    labels = {sid: labels[sid] + (f"\n{slices[sid].split(': ', 1)[1].split(', through')[0]}" if sid in slices else "")
+              for sid in tables}
     names = {sid: problem.structures[sid].param_names for sid in tables}
     units = {sid: [p.unit for p in problem.structures[sid].parameters] for sid in tables}
     bnd = {sid: {f"boundary k_eq = {problem.scenarios[sc].k_eq[1]:g} N/m ({sc})": comp.boundaries[(sid, sc)]
                  for sc in st.boundary_scenarios if (sid, sc) in comp.boundaries} for sid in tables}
-    bdata = {}
-    for (sid, sc), b in comp.boundaries.items():
-        bdata[f"boundary_{sid}_{sc}"] = b
-    if tables:
-        out["transparency_maps"] = (F.map_figure(tables, names, units, labels, "transparency_cost"),
-                                    "Transparency maps: C over the parameter grid (paper Fig. 2); data: <structure>/grid.parquet.", {})
-        out["robustness_maps"] = (F.map_figure(tables, names, units, labels, "vector_margin", bnd),
-                                  "Conservative robustness maps: ρ at k_eq = "
-                                  f"{problem.robustness.k_eq:g} N/m, blank where unstable in "
-                                  f"{', '.join(problem.stability_scenarios)}; dots: stability boundaries at the upper k_eq of "
-                                  f"{', '.join(st.boundary_scenarios)} (paper Fig. 4); data: <structure>/grid.parquet and the boundary CSVs.",
-                                  bdata)
-    # ω_c against ρ on the grid front, from the first rule's ρ_min upwards (Fig. 7)
+    bdata = {f"boundary_{sid}_{sc}": b for (sid, sc), b in comp.boundaries.items()}
+    sl = ("; " + "; ".join(slices.values())) if slices else ""
+    drawn = [sc for sc in st.boundary_scenarios if any((sid, sc) in comp.boundaries for sid in tables)]
+    return {
+        "transparency_maps": (F.map_figure(tables, names, units, labels, "transparency_cost"),
+                              f"Transparency maps: C over the parameter grid{_cite(comp, 'Fig. 2')}{sl}; data: <structure>/grid.parquet.", {}),
+        "robustness_maps": (F.map_figure(tables, names, units, labels, "vector_margin", bnd),
+                            f"Conservative robustness maps: ρ at k_eq = {problem.robustness.k_eq:g} N/m, blank where unstable in "
+                            f"{', '.join(problem.stability_scenarios)}"
+                            + (f"; dots: stability boundaries at the upper k_eq of {', '.join(drawn)}" if drawn else "")
+                            + f"{_cite(comp, 'Fig. 4')}{sl}; data: <structure>/grid.parquet"
+                            + (" and the boundary CSVs." if bdata else "."), bdata),
+    }
+
+
+_LINE_STYLES = ("solid", "dashed", "dotted", "dash-dotted")
+
+
+def _cutoff(comp, selections):
+    from . import figures as F
+
+    problem, st = comp.problem, comp.settings
+    labels = comp.labels()
+    # ω_c against ρ on the grid front, from the cut-off rule's ρ_min upwards
     rule_c = next((r for r in st.rules if r.cutoff_min_hz is not None), None)
-    lo = (rule_c.rho_min if rule_c and rule_c.rho_min is not None else -np.inf)
+    lo = rule_c.rho_min if rule_c and rule_c.rho_min is not None else None
     cdata = {}
-    for sid, g in grid.items():
-        d = g[g["vector_margin"] >= lo].copy()
+    for sid, g in comp.fronts("grid").items():
+        d = (g if lo is None else g[g["vector_margin"] >= lo]).copy()
         if d.empty:
             continue
         for k in st.cutoff_stiffness:
             d = add_cutoff(d, problem, sid, k, F.cutoff_column(k))
         cdata[sid] = d
-    if cdata:
-        sel_c = {}
-        if rule_c is not None:
-            t = selections[rule_c.name]["grid"]
-            for sid in cdata:
-                s = t[(t["structure"] == sid) & np.isfinite(t["transparency_cost"])].copy()
-                if len(s):
-                    s = add_cutoff(s, problem, sid, st.cutoff_stiffness[0], F.cutoff_column(st.cutoff_stiffness[0]))
-                sel_c[sid] = s
-        fig = F.cutoff_figure(cdata, st.cutoff_stiffness, labels, sel_c, rule_c.cutoff_min_hz if rule_c else None)
-        long = pd.concat([d.assign(structure=sid) for sid, d in cdata.items()], ignore_index=True)
-        cols = ["structure", *dict.fromkeys(n for sid in cdata for n in problem.structures[sid].param_names),
-                "vector_margin", "transparency_cost", *[F.cutoff_column(k) for k in st.cutoff_stiffness]]
-        out["cutoff_vs_rho"] = (fig, f"Cut-off ω_c of T_disp against ρ for the grid-front designs with ρ ≥ {lo:g}, "
-                                f"at k_e = {', '.join(f'{k:g}' for k in st.cutoff_stiffness)} N/m (solid, dashed; paper Fig. 7); "
-                                "filled: selected designs.", {"cutoff_vs_rho": long[cols]})
-    # Bode of |ΔZ| and Nyquist of L for the selected designs of every rule (grid front)
+    if not cdata:
+        comp.notes["cutoff_vs_rho"] = "Cut-off ω_c against ρ: not drawn, no structure has a grid front."
+        return {}
+    sel_c = {}
+    if rule_c is not None:
+        for sid in cdata:
+            s = _grid_selection(selections, rule_c.name, sid).copy()
+            if len(s):
+                s = add_cutoff(s, problem, sid, st.cutoff_stiffness[0], F.cutoff_column(st.cutoff_stiffness[0]))
+            sel_c[sid] = s
+    fig = F.cutoff_figure(cdata, st.cutoff_stiffness, labels, sel_c, rule_c.cutoff_min_hz if rule_c else None)
+    long = pd.concat([d.assign(structure=sid) for sid, d in cdata.items()], ignore_index=True)
+    cols = ["structure", *dict.fromkeys(n for sid in cdata for n in problem.structures[sid].param_names),
+            "vector_margin", "transparency_cost", *[F.cutoff_column(k) for k in st.cutoff_stiffness]]
+    ks = st.cutoff_stiffness
+    styles = ", ".join(_LINE_STYLES[i % 4] for i in range(len(ks)))
+    which = "all grid-front designs" if lo is None else f"the grid-front designs with ρ ≥ {lo:g}"
+    cap = (f"Cut-off ω_c of T_disp against ρ for {which}, at k_e = {', '.join(f'{k:g}' for k in ks)} N/m "
+           f"({styles}{'' if not st.paper else '; paper Fig. 7'}); gaps: the closed loop at that k_e is unstable (no ω_c)"
+           + (f"; filled: designs selected by rule {rule_c.name}" if sel_c and any(len(v) for v in sel_c.values()) else "") + ".")
+    return {"cutoff_vs_rho": (fig, cap, {"cutoff_vs_rho": long[cols]})}
+
+
+def _selected_designs(comp, selections) -> list:
+    """(structure, params, label, ρ) of every distinct design a rule selected on a grid front."""
+    problem, labels = comp.problem, comp.labels()
     picked: dict[tuple, list] = {}  # one curve per distinct design, naming every rule that picked it
-    for rule in st.rules:
-        t = selections[rule.name]["grid"]
-        for _, r in t[np.isfinite(t["transparency_cost"])].iterrows():
+    for rule in comp.settings.rules:
+        for _, r in _grid_selection(selections, rule.name).iterrows():
             sid = r["structure"]
             params = {n: float(r[n]) for n in problem.structures[sid].param_names}
             key = (sid, tuple(params.values()))
             picked.setdefault(key, [sid, params, [], float(r["vector_margin"])])[2].append(rule.name)
-    designs = [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
-               for sid, params, rules, rho in picked.values()]
-    if designs:
-        f_hz = _bode_frequencies(problem.plant)
-        fig = F.bode_figure(problem, [d[:3] for d in designs], f_hz)
-        s = 2j * np.pi * f_hz
-        bode = pd.DataFrame({"f_hz": f_hz})
-        for sid, params, lab, _ in designs:
-            spec = problem.structure(sid)
-            th = np.array([[params[n] for n in spec.param_names]])
-            bode[lab] = np.abs(spec.structure.impedance(s, th)[0]) / np.abs(problem.plant(s))
-        out["parasitic_impedance"] = (fig, "Parasitic impedance |ΔZ| = |Z_c|/|P| of the selected designs; shaded: the band of the cost C.",
-                                      {"parasitic_impedance": bode})
-        omega = 2 * np.pi * np.logspace(math.log10(problem.robustness.grid.f_min_hz), math.log10(problem.robustness.grid.f_max_hz), 401)
-        fig = F.nyquist_figure(problem, designs, omega)
-        from .loop import equivalent_impedance
-        rows = []
-        for sid, params, lab, rho in designs:
-            spec = problem.structure(sid)
-            th = np.array([[params[n] for n in spec.param_names]])
-            zc = spec.structure.impedance(1j * omega, th)[0]
-            for m, b, k in problem.robustness_corners():
-                L = problem.plant(1j * omega) * equivalent_impedance(1j * omega, m, b, k) / zc
-                rows.append(pd.DataFrame({"design": lab, "m_eq": m, "b_eq": b, "k_eq": k, "omega": omega,
-                                          "re_L": L.real, "im_L": L.imag, "rho": rho}))
-        touch = ("The curves touch the circle at the worst corner." if problem.robustness.worst_case == "corners" else
-                 "ρ is the exact worst case over the whole box (worst_case = \"box\"): the corner curves touch the "
-                 "circle only where a corner is the box's nearest point.")
-        out["nyquist"] = (fig, "Nyquist plots of L at the robustness corners for the selected designs (dotted: negative "
-                          "frequencies); dashed circle: |1 + L| = ρ around −1. " + touch,
-                          {"nyquist": pd.concat(rows, ignore_index=True)})
+    return [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
+            for sid, params, rules, rho in picked.values()]
+
+
+def _designs_or_note(comp, selections, name: str, what: str) -> list:
+    """:func:`_selected_designs`; when there are none, ``comp.notes[name]`` says why ``what`` is not drawn."""
+    designs = _selected_designs(comp, selections)
+    if not designs:
+        why = ("the problem has no selection rule ([report.selection.<name>])" if not comp.settings.rules else
+               f"no rule ({', '.join(r.name for r in comp.settings.rules)}) selected a design on a grid front")
+        comp.notes[name] = f"{what} of the selected designs: not drawn, {why}."
+    return designs
+
+
+def _bode(comp, selections):
+    from . import figures as F
+
+    problem = comp.problem
+    designs = _designs_or_note(comp, selections, "parasitic_impedance", "Parasitic impedance |ΔZ|")
+    if not designs:
+        return {}
+    f_hz = _bode_frequencies(problem.plant)
+    fig = F.bode_figure(problem, [d[:3] for d in designs], f_hz)
+    s = 2j * np.pi * f_hz
+    bode = pd.DataFrame({"f_hz": f_hz})
+    for sid, params, lab, _ in designs:
+        spec = problem.structure(sid)
+        th = np.array([[params[n] for n in spec.param_names]])
+        bode[lab] = np.abs(spec.structure.impedance(s, th)[0]) / np.abs(problem.plant(s))
+    return {"parasitic_impedance": (fig, "Parasitic impedance |ΔZ| = |Z_c|/|P| of the selected designs; shaded: the band of the cost C.",
+                                    {"parasitic_impedance": bode})}
+
+
+def _nyquist(comp, selections):
+    from . import figures as F
+    from .loop import equivalent_impedance
+
+    problem = comp.problem
+    designs = _designs_or_note(comp, selections, "nyquist", "Nyquist plots")
+    if not designs:
+        return {}
+    omega = 2 * np.pi * np.logspace(math.log10(problem.robustness.grid.f_min_hz), math.log10(problem.robustness.grid.f_max_hz), 401)
+    fig = F.nyquist_figure(problem, designs, omega)
+    rows = []
+    for sid, params, lab, rho in designs:
+        spec = problem.structure(sid)
+        th = np.array([[params[n] for n in spec.param_names]])
+        zc = spec.structure.impedance(1j * omega, th)[0]
+        for m, b, k in problem.robustness_corners():
+            L = problem.plant(1j * omega) * equivalent_impedance(1j * omega, m, b, k) / zc
+            rows.append(pd.DataFrame({"design": lab, "m_eq": m, "b_eq": b, "k_eq": k, "omega": omega,
+                                      "re_L": L.real, "im_L": L.imag, "rho": rho}))
+    touch = ("The curves touch the circle at the worst corner." if problem.robustness.worst_case == "corners" else
+             "ρ is the exact worst case over the whole box (worst_case = \"box\"): the corner curves touch the "
+             "circle only where a corner is the box's nearest point.")
+    return {"nyquist": (fig, "Nyquist plots of L at the robustness corners for the selected designs (dotted: negative "
+                        "frequencies); dashed circle: |1 + L| = ρ around −1. " + touch,
+                        {"nyquist": pd.concat(rows, ignore_index=True)})}
+
+
+#: Figure builders of :func:`report_figures`, in the report's order: name(s) → builder.
+FIGURE_BUILDERS = {
+    "pareto_fronts": _pareto,
+    "maps": _maps,
+    "cutoff_vs_rho": _cutoff,
+    "parasitic_impedance": _bode,
+    "nyquist": _nyquist,
+}
+
+
+def report_figures(comp: Comparison, selections: Mapping[str, Mapping[str, pd.DataFrame]]) -> dict[str, tuple[Any, str, dict[str, pd.DataFrame]]]:
+    """All figures: name → (Figure, caption, {csv name → data behind it}).
+
+    ``selections`` maps rule → {front kind → :func:`selection_table`}.  A
+    figure that fails is recorded in ``comp.failures`` (``figure <name>``)
+    and the others are still made; one that is not drawn says why in
+    ``comp.notes``.
+    """
+    out: dict[str, tuple[Any, str, dict]] = {}
+    for name, build in FIGURE_BUILDERS.items():
+        try:
+            out.update(build(comp, selections))
+        except Exception as exc:  # one broken figure must not lose the others
+            comp.failures[f"figure {name}"] = _one_line(exc)
     return out
 
 
 # ------------------------------------------------------------------ rendering
-def _cell(x) -> str:
+def _cell(x, dash: bool = False) -> str:
     if x is None:
         return ""
     if isinstance(x, (bool, np.bool_)):
         return str(bool(x))
     if isinstance(x, (float, np.floating)):
-        return "nan" if not np.isfinite(x) else f"{x:.4g}"
+        return ("—" if dash else "nan") if not np.isfinite(x) else f"{x:.4g}"
     if isinstance(x, (int, np.integer)):
         return str(int(x))
     return str(x).replace("|", "\\|").replace("\n", " ")
@@ -824,8 +1228,9 @@ class _Doc:
     def items(self, items):
         self.blocks.append(("ul", list(items)))
 
-    def table(self, df: pd.DataFrame, csv: str):
-        self.blocks.append(("table", df, csv))
+    def table(self, df: pd.DataFrame, csv: str, dash: tuple[str, ...] = ()):
+        """``dash``: columns whose missing values mean "none" (shown as an em dash, empty in the CSV)."""
+        self.blocks.append(("table", df, csv, tuple(dash)))
 
     def fig(self, png: str, caption: str):
         self.blocks.append(("fig", png, caption))
@@ -844,7 +1249,8 @@ class _Doc:
             elif b[0] == "table":
                 df, csv = b[1], b[2]
                 lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
-                lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
+                dash = [c in b[3] for c in df.columns]
+                lines += ["| " + " | ".join(_cell(v, d) for v, d in zip(row, dash)) + " |" for row in df.itertuples(index=False)]
                 out.append("\n".join(lines) + f"\n\n<sub>data: [{csv}]({csv})</sub>")
             elif b[0] == "fig":
                 out.append(f"![{b[2]}]({b[1]})\n\n*{b[2]}*")
@@ -868,8 +1274,9 @@ class _Doc:
                 out.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in b[1]) + "</ul>")
             elif b[0] == "table":
                 df, csv = b[1], b[2]
-                rows = "".join("<tr>" + "".join(f"<td>{e(_cell(v)).replace(chr(92) + '|', '|')}</td>" for v in r) + "</tr>"
-                               for r in df.itertuples(index=False))
+                dash = [c in b[3] for c in df.columns]
+                rows = "".join("<tr>" + "".join(f"<td>{e(_cell(v, d)).replace(chr(92) + '|', '|')}</td>" for v, d in zip(r, dash))
+                               + "</tr>" for r in df.itertuples(index=False))
                 out.append("<table><tr>" + "".join(f"<th>{e(str(c))}</th>" for c in df.columns) + f"</tr>{rows}</table>"
                            f"<small>data: <a href='{e(csv)}'>{e(csv)}</a></small>")
             elif b[0] == "fig":
@@ -890,7 +1297,22 @@ def _inline(text: str) -> str:
 
 
 # ------------------------------------------------------------------ writer
-def write_report(
+def write_report(problem: Problem, out_dir: str | Path, **options) -> Path:
+    """Compute (unless given) and write the comparison report under ``out_dir``; its path.
+
+    ``options`` are those of :func:`build_report`.
+    """
+    return build_report(problem, out_dir, **options).report_path
+
+
+def outcome_messages(comp: Comparison, scans: bool = True) -> list[str]:
+    """One line per failed part (scans too unless ``scans`` is False) and per empty front of a written report."""
+    lines = [f"{what} failed: {msg}" for what, msg in comp.failures.items() if scans or not what.startswith("scan ")]
+    lines += [f"structure {sid}: {msg}; everything else is written to {comp.report_path.parent}" for sid, msg in comp.empty.items()]
+    return lines
+
+
+def build_report(
     problem: Problem,
     out_dir: str | Path,
     *,
@@ -900,8 +1322,16 @@ def write_report(
     progress_factory: Callable[[str], Callable[[int, int], None] | None] | None = None,
     command: str | None = None,
     write_baselines: bool | None = None,
-) -> Path:
-    """Compute (unless given) and write the comparison report under ``out_dir``.
+    scan_failures: Mapping[str, str] | None = None,
+    settings: ReportSettings | None = None,
+) -> Comparison:
+    """Compute (unless given) and write the comparison report under ``out_dir``; the comparison.
+
+    Every result is on disk before the report's text is made: each
+    structure's scan files as soon as its scan ends, each ε-front as soon as
+    it is computed.  A section that fails is named in the report (with its
+    one-line error, and under "Failures") and the other sections are still
+    written.
 
     Parameters
     ----------
@@ -916,43 +1346,153 @@ def write_report(
     command : str, optional
         The command that regenerates the report (shown at its top).
     write_baselines : bool, optional
-        Write ``<structure>/grid.parquet`` etc.; default: when not given ``baselines``.
+        Write ``<structure>/grid.parquet`` etc. of given baselines again; by
+        default only the baselines this call computes are written (at once).
+    scan_failures : mapping structure → one-line error, optional
+        Structures whose scan already failed (not scanned again).
+    settings : ReportSettings, optional
+        Already validated ``[report]`` settings.
 
     Returns
     -------
-    Path
-        ``out_dir / "report.md"``.
+    Comparison
+        With ``report_path`` = ``out_dir / "report.md"``, ``failures`` (the
+        failed parts and sections) and ``empty`` (structures without a
+        stable grid design).
     """
-
-    from .study import write_baseline
+    from .study import run_study, write_baseline
 
     t_start = time.perf_counter()
     out = Path(out_dir)
-    comp = comparison or compare(problem, baselines, n_levels, progress_factory)
-    if write_baselines is None:
-        write_baselines = baselines is None and comparison is None
-    if write_baselines:
-        for b in comp.baselines.values():
-            write_baseline(b, out / b.structure)
-    for sid, e in comp.epsilon.items():
-        write_csv(e, out / sid / "front_epsilon.csv")
-    settings = comp.settings
-    published = load_published(settings)
-    labels = comp.labels()
+    if comparison is not None:
+        settings = comparison.settings
+    settings = settings or validate_report_settings(problem)
+    given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
+    if comparison is None and baselines is None:
+        # scans first, each written as soon as it ends (run_study), so no report work can lose one
+        study = run_study(problem, out, progress_factory)
+        baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
+    elif write_baselines:
+        for b in (comparison.baselines if comparison is not None else baselines).values():
+            write_baseline(b, output_path(out, b.structure))
 
-    selections = {r.name: {k: selection_table(comp, r, k, published) for k in ("grid", "epsilon")} for r in settings.rules}
+    def save_epsilon(sid, front):
+        write_csv(front, output_path(out, sid, "front_epsilon.csv"))
+
+    comp = comparison or compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
+                                 on_epsilon=save_epsilon, settings=settings)
+    if comparison is not None:
+        for sid, e in comp.epsilon.items():
+            save_epsilon(sid, e)
+    ctx = _ReportContext(comp, out, time.perf_counter())
+    ctx.selections = _selections(comp)
     t_compute = sum(comp.timings.values())
 
-    doc = _Doc()
+    doc = ctx.doc
     doc.h(1, f"Comparison report: {problem.title}")
-    cmd = command or f"robust-phri compare {problem.path or '<problem file>'} --out {out}"
+    cmd = command or shlex.join(["robust-phri", "compare", str(problem.path or "<problem file>"), "--out", str(out)])
     doc.p("Regenerate with:")
     doc.code(cmd)
     doc.p(f"robust_phri {__version__}. Source: {problem.source or 'not stated'}.")
     timing_i = len(doc.blocks)  # filled in at the end, when the total is known
     doc.p("")
+    if comp.empty:
+        doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)
+              + ": its fronts are empty (a result of the problem, not a failure); the sections below show the others.")
 
-    # problem
+    for title, section in SECTIONS:
+        ctx.run(title, section)
+
+    if comp.failures:
+        doc.h(2, "Failures")
+        doc.items(f"{k}: {v}" for k, v in comp.failures.items())
+    tt = pd.DataFrame([{"step": k, "time_s": round(v, 2)} for k, v in comp.timings.items()])
+    doc.h(2, "Timings")
+    ctx.table(tt, "timings")
+    total = given_scan_s + (time.perf_counter() - t_start)  # scans done before this call (by the study runner) count too
+    doc.blocks[timing_i] = ("p", f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
+                                 f"scans, ε-fronts and boundaries; see Timings).")
+    doc.blocks.pop(timing_i + 1)
+    write_text(doc.markdown(), output_path(out, "report.md"))
+    write_text(doc.html(out, f"Comparison report: {problem.title}"), output_path(out, "report.html"))
+    comp.report_path = out / "report.md"
+    return comp
+
+
+@dataclass
+class _ReportContext:
+    """What the sections of :func:`write_report` share: the comparison, the output folder, the document."""
+
+    comp: Comparison
+    out: Path
+    t0: float
+    doc: "_Doc" = field(default_factory=lambda: _Doc())
+    selections: dict = field(default_factory=dict)
+    figures: dict | None = None
+
+    @property
+    def problem(self) -> Problem:
+        return self.comp.problem
+
+    @property
+    def settings(self) -> ReportSettings:
+        return self.comp.settings
+
+    def path(self, *parts: str) -> Path:
+        """An output path, refused when it leaves the output folder."""
+        return output_path(self.out, *parts)
+
+    def table(self, df: pd.DataFrame, name: str, dash: tuple[str, ...] = ()) -> None:
+        """Show ``df`` and write it as ``data/<name>.csv``."""
+        self.doc.table(df, f"data/{name}.csv", dash)
+        write_csv(df, self.path("data", f"{name}.csv"))
+
+    def figs(self) -> dict:
+        """The report's figures, made (and saved) once."""
+        if self.figures is None:
+            self.figures = report_figures(self.comp, self.selections)
+            _save_figures(self.out, self.figures)
+        return self.figures
+
+    def fig(self, name: str) -> None:
+        """Show figure ``name``, or why it is not drawn."""
+        f = self.figs()
+        if name in f:
+            self.doc.fig(f"figures/{name}.png", f[name][1])
+        elif name in self.comp.notes:
+            self.doc.p(self.comp.notes[name])
+        elif f"figure {name}" in self.comp.failures:
+            self.doc.p(f"**Figure {name} failed**: {self.comp.failures[f'figure {name}']}")
+
+    def run(self, title: str, section: Callable[["_ReportContext"], None]) -> None:
+        """Run one section; on an error, replace what it wrote by its name and the one-line reason."""
+        n = len(self.doc.blocks)
+        t0 = time.perf_counter()
+        try:
+            section(self)
+        except Exception as exc:  # a failing section never loses the others
+            del self.doc.blocks[n:]
+            msg = _one_line(exc)
+            self.comp.failures[f"section {title}"] = msg
+            self.doc.h(2, title)
+            self.doc.p(f"**This section failed**: {msg}")
+        if title in _TIMED_SECTIONS and len(self.doc.blocks) > n:
+            self.comp.timings[_TIMED_SECTIONS[title]] = time.perf_counter() - t0
+
+
+def _selections(comp: Comparison) -> dict:
+    """rule → {front kind → :func:`selection_table`}; a rule that fails is recorded and left out."""
+    out = {}
+    for r in comp.settings.rules:
+        try:
+            out[r.name] = {k: selection_table(comp, r, k, comp.settings.published_data) for k in ("grid", "epsilon")}
+        except Exception as exc:
+            comp.failures[f"selection {r.name}"] = _one_line(exc)
+    return out
+
+
+def _section_problem(ctx: _ReportContext) -> None:
+    problem, doc = ctx.problem, ctx.doc
     doc.h(2, "Problem")
     if isinstance(problem.plant, Plant):
         doc.p(f"Rendered from the problem file `{problem.path}`. Plant P = G H; delays are input dead times.")
@@ -964,43 +1504,49 @@ def write_report(
     for key, title in (("plant", "Plant"), ("scenarios", "Impedance bounds per scenario"),
                        ("settings", "Frequency grids and metric settings"), ("structures", "Structures and parameter ranges")):
         doc.h(3, title)
-        doc.table(pt[key], f"data/problem_{key}.csv")
+        ctx.table(pt[key], f"problem_{key}")
+    doc.h(3, "Settings")
+    doc.p("Every setting that changes a number, with its value; \"(default)\": not in the problem file, the default used.")
+    ctx.table(settings_table(problem, ctx.settings), "settings")
 
-    # fair comparison
+
+def _section_comparison(ctx: _ReportContext) -> None:
+    comp, doc, problem = ctx.comp, ctx.doc, ctx.problem
+    labels = comp.labels()
     doc.h(2, "Fair comparison")
     doc.p("Every structure is evaluated with the same plant, the same impedance bounds, the same frequency grids "
           "and metric settings, the same parameter bounds and grid resolution, and the same selection rules "
           "(applied after the fronts are computed). Fronts are compared through their lower envelopes "
           "C(ρ) = least C with margin ≥ ρ (piecewise linear between front points) on 4001 ρ values over the range "
           "all fronts share; crossings are located by linear interpolation.")
-    figs = report_figures(comp, selections)
-    _save_figures(out, figs)
-    doc.fig("figures/pareto_fronts.png", figs["pareto_fronts"][1])
+    ctx.fig("pareto_fronts")
     for kind, what in (("epsilon", "ε-constraint fronts"), ("grid", "grid fronts")):
         ct = comparison_tables(comp, kind)
         doc.h(3, f"Verdicts on the {what}")
         lines = verdicts(ct["best"], labels)
         doc.items(lines or ["(fewer than two fronts share a ρ range)"])
-        doc.table(ct["best"], f"data/best_{kind}.csv")
+        ctx.table(ct["best"], f"best_{kind}")
         doc.p(f"Dominance intervals of each structure against {next(iter(problem.structures))} "
               "(`better` has the lower C in the interval; `max_gap` the largest C difference there):")
-        doc.table(ct["dominance"], f"data/dominance_{kind}.csv")
+        ctx.table(ct["dominance"], f"dominance_{kind}")
         doc.p("Largest C gap between the envelopes of each pair:")
-        doc.table(ct["gaps"], f"data/gaps_{kind}.csv")
+        ctx.table(ct["gaps"], f"gaps_{kind}")
         hv = ct["hypervolume"]
         if len(hv):
             doc.p(f"Hypervolume (area of the (C, ρ) region a front dominates) with the common reference point "
                   f"(C_ref, ρ_ref) = ({hv['c_ref'].iloc[0]:.4g}, {hv['rho_ref'].iloc[0]:.4g}), the largest C and smallest ρ "
                   "over all these fronts; larger is better:")
-        doc.table(hv, f"data/hypervolume_{kind}.csv")
-        for key in ("best", "dominance", "gaps", "hypervolume"):
-            write_csv(ct[key], out / "data" / f"{key}_{kind}.csv")
+        ctx.table(hv, f"hypervolume_{kind}")
 
-    # maps
+
+def _section_maps(ctx: _ReportContext) -> None:
+    comp, doc, problem = ctx.comp, ctx.doc, ctx.problem
     doc.h(2, "Transparency and robustness maps")
+    ctx.figs()
+    for line in comp.notes.get("maps", []):
+        doc.p(f"Map skipped: {line}.")
     for name in ("transparency_maps", "robustness_maps"):
-        if name in figs:
-            doc.fig(f"figures/{name}.png", figs[name][1])
+        ctx.fig(name)
     brows = []
     for (sid, sc), b in comp.boundaries.items():
         brows.append({"structure": sid, "scenario": sc, "k_eq_N_per_m": problem.scenarios[sc].k_eq[1],
@@ -1008,85 +1554,96 @@ def write_report(
                       "csv": f"data/boundary_{sid}_{sc}.csv"})
     if brows:
         doc.p("Most robust design on each stability boundary (ρ at the robustness corners): a design with a larger ρ "
-              "is stable at that k_eq for IOAC (paper Sec. III-E).")
-        bt = pd.DataFrame(brows)
-        doc.table(bt, "data/boundary_summary.csv")
-        write_csv(bt, out / "data" / "boundary_summary.csv")
+              f"is stable at that k_eq for IOAC{_cite(comp, 'Sec. III-E')}.")
+        ctx.table(pd.DataFrame(brows), "boundary_summary")
 
-    # selection
+
+def _section_selection(ctx: _ReportContext) -> None:
+    comp, doc, settings = ctx.comp, ctx.doc, ctx.settings
     doc.h(2, "Design selection")
-    doc.p("Constraints are applied after the fact, in the order: stable, C ≤ C_max, ρ ≥ ρ_min, ω_c ≥ ω_c,min "
-          "(ω_c computed for the front's designs at the rule's k_e); then the rule's objective is optimised "
-          "(maximise ρ, ties to lower C; or minimise C, ties to higher ρ). The first constraint that leaves no design "
-          "is named in `note`. Each rule is applied to the grid front (the paper's tables come from its grid; this is "
-          "the front the reproduction section checks) and to the ε-front (continuous parameters). `w_min`–`w_max`: the "
-          "weights at which the weighted-sum scan picks the selected grid design.")
+    if not settings.rules:
+        doc.p("The problem has no selection rule (`[report.selection.<name>]`): no design is selected, so the figures "
+              "of selected designs below are not drawn.")
+    else:
+        doc.p("Constraints are applied after the fact, in the order: stable, C ≤ C_max, ρ ≥ ρ_min, ω_c ≥ ω_c,min "
+              "(ω_c computed for the front's designs at the rule's k_e); then the rule's objective is optimised "
+              "(maximise ρ, ties to lower C; or minimise C, ties to higher ρ). The first constraint that leaves no design "
+              "is named in `note`. Each rule is applied to the grid front"
+              + (" (the paper's tables come from its grid; this is the front the reproduction section checks)" if settings.paper else "")
+              + " and to the ε-front (continuous parameters). `stable_<scenario>`: the selected design's closed-loop "
+              "verdict in each stability scenario. `cutoff_hz`: ω_c of T_disp at the rule's k_e; — where that closed "
+              "loop is unstable (the reason in `note`). `w_min`–`w_max`: the weights at which the weighted-sum scan "
+              "picks the selected grid design.")
     for rule in settings.rules:
         doc.h(3, rule.title)
+        if rule.name not in ctx.selections:
+            doc.p(f"**Selection failed**: {comp.failures.get(f'selection {rule.name}', 'unknown error')}")
+            continue
         for kind in ("grid", "epsilon"):
-            t = selections[rule.name][kind]
+            t = ctx.selections[rule.name][kind]
             if kind == "epsilon":
                 t = t.drop(columns=[c for c in t if c.startswith("w_")])
             doc.p(f"On the {'grid front' if kind == 'grid' else 'ε-front'}:")
-            doc.table(t, f"data/selection_{rule.name}_{kind}.csv")
-            write_csv(t, out / "data" / f"selection_{rule.name}_{kind}.csv")
+            ctx.table(t, f"selection_{rule.name}_{kind}", dash=("cutoff_hz",))
     for name in ("cutoff_vs_rho", "parasitic_impedance", "nyquist"):
-        if name in figs:
-            doc.fig(f"figures/{name}.png", figs[name][1])
+        ctx.fig(name)
 
-    # exact worst case over the box vs the paper's corners, on the fronts (issue: beyond the paper)
-    t0 = time.perf_counter()
-    box = box_comparison(problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
-    if not box.empty:
-        comp.timings["box vs corners"] = time.perf_counter() - t0
-        doc.h(2, "Corners vs the exact worst case over the impedance box")
-        doc.p("The paper's ρ is the minimum of |1 + L| over the four (m_eq, b_eq) corners at the robustness stiffness, "
-              "and its stability is checked at the scenario's corners. Here every design of each front is re-evaluated "
-              "with `worst_case = \"box\"`: ρ is the exact distance from 0 of the value set of 1 + L over the whole "
-              "(m_eq, b_eq) box (a zonotope per frequency), and stability needs 0 outside the value set over the whole "
-              "stability box along the contour (zero exclusion). `rho_diff_max` is the largest corner ρ − box ρ on the "
-              "front and `at_*` the design where it occurs; `stability_disagree` counts designs whose verdicts differ.")
-        doc.table(box, "data/box_vs_corners.csv")
-        write_csv(box, out / "data" / "box_vs_corners.csv")
 
-    # optimal fractional order α*(ρ) (the paper leaves it open)
-    t0 = time.perf_counter()
-    _write_optimal_order(doc, problem, out)
-    comp.timings["optimal order"] = time.perf_counter() - t0
+def _section_box(ctx: _ReportContext) -> None:
+    comp, doc = ctx.comp, ctx.doc
+    box = box_comparison(ctx.problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
+    if box.empty:
+        return
+    doc.h(2, "Corners vs the exact worst case over the impedance box")
+    doc.p(("The paper's ρ" if ctx.settings.paper else "The corner ρ")
+          + " is the minimum of |1 + L| over the four (m_eq, b_eq) corners at the robustness stiffness, "
+          "and its stability is checked at the scenario's corners. Here every design of each front is re-evaluated "
+          "with `worst_case = \"box\"`: ρ is the exact distance from 0 of the value set of 1 + L over the whole "
+          "(m_eq, b_eq) box (a zonotope per frequency), and stability needs 0 outside the value set over the whole "
+          "stability box along the contour (zero exclusion). `rho_diff_max` is the largest corner ρ − box ρ on the "
+          "front and `at_*` the design where it occurs; `stability_disagree` counts designs whose verdicts differ.")
+    ctx.table(box, "box_vs_corners")
 
-    # virtual experiment (paper Sec. IV): designs of [simulation].designs, else the last rule's grid selection
-    _write_virtual_experiment(doc, problem, out, {r: s["grid"] for r, s in selections.items()})
 
-    # reproduction
-    if published is not None:
-        doc.h(2, "Reproduction of the published numbers")
-        doc.p(f"Published values from `{settings.published.name}` ({published.get('source', {}).get('citation', '')}) "
-              "beside ours. `known gap`: a documented discrepancy of the reference model, not counted as a failure.")
-        rep = reproduction_table(comp, published, {r: s["grid"] for r, s in selections.items()})
-        n_fail = int((rep["result"] == "FAIL").sum())
-        doc.p(f"**{int((rep['result'] == 'pass').sum())} pass, {n_fail} fail, {int((rep['result'] == 'known gap').sum())} known gap.**")
-        doc.table(rep, "data/reproduction.csv")
-        write_csv(rep, out / "data" / "reproduction.csv")
+def _section_order(ctx: _ReportContext) -> None:
+    if ctx.settings.optimal_order is not None:
+        _write_optimal_order(ctx)
 
-    if comp.failures:
-        doc.h(2, "Failures")
-        doc.items(f"{k}: {v}" for k, v in comp.failures.items())
 
-    tt = pd.DataFrame([{"step": k, "time_s": round(v, 2)} for k, v in comp.timings.items()])
-    doc.h(2, "Timings")
-    doc.table(tt, "data/timings.csv")
-    write_csv(tt, out / "data" / "timings.csv")
-    for key, df in pt.items():
-        write_csv(df, out / "data" / f"problem_{key}.csv")
-    # scans done before this call (by the study runner) count too
-    given = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
-    total = given + (time.perf_counter() - t_start)
-    doc.blocks[timing_i] = ("p", f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
-                                 f"scans, ε-fronts and boundaries; see Timings).")
-    doc.blocks.pop(timing_i + 1)
-    write_text(doc.markdown(), out / "report.md")
-    write_text(doc.html(out, f"Comparison report: {problem.title}"), out / "report.html")
-    return out / "report.md"
+def _section_experiment(ctx: _ReportContext) -> None:
+    # designs of [simulation].designs, else the last rule's grid selection
+    _write_virtual_experiment(ctx, {r: s["grid"] for r, s in ctx.selections.items()})
+
+
+def _section_reproduction(ctx: _ReportContext) -> None:
+    comp, doc, settings = ctx.comp, ctx.doc, ctx.settings
+    published = settings.published_data
+    if published is None:
+        return
+    doc.h(2, "Reproduction of the published numbers")
+    doc.p(f"Published values from `{settings.published.name}` ({published.get('source', {}).get('citation', '')}) "
+          "beside ours. `known gap`: a documented discrepancy of the reference model, not counted as a failure.")
+    rep = reproduction_table(comp, published, {r: s["grid"] for r, s in ctx.selections.items()})
+    n_fail = int((rep["result"] == "FAIL").sum())
+    doc.p(f"**{int((rep['result'] == 'pass').sum())} pass, {n_fail} fail, {int((rep['result'] == 'known gap').sum())} known gap.**")
+    ctx.table(rep, "reproduction")
+
+
+#: The sections of the report, in order: (title, writer).  A writer may write nothing (not asked for).
+SECTIONS = (
+    ("Problem", _section_problem),
+    ("Fair comparison", _section_comparison),
+    ("Transparency and robustness maps", _section_maps),
+    ("Design selection", _section_selection),
+    ("Corners vs the exact worst case over the impedance box", _section_box),
+    ("Optimal fractional order", _section_order),
+    ("Virtual experiment", _section_experiment),
+    ("Reproduction of the published numbers", _section_reproduction),
+)
+
+#: Sections whose own computation is listed under Timings: title → step name.
+_TIMED_SECTIONS = {"Corners vs the exact worst case over the impedance box": "box vs corners",
+                   "Optimal fractional order": "optimal order", "Virtual experiment": "virtual experiment"}
 
 
 # ------------------------------------------------------------------ virtual experiment
@@ -1095,28 +1652,50 @@ def _save_figures(out: Path, figs: Mapping[str, tuple]) -> None:
     import matplotlib.pyplot as plt
 
     for name, (fig, _cap, data) in figs.items():
-        write_figure(fig, out / "figures" / f"{name}.png")
+        write_figure(fig, output_path(out, "figures", f"{name}.png"))
         plt.close(fig)
         for dn, df in data.items():
-            write_csv(df, out / "data" / f"{dn}.csv")
+            write_csv(df, output_path(out, "data", f"{dn}.csv"))
 
 
-def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
-    """Section "Optimal fractional order": α*(ρ) from the free-α ε-front, the α sweep and the grid check (FOAC problems only)."""
+def order_levels(comp: Comparison) -> np.ndarray:
+    """ε levels of the optimal-order section: ``[report.optimal_order].levels``, else from the base's own front.
+
+    Without ``levels``: ``n_levels`` equally spaced levels strictly inside
+    the ρ range of the base structure's ε-front (its grid front if it has
+    none), where every fixed-α front of similar order has designs.
+
+    Raises
+    ------
+    ValueError
+        When the base structure has no front to take the range from.
+    """
+    o = comp.settings.optimal_order
+    if o.levels is not None:
+        return np.asarray(o.levels, dtype=float)
+    fr = comp.fronts("epsilon").get(o.base)
+    if fr is None or len(fr) < 2:
+        fr = comp.fronts("grid").get(o.base)
+    if fr is None or len(fr) < 2:
+        raise ValueError(f"no levels: {o.base} has no front to take the rho range from "
+                         "(give [report.optimal_order] levels)")
+    lo, hi = float(fr["vector_margin"].min()), float(fr["vector_margin"].max())
+    return np.round(np.linspace(lo, hi, o.n_levels + 2)[1:-1], 4)
+
+
+def _write_optimal_order(ctx: "_ReportContext") -> None:
+    """Section "Optimal fractional order" (``[report.optimal_order]``): α*(ρ) from the free-α ε-front, the α sweep and the grid check."""
     from .order import order_study
 
-    foacs = {sid: s for sid, s in problem.structures.items() if s.type == "foac"}
-    if not foacs:
-        return
-    # the reference is the FOAC closest to the paper's best order, 0.4
-    base = min(foacs, key=lambda sid: abs(foacs[sid].structure.settings["alpha"] - 0.4))
-    alphas = np.round(np.arange(0.05, 1.0001, 0.05), 3)
-    grid_alphas = np.round(np.arange(0.05, 1.0001, 0.025), 3)
-    levels = np.round(np.arange(0.30, 0.9001, 0.05), 2)
+    problem, doc, o = ctx.problem, ctx.doc, ctx.settings.optimal_order
+    base = o.base
+    alphas, grid_alphas = np.asarray(o.alphas), np.asarray(o.grid_alphas)
+    levels = order_levels(ctx.comp)
+    at = o.at if o.at is not None else float(levels[len(levels) // 2])
     # at most 80 × 81 (m_F, b_F) per α (then the grid check costs about as much as the
     # α sweep), never finer than the problem's own grid of the base structure
-    n_m, n_b = (min(cap, ax.size) for cap, ax in zip((80, 81), foacs[base].grid_axes()))
-    st = order_study(problem, base, alphas, levels, grid_alphas, n_m=n_m, n_b=n_b)
+    n_m, n_b = (min(cap, ax.size) for cap, ax in zip((80, 81), problem.structures[base].grid_axes()))
+    st = order_study(problem, base, alphas, levels, grid_alphas, n_m=n_m, n_b=n_b, at=at, compared_alphas=o.compared_alphas)
     sm = st.summary
     ref = sm["reference_alpha"]
     n_m, n_b = st.grid.attrs["n"]
@@ -1155,19 +1734,16 @@ def _write_optimal_order(doc: "_Doc", problem: Problem, out: Path) -> None:
               + "; ".join(f"{b.replace('=', ' on its ')} bound at ρ = {', '.join(f'{e:g}' for e in eps)}" for b, eps in groups)
               + ". There a wider range would lower C further; α* is the best order within the problem's ranges.")
     doc.h(3, "α*(ρ) from the free-α ε-front")
-    doc.table(st.free, "data/optimal_order_free.csv")
+    ctx.table(st.free, "optimal_order_free")
     doc.h(3, "Fronts: fixed α, the α-sweep envelope, the free-α front and the grid envelope")
-    doc.table(st.fronts, "data/optimal_order_fronts.csv")
+    ctx.table(st.fronts, "optimal_order_fronts")
     doc.h(3, "α sweep (fixed-α ε-fronts) and grid envelope")
-    doc.table(st.sweep, "data/optimal_order.csv")
-    doc.table(st.grid, "data/optimal_order_grid.csv")
-    for name, df in (("optimal_order_free", st.free), ("optimal_order_fronts", st.fronts),
-                     ("optimal_order", st.sweep), ("optimal_order_grid", st.grid)):
-        write_csv(df, out / "data" / f"{name}.csv")
+    ctx.table(st.sweep, "optimal_order")
+    ctx.table(st.grid, "optimal_order_grid")
     fig = _optimal_order_figure(st)
     cap = (f"Left: C against ρ for fixed α, the α-sweep envelope, the free-α ε-front and the grid envelope. "
            f"Middle: optimal order α*(ρ) by the three methods. Right: gain in C of the free-α optimum over α = {ref:g}.")
-    _save_figures(out, {"optimal_order": (fig, cap, {})})
+    _save_figures(ctx.out, {"optimal_order": (fig, cap, {})})
     doc.fig("figures/optimal_order.png", cap)
 
 
@@ -1331,8 +1907,8 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
     return table, figs
 
 
-def virtual_experiment_verdicts(table: pd.DataFrame) -> list[str]:
-    """Whether the simulation orders the designs as the paper's experiment does.
+def virtual_experiment_verdicts(table: pd.DataFrame, paper: bool = True) -> list[str]:
+    """How the simulation orders the designs; with ``paper``, whether as the paper's experiment does.
 
     The paper (Sec. IV-D): the ramp-phase interaction force and the energy E_int decrease as the integration
     order α is lowered (FOAC 0.4 least); the hold-phase oscillation amplitudes do not differ significantly.
@@ -1347,53 +1923,60 @@ def virtual_experiment_verdicts(table: pd.DataFrame) -> list[str]:
         mono = bool(np.all(np.diff(vals) < 0))
         least = ok.loc[ok[key].idxmin(), "design"]
         order = " > ".join(f"{d} {v:.4g}" for d, v in zip(by_alpha["design"], vals))
+        if not paper:
+            lines.append(f"{what}: {order}; least: {least}; " + ("decreases" if mono else "does not decrease")
+                         + " as α is lowered.")
+            continue
         lines.append(f"{what}: {order}; least: {least}. "
                      + ("**Agrees** with the paper (decreases as α is lowered; the lowest α needs the least)."
                         if mono else "**Does not agree** with the paper's ordering (decreasing with α)."))
     for key in ("A_F_int", "A_F_h", "A_P"):
         v = ok[key].to_numpy(dtype=float)
-        lines.append(f"hold-phase {key}: max/min over the designs = {np.max(v) / np.min(v):.3g} "
-                     "(the paper found no significant difference).")
+        lines.append(f"hold-phase {key}: max/min over the designs = {np.max(v) / np.min(v):.3g}"
+                     + (" (the paper found no significant difference)." if paper else "."))
     div = table[table["diverged"].astype(bool)]["design"].tolist() if len(table) else []
     if div:
         lines.append(f"diverged (unstable in the task): {', '.join(div)}")
     return lines
 
 
-def _write_virtual_experiment(doc: "_Doc", problem: Problem, out: Path, selections: Mapping[str, pd.DataFrame]) -> None:
+def _write_virtual_experiment(ctx: "_ReportContext", selections: Mapping[str, pd.DataFrame]) -> None:
     """The report section of the virtual experiment (nothing when the problem has no [simulation] table)."""
 
     from .simulate import METRIC_UNITS, no_time_domain_model
 
+    problem, doc = ctx.problem, ctx.doc
+    paper = bool(ctx.settings.paper)
+    title = "Virtual experiment" + (" (paper Sec. IV)" if paper else "")
     sim = problem.simulation
     if sim is None:
         return
     why = no_time_domain_model(problem)
     if why is not None:
-        doc.h(2, "Virtual experiment (paper Sec. IV)")
+        doc.h(2, title)
         doc.p(f"**Skipped** ({why}). The time-domain simulation needs "
               "G and H as transfer functions with their dead times; no model is fitted to the data here.")
         return
     table, figs = virtual_experiment(problem, selections)
-    doc.h(2, "Virtual experiment (paper Sec. IV)")
+    doc.h(2, title)
     doc.p(f"Time-domain simulation of the two-stage spring task: spring 1 k1 = {sim.k1:g} N/m from x = 0, spring 2 "
           f"k2 = {sim.k2:g} N/m beyond {sim.engage_mm:g} mm; the cursor ramps at {sim.speed_mm_s:g} mm/s to "
-          f"{sim.target_mm:g} mm (ramp phase, {sim.ramp_s:g} s), then holds for {sim.hold_s:g} s. Loop of Fig. 1: "
-          "F_int = F_h − F_e → H → Y → v_ref → G e^(−Ts) → v, x = ∫v. Human model (an assumption; the paper has none): "
+          f"{sim.target_mm:g} mm (ramp phase, {sim.ramp_s:g} s), then holds for {sim.hold_s:g} s. Loop" + (" of Fig. 1" if paper else "") + ": "
+          "F_int = F_h − F_e → H → Y → v_ref → G e^(−Ts) → v, x = ∫v. Human model (an assumption"
+          + ("; the paper has none" if paper else "") + "): "
           f"F_h = {'F_e(x_ref) + ' if sim.feedforward else ''}k_h (x_ref − x) + b_h (v_c − v) − m_h a with "
           f"m_h = {sim.m_h:g} kg, b_h = {sim.b_h:g} N s/m, k_h = {sim.k_h:g} N/m (inside the {sim.human_scenario} "
           f"bounds), so k_eq = {sim.k_h + sim.k1:g} … {sim.k_h + sim.k1 + sim.k2:g} N/m. Numerics: step "
           f"dt = {sim.dt:g} s, plant dead time as an exact delay buffer, G and H discretised exactly (zero-order hold), "
           f"s^α by Grünwald–Letnikov with {sim.gl_memory_s:g} s of memory (full memory for the "
-          f"{sim.duration_s:g} s trial). Metrics as the paper defines them: means of |F_int|, |F_h| over the ramp, "
+          f"{sim.duration_s:g} s trial). Metrics" + (" as the paper defines them" if paper else "") + f": means of |F_int|, |F_h| over the ramp, "
           "E_int and W_h = ∫ F_h v dt over the trial, FFT peak amplitudes (mean removed) in the hold phase. Units: "
           + ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items()) + ".")
     if not len(table):
         doc.p("No designs to simulate (neither `[simulation].designs` nor a selection).")
         return
-    doc.items(virtual_experiment_verdicts(table))
-    doc.table(table, "data/virtual_experiment.csv")
-    write_csv(table, out / "data" / "virtual_experiment.csv")
-    _save_figures(out, figs)
+    doc.items(virtual_experiment_verdicts(table, paper=paper))
+    ctx.table(table, "virtual_experiment")
+    _save_figures(ctx.out, figs)
     for name, (fig, cap, data) in figs.items():
         doc.fig(f"figures/{name}.png", cap)

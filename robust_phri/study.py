@@ -11,7 +11,9 @@ write the results.  Files per structure, under ``OUT/<structure>/``:
     The paper's weight scan (:func:`robust_phri.pareto.weighted_sum_front`).
 
 and ``OUT/summary.csv``: one row per structure of the problem, failed ones
-included (``status`` "ok" or "failed", ``error`` the one-line message).  It
+included (``status`` "ok", "empty front" (no stable design on the grid: a
+result, the fronts' files are then empty) or "failed", ``error`` the one-line
+message).  It
 holds no timings, so that two runs of a problem write byte-identical CSVs.
 Every file is written atomically (:mod:`robust_phri.files`).
 """
@@ -31,7 +33,26 @@ from .pareto import grid_front, weighted_sum_front
 from .problem import Problem
 from .scan import scan
 
-__all__ = ["Baseline", "baseline", "write_baseline", "run_study", "StudySummary"]
+__all__ = ["Baseline", "baseline", "write_baseline", "run_study", "StudySummary", "output_path", "EMPTY_FRONT"]
+
+#: The one-line statement of a grid without a stable design.
+EMPTY_FRONT = "no stable design on the grid (empty front)"
+
+
+def output_path(root: str | Path, *parts: str) -> Path:
+    """``root / parts``, refused (``ValueError``, one line) when it leaves ``root``.
+
+    Uses :func:`robust_phri.files.safe_path` where it exists (issue 14, I5).
+    """
+    from . import files
+
+    if hasattr(files, "safe_path"):
+        return files.safe_path(root, *parts)
+    base = Path(root).resolve()
+    path = base.joinpath(*parts).resolve()
+    if path != base and base not in path.parents:
+        raise ValueError(f"output path {str(Path(root).joinpath(*parts))!r} lies outside the output folder {str(root)!r}")
+    return Path(root).joinpath(*parts)
 
 
 @dataclass(frozen=True)
@@ -57,6 +78,11 @@ class Baseline:
     front_weighted_sum: pd.DataFrame
     scan_time_s: float
 
+    @property
+    def empty_front(self) -> bool:
+        """No stable design on the grid: both fronts are empty (a result, not a failure)."""
+        return self.front_grid.empty
+
 
 def baseline(problem: Problem, structure: str, progress: Callable[[int, int], None] | None = None, **scan_options) -> Baseline:
     """Scan the structure's grid and extract its grid and weighted-sum fronts.
@@ -68,16 +94,20 @@ def baseline(problem: Problem, structure: str, progress: Callable[[int, int], No
     table = scan(problem, structure, progress=progress, **scan_options)
     dt = time.perf_counter() - t0
     names = problem.structure(structure).param_names
-    return Baseline(structure, table, grid_front(table), weighted_sum_front(table, names, problem.w_step), dt)
+    front = grid_front(table)
+    if front.empty:  # no stable design: the weight scan has nothing to normalise by
+        ws = pd.DataFrame(columns=["w", *names, "transparency_cost", "vector_margin", "cost_normalised", "margin_normalised"])
+    else:
+        ws = weighted_sum_front(table, names, problem.w_step)
+    return Baseline(structure, table, front, ws, dt)
 
 
 def write_baseline(result: Baseline, out_dir: str | Path) -> list[Path]:
-    """Write ``grid.parquet``, ``front_grid.csv`` and ``front_weighted_sum.csv`` into ``out_dir``."""
-    out = Path(out_dir)
+    """Write ``grid.parquet`` (first), ``front_grid.csv`` and ``front_weighted_sum.csv`` into ``out_dir``."""
     return [
-        write_parquet(result.grid, out / "grid.parquet"),
-        write_csv(result.front_grid, out / "front_grid.csv"),
-        write_csv(result.front_weighted_sum, out / "front_weighted_sum.csv"),
+        write_parquet(result.grid, output_path(out_dir, "grid.parquet")),
+        write_csv(result.front_grid, output_path(out_dir, "front_grid.csv")),
+        write_csv(result.front_weighted_sum, output_path(out_dir, "front_weighted_sum.csv")),
     ]
 
 
@@ -94,6 +124,11 @@ class StudySummary:
     def ok(self) -> bool:
         return not self.failures
 
+    @property
+    def empty(self) -> list[str]:
+        """Structures whose grid has no stable design."""
+        return [sid for sid, b in self.done.items() if b.empty_front]
+
     def table(self, timing: bool = True, failures: bool = False) -> pd.DataFrame:
         """One row per structure: grid size, stable fraction, front size, ρ and C ranges, time.
 
@@ -109,7 +144,7 @@ class StudySummary:
             fr = b.front_grid
             row = {"structure": sid}
             if failures:
-                row.update(status="ok", error="")
+                row.update(status="empty front" if b.empty_front else "ok", error=EMPTY_FRONT if b.empty_front else "")
             row.update(
                 grid_points=len(b.grid),
                 stable_fraction=float(b.grid["stable"].mean()) if len(b.grid) else float("nan"),
@@ -142,7 +177,7 @@ def run_study(
         try:
             progress = progress_factory(f"scan {sid}") if progress_factory else None
             result = baseline(problem, sid, progress)
-            write_baseline(result, summary.out_dir / sid)
+            write_baseline(result, output_path(summary.out_dir, sid))
             summary.done[sid] = result
         except Exception as exc:  # keep going: one broken structure must not lose the others
             summary.failures[sid] = f"{type(exc).__name__}: {exc}".splitlines()[0]
@@ -150,5 +185,5 @@ def run_study(
     table = summary.table(timing=False, failures=True)
     if len(table):
         table = table.set_index("structure").loc[order].reset_index()  # the problem's order
-    write_csv(table, summary.out_dir / "summary.csv")
+    write_csv(table, output_path(summary.out_dir, "summary.csv"))
     return summary
