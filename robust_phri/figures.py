@@ -79,7 +79,8 @@ def pareto_figure(
     ax.set_xlabel("conservative vector margin ρ [-]")
     ax.set_ylabel("transparency cost C [-]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    if ax.get_legend_handles_labels()[0]:  # no front at all: nothing to label
+        ax.legend(fontsize=7, ncol=2, loc="upper left")
     return fig
 
 

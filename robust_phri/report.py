@@ -857,7 +857,8 @@ def problem_tables(problem: Problem) -> dict[str, pd.DataFrame]:
         {"setting": "cut-off stiffness k_e", "value": f"{problem.selection_stiffness:g} N/m"},
         {"setting": "weighted-sum step", "value": f"w step {problem.w_step:g}"},
         {"setting": "worst case", "value": "box (exact over the impedance box)" if problem.robustness.worst_case == "box"
-         else "corners (the paper's conservative rho)"},
+         else ("corners (the paper's conservative rho)" if (problem.raw or {}).get("report", {}).get("paper")
+               else "corners (conservative rho over the robustness corners)")},
     ])
     st = []
     for sid, spec in problem.structures.items():
@@ -1394,7 +1395,7 @@ def build_report(
     doc.p("Regenerate with:")
     doc.code(cmd)
     doc.p(f"robust_phri {__version__}. Source: {problem.source or 'not stated'}.")
-    timing_i = len(doc.blocks)  # filled in at the end, when the total is known
+    timing_i = len(doc.blocks)  # a placeholder, filled in at the end when the total is known
     doc.p("")
     if comp.empty:
         doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)
@@ -1412,7 +1413,6 @@ def build_report(
     total = given_scan_s + (time.perf_counter() - t_start)  # scans done before this call (by the study runner) count too
     doc.blocks[timing_i] = ("p", f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
                                  f"scans, ε-fronts and boundaries; see Timings).")
-    doc.blocks.pop(timing_i + 1)
     write_text(doc.markdown(), output_path(out, "report.md"))
     write_text(doc.html(out, f"Comparison report: {problem.title}"), output_path(out, "report.html"))
     comp.report_path = out / "report.md"
@@ -1521,8 +1521,11 @@ def _section_comparison(ctx: _ReportContext) -> None:
           "all fronts share; crossings are located by linear interpolation.")
     ctx.fig("pareto_fronts")
     for kind, what in (("epsilon", "ε-constraint fronts"), ("grid", "grid fronts")):
-        ct = comparison_tables(comp, kind)
         doc.h(3, f"Verdicts on the {what}")
+        if not any(len(f) for f in comp.fronts(kind).values()):
+            doc.p(f"No structure has one of the {what}: nothing to compare.")
+            continue
+        ct = comparison_tables(comp, kind)
         lines = verdicts(ct["best"], labels)
         doc.items(lines or ["(fewer than two fronts share a ρ range)"])
         ctx.table(ct["best"], f"best_{kind}")

@@ -193,3 +193,19 @@ def test_compare_cli(tmp_path, capsys):
 
 
 from pathlib import Path  # noqa: E402
+
+
+def test_paper_problem_keeps_its_text_and_opts_in_to_the_optimal_order(report):
+    """`[report] paper = "aydin2020"` keeps the paper's captions; `[report.optimal_order]` runs the section, with
+    alpha columns of the problem's own structures (here ioac and foac-0.4, not the paper's fixed 1/0.7/0.4/0.05)."""
+    path, _ = report
+    text = path.read_text()
+    assert "paper Fig. 7" in text and "(paper Fig. 2)" in text and "## Virtual experiment (paper Sec. IV)" in text
+    assert "## Optimal fractional order" in text
+    fronts = pd.read_csv(path.parent / "data" / "optimal_order_fronts.csv")
+    assert [c for c in fronts if c.startswith("cost_alpha_")] == ["cost_alpha_1", "cost_alpha_0.4"]
+    np.testing.assert_allclose(fronts["epsilon"], np.arange(0.3, 0.9001, 0.05), atol=1e-12)
+    sel = pd.read_csv(path.parent / "data" / "selection_table1_grid.csv")
+    assert "stable_S1" in sel.columns
+    assert sel.loc[sel["vector_margin"].notna(), "stable_S1"].astype(bool).all()
+    assert "## Problem" in text  # the heading was dropped with the timing placeholder
