@@ -209,19 +209,19 @@ def _num_list(v, path: str, source: str, lo: float, hi: float) -> tuple[float, .
 
 
 def _published_file(problem: Problem, pub, src: str) -> Path:
-    """The published-values file: resolved inside the problem's folder (issue 14, I5) unless trusted."""
+    """The published-values file, as the problem's parser resolved it (I5: inside the problem's folder unless trusted)."""
     if not isinstance(pub, str) or not pub:
         raise ProblemError(f"{src}: report.published: must be a file name (got {pub!r})")
-    base = Path(problem.path).parent if problem.path else Path(".")
-    path = base / pub
-    if not getattr(problem, "trusted", True):  # untrusted (fix-valid's I5): the file must lie in the problem's folder
-        root, real = base.resolve(), path.resolve()
-        if root not in real.parents:
-            raise ProblemError(f"{src}: report.published: must lie inside the problem's folder {str(base)!r} "
-                               f"(got {pub!r}; --trusted allows other paths)")
-    if not path.is_file():
+    path = getattr(problem, "data_files", {}).get("report.published")
+    if path is None:  # a problem made without a folder: relative to its source, containment as the parser checks it
+        base = Path(problem.path).parent if problem.path else Path(".")
+        path = base / pub
+        if not getattr(problem, "trusted", True) and base.resolve() not in path.resolve().parents:
+            raise ProblemError(f"{src}: report.published: names a file outside the problem's folder "
+                               f"{str(base.resolve())!r}; --trusted allows it (got {pub!r})")
+    if not Path(path).is_file():
         raise ProblemError(f"{src}: report.published: file not found (got {str(path)!r})")
-    return path
+    return Path(path)
 
 
 def _order_settings(problem: Problem, t, src: str) -> OrderSettings:
