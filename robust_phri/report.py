@@ -16,11 +16,27 @@ figures come from :mod:`robust_phri.figures`; :func:`write_report` writes
     ``grid.parquet``, ``front_grid.csv``, ``front_weighted_sum.csv`` (the
     baseline, :mod:`robust_phri.study`) and ``front_epsilon.csv``.
 
-Settings come from the problem file's optional ``[report]`` table:
+Settings come from the problem file's optional ``[report]`` table, validated
+(and every file it names read) by :func:`validate_report_settings` before any
+computation:
 
+``paper``
+    ``"aydin2020"``: the report cites the paper (figure and section
+    references, the paper's wording of the virtual-experiment verdicts).
+    Without it the report's text is generated from the problem alone.
 ``published``
-    File (relative to the problem file) of published values to compare with
-    (e.g. ``aydin2020_published.toml``).
+    File (relative to the problem file, inside its folder unless trusted) of
+    published values to compare with (e.g. ``aydin2020_published.toml``); the
+    reproduction section is shown only with it.
+``optimal_order``
+    Table; when present (FOAC problems only) the section "Optimal fractional
+    order" runs.  Keys, all optional: ``base`` (a ``foac`` structure, default
+    the first), ``levels`` (ε list; default ``n_levels`` = 13 levels inside the
+    ρ range of the base's own front), ``alphas`` and ``grid_alphas`` (orders of
+    the α sweep and of the grid check), ``compared_alphas`` (the
+    ``cost_alpha_<α>`` columns; default the α of the problem's FOAC structures
+    and 1 for an IOAC), ``at`` (level of the headline numbers; default the
+    middle level).
 ``cutoff_stiffness``
     Environment stiffnesses k_e of the ω_c-vs-ρ figure [N/m]
     (default: the problem's ``selection.stiffness``).
@@ -35,6 +51,13 @@ Settings come from the problem file's optional ``[report]`` table:
     rule selected for that structure on its grid front, used for both fronts), ``cutoff_min_hz``
     with ``stiffness`` [N/m] (default ``selection.stiffness``),
     ``objective`` (``"maximize_margin"`` or ``"minimize_cost"``).
+
+Robustness: a section (or figure) that fails is named in the report with its
+one-line reason and listed under "Failures"; the other sections and every
+computed file are still written.  Maps of structures with more than two
+parameters are 2-D slices through the selected (else the most robust) grid
+design, stated in the caption.  A structure without a stable grid design is
+a stated result.
 
 A plant given as frequency-response data (:mod:`robust_phri.frd`): every
 section needs only P(jω) and is computed from the data, except the plant

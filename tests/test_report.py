@@ -158,9 +158,8 @@ def test_report_virtual_experiment_section(report):
 def test_report_settings_errors(tmp_path, key, value, needle):
     d = copy.deepcopy(paper_dict())
     d["report"][key] = value
-    pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
-    with pytest.raises(rp.ProblemError, match=re.escape(needle)):
-        report_settings(pb)
+    with pytest.raises(rp.ProblemError, match=re.escape(needle)):  # at load (files, names) or by report_settings
+        report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))
 
 
 def test_unknown_report_key_rejected_at_load():
@@ -182,7 +181,8 @@ def test_problem_without_report_table(tmp_path):
 def test_compare_cli(tmp_path, capsys):
     text = (ROOT / "problems" / "aydin2020.toml").read_text()
     text = text.replace("step = 0.1 }", "step = 10.0 }").replace("step = 1.0 }", "step = 50.0 }")
-    text = text.replace('published = "aydin2020_published.toml"', f'published = "{ROOT / "problems" / "aydin2020_published.toml"}"')
+    (tmp_path / "aydin2020_published.toml").write_bytes((ROOT / "problems" / "aydin2020_published.toml").read_bytes())
+    text = re.sub(r"\[report\.optimal_order\]\n([^\n]+\n)*", "", text)  # the CLI is tested here, not that section
     text = text.replace('boundary_scenarios = ["S2", "S3"]', "boundary_scenarios = []")
     pb = tmp_path / "tiny.toml"
     pb.write_text(text)
