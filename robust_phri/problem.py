@@ -550,7 +550,7 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
                     lambda v, p: cx.number(v, p, lo=MIN_W_STEP, hi=1.0))
 
     # [report]: settings of the comparison report; checked in depth by robust_phri.report
-    cx.table(data.get("report", {}), "report", set(), {"published", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection"})
+    cx.table(data.get("report", {}), "report", set(), {"published", "paper", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection", "optimal_order"})
     _report_files_and_names(cx, data.get("report", {}))
 
     st_t = data["structures"]
