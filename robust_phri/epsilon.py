@@ -523,12 +523,6 @@ class EpsilonSolver:
         tr = problem.transparency
         self.cost_scale = tr.weights() / math.log(tr.log_base)
         self.s_cost = ev.s_cost
-        # C exactly as DesignEvaluator.transparency_cost computes it (same
-        # operations, so bitwise equal), without re-deriving the weights and
-        # the θ-independent offset at every call
-        self._w_cost = tr.weights()
-        self._cost_offset = np.log(ev.p_cost_abs * tr.z_ref) @ self._w_cost
-        self._ln_base = math.log(tr.log_base)
         self._cost_basis = self.structure.affine_basis(self.s_cost) if self.structure.is_affine else None
         if self._cost_basis is not None:
             cb = self._cost_basis
@@ -579,15 +573,8 @@ class EpsilonSolver:
 
     def costs(self, theta) -> np.ndarray:
         """True C of designs ``theta`` (n_sets, n_params) [-], exactly as the evaluator computes it."""
-        theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        if self._cost_basis is not None:
-            b = self._cost_basis
-            zr = b.phi0.real[None, :] + theta @ b.phi.real
-            zi = b.phi0.imag[None, :] + theta @ b.phi.imag
-            z_abs = np.hypot(zr, zi)
-        else:
-            z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
-        return (np.log(z_abs) @ self._w_cost - self._cost_offset) / self._ln_base
+        # the evaluator's own sum (fixed order, thread-count independent): one definition of C
+        return self.ev.transparency_cost(theta)
 
     def cost(self, theta) -> float:
         """True C of one design [-], exactly as the evaluator computes it."""

@@ -55,6 +55,7 @@ def first_order_problem(a: float = 20.0, corners=((0.0, 0.0, 0.0), (0.0, 0.0, 30
         "scenarios": {"S": {"m_eq": span(m), "b_eq": span(b), "k_eq": span(k)}},
         "robustness": {"scenario": "S", "k_eq": k[-1], "f_min_hz": 0.001, "f_max_hz": 1000.0, "points_per_decade": 100},
         "transparency": {"n_points": 21, "z_ref": 1.0},
+        "selection": {"stiffness": k[-1] if k[-1] > 0 else 100.0},  # k_e of omega_c: stated when no corner is stiff
         "structures": {"ioac": {"type": "ioac", "m_F": {"lower": 0.2, "upper": 20.0, "step": 2.0}, "b_F": {"lower": 1.0, "upper": 200.0, "step": 20.0}}},
     }
     return parse_problem(d, source="first-order")

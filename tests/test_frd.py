@@ -149,7 +149,8 @@ def _coarse_example(folder):
     """The example problem file with IOAC only, a coarse grid and no boundaries or published values: a fast run."""
     coarse_problem_file(folder)  # copies the problem data files (the CSV) next to it
     text = EXAMPLE.read_text().replace("step = 0.1 }", "step = 5.0 }").replace("step = 1.0 }", "step = 25.0 }")
-    text = re.sub(r'\[structures\."foac-[^]]*\]\n(.+\n)+', "", text)  # the FOAC tables (and the optimal-order section)
+    text = re.sub(r'\[structures\."foac-[^]]*\]\n(.+\n)+', "", text)  # the FOAC tables
+    text = re.sub(r"\[report\.optimal_order\]\n([^\n]+\n)*", "", text)  # needs a FOAC
     text = "\n".join(line for line in text.splitlines() if 'structure = "foac' not in line and not line.startswith("published"))
     text = text.replace('boundary_scenarios = ["S2", "S3"]', "boundary_scenarios = []")
     path = folder / "frd.toml"

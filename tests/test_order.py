@@ -194,7 +194,7 @@ def test_order_study_of_a_foac_with_the_default_ranges():
 def test_order_study_keeps_a_plant_changed_in_python(paper):
     """A Problem changed in Python (here: its plant replaced by a measured FRD of twice its gain) keeps the
     change in the order study's derived problems (was: re-parsed from the raw file, the file's plant)."""
-    f = np.logspace(-4, 4, 1601)
+    f = np.logspace(-4, 4, 8001)  # dense enough for the delay's phase turn between samples (< 150 deg)
     plant = MeasuredPlant(f, 2.0 * paper.plant(2j * np.pi * f), paper.plant.rhp_poles())
     changed = dataclasses.replace(paper, plant=plant)
     assert _free_problem(changed, "foac-0.4", (0.3, 0.5)).plant is plant

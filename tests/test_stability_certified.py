@@ -262,7 +262,8 @@ def _unstable_plant_problem(den, b_f: float, h_den=(1.0,), h_num=(1.0,)):
         "plant": {"G": {"num": [100.0], "den": list(den)}, "H": {"num": list(h_num), "den": list(h_den)}},
         "scenarios": {"S": {"m_eq": [1.0, 2.0], "b_eq": [1.0, 2.0], "k_eq": [0.0, 0.0]}},
         "robustness": {"scenario": "S", "k_eq": 0.0, "f_min_hz": 1e-3, "f_max_hz": 1e4},
-        "transparency": {},
+        "transparency": {"z_ref": 1.0},
+        "selection": {"stiffness": 100.0},  # no stiff corner to derive the k_e of omega_c from
         "structures": {"ioac": {"m_F": {"lower": 1.0, "upper": 1.0}, "b_F": {"lower": b_f, "upper": b_f}}},
     }
     return rp.parse_problem(d, source="unstable-plant")
