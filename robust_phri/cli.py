@@ -450,7 +450,9 @@ def cmd_front(args) -> int:
         front = b.front_grid if args.method == "grid" else b.front_weighted_sum
     write_csv(front, args.out)
     print(args.out)
-    failed = front[~front["status"].isin(["optimal", "refined"])] if "status" in front else front.iloc[:0]
+    from .epsilon import OK_STATUSES
+
+    failed = front[~front["status"].isin(OK_STATUSES)] if "status" in front else front.iloc[:0]
     unreachable = failed[failed["status"] == "unreachable"]
     if len(unreachable):
         eps = ", ".join(f"{e:.6g}" for e in unreachable["epsilon"])

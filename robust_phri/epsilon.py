@@ -351,6 +351,10 @@ def _solve(problem: ConicProblem) -> np.ndarray:
     raise SubproblemError(f"solver_error: {sol.status}")
 
 
+#: Level statuses of a verified design with ρ ≥ ε − rho_tol (every other status is a failed level).
+OK_STATUSES = ("optimal", "refined", "max_iterations", "path_best")
+
+
 @dataclass
 class LevelResult:
     """Outcome of one ε level.
@@ -367,6 +371,10 @@ class LevelResult:
     status : str
         ``"optimal"``, ``"refined"`` (constraint grid was refined),
         ``"max_iterations"`` (verified, but CCP/SCP hit ``max_iter``),
+        ``"path_best"`` (verified, ρ ≥ ε − rho_tol: the descent left the
+        stable or ρ ≥ ε region between constraint samples and no refinement
+        helped; the lowest-C verified design on its path, not a converged
+        optimum),
         ``"short"`` (verified ρ < ε − rho_tol even after refinement),
         ``"unstable"`` (verification found the loop unstable),
         ``"infeasible"`` or ``"solver_error: ..."`` (subproblem failed),
@@ -398,7 +406,7 @@ class LevelResult:
     @property
     def ok(self) -> bool:
         """True for a verified point that satisfies ρ ≥ ε − rho_tol."""
-        return self.status in ("optimal", "refined", "max_iterations")
+        return self.status in OK_STATUSES
 
 
 def _local_minima(y: np.ndarray, level: float) -> np.ndarray:
@@ -1393,8 +1401,45 @@ class EpsilonSolver:
                 if back is None:
                     break
                 theta0 = back[0]
+        if res.status in ("unstable", "short") and beat is None:
+            self._path_best(res, epsilon, theta0)
         res.iterations, res.solve_time_s = self._iters, self._solve_time
         return res
+
+    def _path_best(self, res: LevelResult, epsilon: float, theta0) -> None:
+        """Turn a failed level into the lowest-C verified design with ρ ≥ ε − rho_tol on the descent's path.
+
+        The anchor is such a design, so a level never needs to fail; the
+        path (accepted iterates, each segment subdivided in 32 steps, where
+        it crosses the stability boundary bisected further) usually holds a
+        cheaper one.  Status ``"path_best"`` when found below the anchor's C.
+        """
+        path = np.array([np.asarray(theta0, dtype=float), *self._path])
+        seg = np.linspace(0.0, 1.0, 33)[1:, None]
+        pts = np.concatenate([path[:1], *[a[None, :] + seg * (b - a)[None, :] for a, b in zip(path[:-1], path[1:])]])
+        r = self.ev.evaluate(pts)
+        ok = r["stable"] & (r["vector_margin"] >= epsilon - self.rho_tol)
+        if not ok.any():
+            return
+        k = int(np.flatnonzero(ok)[np.argmin(r["transparency_cost"][ok])])
+        best, c_best = pts[k], float(r["transparency_cost"][k])
+        if k + 1 < len(pts) and not ok[k + 1]:
+            lo, hi = pts[k], pts[k + 1]
+            for _ in range(20):  # the boundary between the last good and the first bad sample
+                mid = 0.5 * (lo + hi)
+                rm = self.ev.evaluate(mid[None, :])
+                if rm["stable"][0] and rm["vector_margin"][0] >= epsilon - self.rho_tol:
+                    lo = mid
+                    if rm["transparency_cost"][0] < c_best:
+                        best, c_best = mid, float(rm["transparency_cost"][0])
+                else:
+                    hi = mid
+        v = self.ev.evaluate(best[None, :])
+        if not (v["stable"][0] and v["vector_margin"][0] >= epsilon - self.rho_tol):
+            return
+        res.theta, res.stable = best, True
+        res.transparency_cost, res.vector_margin = float(v["transparency_cost"][0]), float(v["vector_margin"][0])
+        res.status = "path_best"
 
 
 def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
@@ -1765,7 +1810,7 @@ def epsilon_front(
 
 def _coverage(out: pd.DataFrame, low_end: str | None, rho_min: float) -> str:
     """One line: the ρ range a front covers, where its default low end came from, and where it stops early."""
-    ok = out["status"].isin(["optimal", "refined", "max_iterations"]).to_numpy()
+    ok = out["status"].isin(OK_STATUSES).to_numpy()
     sid = out["structure"].iloc[0] if len(out) else ""
     if not ok.any():
         return f"{sid}: no level solved"

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .loop import DelayedTransferFunction, Plant
+from .loop import PLANT_RESPONSE_LIMITS, DelayedTransferFunction, Plant
 
 __all__ = ["MeasuredPlant", "read_frd_csv", "write_frd_csv", "plant_from_control", "read_regular_file",
            "MAX_FRD_BYTES"]
@@ -103,7 +103,6 @@ class MeasuredPlant:
             raise ValueError(f"{where}frequencies must be finite and > 0 Hz")
         if not (np.all(np.isfinite(p)) and np.all(p != 0)):
             raise ValueError(f"{where}the response must be finite and nonzero")
-        from .problem import PLANT_RESPONSE_LIMITS  # the limits a transfer-function plant gets
 
         lo, hi = PLANT_RESPONSE_LIMITS
         mag = np.abs(p)

@@ -12,6 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Allowed range of |P(s)| on the contour and on the cost grid, for a transfer-function
+#: plant and for frequency-response data alike (beyond it ρ and C overflow).
+PLANT_RESPONSE_LIMITS = (1e-100, 1e100)
+
 __all__ = ["DelayedTransferFunction", "Plant", "equivalent_impedance", "loop_transfer"]
 
 

@@ -28,7 +28,7 @@ from typing import Any, Mapping, NoReturn
 import numpy as np
 
 from .impedance import ImpedanceBounds
-from .loop import DelayedTransferFunction, Plant
+from .loop import PLANT_RESPONSE_LIMITS, DelayedTransferFunction, Plant
 from .metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
 from .stability import contour_path
 from .structures import Parameter, Structure, StructureLoadError, get_structure_class
@@ -214,8 +214,6 @@ MAX_MAGNITUDE = 1e12
 MIN_MAGNITUDE = 1e-12
 #: Largest magnitude of a plant polynomial coefficient.
 MAX_COEFFICIENT = 1e150
-#: Allowed range of |P(s)| on the contour and on the cost grid.
-PLANT_RESPONSE_LIMITS = (1e-100, 1e100)
 #: Allowed frequency range of every grid [Hz].
 FREQ_LIMITS_HZ = (1e-6, 1e9)
 #: Largest plant dead time [s].

@@ -88,6 +88,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
+from .epsilon import OK_STATUSES
 from .files import write_csv, write_figure, write_text
 from .loop import Plant
 from .pareto import min_cost_at_margin
@@ -126,7 +127,7 @@ __all__ = [
     "map_tables",
 ]
 
-_OK_STATUS = ("optimal", "refined", "max_iterations")
+_OK_STATUS = OK_STATUSES
 
 
 # ------------------------------------------------------------------ settings

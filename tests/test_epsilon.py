@@ -399,3 +399,19 @@ def test_fast_solve_falls_back_to_refined_solve(coarse, monkeypatch):
     x_refined = eps_mod._solve(prob)
     assert calls
     np.testing.assert_allclose(x_refined[: solver.n_p], x_fast[: solver.n_p], atol=1e-5)
+
+
+def test_low_end_levels_never_fail(paper):
+    """IOAC near the stability boundary (ε down to 0.002, the grid front's low end): the descent leaves the
+    stable region between constraint samples; the level returns the lowest-C verified design on its path
+    (status path_best) instead of failing (was: 3 of the 100 levels of --rho-min 0.002 'unstable')."""
+    levels = [0.05, 0.03, 0.02, 0.011, 0.002]
+    front = epsilon_front(paper, "ioac", levels=levels)
+    assert front["status"].isin(eps_mod.OK_STATUSES).all(), front["status"].tolist()
+    assert front["status"].eq("path_best").any()  # the case this guards is still exercised
+    check = paper.evaluator("ioac").evaluate(front[["m_F", "b_F"]].to_numpy())
+    assert check["stable"].all()
+    np.testing.assert_array_equal(check["vector_margin"], front["vector_margin"])
+    assert (front["vector_margin"] >= front["epsilon"] - 1e-6).all()
+    # C never rises as ε falls (each level's anchor is feasible for the next)
+    assert (np.diff(front["transparency_cost"]) <= 1e-9).all()

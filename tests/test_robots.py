@@ -37,7 +37,7 @@ N_UNSTABLE = 15
 
 
 def _gantry_model():
-    spec = importlib.util.spec_from_file_location("make_gantry_frd", PROBLEMS / "make_gantry_frd.py")
+    spec = importlib.util.spec_from_file_location("make_gantry_frd", Path(__file__).with_name("make_gantry_frd.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -303,7 +303,8 @@ def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
     m = re.fullmatch(r"robust-phri: scan: interrupted after (\d+) of 20 chunks; rerun with --resume", one_line(err))
     assert m, err
     kept = len(list((out / "chunks").glob("chunk_*.parquet")))
-    assert kept >= int(m[1]) >= 2
+    # K counts the chunks the parent has collected; workers may have written more (under load, seen: 1 of 2)
+    assert kept >= int(m[1])
     assert not (out / executor.LOCK_NAME).exists() and not (out / "chunks" / executor.LOCK_NAME).exists()
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "5",
                  "--resume"]) == 0

@@ -1,6 +1,6 @@
 """Write problems/gantry_frd.csv, the "measured" frequency response of the invented gantry of gantry_frd.toml.
 
-Run from the repository root: ``python problems/make_gantry_frd.py`` (rewrites the CSV; the result is
+Run from the repository root: ``python tests/make_gantry_frd.py`` (rewrites the CSV; the result is
 deterministic).  The data is NOT a measurement: it is the rational model below, sampled as a swept-sine
 identification would be (log-spaced, 100 points per decade over 0.01-1000 Hz), with
 robust_phri.frd.write_frd_csv.  ``tests/robot_reference.py`` checks designs against this same model.
@@ -25,7 +25,7 @@ MODEL = {"f_v": 8.0, "zeta_v": 0.7, "f_z": 28.0, "zeta_z": 0.05, "f_p": 35.0, "z
          "f_h": 100.0, "delay": 0.0025}
 #: sample frequencies [Hz]: 100 per decade over 0.01-1000 Hz (501 points)
 FREQUENCIES_HZ = np.logspace(-2, 3, 501)
-CSV = Path(__file__).with_name("gantry_frd.csv")
+CSV = Path(__file__).resolve().parent.parent / "problems" / "gantry_frd.csv"
 
 
 def rational_model(model: dict = MODEL) -> tuple[np.ndarray, np.ndarray, float]:
@@ -48,7 +48,7 @@ def main(path: str | Path = CSV) -> Path:
     """Write the CSV (default: problems/gantry_frd.csv) and return its path."""
     from robust_phri.frd import write_frd_csv
 
-    comment = ("Invented belt-driven gantry, sampled (not measured) by problems/make_gantry_frd.py:\n"
+    comment = ("Invented belt-driven gantry, sampled (not measured) by tests/make_gantry_frd.py:\n"
                "P = G H e^(-Ts), see that script.  Columns: frequency [Hz], real and imaginary part of P [-].")
     return write_frd_csv(path, plant, FREQUENCIES_HZ, comment)
 
