@@ -1332,7 +1332,7 @@ class EpsilonSolver:
         """:meth:`solve_level`; with ``beat`` (a :class:`LevelResult`), status
         ``"abandoned"`` when the descent cannot get below its C (see :meth:`_iterate`)."""
         self._solve_time, self._iters = 0.0, 0
-        theta0 = np.asarray(theta0, dtype=float)
+        theta0 = anchor = np.asarray(theta0, dtype=float)
         self.set_level(epsilon)
         if self.omega_con.size == 0:
             self.init_constraint_grid(theta0)
@@ -1401,16 +1401,19 @@ class EpsilonSolver:
                 if back is None:
                     break
                 theta0 = back[0]
-        if res.status in ("unstable", "short") and beat is None:
-            self._path_best(res, epsilon, theta0)
+        if beat is None and (not res.ok and res.status in ("unstable", "short")
+                             or res.ok and res.transparency_cost > self.cost(anchor)):
+            # (a raised ε moves the anchor up the front: the result can then cost more than the anchor)
+            self._path_best(res, epsilon, anchor)
         res.iterations, res.solve_time_s = self._iters, self._solve_time
         return res
 
     def _path_best(self, res: LevelResult, epsilon: float, theta0) -> None:
-        """Turn a failed level into the lowest-C verified design with ρ ≥ ε − rho_tol on the descent's path.
+        """Make ``res`` the lowest-C verified design with ρ ≥ ε − rho_tol on the descent's path, if it is not.
 
-        The anchor is such a design, so a level never needs to fail; the
-        path (accepted iterates, each segment subdivided in 32 steps, where
+        For a failed level, and for a verified one that costs more than its
+        anchor.  The anchor is such a design, so a level never needs to fail
+        nor to cost more than its anchor; the path (accepted iterates, each segment subdivided in 32 steps, where
         it crosses the stability boundary bisected further) usually holds a
         cheaper one.  Status ``"path_best"`` when found below the anchor's C.
         """
@@ -1436,6 +1439,8 @@ class EpsilonSolver:
                     hi = mid
         v = self.ev.evaluate(best[None, :])
         if not (v["stable"][0] and v["vector_margin"][0] >= epsilon - self.rho_tol):
+            return
+        if res.ok and not v["transparency_cost"][0] < res.transparency_cost:
             return
         res.theta, res.stable = best, True
         res.transparency_cost, res.vector_margin = float(v["transparency_cost"][0]), float(v["vector_margin"][0])
@@ -1534,6 +1539,7 @@ def epsilon_front(
     early_stop: bool = True,
     rate_age: int = 8,
     kind: str | None = None,
+    baseline: pd.DataFrame | None = None,
     **options,
 ) -> pd.DataFrame:
     """ε-constraint Pareto front of one structure: min C s.t. ρ ≥ ε for decreasing ε.
@@ -1602,6 +1608,15 @@ def epsilon_front(
     kind : str, optional
         When given, a ``kind`` column with this value (e.g. ``"front"`` for
         the requested levels, ``"selection"`` for levels a report adds).
+    baseline : DataFrame, optional
+        Designs the front must not lose to, e.g. the grid front (columns:
+        the parameters, ``vector_margin``, ``transparency_cost``, ``stable``).
+        At each level whose result costs more than the baseline's best
+        stable design with ρ ≥ ε, the level is also descended from that
+        design and the better verified result kept (a descent never raises
+        C, so the level is then at most the baseline's C).  With
+        ``rho_min`` unset the default levels go down to the baseline's
+        smallest ρ.
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``).
@@ -1636,17 +1651,25 @@ def epsilon_front(
         if not r["stable"][0]:
             raise ValueError(f"structure {structure_id!r}: the start design is not stable")
     low_end = None
+    b_theta = b_rho = b_cost = None
+    if baseline is not None:
+        b_ok = baseline["stable"].to_numpy(bool) & np.isfinite(baseline["transparency_cost"].to_numpy(float))
+        b_theta = baseline.loc[b_ok, list(solver.spec.param_names)].to_numpy(float)
+        b_rho = baseline.loc[b_ok, "vector_margin"].to_numpy(float)
+        b_cost = baseline.loc[b_ok, "transparency_cost"].to_numpy(float)
+        if levels is None and rho_min is None and b_rho.size:
+            rho_min, low_end = float(b_rho.min()), "the smallest rho of the baseline front"
     if levels is None and rho_min is None:
         if coarse is None:
             with _outer_thread_count():
                 _, _, coarse = most_robust_design(solver.ev, solver.bounds, zooms=0)
         ok = coarse["stable"]
         rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
-        low_end = "the lowest-C stable design of the 15 x 15 start grid"
+        low_end = "the lowest-C stable design of the 15 x 15 start grid, an estimate of the grid front's low end"
     levels_given = levels is not None
 
     solver.init_constraint_grid(theta_start)
-    if restarts or low_end is not None:
+    if restarts or (low_end is not None and baseline is None):
         # candidate anchors: a 41 × 41 grid evaluated once, without the dense
         # re-sampling of undecided designs (those next to the stability
         # boundary: poor anchors, simply left out), which would take 3/4 of
@@ -1659,11 +1682,12 @@ def epsilon_front(
             solver.ev.dense_factors = dense
         c_ok = cand["stable"]
         c_theta, c_rho, c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
-        if low_end is not None and c_ok.any():
+        if low_end is not None and baseline is None and c_ok.any():
             # the denser candidate grid reaches further down the front's low-C end
             r_low = float(c_rho[np.argmin(c_cost)])
             if r_low < rho_min:
-                rho_min, low_end = r_low, "the lowest-C stable design of the 41 x 41 candidate grid"
+                rho_min, low_end = r_low, ("the lowest-C stable design of the 41 x 41 candidate grid, an estimate of "
+                                           "the grid front's low end")
     if not levels_given:
         if rho_min > rho_start:
             raise ValueError(f"rho_min = {rho_min:g} is above the largest rho of structure {structure_id!r}, "
@@ -1705,6 +1729,22 @@ def epsilon_front(
         res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
         if res.ok:
             lost.add(k2)
+        return res
+
+    def beat_baseline(eps: float, res: LevelResult) -> LevelResult:
+        """The better of ``res`` and a descent from the baseline's best design with ρ ≥ ε, when that is cheaper."""
+        feas = np.flatnonzero(b_rho >= eps)
+        if not feas.size:
+            return res
+        k = int(feas[np.argmin(b_cost[feas])])
+        if res.ok and b_cost[k] >= res.transparency_cost:
+            return res
+        alt = solver._solve_level(eps, b_theta[k])
+        alt.iterations += res.iterations
+        alt.solve_time_s += res.solve_time_s
+        if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
+            return alt
+        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
         return res
 
     def backtrack(i: int, theta) -> None:
@@ -1778,6 +1818,8 @@ def epsilon_front(
             pending = []
         elif restarts:
             pending.append(i)
+        if b_theta is not None:
+            res = beat_baseline(float(eps), res)
         results.append(res)
         if res.ok:
             anchor = res.theta
@@ -1817,7 +1859,7 @@ def _coverage(out: pd.DataFrame, low_end: str | None, rho_min: float) -> str:
     rho = out["vector_margin"].to_numpy(float)[ok]
     text = f"{sid}: covers rho in [{rho.min():.4g}, {rho.max():.4g}]"
     if low_end is not None:
-        text += f", levels down to {rho_min:.4g} ({low_end}, an estimate of the grid front's low end)"
+        text += f", levels down to {rho_min:.4g} ({low_end})"
     last = int(np.flatnonzero(ok)[-1])
     tail = out["status"].iloc[last + 1 :]
     if len(tail):

@@ -482,7 +482,10 @@ def compare(
             continue
         t0 = time.perf_counter()
         try:
-            comp.epsilon[sid] = epsilon_front(problem, sid, n_levels=n_levels, progress=pf(f"epsilon {sid}"))
+            # down to the grid front's low end, and never above it at any level
+            grid = comp.baselines[sid].front_grid if sid in comp.baselines else None
+            comp.epsilon[sid] = epsilon_front(problem, sid, n_levels=n_levels, progress=pf(f"epsilon {sid}"),
+                                              baseline=grid)
             if on_epsilon is not None:
                 on_epsilon(sid, comp.epsilon[sid])
         except Exception as exc:

@@ -415,3 +415,19 @@ def test_low_end_levels_never_fail(paper):
     assert (front["vector_margin"] >= front["epsilon"] - 1e-6).all()
     # C never rises as ε falls (each level's anchor is feasible for the next)
     assert (np.diff(front["transparency_cost"]) <= 1e-9).all()
+
+
+@pytest.mark.parametrize("sid", ["ioac", "foac-0.7"])
+def test_front_with_a_baseline_covers_it_and_is_never_above_it(coarse, sid):
+    """epsilon_front(baseline=grid front), as run/compare call it: the default levels reach the grid front's
+    smallest ρ, and at every level C is at most the grid's best C with ρ ≥ ε (issue 13 item 6)."""
+    gf = grid_front(scan(coarse, sid))
+    front = epsilon_front(coarse, sid, n_levels=30, baseline=gf)
+    assert front["status"].isin(eps_mod.OK_STATUSES).all(), front["status"].value_counts().to_dict()
+    np.testing.assert_allclose(front["epsilon"].min(), gf["vector_margin"].min(), rtol=0, atol=0)
+    assert front["transparency_cost"].min() <= gf["transparency_cost"].min() + 1e-12  # the low end reached
+    g_rho, g_cost = gf["vector_margin"].to_numpy(), gf["transparency_cost"].to_numpy()
+    for e, c in zip(front["epsilon"], front["transparency_cost"]):
+        if (g_rho >= e).any():
+            assert c <= g_cost[g_rho >= e].min() + 1e-12, (e, c)
+    assert "the smallest rho of the baseline front" in front.attrs["coverage"]
