@@ -177,6 +177,7 @@ def _evaluate_details(problem, result) -> dict:
     ev = problem.evaluator(result.structure)
     out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith("stable_")}
     k_e = problem.selection_stiffness
+    out["cutoff_stiffness"] = k_e  # k_e of cutoff_hz [N/m], so the JSON reads on its own
     note = None
     if not math.isfinite(result.cutoff_hz):
         if hasattr(ev, "stable_at") and not bool(ev.stable_at(theta, [[0.0, 0.0, k_e]])[0]):
@@ -625,3 +626,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def console_main() -> None:
     sys.exit(main())
+
+
+if __name__ == "__main__":  # python -m robust_phri.cli
+    console_main()

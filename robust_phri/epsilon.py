@@ -371,10 +371,11 @@ class LevelResult:
     status : str
         ``"optimal"``, ``"refined"`` (constraint grid was refined),
         ``"max_iterations"`` (verified, but CCP/SCP hit ``max_iter``),
-        ``"path_best"`` (verified, ρ ≥ ε − rho_tol: the descent left the
-        stable or ρ ≥ ε region between constraint samples and no refinement
-        helped; the lowest-C verified design on its path, not a converged
-        optimum),
+        ``"path_best"`` (verified, ρ ≥ ε − rho_tol, not a converged
+        optimum: the descent left the stable or ρ ≥ ε region between
+        constraint samples and no refinement helped, or ended above its
+        anchor's C or above the C of the level above; the lowest-C verified
+        design on its path, or the level above's design),
         ``"short"`` (verified ρ < ε − rho_tol even after refinement),
         ``"unstable"`` (verification found the loop unstable),
         ``"infeasible"`` or ``"solver_error: ..."`` (subproblem failed),
@@ -1747,6 +1748,23 @@ def epsilon_front(
         res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
         return res
 
+    def carry_down(eps: float, res: LevelResult) -> LevelResult:
+        """``res``, or the last verified level's design where that is cheaper (feasible here: ε falls).
+
+        C at the front's optimum never rises as ε falls; a descent that ends
+        in a worse local minimum than the level above (by more than
+        ``STOP_NOISE`` · max(1, |C|)) is replaced by that level's design
+        (status ``"path_best"``).
+        """
+        prev = next((r for r in reversed(results) if r.ok), None)
+        # (a rise within the CCP's stopping noise is no worse minimum)
+        if prev is None or (res.ok and res.transparency_cost - prev.transparency_cost
+                            <= STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
+            return res
+        return LevelResult(eps, prev.theta.copy(), status="path_best", iterations=res.iterations,
+                           solve_time_s=res.solve_time_s, transparency_cost=prev.transparency_cost,
+                           vector_margin=prev.vector_margin, stable=True)
+
     def backtrack(i: int, theta) -> None:
         """Carry a branch that won at level ``i`` up to the levels above while it wins there.
 
@@ -1820,6 +1838,7 @@ def epsilon_front(
             pending.append(i)
         if b_theta is not None:
             res = beat_baseline(float(eps), res)
+        res = carry_down(float(eps), res)
         results.append(res)
         if res.ok:
             anchor = res.theta
