@@ -1757,9 +1757,12 @@ def epsilon_front(
         (status ``"path_best"``).
         """
         prev = next((r for r in reversed(results) if r.ok), None)
-        # (a rise within the CCP's stopping noise is no worse minimum)
+        # (a rise within the CCP's stopping noise is no worse minimum; a failed
+        # subproblem, infeasible or a solver error, stays a stated failure)
         if prev is None or (res.ok and res.transparency_cost - prev.transparency_cost
                             <= STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
+            return res
+        if not res.ok and res.status not in ("unstable", "short"):
             return res
         return LevelResult(eps, prev.theta.copy(), status="path_best", iterations=res.iterations,
                            solve_time_s=res.solve_time_s, transparency_cost=prev.transparency_cost,
