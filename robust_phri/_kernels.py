@@ -167,6 +167,8 @@ def _mag2_at(theta, i, phi0, phi, g, c, j):  # pragma: no cover - compiled
     zc = phi0[j]
     for k in range(theta.shape[1]):
         zc += theta[i, k] * phi[k, j]
+    if zc == 0:  # Z_c = 0 (e.g. m_F = b_F = 0 on a grid): |1 + L| unbounded, not a ZeroDivisionError
+        return np.inf
     f = 1.0 + g[c, j] / zc
     return f.real * f.real + f.imag * f.imag
 
@@ -279,6 +281,9 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
         for k in range(theta.shape[0]):
             zc += theta[k] * phi[k, j]
         for c in range(n_c):
+            if zc == 0:  # Z_c = 0: |1 + L| unbounded (a ZeroDivisionError in compiled code otherwise)
+                y[c, j] = np.inf
+                continue
             f = 1.0 + g[c, j] / zc
             y[c, j] = f.real * f.real + f.imag * f.imag
     dense = np.empty(3 * n_c * n, dtype=np.int64)
@@ -309,6 +314,8 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
                 zc = phi0_f[jf]
                 for k in range(theta.shape[0]):
                     zc += theta[k] * phi_f[k, jf]
+                if zc == 0:  # Z_c = 0: |1 + L| unbounded
+                    continue
                 f = 1.0 + g_f[c, jf] / zc
                 v = f.real * f.real + f.imag * f.imag
                 if v < yb:
@@ -374,6 +381,8 @@ def _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, bound):  # pr
     zc = phi0[j]
     for k in range(theta.shape[1]):
         zc += theta[i, k] * phi[k, j]
+    if zc == 0:  # Z_c = 0: the loop gain is unbounded, the sample is no minimum
+        return np.inf
     inv = 1.0 / zc
     c = 1.0 + a0[j] * inv
     n_gen = a.shape[0]

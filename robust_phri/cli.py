@@ -7,8 +7,10 @@ Diagnostics go to stderr; ``--json`` output goes to stdout.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -17,6 +19,7 @@ import numpy as np
 
 from . import __version__
 from ._progress import ProgressBar
+from .executor import SCHEDULER_TIMEOUT_S
 from .files import OutputPathError, check_output_dir
 from .problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
 from .structures import Structure, StructureLoadError, available_structures
@@ -26,6 +29,65 @@ __all__ = ["main", "console_main"]
 
 class UsageError(Exception):
     """Bad command-line input (exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line (exit 2), not the usage block (subparsers inherit the class)."""
+
+    def error(self, message: str):  # noqa: D102
+        first = str(message).splitlines()[0] if str(message) else "invalid arguments"
+        self.exit(2, f"robust-phri: error: {first}\n")
+
+
+#: Set by the CLI's SIGINT handler: a Ctrl-C that library code swallowed (e.g. a KeyboardInterrupt
+#: raised inside a numba kernel surfaces as a SystemError, which "one failure" handlers record) still ends the run.
+_INTERRUPTED = False
+#: The stdout of the running command: ``--json`` output goes here while sys.stdout points to stderr.
+_STDOUT = None
+
+
+def _on_sigint(signum, frame) -> None:
+    global _INTERRUPTED
+    _INTERRUPTED = True
+    raise KeyboardInterrupt
+
+
+def _check_interrupted() -> None:
+    """Raise KeyboardInterrupt if Ctrl-C was pressed (and possibly swallowed) since the command started."""
+    if _INTERRUPTED:
+        raise KeyboardInterrupt
+
+
+def _is_interrupt(exc: BaseException) -> bool:
+    """``exc`` is, or was caused by, a KeyboardInterrupt (numba wraps it in a SystemError)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _guard(bar):
+    """A progress callback that ends the command on a swallowed Ctrl-C, then draws ``bar`` (may be None)."""
+    def progress(done: int, total: int) -> None:
+        _check_interrupted()
+        if bar is not None:
+            bar(done, total)
+
+    progress.abort = getattr(bar, "abort", lambda: None)
+    return progress
+
+
+def _print_json(obj) -> None:
+    """The command's one JSON document, on the command's real stdout."""
+    print(json.dumps(obj), file=_STDOUT or sys.stdout)
+
+
+def _quiet_imports():
+    """Plugin and structure imports print to stderr: stdout carries only the command's output."""
+    return contextlib.redirect_stdout(sys.stderr)
 
 
 def _parse_params(items: list[str]) -> dict[str, float]:
@@ -99,17 +161,20 @@ def _parse_levels(text: str) -> list[float]:
 
 def _load(args):
     """The problem file; ``--worst-case`` re-parses it with ``robustness.worst_case`` replaced."""
-    problem = load_problem(args.problem, trusted=args.trusted)
-    wc = getattr(args, "worst_case", None)
-    if wc and wc != problem.robustness.worst_case:
-        raw = dict(problem.raw)
-        raw["robustness"] = {**raw["robustness"], "worst_case": wc}
-        problem = parse_problem(raw, source=problem.path, trusted=args.trusted, base_dir=Path(args.problem).parent)
+    with _quiet_imports():
+        problem = load_problem(args.problem, trusted=args.trusted)
+        wc = getattr(args, "worst_case", None)
+        if wc and wc != problem.robustness.worst_case:
+            raw = dict(problem.raw)
+            raw["robustness"] = {**raw["robustness"], "worst_case": wc}
+            problem = parse_problem(raw, source=problem.path, trusted=args.trusted, base_dir=Path(args.problem).parent)
+        for sid in problem.structures:  # a lazily imported structure class prints now, to stderr
+            problem.structure(sid)
     return problem
 
 
 def _progress(args):
-    return None if args.quiet else (lambda label: ProgressBar(label))
+    return lambda label: _guard(None if args.quiet else ProgressBar(label))
 
 
 def _fmt(x) -> str:
@@ -120,7 +185,9 @@ def _fmt(x) -> str:
 
 def cmd_structures(args) -> int:
     rows = []
-    for name, cls in available_structures().items():
+    with _quiet_imports():
+        found = available_structures()
+    for name, cls in found.items():
         if isinstance(cls, Exception):
             rows.append({"name": name, "error": str(cls)})
             continue
@@ -133,7 +200,7 @@ def cmd_structures(args) -> int:
             }
         )
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps(rows, indent=2), file=_STDOUT or sys.stdout)
         return 0
     for r in rows:
         if "error" in r:
@@ -154,7 +221,7 @@ def cmd_evaluate(args) -> int:
         d = {**result.to_dict(), **_evaluate_details(problem, result)}
     if args.json:
         clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else v  # noqa: E731
-        print(json.dumps({k: clean(v) for k, v in d.items()}))
+        _print_json({k: clean(v) for k, v in d.items()})
         return 0
     print(f"structure          {d['structure']}")
     for k, v in d["params"].items():
@@ -225,8 +292,13 @@ def cmd_scan(args) -> int:
     if args.scheduler is None and workers > cores and not args.allow_oversubscribe:
         notice(f"--workers {workers} capped at the {cores} available cores (add --allow-oversubscribe to run {workers})")
         workers = cores
-    bar = None if args.quiet else ProgressBar(f"scan {spec.id}")
+    bar = _guard(None if args.quiet else ProgressBar(f"scan {spec.id}"))
     chunks = out / "chunks"
+    made, d = [], out  # folders this run creates: removed again if the scheduler cannot be reached
+    while not d.exists() and d.parent != d:
+        made.insert(0, d)
+        d = d.parent
+    made += [] if chunks.exists() else [chunks]
     t0 = time.perf_counter()
     try:
         with ex.OutputLock(out, notice, what=f"--out {out}"):
@@ -244,18 +316,21 @@ def cmd_scan(args) -> int:
             paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
             ex.clear_chunks(chunks)
     except ex.ScanInterrupted as exc:
-        if bar is not None:
-            bar.abort()
+        bar.abort()
         notice(str(exc))
-        return 130
-    except KeyboardInterrupt:
-        notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
         return 130
     except (ex.OutputLocked, ex.ResumeError) as exc:
         raise UsageError(str(exc)) from None
     except ex.SchedulerError as exc:
+        _remove_made(made, ex.clear_chunks)
         notice(str(exc))
         return 1
+    except BaseException as exc:
+        if not _is_interrupt(exc):
+            raise
+        bar.abort()
+        notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
+        return 130
     n_stable = int(table["stable"].sum())
     if not args.quiet:
         rho = (f" (rho {front['vector_margin'].min():.4f}..{front['vector_margin'].max():.4f})" if len(front) else "")
@@ -270,17 +345,57 @@ def cmd_scan(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    import shlex
+def _remove_made(made: list[Path], clear_chunks) -> None:
+    """Remove the folders this run created (the chunk folder with only its own files, then empty folders).
 
-    from .report import build_report, outcome_messages, validate_report_settings
-    from .study import run_study
+    Never anything that existed before: ``made`` lists only folders absent at the start.
+    """
+    for d in reversed(made):  # the innermost first
+        if d.name == "chunks":
+            clear_chunks(d)
+        try:
+            d.rmdir()
+        except OSError:  # not empty (or already gone): keep it
+            pass
+
+
+@contextlib.contextmanager
+def _out_lock(out: Path, command: str):
+    """The output-folder lock the scan takes, held by ``run``/``compare`` on ``--out`` (a second writer: exit 2)."""
+    from . import executor as ex
+
+    lock = ex.OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
+    try:
+        lock.acquire()
+    except ex.OutputLocked as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        yield lock
+    finally:
+        lock.release()
+
+
+def cmd_run(args) -> int:
+    """``run``: grid baselines, then the report, into ``--out`` (locked while it runs)."""
+    from .report import validate_report_settings
 
     problem = _load(args)
     # every [report] setting and every file it names, before any computation
     settings = None if args.no_report else validate_report_settings(problem)
     out = Path(args.out) if args.out else Path("reports") / problem.name
+    with _out_lock(out, "run"):
+        return _run_locked(args, problem, settings, out)
+
+
+def _run_locked(args, problem, settings, out: Path) -> int:
+    """The body of ``run`` once ``out`` is locked."""
+    import shlex
+
+    from .report import build_report, outcome_messages
+    from .study import run_study
+
     summary = run_study(problem, out, _progress(args))  # scans written to disk before any report work
+    _check_interrupted()  # a Ctrl-C that a structure's failure handler recorded ends the run here
     if not args.quiet and summary.done:
         print(summary.table().to_string(index=False), file=sys.stderr)
     print(out)
@@ -294,6 +409,7 @@ def cmd_run(args) -> int:
             ["--worst-case", args.worst_case] if args.worst_case else []) + (["--trusted"] if args.trusted else [])
         comp = build_report(problem, out, baselines=summary.done, scan_failures=summary.failures, n_levels=args.n_levels,
                             progress_factory=_progress(args), command=shlex.join(words), settings=settings)
+        _check_interrupted()
         print(comp.report_path)
         messages = outcome_messages(comp, scans=False)  # scan failures: printed above
     for m in messages:
@@ -311,8 +427,10 @@ def cmd_compare(args) -> int:
     out = Path(args.out) if args.out else Path("reports") / problem.name
     words = ["robust-phri", "compare", str(args.problem), "--out", str(out)] + (
         ["--n-levels", str(args.n_levels)] if args.n_levels else []) + (["--trusted"] if args.trusted else [])
-    comp = build_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args),
-                        command=shlex.join(words), settings=settings)
+    with _out_lock(out, "compare"):
+        comp = build_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args),
+                            command=shlex.join(words), settings=settings)
+    _check_interrupted()
     print(comp.report_path)
     messages = outcome_messages(comp)
     for m in messages:
@@ -320,25 +438,77 @@ def cmd_compare(args) -> int:
     return 1 if messages else 0
 
 
-def cmd_select(args) -> int:
+#: Largest front CSV ``select`` reads [bytes] (as for FRD files: 64 MiB).
+MAX_FRONT_BYTES = 64 * 2**20
+
+
+def _numeric_columns(front, name, columns) -> None:
+    """Make ``columns`` of ``front`` (those present) float, in place; text in one is bad input (exit 2).
+
+    An empty cell is NaN (a failed level), not bad input.
+    """
     import pandas as pd
 
-    from .selection import add_cutoff, add_stability, select_design
-
-    try:
-        front = pd.read_csv(args.front)
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"{args.front}: cannot be read as CSV: {exc}") from None
-    missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
-    if missing:
-        raise UsageError(f"{args.front}: missing column {missing[0]!r}")
-    for col in ("transparency_cost", "vector_margin"):
-        # text in a numeric column is bad input, not "infeasible" (an empty cell is a failed level: NaN)
+    for col in [c for c in columns if c in front]:
         num = pd.to_numeric(front[col], errors="coerce")
         bad = num.isna() & front[col].notna()
         if bad.any():
-            raise UsageError(f"{args.front}: column {col!r}: not a number: {front[col][bad].iloc[0]!r}")
+            lab = bad[bad].index[0]  # the CSV's data row (read_csv numbers them from 0)
+            raise UsageError(f"{name}: column {col!r}, row {lab + 1}: not a number (got {front[col].loc[lab]!r})")
         front[col] = num.astype(float)
+
+
+def _check_designs(front, name, problem, sid: str) -> None:
+    """Rows of ``front`` whose parameters give Z_c zero or undefined are not designs (exit 2 naming the row)."""
+    from .problem import _probe_points
+
+    spec = problem.structure(sid)
+    theta = front[list(spec.param_names)].to_numpy(dtype=float)
+    s = _probe_points(problem.robustness.grid)
+    rows = np.flatnonzero(np.all(np.isfinite(theta), axis=1))  # NaN rows are failed levels: left to select
+    try:
+        with np.errstate(all="ignore"):
+            z = np.asarray(spec.structure.impedance(s, theta[rows]), dtype=complex).reshape(len(rows), -1)
+        rows = rows[~np.all(np.isfinite(z) & (z != 0), axis=1)]  # only these are looked at one by one
+    except ValueError:  # a row the structure rejects: find it below
+        pass
+    for i in rows:
+        with np.errstate(all="ignore"):
+            try:
+                z = np.asarray(spec.structure.impedance(s, theta[i:i + 1]), dtype=complex)
+                why = None if np.all(np.isfinite(z) & (z != 0)) else (
+                    "Z_c is zero there" if np.all(np.isfinite(z)) else "Z_c is not finite there")
+            except ValueError as exc:
+                why = str(exc).splitlines()[0] if str(exc) else "rejected by the structure"
+        if why:
+            given = ", ".join(f"{n} = {theta[i, j]:g}" for j, n in enumerate(spec.param_names))
+            raise UsageError(f"{name}: row {int(front.index[i]) + 1}, column {spec.param_names[0]!r}: not a design of "
+                             f"{sid!r}: {why} (got {given})")
+
+
+def cmd_select(args) -> int:
+    import io
+
+    import pandas as pd
+
+    from .frd import read_regular_file
+    from .selection import add_cutoff, add_stability, select_design
+
+    try:
+        # a device or FIFO is refused without reading (it would never end), a huge file by its size
+        data = read_regular_file(args.front, MAX_FRONT_BYTES)
+    except ValueError as exc:
+        raise UsageError(f"FRONT: {exc}") from None
+    try:
+        front = pd.read_csv(io.BytesIO(data))
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        why = "no data" if isinstance(exc, pd.errors.EmptyDataError) else (
+            "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "not a CSV table")
+        raise UsageError(f"FRONT: {args.front}: cannot be read as CSV: {why}") from None
+    missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
+    if missing:
+        raise UsageError(f"{args.front}: missing column {missing[0]!r}")
+    _numeric_columns(front, args.front, ["transparency_cost", "vector_margin", "cutoff_hz"])
     from .selection import _bool_column
 
     for col in [c for c in front.columns if c == "stable" or str(c).startswith("stable_")]:
@@ -354,7 +524,11 @@ def cmd_select(args) -> int:
         raise UsageError(f"--rho-min: must be >= 0, got {args.rho_min!r}")
     if args.stiffness is not None and not args.stiffness > 0:
         raise UsageError(f"--stiffness: must be > 0 N/m, got {args.stiffness!r}")
-    problem = load_problem(args.problem, trusted=args.trusted) if args.problem else None
+    if args.problem:
+        with _quiet_imports():
+            problem = load_problem(args.problem, trusted=args.trusted)
+    else:
+        problem = None
     if "structure" in front:
         groups = list(front.groupby("structure", sort=False))
     elif args.structure:
@@ -369,9 +543,15 @@ def cmd_select(args) -> int:
     objective = "minimize_cost" if args.minimize else "maximize_margin"
     rows, failed = [], []
     for sid, fr in groups:
-        if problem is not None and sid and all(n in fr for n in problem.structure(sid).param_names):
+        fr = fr.copy()
+        if problem is not None and sid:
+            _numeric_columns(fr, args.front, problem.structure(sid).param_names)
+        checked = problem is not None and sid and all(n in fr for n in problem.structure(sid).param_names)
+        if checked:
+            _check_designs(fr, args.front, problem, sid)
             # each stability scenario's verdict, beside the overall one
-            fr = add_stability(fr, problem, sid)
+            with np.errstate(all="ignore"):
+                fr = add_stability(fr, problem, sid)
         if problem is not None and need_cutoff:
             if not sid:
                 raise UsageError(f"{args.front}: no structure column; name the structure with --structure")
@@ -380,7 +560,10 @@ def cmd_select(args) -> int:
             if miss:
                 raise UsageError(f"{args.front}: missing parameter column {miss[0]!r} of structure {sid!r}")
             k = args.stiffness if args.stiffness is not None else problem.selection_stiffness
-            fr = add_cutoff(fr, problem, sid, k)
+            if not checked:
+                _check_designs(fr, args.front, problem, sid)
+            with np.errstate(all="ignore"):
+                fr = add_cutoff(fr, problem, sid, k)
         k = args.stiffness if args.stiffness is not None else (problem.selection_stiffness if problem else None)
         sel = select_design(fr, cost_max=args.cost_max, rho_min=args.rho_min, cutoff_min_hz=args.cutoff_min_hz,
                             objective=objective, stiffness=k)
@@ -392,8 +575,8 @@ def cmd_select(args) -> int:
             failed.append((sid, sel.message()))
     if args.json:
         clean = lambda v: None if isinstance(v, float) and not math.isfinite(v) else (v.item() if hasattr(v, "item") else v)  # noqa: E731
-        print(json.dumps({"selected": [{k: clean(v) for k, v in r.items()} for r in rows],
-                          "infeasible": [{"structure": s, "message": m} for s, m in failed]}))
+        _print_json({"selected": [{k: clean(v) for k, v in r.items()} for r in rows],
+                     "infeasible": [{"structure": s, "message": m} for s, m in failed]})
     elif rows:
         print(pd.DataFrame(rows).to_string(index=False))
     for sid, msg in failed:
@@ -411,7 +594,7 @@ def cmd_simulate(args) -> int:
         write_csv(res.data, Path(args.out) / "simulation.csv")
     m = {k: (None if not math.isfinite(v) else float(v)) for k, v in res.metrics.items()}
     if args.json:
-        print(json.dumps(m))
+        _print_json(m)
     else:
         for k, v in res.metrics.items():
             print(f"{k:<18} {_fmt(v)}   [{METRIC_UNITS[k]}]")
@@ -438,7 +621,7 @@ def cmd_front(args) -> int:
     levels = _parse_levels(args.levels) if args.levels is not None else None
     problem = _load(args)
     spec = problem.structure(args.structure)
-    bar = None if args.quiet else ProgressBar(f"front {spec.id}")
+    bar = _guard(None if args.quiet else ProgressBar(f"front {spec.id}"))
     if args.method == "epsilon":
         from .epsilon import epsilon_front
 
@@ -449,11 +632,14 @@ def cmd_front(args) -> int:
 
         b = baseline(problem, spec.id, bar)
         front = b.front_grid if args.method == "grid" else b.front_weighted_sum
+    _check_interrupted()  # a Ctrl-C a level's failure handler recorded: not a front
     write_csv(front, args.out)
     print(args.out)
+    if "status" not in front:  # grid and weighted-sum fronts: every row is a design, none failed
+        return 0
     from .epsilon import OK_STATUSES
 
-    failed = front[~front["status"].isin(OK_STATUSES)] if "status" in front else front.iloc[:0]
+    failed = front[~front["status"].isin(OK_STATUSES)]
     unreachable = failed[failed["status"] == "unreachable"]
     if len(unreachable):
         eps = ", ".join(f"{e:.6g}" for e in unreachable["epsilon"])
@@ -490,10 +676,10 @@ def _global_arguments(p: argparse.ArgumentParser, default) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
+    p = _Parser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
     _global_arguments(p, False)
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     # SUPPRESS: a subcommand without the flag leaves the main parser's value alone
     _global_arguments(common, argparse.SUPPRESS)
     sub = p.add_subparsers(dest="command", required=True)
@@ -517,7 +703,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=1,
                    help="local worker processes (default 1; at most the available cores unless --allow-oversubscribe)")
     s.add_argument("--allow-oversubscribe", action="store_true", help="run --workers N even when N exceeds the cores")
-    s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on (tcp://HOST:PORT)")
+    s.add_argument("--scheduler", help="address of a Dask scheduler to run the chunks on (tcp://HOST:PORT; "
+                   f"given up after {SCHEDULER_TIMEOUT_S:g} s without an answer)")
     s.add_argument("--resume", action="store_true",
                    help="reuse the finished chunks of an interrupted scan in OUT/chunks (without it: start afresh)")
     s.add_argument("--chunk-size", type=int, default=50_000, help="designs per chunk (default 50000)")
@@ -600,8 +787,36 @@ def _check_outputs(args) -> None:
             check_output_dir(parent)
 
 
+def _failure_text(exc: BaseException) -> str | None:
+    """The one-line message of a known failure (a ValueError with a message, an OSError), else None (a bug)."""
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else None
+        what = exc.strerror or (str(exc).splitlines()[0] if str(exc) else None)
+        if what is None:
+            return None
+        return f"{where}: {what}" if where is not None else what
+    if type(exc) is ValueError and str(exc).strip():  # our own code's ValueErrors state what is wrong
+        return str(exc).strip().splitlines()[0]
+    return None
+
+
+def _run_command(args) -> int:
+    """``args.func(args)``, with ``--json`` commands' stdout holding only their JSON document."""
+    global _STDOUT
+    _STDOUT = sys.stdout
+    try:
+        if getattr(args, "json", False):
+            # anything else printed meanwhile (a plugin's import-time print) goes to stderr
+            with contextlib.redirect_stdout(sys.stderr):
+                return args.func(args)
+        return args.func(args)
+    finally:
+        _STDOUT = None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    global _INTERRUPTED
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -609,19 +824,43 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     args.debug = getattr(args, "debug", False)
     args.trusted = getattr(args, "trusted", False)
+    _INTERRUPTED = False
+    previous = None
+    # only over Python's own handler: an ignored SIGINT (a background job) stays ignored
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        try:
+            previous = signal.signal(signal.SIGINT, _on_sigint)
+        except ValueError:  # not the main thread: Ctrl-C is not ours to handle
+            previous = None
     try:
         _check_outputs(args)
-        return args.func(args)
+        rc = _run_command(args)
+        if _INTERRUPTED and rc != 130:  # Ctrl-C swallowed by a failure handler: the result is not complete
+            raise KeyboardInterrupt
+        return rc
     except (ProblemError, StructureLoadError, UsageError, OutputPathError) as exc:
         if args.debug:
             traceback.print_exc()
         print(f"robust-phri: error: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:
+    except BaseException as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"robust-phri: {args.command} failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}", file=sys.stderr)
+        if _is_interrupt(exc) or _INTERRUPTED:
+            print(f"robust-phri: {args.command}: interrupted; results written so far are kept", file=sys.stderr)
+            return 130
+        if not isinstance(exc, Exception):  # SystemExit and the like: not ours
+            raise
+        text = _failure_text(exc)
+        if text is not None:
+            print(f"robust-phri: {args.command}: {text}", file=sys.stderr)
+        else:  # an unexpected internal error (a bug): its class helps the report
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            print(f"robust-phri: {args.command} failed: {type(exc).__name__}: {first}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def console_main() -> None:

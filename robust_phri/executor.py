@@ -62,8 +62,8 @@ __all__ = [
 
 #: Name of the lock file in a locked output folder.
 LOCK_NAME = ".robust-phri.lock"
-#: Seconds to wait for a Dask scheduler to answer.
-SCHEDULER_TIMEOUT_S = 20.0
+#: Seconds to wait for a Dask scheduler to answer (a reachable one answers within a second or two).
+SCHEDULER_TIMEOUT_S = 5.0
 #: Version of the chunk file layout (part of the fingerprint).
 CHUNK_FORMAT = 2
 #: Parquet metadata key of a chunk's identity.
@@ -254,7 +254,9 @@ def evaluate_chunk(problem, structure: str, start: int, stop: int, key: str = ""
         _CACHE.clear()
         _CACHE[cache_key] = (parameter_grid(problem.structure(structure)), problem.evaluator(structure))
     theta, ev = _CACHE[cache_key]
-    r = ev.evaluate(theta[start:stop])
+    # a grid point where Z_c vanishes (m_F = b_F = 0) evaluates to NaN C / unstable: a value, not a warning
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r = ev.evaluate(theta[start:stop])
     return {k: r[k] for k in scan_columns(r)}
 
 
@@ -431,14 +433,27 @@ def _read_chunk(path: Path, ident: dict) -> tuple[dict | None, str]:
     try:
         table = pq.read_table(path)
         meta = json.loads((table.schema.metadata or {}).get(_META_KEY, b"{}"))
-    except Exception as exc:  # torn or garbage file: any reader error means "recompute"
-        return None, f"unreadable ({type(exc).__name__})"
+    except Exception:  # torn or garbage file: any reader error means "recompute"
+        return None, "unreadable (torn, or not a chunk file)"
     if meta != ident:
         return None, "of another scan" if meta.get("fingerprint") != ident["fingerprint"] else "misplaced"
     if table.num_rows != ident["stop"] - ident["start"]:  # pragma: no cover - fingerprinted, so only by hand
         return None, f"{table.num_rows} rows instead of {ident['stop'] - ident['start']}"
     df = table.to_pandas()
     return {c: df[c].to_numpy() for c in df.columns}, ""
+
+
+def _unreadable_why(exc: Exception) -> str:
+    """Why a file could not be read, in words (with the position where there is one), no class names."""
+    if isinstance(exc, json.JSONDecodeError):
+        return f"not valid JSON at line {exc.lineno} column {exc.colno}"
+    if isinstance(exc, UnicodeDecodeError):
+        return f"not UTF-8 text at byte {exc.start}"
+    if isinstance(exc, IsADirectoryError):
+        return "a folder, not a file"
+    if isinstance(exc, OSError):
+        return exc.strerror or "cannot be read"
+    return str(exc).splitlines()[0] if str(exc) else "not a scan record"
 
 
 def _prepare_chunk_dir(cdir: Path, meta: dict, resume: bool, ranges, notice) -> list[dict | None]:
@@ -451,8 +466,7 @@ def _prepare_chunk_dir(cdir: Path, meta: dict, resume: bool, ranges, notice) -> 
             if not isinstance(old, dict):
                 raise ValueError("not a JSON object")
         except (OSError, ValueError) as exc:
-            raise ResumeError(f"--resume: {stamp} is unreadable ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else ''}); "
+            raise ResumeError(f"--resume: {stamp} is unreadable ({_unreadable_why(exc)}); "
                               "rerun without --resume to start afresh") from None
         if old.get("fingerprint") != meta["fingerprint"]:
             old_parts = old.get("parts") if isinstance(old.get("parts"), dict) else {}
@@ -573,8 +587,22 @@ def _run(problem, structure, ranges, results, fp, workers, scheduler, cdir, prog
         else:
             for k in todo:
                 finish(k, evaluate_chunk(problem, structure, *ranges[k], fp))
-    except KeyboardInterrupt:
+    except BaseException as exc:
+        # a Ctrl-C inside a numba kernel surfaces as a SystemError caused by the KeyboardInterrupt
+        if not _caused_by_interrupt(exc):
+            raise
         raise ScanInterrupted(sum(r is not None for r in results), len(ranges), cdir is not None) from None
+
+
+def _caused_by_interrupt(exc: BaseException | None) -> bool:
+    """``exc`` is a KeyboardInterrupt or was raised while handling / because of one."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def _run_processes(problem, structure, ranges, todo, workers, fp, finish) -> None:

@@ -135,8 +135,9 @@ def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> E
     spec = problem.structure(structure)
     theta = _theta_from_params(spec, params)
     ev = problem.evaluator(structure)
-    r = ev.evaluate(theta[None, :])
-    wc = ev.cutoff_hz(theta[None, :], problem.selection_stiffness)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # undefined metrics are NaN, not warnings
+        r = ev.evaluate(theta[None, :])
+        wc = ev.cutoff_hz(theta[None, :], problem.selection_stiffness)
     return Evaluation(
         structure=spec.id,
         params=dict(zip(spec.param_names, theta.tolist())),
@@ -160,12 +161,14 @@ def evaluate_table(problem: Problem, structure: str, theta, cutoff: bool = False
     spec = problem.structure(structure)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     ev = problem.evaluator(structure)
-    r = ev.evaluate(theta)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # undefined metrics are NaN, not warnings
+        r = ev.evaluate(theta)
+        wc = ev.cutoff_hz(theta, problem.selection_stiffness) if cutoff else None
     out = pd.DataFrame(theta, columns=list(spec.param_names))
     for k in scan_columns(r):
         out[k] = r[k]
     if cutoff:
-        out["cutoff_hz"] = ev.cutoff_hz(theta, problem.selection_stiffness)
+        out["cutoff_hz"] = wc
     return out
 
 

@@ -208,7 +208,7 @@ def test_torn_chunk_is_recomputed_with_a_notice(pb, tmp_path, capsys):
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "20", "--resume"]
     assert main(argv) == 0
     err = capsys.readouterr().err
-    assert re.fullmatch(r"robust-phri: scan: chunk_00001\.parquet is unreadable \(\w+\); recomputing it",
+    assert re.fullmatch(r"robust-phri: scan: chunk_00001\.parquet is unreadable \(torn, or not a chunk file\); recomputing it",
                         one_line(err)), err
     assert_frame_equal(pd.read_parquet(out / "grid.parquet"), clean, check_exact=True)
 

@@ -316,7 +316,7 @@ def test_plugin_is_discovered_without_installation(plugin_env):
     # the broken plugin is reported with its name and error, and nothing else breaks
     assert isinstance(avail["example-broken"], StructureLoadError)
     msgs = [str(w.message) for w in rec]
-    assert any("example-broken" in m and "ModuleNotFoundError" in m for m in msgs)
+    assert any("example-broken" in m and "no module named" in m for m in msgs)
     # a plugin cannot take over a built-in name
     assert avail["ioac"] is IOAC and get_structure_class("ioac") is IOAC
     assert any("'ioac'" in m and "ignored" in m for m in msgs)
@@ -325,7 +325,7 @@ def test_plugin_is_discovered_without_installation(plugin_env):
 
 
 def test_broken_plugin_error_names_the_plugin(plugin_env):
-    with pytest.raises(StructureLoadError, match=r"'example-broken'.*robust_phri_no_such_module.*ModuleNotFoundError"):
+    with pytest.raises(StructureLoadError, match=r"'example-broken'.*no module named 'robust_phri_no_such_module'"):
         get_structure_class("example-broken")
     with pytest.raises(ProblemError, match=r"structures\.bad\.type.*example-broken"):
         _plugin_problem({"bad": {"type": "example-broken"}})

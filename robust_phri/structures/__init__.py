@@ -98,8 +98,20 @@ def _load_entry_point(name: str, ep) -> type[Structure]:
     try:
         cls = ep.load()
     except Exception as exc:  # a broken plugin must not break the others
-        raise StructureLoadError(f"structure plugin {name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}") from exc
+        raise StructureLoadError(f"structure plugin {name!r} ({ep.value}) failed to load: {_import_why(exc)}") from exc
     return _check_class(cls, f"structure plugin {name!r} ({ep.value})")
+
+
+def _import_why(exc: BaseException) -> str:
+    """Why an import failed, in words (a user message names no exception class)."""
+    if isinstance(exc, ModuleNotFoundError):
+        return f"no module named {exc.name!r}" if exc.name else "module not found"
+    if isinstance(exc, SyntaxError):
+        return f"syntax error in {exc.filename} line {exc.lineno}"
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    if isinstance(exc, AttributeError):
+        return text or "no such attribute"
+    return f"its import raised an error: {text}" if text else "its import raised an error"
 
 
 def available_structures() -> dict[str, type[Structure] | StructureLoadError]:
@@ -142,7 +154,7 @@ def get_structure_class(name: str, *, trusted: bool = True) -> type[Structure]:
             for part in attr.split("."):
                 obj = getattr(obj, part)
         except Exception as exc:
-            raise StructureLoadError(f"structure {name!r} could not be imported: {type(exc).__name__}: {exc}") from exc
+            raise StructureLoadError(f"structure {name!r} could not be imported: {_import_why(exc)}") from exc
         return _check_class(obj, f"structure {name!r}")
     if name in _BUILTIN:
         return _BUILTIN[name]
