@@ -329,7 +329,7 @@ class OutputLock:
                 holder = _read_holder(fd, wait=True)
                 os.close(fd)
                 if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise OutputLocked(f"{self.what} is in use by another scan: {_holder_text(holder)} "
+                    raise OutputLocked(f"{self.what} is in use by another robust-phri run: {_holder_text(holder)} "
                                        f"(wait for it, or write elsewhere)") from None
                 raise
             try:
@@ -366,7 +366,7 @@ class OutputLock:
                     self.notice(f"{self.what}: taking over the stale lock of {_holder_text(old)}")
                     self.path.unlink(missing_ok=True)
                     continue
-                raise OutputLocked(f"{self.what} is in use by another scan: {_holder_text(old)}") from None
+                raise OutputLocked(f"{self.what} is in use by another robust-phri run: {_holder_text(old)}") from None
             os.write(fd, (json.dumps(self._me()) + "\n").encode())
             self._fd = fd
             return

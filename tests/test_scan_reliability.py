@@ -113,7 +113,7 @@ def test_second_writer_is_refused_naming_the_holder(pb, tmp_path, capsys):
         assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 2
         line = one_line(capsys.readouterr().err)
         assert f"pid {pid} on {socket.gethostname()} since 2026-12-16T16:00:00+00:00" in line, line
-        assert "in use by another scan" in line
+        assert "in use by another robust-phri run" in line
         assert not (out / "grid.parquet").exists()
     # the holder is gone (its record stays): the scan takes the lock over and runs
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 0
