@@ -424,9 +424,12 @@ def cmd_simulate(args) -> int:
 
 def cmd_front(args) -> int:
     from .files import write_csv
+    from .problem import MAX_LEVELS
 
     if args.n_levels is not None and not args.n_levels > 0:
         raise UsageError(f"--n-levels: must be a positive integer, got {args.n_levels}")
+    if args.n_levels is not None and args.n_levels > MAX_LEVELS:  # each level is an optimisation
+        raise UsageError(f"--n-levels: must be at most {MAX_LEVELS}, got {args.n_levels}")
     if args.rho_min is not None and not (math.isfinite(args.rho_min) and args.rho_min > 0):
         raise UsageError(f"--rho-min: must be finite and > 0, got {args.rho_min!r}")
     if args.method != "epsilon":

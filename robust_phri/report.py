@@ -18,7 +18,8 @@ figures come from :mod:`robust_phri.figures`; :func:`write_report` writes
 
 Settings come from the problem file's optional ``[report]`` table, validated
 (and every file it names read) by :func:`validate_report_settings` before any
-computation:
+computation; every list holds at most :data:`~robust_phri.problem.MAX_LIST`
+entries:
 
 ``paper``
     ``"aydin2020"``: the report cites the paper (figure and section
@@ -44,7 +45,7 @@ computation:
     Scenarios whose upper k_eq stability boundary is drawn on the maps
     (default: every scenario other than the robustness scenario).
 ``epsilon_levels``
-    ε levels per structure (default 100).
+    ε levels per structure (default 100, at most :data:`~robust_phri.problem.MAX_LEVELS`).
 ``selection.<name>``
     Selection rules: ``title``, ``cost_max``, ``rho_min`` or
     ``rho_min_from = "<rule>.<structure>"`` (the ρ of the design another
@@ -79,7 +80,6 @@ import html
 import math
 import shlex
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -92,7 +92,7 @@ from .epsilon import OK_STATUSES
 from .files import write_csv, write_figure, write_text
 from .loop import Plant
 from .pareto import min_cost_at_margin
-from .problem import Problem, ProblemError
+from .problem import MAX_LEVELS, MAX_LIST, Problem, ProblemError, memory_budget, memory_message, read_published
 from .study import EMPTY_FRONT, output_path
 from .selection import (
     add_cutoff,
@@ -221,10 +221,31 @@ def _num(v, path: str, source: str, lo: float | None = None) -> float:
     return float(v)
 
 
+def _count(v, path: str, source: str, hi: int, lo: int = 2) -> int:
+    """An integer in [lo, hi] (a count that sizes a loop: capped up front)."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+        raise ProblemError(f"{source}: {path}: must be an integer in [{lo}, {hi}] (got {_short(v)})")
+    return int(v)
+
+
+def _short(v) -> str:
+    """``repr(v)``, cut to one short line (a list of 10^5 entries is not echoed)."""
+    r = " ".join(repr(v).split())
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+def _list(v, path: str, source: str, what: str) -> list:
+    """A non-empty list of at most :data:`MAX_LIST` entries."""
+    if not isinstance(v, list) or not v:
+        raise ProblemError(f"{source}: {path}: must be a non-empty list of {what} (got {_short(v)})")
+    if len(v) > MAX_LIST:
+        raise ProblemError(f"{source}: {path}: has {len(v)} entries (at most {MAX_LIST})")
+    return v
+
+
 def _num_list(v, path: str, source: str, lo: float, hi: float) -> tuple[float, ...]:
     """A non-empty list of numbers in (lo, hi), sorted, without repeats."""
-    if not isinstance(v, list) or not v:
-        raise ProblemError(f"{source}: {path}: must be a non-empty list of numbers (got {v!r})")
+    _list(v, path, source, "numbers")
     out = [_num(x, f"{path}[{i}]", source) for i, x in enumerate(v)]
     bad = next((x for x in out if not lo < x < hi), None)
     if bad is not None:
@@ -265,9 +286,7 @@ def _order_settings(problem: Problem, t, src: str) -> OrderSettings:
     if base not in foacs:
         raise ProblemError(f"{src}: {p}.base: must name a 'foac' structure of the problem ({', '.join(foacs)}) (got {base!r})")
     levels = None if "levels" not in t else _num_list(t["levels"], f"{p}.levels", src, 0.0, 2.0)
-    n = t.get("n_levels", 13)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ProblemError(f"{src}: {p}.n_levels: must be an integer >= 2 (got {n!r})")
+    n = _count(t.get("n_levels", 13), f"{p}.n_levels", src, MAX_LEVELS)
     own = sorted({float(s.structure.settings["alpha"]) for s in problem.structures.values() if s.type == "foac"}
                  | ({1.0} if any(s.type == "ioac" for s in problem.structures.values()) else set()), reverse=True)
     compared = tuple(sorted(_num_list(t["compared_alphas"], f"{p}.compared_alphas", src, 0.0, 2.0), reverse=True)
@@ -277,7 +296,34 @@ def _order_settings(problem: Problem, t, src: str) -> OrderSettings:
     sweep = tuple(sorted(set(sweep) | set(compared)))
     grid = _num_list(t["grid_alphas"], f"{p}.grid_alphas", src, 0.0, 2.0) if "grid_alphas" in t else tuple(np.round(np.arange(0.05, 1.0001, 0.025), 3))
     at = None if "at" not in t else _num(t["at"], f"{p}.at", src, 0.0)
+    lv_field = f"{p}.levels" if levels is not None else f"{p}.n_levels"
+    _check_order_memory(problem, base, len(grid), len(levels) if levels is not None else n, src,
+                        f"{p}.grid_alphas" if "grid_alphas" in t else lv_field, lv_field)
     return OrderSettings(base, levels, int(n), tuple(float(a) for a in sweep), tuple(float(a) for a in grid), compared, at)
+
+
+def _check_order_memory(problem: Problem, base: str, n_alphas: int, n_levels: int, src: str,
+                        alpha_field: str, level_field: str) -> None:
+    """The grid check of the optimal-order section, refused up front over the memory budget.
+
+    :func:`robust_phri.order.grid_order` evaluates every α's (m_F, b_F) grid
+    (at most 80 × 81, as :func:`_write_optimal_order` asks) at once, then
+    masks it per level: arrays of designs × cost frequencies and of
+    α × level × design.
+    """
+    n_m, n_b = (min(cap, ax.size) for cap, ax in zip((80, 81), problem.structures[base].grid_axes()))
+    designs = n_alphas * n_m * n_b
+    n_cost = problem.transparency.n_points
+    budget, stated = memory_budget(problem)
+    checks = (  # float C + bool mask + float result per (α, level, design); complex samples and temporaries
+        (alpha_field, f"grid check: {designs} designs x {n_cost} cost frequencies", designs * n_cost * 48),
+        (level_field if n_levels > n_alphas else alpha_field,
+         f"grid check: {n_alphas} orders x {n_m * n_b} designs x {n_levels} levels", designs * n_levels * 17),
+    )
+    for fld, what, nbytes in checks:
+        msg = memory_message(what, nbytes, budget, stated)
+        if msg:
+            raise ProblemError(f"{src}: {fld}: {msg}")
 
 
 def validate_report_settings(problem: Problem) -> ReportSettings:
@@ -297,27 +343,26 @@ def validate_report_settings(problem: Problem) -> ReportSettings:
     pub, pub_data = r.get("published"), None
     if pub is not None:
         pub = _published_file(problem, pub, src)
-        try:
-            pub_data = tomllib.loads(pub.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            # the position only, never the file's content
-            raise ProblemError(f"{src}: report.published: {pub.name} cannot be read as TOML "
-                               f"({type(exc).__name__}{_toml_position(exc)})") from None
-    ks = r.get("cutoff_stiffness", [problem.selection_stiffness])
-    if not isinstance(ks, list) or not ks:
-        raise ProblemError(f"{src}: report.cutoff_stiffness: must be a non-empty list of stiffnesses [N/m] (got {ks!r})")
+        # the reader and schema of the load-time check again: a problem may come from a dict without its folder
+        pub_data = read_published(pub, src, problem.structures, problem.scenarios)
+    ks = _list(r.get("cutoff_stiffness", [problem.selection_stiffness]), "report.cutoff_stiffness", src,
+               "stiffnesses [N/m]")
     ks = tuple(_num(k, f"report.cutoff_stiffness[{i}]", src, lo=1e-12) for i, k in enumerate(ks))
     default_b = [s for s in problem.scenarios if s != problem.robustness.scenario]
     bs = r.get("boundary_scenarios", default_b)
-    if not isinstance(bs, list) or any(s not in problem.scenarios for s in bs):
-        raise ProblemError(f"{src}: report.boundary_scenarios: must list scenarios of {', '.join(problem.scenarios)} (got {bs!r})")
-    n = r.get("epsilon_levels", 100)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ProblemError(f"{src}: report.epsilon_levels: must be an integer >= 2 (got {n!r})")
+    if isinstance(bs, list) and len(bs) > MAX_LIST:
+        raise ProblemError(f"{src}: report.boundary_scenarios: has {len(bs)} entries (at most {MAX_LIST})")
+    if not isinstance(bs, list) or any(not isinstance(s, str) or s not in problem.scenarios for s in bs):
+        raise ProblemError(f"{src}: report.boundary_scenarios: must list scenarios of {', '.join(problem.scenarios)} "
+                           f"(got {_short(bs)})")
+    bs = list(dict.fromkeys(bs))  # a repeated scenario would recompute the same boundaries
+    n = _count(r.get("epsilon_levels", 100), "report.epsilon_levels", src, MAX_LEVELS)
     rules = []
     sel = r.get("selection", {})
     if not isinstance(sel, dict):
-        raise ProblemError(f"{src}: report.selection: must be a table of rules (got {sel!r})")
+        raise ProblemError(f"{src}: report.selection: must be a table of rules (got {_short(sel)})")
+    if len(sel) > MAX_LIST:
+        raise ProblemError(f"{src}: report.selection: has {len(sel)} rules (at most {MAX_LIST})")
     allowed = {"title", "cost_max", "rho_min", "rho_min_from", "cutoff_min_hz", "stiffness", "objective"}
     for name, t in sel.items():
         p = f"report.selection.{name}"
@@ -350,17 +395,6 @@ def validate_report_settings(problem: Problem) -> ReportSettings:
 
 #: The former name of :func:`validate_report_settings`.
 report_settings = validate_report_settings
-
-
-def _toml_position(exc: Exception) -> str:
-    """", line L, column C" of a TOML error, never the text it quotes."""
-    line, col = getattr(exc, "lineno", None), getattr(exc, "colno", None)
-    if line is None:
-        import re
-
-        m = re.search(r"line (\d+), column (\d+)", str(exc))
-        line, col = (m.group(1), m.group(2)) if m else (None, None)
-    return f", line {line}, column {col}" if line is not None else ""
 
 
 def load_published(settings: ReportSettings) -> dict | None:
@@ -426,6 +460,12 @@ def _label(problem: Problem, sid: str) -> str:
     return sid
 
 
+def _check_n_levels(problem: Problem, n_levels) -> None:
+    """The ``n_levels`` override (``--n-levels``), refused before any computation."""
+    if n_levels is not None:
+        _count(n_levels, "n_levels (--n-levels)", problem.path or problem.name, MAX_LEVELS)
+
+
 def compare(
     problem: Problem,
     baselines: Mapping | None = None,
@@ -461,6 +501,7 @@ def compare(
 
     settings = settings or validate_report_settings(problem)
     comp = Comparison(problem, settings, dict(baselines or {}))
+    _check_n_levels(problem, n_levels)
     n_levels = n_levels or settings.epsilon_levels
     pf = progress_factory or (lambda label: None)
     for sid, msg in (scan_failures or {}).items():
@@ -1395,6 +1436,7 @@ def build_report(
     if comparison is not None:
         settings = comparison.settings
     settings = settings or validate_report_settings(problem)
+    _check_n_levels(problem, n_levels)  # before the scans below
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
     if comparison is None and baselines is None:
         # scans first, each written as soon as it ends (run_study), so no report work can lose one

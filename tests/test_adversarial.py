@@ -12,6 +12,7 @@ import copy
 import inspect
 import os
 import pickle
+import re
 import sys
 import textwrap
 import tomllib
@@ -200,7 +201,7 @@ def _located(tmp_path, d):
 
 def test_published_outside_the_folder_needs_the_opt_in(tmp_path):
     folder = _located(tmp_path, None)
-    (tmp_path / "out" / "pub.toml").write_text("x = 1\n")
+    (tmp_path / "out" / "pub.toml").write_text('[source]\ncitation = "x"\n')
     d = _small()
     d["report"] = {"published": "../out/pub.toml"}
     path = _write(folder / "p.toml", d)
@@ -454,3 +455,111 @@ def test_problem_file_must_be_a_regular_file(tmp_path, capsys):
             load_problem(p)
     assert main(["evaluate", str(fifo), "--structure", "ioac", *DESIGN]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ issue adv14: published contents, counts, messages
+_PUB_OK = '[[point]]\nstructure = "ioac"\nparams = { m_F = 3.2, b_F = 90.0 }\nvector_margin = 0.553\ntransparency_cost = 16.9\n'
+
+
+@pytest.mark.parametrize("content,where", [
+    (_PUB_OK.replace("vector_margin = 0.553\n", ""), "point[0].vector_margin: missing"),
+    (_PUB_OK.replace("0.553", '"SECRET_VALUE"'), "point[0].vector_margin: must be a number (got a value of type str)"),
+    ("point = 3\n", "point: must be a list"),
+    (_PUB_OK.replace("m_F = 3.2", 'm_F = "SECRET_X"'), "point[0].params.m_F: must be a number (got a value of type str)"),
+    (_PUB_OK.replace("m_F = 3.2", "d = 3.2"), "point[0].params: must give exactly the parameters of structure 'ioac'"),
+    (_PUB_OK.replace("structure", "SECRET_KEY = 1\nstructure"), "point[0].SECRET_KEY: unknown key"),
+    ("[dominance]\nrho = [0.5]\norder = [['SECRET_A']]\n", "dominance.order[0]: must be a pair"),
+    ("[[contact_stability]]\nstructures = ['ioac']\nrho_min = 0.4\nscenario = 'SECRET_S'\n",
+     "contact_stability[0].scenario: must be a scenario of the problem"),
+])
+def test_published_contents_checked_at_load_and_before_any_computation(tmp_path, capsys, content, where):
+    """adv14 item 1: the published file's values were read only by the report, after every scan had run."""
+    (tmp_path / "pub.toml").write_text(content)
+    d = {**_small(), "report": {"published": "pub.toml"}}
+    path = _write(tmp_path / "p.toml", d)
+    needle = f"report.published: pub.toml: {where}"
+    with pytest.raises(ProblemError, match=re.escape(needle)):
+        load_problem(path)
+    with pytest.raises(ProblemError, match=re.escape(needle)):  # a dict in Python, with its folder
+        parse_problem(d, source="p", base_dir=tmp_path)
+    from robust_phri.report import validate_report_settings
+
+    pb = parse_problem(d, source="p")  # no folder: the file is not found at parse time ...
+    with pytest.raises(ProblemError, match="report.published"):  # ... and refused before compare computes
+        validate_report_settings(pb)
+    for cmd in ("compare", "run"):
+        assert main([cmd, str(path), "--out", str(tmp_path / cmd), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and needle in err and "SECRET_V" not in err and "SECRET_X" not in err, err
+        assert not (tmp_path / cmd).exists()
+
+
+def test_published_paper_file_passes_its_schema():
+    from robust_phri.problem import read_published
+
+    pb = load_problem(PAPER)
+    data = read_published(pb.data_files["report.published"], "x", pb.structures, pb.scenarios)
+    assert len(data["point"]) == 5
+
+
+def test_published_size_capped_without_reading(tmp_path, capsys):
+    """adv14 item 2: a 2 GiB published file was read whole (4.4 GiB RSS)."""
+    with open(tmp_path / "pub.toml", "wb") as fh:
+        fh.truncate(2 * 2**30)  # sparse: costs no disk
+    path = _write(tmp_path / "p.toml", {**_small(), "report": {"published": "pub.toml"}})
+    with pytest.raises(ProblemError, match=r"report\.published: .*pub\.toml: 2147483648 bytes, larger than the limit "
+                                           r"of 1048576 bytes"):
+        load_problem(path)
+    (tmp_path / "pub.toml").unlink()
+    os.mkfifo(tmp_path / "pub.toml")  # reading it would hang
+    with pytest.raises(ProblemError, match=r"report\.published: must be a regular file"):
+        load_problem(path)
+
+
+@pytest.mark.parametrize("content,shown", [
+    ("SECRET = [[[\nx = 1\n", "(Invalid value, line 2, column 1)"),
+    ("[SECRET_T]\nx = 1\n[SECRET_T]\n", "(line 3, column 10)"),
+])
+def test_toml_errors_give_the_position_not_the_class_or_content(tmp_path, content, shown):
+    """adv14 item 6: "(TOMLDecodeError, line 2, column 1)"; tomllib's own text may quote a key."""
+    (tmp_path / "pub.toml").write_text(content)
+    path = _write(tmp_path / "p.toml", {**_small(), "report": {"published": "pub.toml"}})
+    with pytest.raises(ProblemError) as info:
+        load_problem(path)
+    assert str(info.value).endswith(f"report.published: pub.toml: cannot be read as TOML {shown}")
+    (tmp_path / "q.toml").write_text(content)
+    with pytest.raises(ProblemError) as info:
+        load_problem(tmp_path / "q.toml")
+    assert str(info.value) == f"{tmp_path / 'q.toml'}: not valid TOML {shown}"
+    assert "SECRET" not in str(info.value) and "Error" not in str(info.value)
+
+
+def test_empty_problem_path_is_named(capsys):
+    """adv14 item 5: "" was read as the current folder ("robust-phri: error: .: not a regular file")."""
+    with pytest.raises(ProblemError, match=r"^problem file: empty path \(got ''\)$"):
+        load_problem("")
+    assert main(["evaluate", "", "--structure", "ioac", *DESIGN]) == 2
+    assert capsys.readouterr().err.strip() == "robust-phri: error: problem file: empty path (got '')"
+
+
+def test_simulation_memory_names_gl_memory_s():
+    """adv14 item 4: a huge gl_memory_s was blamed on simulation.dt."""
+    d = paper_dict()
+    d["simulation"]["gl_memory_s"] = 1e9
+    with pytest.raises(ProblemError, match=r"^x: simulation\.gl_memory_s: needs about 7\.45e\+04 GiB \(.*"
+                                           r"gl_memory_s = 1e\+09 s\)"):
+        parse_problem(d, source="x")
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["front", "--structure", "ioac", "--n-levels", "100000000"], "--n-levels: must be at most 10000, got 100000000"),
+    (["compare", "--n-levels", "100000000"], "n_levels (--n-levels): must be an integer in [2, 10000] (got 100000000)"),
+])
+def test_n_levels_capped_before_any_computation(tmp_path, capsys, argv, needle):
+    """adv14 item 3: front --n-levels 1e8 took 1.3 GiB and 9 s per level."""
+    path = _write(tmp_path / "p.toml", _small())
+    out = tmp_path / ("f.csv" if argv[0] == "front" else "o")
+    assert main([argv[0], str(path), *argv[1:], "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert not out.exists()

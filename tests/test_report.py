@@ -209,3 +209,35 @@ def test_paper_problem_keeps_its_text_and_opts_in_to_the_optimal_order(report):
     assert "stable_S1" in sel.columns
     assert sel.loc[sel["vector_margin"].notna(), "stable_S1"].astype(bool).all()
     assert "## Problem" in text  # the heading was dropped with the timing placeholder
+
+
+@pytest.mark.parametrize("key,value,needle", [
+    ("epsilon_levels", 100_000_000, "report.epsilon_levels: must be an integer in [2, 10000] (got 100000000)"),
+    ("optimal_order", {"n_levels": 1e8}, "report.optimal_order.n_levels: must be an integer in [2, 10000] (got 100000000.0)"),
+    ("optimal_order", {"grid_alphas": [0.5] * 100_000}, "report.optimal_order.grid_alphas: has 100000 entries (at most 1000)"),
+    ("cutoff_stiffness", [610.0] * 200_000, "report.cutoff_stiffness: has 200000 entries (at most 1000)"),
+    ("boundary_scenarios", ["S2"] * 2_000, "report.boundary_scenarios: has 2000 entries (at most 1000)"),
+    ("selection", {f"r{i}": {} for i in range(1_001)}, "report.selection: has 1001 rules (at most 1000)"),
+])
+def test_report_counts_refused_up_front(key, value, needle):
+    """adv14 item 3: epsilon_levels = 1e8 ran forever; 10^5 grid_alphas, 2 x 10^5 stiffnesses were accepted."""
+    d = copy.deepcopy(paper_dict())
+    d["report"][key] = value
+    pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
+    with pytest.raises(rp.ProblemError) as info:
+        report_settings(pb)
+    msg = str(info.value)
+    assert needle in msg and len(msg) < 300, msg
+
+
+def test_optimal_order_grid_check_memory_refused_up_front():
+    """The grid check masks (alpha, level, design) arrays: sized from the lists, refused over the budget."""
+    d = copy.deepcopy(paper_dict())
+    d["report"]["optimal_order"] = {"grid_alphas": [round(0.001 * i, 3) for i in range(1, 1000)], "n_levels": 10_000}
+    d["limits"] = {"memory_gib": 4.0}
+    pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
+    with pytest.raises(rp.ProblemError, match=r"report\.optimal_order\.(grid_alphas|n_levels): needs about [0-9.e+]+ GiB "
+                                              r"\(grid check: .*\), more than the memory budget of 4 GiB \(limits\.memory_gib\)"):
+        report_settings(pb)
+    d["report"]["optimal_order"] = {"grid_alphas": [0.2, 0.5], "n_levels": 10_000}
+    report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))  # within the budget

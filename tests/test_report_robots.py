@@ -207,7 +207,7 @@ def test_compare_exit_1_names_the_failed_section(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.parametrize("content,needle", [
     (None, "report.published: file not found"),
-    ("this is = = not toml", "report.published: pub.toml cannot be read as TOML (TOMLDecodeError, line 1, column"),
+    ("this is = = not toml", "report.published: pub.toml: cannot be read as TOML ("),
 ])
 def test_published_checked_before_any_computation(tmp_path, capsys, content, needle):
     """Issue 14: `published` was read only after every scan and epsilon-front had run."""
