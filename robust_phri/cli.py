@@ -377,11 +377,12 @@ def _out_lock(out: Path, command: str):
 
 def cmd_run(args) -> int:
     """``run``: grid baselines, then the report, into ``--out`` (locked while it runs)."""
-    from .report import validate_report_settings
+    from .report import check_n_levels, validate_report_settings
 
     problem = _load(args)
-    # every [report] setting and every file it names, before any computation
+    # every [report] setting and every file it names, and --n-levels, before any computation
     settings = None if args.no_report else validate_report_settings(problem)
+    check_n_levels(problem, args.n_levels)
     out = Path(args.out) if args.out else Path("reports") / problem.name
     with _out_lock(out, "run"):
         return _run_locked(args, problem, settings, out)

@@ -460,7 +460,7 @@ def _label(problem: Problem, sid: str) -> str:
     return sid
 
 
-def _check_n_levels(problem: Problem, n_levels) -> None:
+def check_n_levels(problem: Problem, n_levels) -> None:
     """The ``n_levels`` override (``--n-levels``), refused before any computation."""
     if n_levels is not None:
         _count(n_levels, "n_levels (--n-levels)", problem.path or problem.name, MAX_LEVELS)
@@ -501,7 +501,7 @@ def compare(
 
     settings = settings or validate_report_settings(problem)
     comp = Comparison(problem, settings, dict(baselines or {}))
-    _check_n_levels(problem, n_levels)
+    check_n_levels(problem, n_levels)
     n_levels = n_levels or settings.epsilon_levels
     pf = progress_factory or (lambda label: None)
     for sid, msg in (scan_failures or {}).items():
@@ -1436,7 +1436,7 @@ def build_report(
     if comparison is not None:
         settings = comparison.settings
     settings = settings or validate_report_settings(problem)
-    _check_n_levels(problem, n_levels)  # before the scans below
+    check_n_levels(problem, n_levels)  # before the scans below
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
     if comparison is None and baselines is None:
         # scans first, each written as soon as it ends (run_study), so no report work can lose one
