@@ -421,10 +421,11 @@ def _run_locked(args, problem, settings, out: Path) -> int:
 def cmd_compare(args) -> int:
     import shlex
 
-    from .report import build_report, outcome_messages, validate_report_settings
+    from .report import build_report, check_n_levels, outcome_messages, validate_report_settings
 
     problem = _load(args)
     settings = validate_report_settings(problem)  # every [report] setting and file, before any computation
+    check_n_levels(problem, args.n_levels)  # before the lock makes --out
     out = Path(args.out) if args.out else Path("reports") / problem.name
     words = ["robust-phri", "compare", str(args.problem), "--out", str(out)] + (
         ["--n-levels", str(args.n_levels)] if args.n_levels else []) + (["--trusted"] if args.trusted else [])
