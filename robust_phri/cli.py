@@ -179,7 +179,12 @@ def _evaluate_details(problem, result) -> dict:
     k_e = problem.selection_stiffness
     note = None
     if not math.isfinite(result.cutoff_hz):
-        if hasattr(ev, "stable_at") and not bool(ev.stable_at(theta, [[0.0, 0.0, k_e]])[0]):
+        stable, undecided = (ev.stable_at(theta, [[0.0, 0.0, k_e]], marginal=True) if hasattr(ev, "stable_at")
+                             else (np.ones(1, bool), np.zeros(1, bool)))
+        if undecided[0]:
+            # not proved unstable: on or next to the stability boundary, or not decidable
+            note = f"closed loop undecided (marginal) at k_e = {k_e:g} N/m"
+        elif not stable[0]:
             note = f"closed loop unstable at k_e = {k_e:g} N/m"
         else:
             note = f"no 3 dB drop of T_disp on the robustness grid at k_e = {k_e:g} N/m"

@@ -35,6 +35,7 @@ import numpy as np
 from ._kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima
 from .impedance import ImpedanceBounds
 from .loop import Plant, equivalent_impedance
+from .lowfreq import EPS_FLOOR, indentation_radii, low_frequency_plant
 from .stability import TRUST_RATIO, contour_path, winding_from_samples
 from .structures.base import Structure
 
@@ -381,6 +382,8 @@ class DesignEvaluator:
         self._sections = {} if (use_kernel and not structure.is_affine
                                 and hasattr(structure, "affine_sections")) else None
         self._dense: dict[int, tuple] = {}
+        self._low = None  # LowFrequencyPlant, or False where the indentation stays ε (built on first use)
+        self._ext_cache: dict = {}  # (decades, factor) -> contour with a deeper indentation, P on it
         self._fine = None
         self._fine_g = None  # (s, P Z_eq) on the refinement grid, shared by the section evaluators
         self.refine_factor = 64
@@ -491,12 +494,25 @@ class DesignEvaluator:
             rho2 = self._refine_margin(theta, ymin, jmin, rob, candidate_ratio=np.inf)
         if self.rob_trivial:
             rho2 = np.minimum(rho2, 1.0)
+        # (design, corner) pairs whose indentation must be smaller than ε: a closed-loop
+        # root or a zero of Z_c may lie in the half-disc the grid's contour leaves out
+        eps_ext = self._indentation(theta, stab)
+        deep = eps_ext < self.omega[0]
         for c in (np.flatnonzero(stab) if not ok[:, stab].all() else ()):
             for factor in self.dense_factors:
-                bad = np.flatnonzero(~ok[:, c])
+                bad = np.flatnonzero(~ok[:, c] & ~deep[:, c])
                 if not bad.size:
                     break
                 wind[bad, c], ok[bad, c] = self._dense_winding(theta[bad], c, factor)
+        if self._low_frequency() is not None:
+            # still undecided: the dense grids do not densify the arc, so a root just outside
+            # it (or a steep L there) stays unresolved; a decade smaller arc (inside the proved
+            # root-free half-disc) moves that stretch onto the densely sampled axis
+            still = ~ok & stab[None, :] & ~deep
+            eps_ext[still] = 0.1 * self.omega[0]
+            deep |= still
+        if deep.any():
+            self._deep_winding(theta, deep, eps_ext, wind, ok)
         p_ol = self._open_loop_poles(theta)
         stable, undecided, rhp = self._verdict(wind, ok, p_ol, self.stab_idx, self.stab_zero)
         rho = np.sqrt(rho2)
@@ -509,9 +525,9 @@ class DesignEvaluator:
                 rho = np.minimum(rho, 1.0)
             # zero exclusion: a family with one stable member (here: every corner) is
             # stable iff 0 is outside its value set on the whole contour
-            self._box_verdict(theta, stable, undecided, None)
-            for b, g in enumerate(groups.values()):
-                self._box_verdict(theta, g[0], g[1], [b])
+            self._box_verdict(theta, stable, undecided, None, deep[:, self.stab_idx].any(axis=1))
+            for b, ((idx, _), g) in enumerate(zip(self.stability_groups.values(), groups.values())):
+                self._box_verdict(theta, g[0], g[1], [b], deep[:, idx].any(axis=1))
         out = {
             "stable": stable,
             "vector_margin": np.where(stable, rho, np.nan),
@@ -546,7 +562,10 @@ class DesignEvaluator:
         if not takes_radii:
             return self.p_rhp + total, self.p_rhp + total
         lo, hi = self.VISIBLE_RADII
-        inner = np.asarray(count(theta, radii=(lo * self.omega[0], hi * self.omega[-1])), dtype=int)
+        # with a per-design indentation (:meth:`_indentation`) every RHP zero of Z_c
+        # (down to EPS_FLOOR) is at least 4 indentation radii from s = 0, so inside
+        r_lo = EPS_FLOOR if self._low_frequency() is not None else lo * self.omega[0]
+        inner = np.asarray(count(theta, radii=(r_lo, hi * self.omega[-1])), dtype=int)
         return _add_counts(self.p_rhp, total), _add_counts(self.p_rhp, inner)
 
     def _verdict(self, wind, ok, p_ol, idx, zero):
@@ -578,14 +597,20 @@ class DesignEvaluator:
             undecided &= ~unstable
         return (rhp == 0) & ~undecided, undecided, rhp
 
-    def _box_verdict(self, theta, stable, undecided, boxes) -> None:
-        """Zero exclusion of ``boxes`` (indices, None: all) for the designs ``stable`` at their corners, in place."""
+    def _box_verdict(self, theta, stable, undecided, boxes, deep=None) -> None:
+        """Zero exclusion of ``boxes`` (indices, None: all) for the designs ``stable`` at their corners, in place.
+
+        ``deep`` marks designs whose corners needed an indentation below ε: the
+        zero exclusion samples the grid's contour only, so they stay undecided.
+        """
         idx = np.flatnonzero(stable)
         hit, box_ok = self._box_stability(theta[idx], boxes)
+        if deep is not None:
+            box_ok &= ~deep[idx]
         stable[idx] = box_ok
         undecided[idx] = ~hit & ~box_ok
 
-    def stable_at(self, theta, corners) -> np.ndarray:
+    def stable_at(self, theta, corners, marginal: bool = False):
         """Closed-loop stable (decided, not marginal) at every given corner.
 
         Parameters
@@ -594,10 +619,13 @@ class DesignEvaluator:
         corners : array_like, shape (n, 3)
             (m_eq, b_eq, k_eq) [kg, N s/m, N/m], e.g. ``[[0, 0, k_e]]`` for
             the loop of T_disp at environment stiffness k_e.
+        marginal : bool
+            Also return where the verdict is undecided (not proved unstable).
 
         Returns
         -------
         ndarray of bool, shape (n_sets,)
+            Stable; with ``marginal``, the tuple (stable, undecided).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         corners = np.atleast_2d(np.asarray(corners, dtype=float))
@@ -610,7 +638,8 @@ class DesignEvaluator:
                                  use_kernel=self._basis is not None or self._sections is not None)
             self._stable_at[key] = ev
         ev.dense_factors = self.dense_factors
-        return ev.evaluate(theta)["stable"]
+        out = ev.evaluate(theta)
+        return (out["stable"], out["marginal"]) if marginal else out["stable"]
 
     #: Section evaluators kept (an SCP front meets a new α at nearly every design).
     SECTION_CACHE = 32
@@ -916,6 +945,80 @@ class DesignEvaluator:
         out = best.copy()
         np.minimum.at(out, sets, y)
         return out
+
+    def _low_frequency(self):
+        """The plant's low-frequency model (:func:`~robust_phri.lowfreq.low_frequency_plant`), or None.
+
+        None also where the structure does not give ``impedance_terms``: then
+        every contour keeps the grid's indentation ε.
+        """
+        if self._low is None:
+            has_terms = type(self.structure).impedance_terms is not Structure.impedance_terms
+            lf = low_frequency_plant(self.plant, float(self.omega[0])) if has_terms else None
+            self._low = lf if lf is not None else False
+        return self._low or None
+
+    def _indentation(self, theta: np.ndarray, corners: np.ndarray) -> np.ndarray:
+        """Indentation radius per (design, corner) [rad/s], shape (n_sets, n_corners).
+
+        ε (the grid's first frequency) where the closed right half-disc of
+        radius ε provably holds no closed-loop root (no zero of
+        h = s Z_c + P E) and no zero of Z_c closer than 2ε; otherwise a quarter
+        of the proved root-free radius (:func:`~robust_phri.lowfreq.root_free_radius`),
+        0 where none could be proved.  Only the columns ``corners`` (bool mask)
+        are computed.
+        """
+        eps = float(self.omega[0])
+        lf = self._low_frequency()
+        if lf is None or not theta.shape[0]:
+            return np.full((theta.shape[0], self.corners.shape[0]), eps)
+        coef, expo = self.structure.impedance_terms(theta)
+        return indentation_radii(coef, expo, self.corners, corners, lf, eps)
+
+    def _deep_path(self, decades: int, factor: int):
+        """Contour on the grid ``factor`` times denser, extended ``decades`` below ε at the same spacing, and P on it (cached)."""
+        key = (decades, factor)
+        if key not in self._ext_cache:
+            omega = self.omega if factor == 1 else self.robustness_grid.denser(factor).omega()
+            ratio = omega[1] / omega[0]
+            n_low = int(math.ceil(decades * math.log(10.0) / math.log(ratio)))
+            low = omega[0] * ratio ** -np.arange(n_low, 0, -1, dtype=float)
+            path = contour_path(np.concatenate([low, omega]))
+            n_in = path.size - omega.size  # the arc and the axis below ε: the low-frequency model of P
+            p = np.concatenate([np.asarray(self._low.model(path[:n_in]), dtype=complex), self.plant(1j * omega)])
+            self._ext_cache[key] = (path, p)
+        return self._ext_cache[key]
+
+    def _deep_winding(self, theta, deep, eps_ext, wind, ok) -> None:
+        """Winding numbers of the pairs ``deep`` on contours indented below ``eps_ext``, in place.
+
+        The indentation is rounded down to whole decades below ε (designs are
+        grouped by it); an untrusted count is re-sampled on the dense grids.
+        Pairs whose radius is below :data:`~robust_phri.lowfreq.EPS_FLOOR`
+        (or none was proved) stay undecided.
+        """
+        eps = float(self.omega[0])
+        for c in np.flatnonzero(deep.any(axis=0)):
+            rows = np.flatnonzero(deep[:, c])
+            e2 = eps_ext[rows, c]
+            fine = e2 >= EPS_FLOOR
+            wind[rows[~fine], c], ok[rows[~fine], c] = 0, False
+            rows, e2 = rows[fine], e2[fine]
+            decades = np.ceil(np.log10(eps / e2) - 1e-12).astype(int)
+            for d in np.unique(decades):
+                todo = rows[decades == d]
+                for factor in (1, *self.dense_factors):
+                    if not todo.size:
+                        break
+                    path, p = self._deep_path(int(d), factor)
+                    g = p * equivalent_impedance(path, *self.corners[c])
+                    chunk = max(1, 2_000_000 // path.size)
+                    for i in range(0, todo.size, chunk):
+                        sel = todo[i : i + chunk]
+                        with np.errstate(all="ignore"):
+                            f = 1.0 + g[None, :] / self.structure.impedance(path, theta[sel])
+                        wind[sel, c], ok[sel, c] = winding_from_samples(f)
+                    todo = todo[~ok[todo, c]]
 
     def _dense_winding(self, theta: np.ndarray, corner: int, factor: int):
         """Winding numbers on a ``factor`` times denser contour, for a subset of sets."""

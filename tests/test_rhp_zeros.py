@@ -66,9 +66,10 @@ def test_power_law_counts_match_roots(p, q):
     got = power_law_rhp_zeros(m, b, p / q)
     zc = np.zeros((300, p + 1))
     zc[:, 0], zc[:, -1] = m, b
-    want = np.array([_roots_count(row, q) if row[-1] != 0 else -1 for row in zc])
+    # b_F = 0: the zero at s = 0 is outside the open half-plane (the indentation passes it); Z_c ≡ 0: −1
+    want = np.array([_roots_count(row, q) if row[-1] != 0 else (-1 if row[0] == 0 else 0) for row in zc])
     np.testing.assert_array_equal(got, want)
-    assert {0, 1, -1} <= set(got)
+    assert {0, 1} <= set(got)
     # FOAC, IOAC and foac-free-alpha use it
     theta = np.column_stack([m, b])
     struct = IOAC() if (p, q) == (1, 1) else FOAC(alpha=p / q)
@@ -81,8 +82,9 @@ def test_msd_counts_match_roots():
     theta = np.column_stack([_values(rng, 400, zero=0.1), _values(rng, 400, zero=0.1), _values(rng, 400, zero=0.2)])
     got = MassSpringDamper().rhp_impedance_zeros(theta)
     # Z_c = (m s² + b s + k)/s: zeros of the numerator, or of m s + b when k = 0
-    want = np.array([_roots_count([m, b, k] if k != 0 else [m, b], 1) if (m, b) != (0, 0) else 0
-                     for m, b, k in theta])
+    # (k = b = 0: Z_c = m s, its zero at s = 0 is outside the open half-plane)
+    want = np.array([_roots_count([m, b, k] if k != 0 else [m, b], 1) if (m, b) != (0, 0) and (k, b) != (0, 0)
+                     else 0 for m, b, k in theta])
     np.testing.assert_array_equal(got, want)
     assert {0, 1, 2, -1} <= set(got)
     # the existing Routh cases, and the imaginary-axis pair ±j (m = 1, b = 0, k = 1): marginal
@@ -302,12 +304,12 @@ def test_issue_13_negative_mass_is_unstable():
     assert worst > 0
 
 
-def test_zero_of_zc_at_origin_is_never_stable():
-    """b_F = 0: Z_c = m_F s^α has its zero at s = 0 (Y an integrator): marginal, not stable."""
+def test_zero_of_zc_at_origin_is_decided():
+    """b_F = 0: the zero of Z_c = m_F s^α at s = 0 is no RHP pole of L; the closed-loop roots decide (unstable here)."""
     pb = rp.load_problem(__import__("conftest").PAPER)
     for sid in ("ioac", "foac-0.7"):
         r = pb.evaluator(sid).evaluate(np.array([[3.0, 0.0]]))
-        assert not r["stable"][0] and r["marginal"][0] and r["rhp_poles"][0] == -1
+        assert not r["stable"][0] and not r["marginal"][0] and r["rhp_poles"][0] > 0
 
 
 def test_negative_ranges_are_valid_for_every_structure():

@@ -216,6 +216,24 @@ class Structure:
         """Optional vectorised Z_c(s_i; θ_i), shape (n,); None to use diagonal blocks."""
         return None
 
+    def impedance_terms(self, theta):
+        """Z_c as a sum of monomials, Z_c(s) = Σ_t coef[:, t] s^expo[:, t] (principal branch), or None.
+
+        The stability test uses it to size the contour's indentation around
+        s = 0 per design (:mod:`robust_phri.lowfreq`); a structure without it
+        keeps the grid's indentation.
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, n_params)
+
+        Returns
+        -------
+        (coef, expo) : tuple of ndarray, shape (n_sets, n_terms), or None
+            Real coefficients and exponents (≥ −1).
+        """
+        return None
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """Number of zeros of Z_c (poles of Y) in the open right half-plane.
 

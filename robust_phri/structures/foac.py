@@ -22,7 +22,8 @@ def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
     m b < 0 (arg 0) only k = 0 fits: one zero, s = |b/m|^(1/α) > 0.  For
     m b > 0 (arg π) the candidates have |arg s| = π/α·|2k + 1| ≥ π/α > π/2
     (α < 2): in the left half-plane or off the principal sheet.  b = 0 puts
-    the zero at s = 0, on the contour (and m = b = 0 makes Z_c ≡ 0): −1.
+    the zero at s = 0, outside the open half-plane (the contour's
+    indentation passes to its right): none; m = b = 0 makes Z_c ≡ 0: −1.
     m = 0, b ≠ 0 is a constant: no zero.
 
     Parameters
@@ -38,7 +39,7 @@ def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
     Returns
     -------
     ndarray of int, shape (n,)
-        0 or 1; −1 where a zero is on the imaginary axis (marginal).
+        0 or 1; −1 where Z_c ≡ 0 or a zero is on a circle of ``radii``.
     """
     m, b, alpha = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (m, b, alpha)))
     count = ((m * b) < 0).astype(int)
@@ -49,7 +50,7 @@ def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
         lo, hi = np.log(radii[0]), np.log(radii[1])
         count = np.where((count == 1) & ~((log_r > lo) & (log_r < hi)), 0, count)
         count = np.where((m * b < 0) & ((log_r == lo) | (log_r == hi)), -1, count)
-    return np.where(b == 0, -1, count)
+    return np.where((b == 0) & (m == 0), -1, np.where(b == 0, 0, count))
 
 
 def fractional_power(s: np.ndarray, alpha: float) -> np.ndarray:
@@ -100,7 +101,12 @@ class FOAC(Structure):
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([fractional_power(s, self.alpha), np.ones_like(s)])
 
+    def impedance_terms(self, theta):
+        """m_F s^α + b_F: coefficients (m_F, b_F), exponents (α, 0)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return theta[:, :2].copy(), np.broadcast_to([self.alpha, 0.0], (theta.shape[0], 2)).copy()
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
-        """RHP zeros of m_F s^α + b_F (:func:`power_law_rhp_zeros`): one iff m_F b_F < 0, −1 for b_F = 0."""
+        """RHP zeros of m_F s^α + b_F (:func:`power_law_rhp_zeros`): one iff m_F b_F < 0, none for b_F = 0."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         return power_law_rhp_zeros(theta[:, 0], theta[:, 1], self.alpha, radii)

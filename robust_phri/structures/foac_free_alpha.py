@@ -108,6 +108,11 @@ class FOACFreeAlpha(Structure):
         """
         return FOAC(alpha=float(alpha))
 
+    def impedance_terms(self, theta):
+        """m_F s^α + b_F: coefficients (m_F, b_F), exponents (α, 0), α per row."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return theta[:, :2].copy(), np.stack([theta[:, 2], np.zeros(theta.shape[0])], axis=1)
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """RHP zeros of m_F s^α + b_F, α per row (:func:`~robust_phri.structures.foac.power_law_rhp_zeros`)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))

@@ -67,6 +67,11 @@ class MassSpringDamper(Structure):
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([s, np.ones_like(s), 1.0 / s])
 
+    def impedance_terms(self, theta):
+        """m_F s + b_F + k_F/s: coefficients (m_F, b_F, k_F), exponents (1, 0, −1)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return theta[:, :3].copy(), np.broadcast_to([1.0, 0.0, -1.0], (theta.shape[0], 3)).copy()
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """RHP zeros of Z_c = (m_F s² + b_F s + k_F)/s.
 
