@@ -19,7 +19,7 @@ import numpy as np
 
 from . import __version__
 from ._progress import ProgressBar
-from .executor import SCHEDULER_TIMEOUT_S
+from .executor import SCHEDULER_TIMEOUT_S, caused_by_interrupt
 from .files import OutputPathError, check_output_dir
 from .problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
 from .structures import Structure, StructureLoadError, available_structures
@@ -56,17 +56,6 @@ def _check_interrupted() -> None:
     """Raise KeyboardInterrupt if Ctrl-C was pressed (and possibly swallowed) since the command started."""
     if _INTERRUPTED:
         raise KeyboardInterrupt
-
-
-def _is_interrupt(exc: BaseException) -> bool:
-    """``exc`` is, or was caused by, a KeyboardInterrupt (numba wraps it in a SystemError)."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
 
 
 def _guard(bar):
@@ -331,7 +320,7 @@ def cmd_scan(args) -> int:
         notice(str(exc))
         return 1
     except BaseException as exc:
-        if not _is_interrupt(exc):
+        if not caused_by_interrupt(exc):
             raise
         bar.abort()
         notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
@@ -856,7 +845,7 @@ def main(argv: list[str] | None = None) -> int:
     except BaseException as exc:
         if args.debug:
             traceback.print_exc()
-        if _is_interrupt(exc) or _INTERRUPTED:
+        if caused_by_interrupt(exc) or _INTERRUPTED:
             print(f"robust-phri: {args.command}: interrupted; results written so far are kept", file=sys.stderr)
             return 130
         if not isinstance(exc, Exception):  # SystemExit and the like: not ours

@@ -589,12 +589,12 @@ def _run(problem, structure, ranges, results, fp, workers, scheduler, cdir, prog
                 finish(k, evaluate_chunk(problem, structure, *ranges[k], fp))
     except BaseException as exc:
         # a Ctrl-C inside a numba kernel surfaces as a SystemError caused by the KeyboardInterrupt
-        if not _caused_by_interrupt(exc):
+        if not caused_by_interrupt(exc):
             raise
         raise ScanInterrupted(sum(r is not None for r in results), len(ranges), cdir is not None) from None
 
 
-def _caused_by_interrupt(exc: BaseException | None) -> bool:
+def caused_by_interrupt(exc: BaseException | None) -> bool:
     """``exc`` is a KeyboardInterrupt or was raised while handling / because of one."""
     seen = set()
     while exc is not None and id(exc) not in seen:

@@ -2041,7 +2041,7 @@ def _write_virtual_experiment(ctx: "_ReportContext", selections: Mapping[str, pd
           f"bounds), so k_eq = {sim.k_h + sim.k1:g} … {sim.k_h + sim.k1 + sim.k2:g} N/m. Numerics: step "
           f"dt = {sim.dt:g} s, plant dead time as an exact delay buffer, G and H discretised exactly (zero-order hold), "
           f"s^α by Grünwald–Letnikov with {sim.gl_memory_s:g} s of memory (full memory for the "
-          f"{sim.duration_s:g} s trial). Metrics" + (" as the paper defines them" if paper else "") + f": means of |F_int|, |F_h| over the ramp, "
+          f"{sim.duration_s:g} s trial). Metrics" + (" as the paper defines them" if paper else "") + ": means of |F_int|, |F_h| over the ramp, "
           "E_int and W_h = ∫ F_h v dt over the trial, FFT peak amplitudes (mean removed) in the hold phase. Units: "
           + ", ".join(f"{k} [{u}]" for k, u in METRIC_UNITS.items()) + ".")
     if not len(table):

@@ -14,13 +14,11 @@ import os
 import pickle
 import re
 import sys
-import textwrap
 import tomllib
 
 import numpy as np
 import pytest
 
-import robust_phri as rp
 from robust_phri import files
 from robust_phri.cli import main
 from robust_phri.frd import MAX_PHASE_STEP_DEG, read_frd_csv

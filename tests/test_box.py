@@ -9,7 +9,6 @@ stability box stable (zero exclusion), and the problem-file/CLI settings.
 from __future__ import annotations
 
 import copy
-import itertools
 import json
 
 import numpy as np
