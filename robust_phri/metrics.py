@@ -513,6 +513,13 @@ class DesignEvaluator:
             deep |= still
         if deep.any():
             self._deep_winding(theta, deep, eps_ext, wind, ok)
+        # zeros of Z_c next to the imaginary axis: poles of L that the grid's samples step over
+        near = self._axis_zeros(theta)
+        if near is not None:
+            self._axis_winding(theta, near, stab, deep, eps_ext, wind, ok)
+            near_any = np.isfinite(near).any(axis=1)
+        else:
+            near_any = np.zeros(theta.shape[0], dtype=bool)
         p_ol = self._open_loop_poles(theta)
         stable, undecided, rhp = self._verdict(wind, ok, p_ol, self.stab_idx, self.stab_zero)
         rho = np.sqrt(rho2)
@@ -525,9 +532,10 @@ class DesignEvaluator:
                 rho = np.minimum(rho, 1.0)
             # zero exclusion: a family with one stable member (here: every corner) is
             # stable iff 0 is outside its value set on the whole contour
-            self._box_verdict(theta, stable, undecided, None, deep[:, self.stab_idx].any(axis=1))
+            # (and designs with a zero of Z_c next to the axis: the box's samples step over it)
+            self._box_verdict(theta, stable, undecided, None, deep[:, self.stab_idx].any(axis=1) | near_any)
             for b, ((idx, _), g) in enumerate(zip(self.stability_groups.values(), groups.values())):
-                self._box_verdict(theta, g[0], g[1], [b], deep[:, idx].any(axis=1))
+                self._box_verdict(theta, g[0], g[1], [b], deep[:, idx].any(axis=1) | near_any)
         out = {
             "stable": stable,
             "vector_margin": np.where(stable, rho, np.nan),
@@ -1019,6 +1027,105 @@ class DesignEvaluator:
                             f = 1.0 + g[None, :] / self.structure.impedance(path, theta[sel])
                         wind[sel, c], ok[sel, c] = winding_from_samples(f)
                     todo = todo[~ok[todo, c]]
+
+    #: A zero z of Z_c with |Re z| ≤ AXIS_RATIO |Im z| (and ε < |Im z| < ω_max) is "next to the axis".
+    AXIS_RATIO = 0.05
+    #: Samples of the asinh-spaced cluster around ω = |Im z| on the grid (AXIS_DENSE on the dense grids).
+    AXIS_CLUSTER = 401
+    AXIS_DENSE = 1601
+    #: The cluster covers |ω − |Im z|| ≤ AXIS_SPAN grid steps.
+    AXIS_SPAN = 4.0
+
+    def _axis_zeros(self, theta):
+        """The zeros of Z_c next to the imaginary axis, (n_sets, n_zeros) complex with NaN elsewhere, or None.
+
+        None where the structure gives no ``impedance_zeros`` or no design has such a zero.
+        """
+        if not theta.shape[0]:
+            return None
+        z = self.structure.impedance_zeros(theta)
+        if z is None:
+            return None
+        z = np.atleast_2d(np.asarray(z, dtype=complex))
+        w0, sig = np.abs(z.imag), np.abs(z.real)
+        with np.errstate(invalid="ignore"):
+            near = (np.isfinite(z) & (sig <= self.AXIS_RATIO * w0)
+                    & (w0 > 2.0 * self.omega[0]) & (w0 < 0.5 * self.omega[-1]))
+        near &= z.imag >= 0  # one of a conjugate pair (the contour is the upper half)
+        near &= z.real != 0  # on the axis: Z_c's zero count is −1, the design is undecided anyway
+        if not near.any():
+            return None
+        return np.where(near, z, np.nan)
+
+    def _axis_path(self, decades: int, factor: int):
+        """Base contour (grid ``factor`` times denser, ``decades`` deeper indentation), P on it, grid ratio."""
+        key = ("axis", decades, factor)
+        if key not in self._ext_cache:
+            omega = self.omega if factor == 1 else self.robustness_grid.denser(factor).omega()
+            if decades == 0:
+                path = contour_path(omega)
+                p = self.plant(path)
+            else:
+                path, p = self._deep_path(decades, factor)
+            self._ext_cache[key] = (path, np.asarray(p, dtype=complex), float(omega[1] / omega[0]))
+        return self._ext_cache[key]
+
+    def _axis_winding(self, theta, near, stab, deep, eps_ext, wind, ok) -> None:
+        """Winding numbers, in place, of the designs with a zero of Z_c next to the axis (``near``).
+
+        Their contour (the grid's, or the deeper one of :meth:`_deep_winding`)
+        gets, around every such zero z, samples ω = |Im z| + |Re z| sinh(u) with
+        u evenly spaced: the step is a fixed fraction of the distance from the
+        pole of L, from |Re z| out to a few grid steps.  An untrusted count is
+        re-sampled on the dense grids (and a denser cluster); still untrusted, the
+        pair stays undecided.  This replaces the counts of the grid's samples.
+        """
+        rows_all = np.flatnonzero(np.isfinite(near).any(axis=1))
+        eps = float(self.omega[0])
+        zr = near[rows_all]
+        w0 = np.abs(zr.imag)
+        sig = np.abs(zr.real)
+        for c in np.flatnonzero(stab):
+            e2 = eps_ext[rows_all, c]
+            dcol = deep[rows_all, c]
+            fine = ~dcol | (e2 >= EPS_FLOOR)
+            decades = np.where(dcol & fine, np.ceil(np.log10(eps / np.where(fine, e2, eps)) - 1e-12), 0).astype(int)
+            for d in np.unique(decades[fine]):
+                todo = np.flatnonzero(fine & (decades == d))
+                for factor in (1, *self.dense_factors):
+                    if not todo.size:
+                        break
+                    path, p, ratio = self._axis_path(int(d), factor)
+                    n_u = self.AXIS_CLUSTER if factor == 1 else self.AXIS_DENSE
+                    chunk = max(1, 2_000_000 // (path.size + n_u * zr.shape[1]))
+                    for i in range(0, todo.size, chunk):
+                        sel = todo[i : i + chunk]
+                        rows = rows_all[sel]
+                        wz, sz, valid = w0[sel], sig[sel], np.isfinite(zr[sel])  # (k, n_zeros)
+                        wz, sz = np.where(valid, wz, 1.0), np.where(valid, sz, 1.0)
+                        span = self.AXIS_SPAN * (ratio - 1.0) * wz
+                        u_max = np.arcsinh(span / sz)
+                        u = np.linspace(-1.0, 1.0, n_u)
+                        om = wz[:, :, None] + sz[:, :, None] * np.sinh(u_max[:, :, None] * u)
+                        # zeros not next to the axis (NaN): their samples repeat ω_max, the contour's end
+                        om = np.where(valid[:, :, None], om, path[-1].imag)
+                        om = np.clip(om, abs(path[0]), path[-1].imag)  # inside the contour's axis part
+                        om = om.reshape(sel.size, -1)
+                        s_cl = 1j * om
+                        p_cl = self.plant(s_cl)
+                        s_all = np.concatenate([np.broadcast_to(path, (sel.size, path.size)), s_cl], axis=1)
+                        p_all = np.concatenate([np.broadcast_to(p, (sel.size, p.size)), p_cl], axis=1)
+                        order = np.argsort(s_all.imag, axis=1, kind="stable")
+                        s_all = np.take_along_axis(s_all, order, axis=1)
+                        p_all = np.take_along_axis(p_all, order, axis=1)
+                        n_s = s_all.shape[1]
+                        th = np.repeat(theta[rows], n_s, axis=0)
+                        with np.errstate(all="ignore"):
+                            zc = self.structure.impedance_pairwise(s_all.ravel(), th).reshape(sel.size, n_s)
+                            g = p_all * equivalent_impedance(s_all.ravel(), *self.corners[c]).reshape(sel.size, n_s)
+                            f = 1.0 + g / zc
+                        wind[rows, c], ok[rows, c] = winding_from_samples(f)
+                    todo = todo[~ok[rows_all[todo], c]]
 
     def _dense_winding(self, theta: np.ndarray, corner: int, factor: int):
         """Winding numbers on a ``factor`` times denser contour, for a subset of sets."""

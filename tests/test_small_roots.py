@@ -282,11 +282,6 @@ def test_random_extreme_parameters_agree_with_roots(sid):
     names = pb.structures[sid].param_names
     rng = np.random.default_rng({"ioac": 1, "foac-0.5": 2, "foac-0.3": 3, "msd": 4}[sid])
     designs = _random_params(rng, names, 30)
-    if sid == "msd":
-        # not this module's case: Z_c zeros ±j√(k/m) damped by less than 1e-3 are poles of L next to the
-        # axis at mid frequencies (see test_lightly_damped_zc_zeros_off_origin)
-        designs = [d for d in designs if abs(d["b_F"]) >= 2e-3 * math.sqrt(abs(d["m_F"] * d["k_F"]))
-                   or d["m_F"] * d["k_F"] < 0]
     theta = np.array([[d[n] for n in names] for d in designs])
     out = pb.evaluator(sid).evaluate(theta)
     checked = marginal = 0
@@ -306,8 +301,6 @@ def test_random_extreme_parameters_agree_with_roots(sid):
     assert marginal <= 0.1 * checked
 
 
-@pytest.mark.xfail(reason="known gap, not near s = 0: Z_c zeros at -3e-7 ± 4.05j (poles of L next to the axis) "
-                          "hide a closed-loop pair at Re ≈ +4e-4 from the sampled contour", strict=False)
 def test_lightly_damped_zc_zeros_off_origin():
     pb = _problem("rev_a")
     d = {"m_F": 117404.04007979236, "b_F": 0.07103219145177561, "k_F": 1929709.0101830887}
@@ -315,3 +308,30 @@ def test_lightly_damped_zc_zeros_off_origin():
     assert want is False
     _, _, out = _evaluate(pb, "msd", d)
     assert not out["stable_contact"][0]
+
+
+def test_random_lightly_damped_msd_agree_with_roots():
+    """Z_c zeros −ζω₀ ± jω₀ with ζ ≪ 1 (b_F ≪ √(m_F k_F)): poles of L next to the axis; never a false verdict."""
+    pb = _problem("rev_a")
+    names = pb.structures["msd"].param_names
+    rng = np.random.default_rng(7)
+    designs = []
+    for _ in range(24):
+        m = 10 ** rng.uniform(-1, 6)
+        w0 = 10 ** rng.uniform(-0.5, 2.5)  # inside the contour's frequency range
+        zeta = 10 ** rng.uniform(-12, -3) * (1 if rng.uniform() < 0.8 else -1)
+        designs.append({"m_F": m, "b_F": 2 * zeta * w0 * m, "k_F": m * w0 * w0})
+    theta = np.array([[d[n] for n in names] for d in designs])
+    out = pb.evaluator("msd").evaluate(theta)
+    checked = 0
+    for i, d in enumerate(designs):
+        for name in pb.stability_scenarios:
+            want = reference_verdict(pb, "msd", d, None, pb.scenarios[name].corners(), tol=1e-5)
+            if want is None:
+                continue
+            checked += 1
+            got = bool(out[f"stable_{name}"][i])
+            if want and not got and out["marginal"][i]:
+                continue  # undecided, reported not stable: allowed
+            assert got == want, (d, name, want)
+    assert checked >= 30

@@ -234,6 +234,25 @@ class Structure:
         """
         return None
 
+    def impedance_zeros(self, theta):
+        """Zeros of Z_c (poles of Y) off s = 0, one row per set, or None where not known analytically.
+
+        The stability test clusters contour samples around ω = |Im z| for
+        zeros next to the imaginary axis (lightly damped poles of Y), which
+        the grid's samples would step over.  A structure without it keeps the
+        grid's samples.
+
+        Parameters
+        ----------
+        theta : array_like, shape (n_sets, n_params)
+
+        Returns
+        -------
+        ndarray of complex, shape (n_sets, n_zeros), or None
+            NaN pads rows with fewer zeros.
+        """
+        return None
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """Number of zeros of Z_c (poles of Y) in the open right half-plane.
 

@@ -72,6 +72,22 @@ class MassSpringDamper(Structure):
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         return theta[:, :3].copy(), np.broadcast_to([1.0, 0.0, -1.0], (theta.shape[0], 3)).copy()
 
+    def impedance_zeros(self, theta):
+        """Roots of m_F s² + b_F s + k_F (k_F ≠ 0), or of m_F s + b_F (k_F = 0), NaN-padded, shape (n_sets, 2)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        m, b, k = theta[:, 0], theta[:, 1], theta[:, 2]
+        out = np.full((theta.shape[0], 2), np.nan + 0j)
+        with np.errstate(all="ignore"):
+            quad = (m != 0) & (k != 0)
+            disc = (b * b - 4.0 * m * k).astype(complex)
+            sq = np.sqrt(disc)
+            # cancellation-free: c = −(b + sign(b)√Δ)/2, roots c/m and k/c
+            c = -0.5 * (b + np.where(b < 0, -1.0, 1.0) * sq)
+            out[:, 0] = np.where(quad, c / m, np.where(m != 0, -b / np.where(m == 0, 1.0, m),
+                                                          np.where(b != 0, -k / np.where(b == 0, 1.0, b), np.nan)))
+            out[:, 1] = np.where(quad & (c != 0), k / c, np.where(quad, c / m, np.nan))
+        return out
+
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """RHP zeros of Z_c = (m_F s² + b_F s + k_F)/s.
 
