@@ -1414,9 +1414,9 @@ class EpsilonSolver:
 
         For a failed level, and for a verified one that costs more than its
         anchor.  The anchor is such a design, so a level never needs to fail
-        nor to cost more than its anchor; the path (accepted iterates, each segment subdivided in 32 steps, where
-        it crosses the stability boundary bisected further) usually holds a
-        cheaper one.  Status ``"path_best"`` when found below the anchor's C.
+        nor to cost more than its anchor; the path (accepted iterates, each
+        segment subdivided in 32 steps, where it crosses the stability
+        boundary bisected further) usually holds a cheaper one.  Status ``"path_best"`` when found below the anchor's C.
         """
         path = np.array([np.asarray(theta0, dtype=float), *self._path])
         seg = np.linspace(0.0, 1.0, 33)[1:, None]
@@ -1426,7 +1426,7 @@ class EpsilonSolver:
         if not ok.any():
             return
         k = int(np.flatnonzero(ok)[np.argmin(r["transparency_cost"][ok])])
-        best, c_best = pts[k], float(r["transparency_cost"][k])
+        best, c_best, rho_best = pts[k], float(r["transparency_cost"][k]), float(r["vector_margin"][k])
         if k + 1 < len(pts) and not ok[k + 1]:
             lo, hi = pts[k], pts[k + 1]
             for _ in range(20):  # the boundary between the last good and the first bad sample
@@ -1435,16 +1435,13 @@ class EpsilonSolver:
                 if rm["stable"][0] and rm["vector_margin"][0] >= epsilon - self.rho_tol:
                     lo = mid
                     if rm["transparency_cost"][0] < c_best:
-                        best, c_best = mid, float(rm["transparency_cost"][0])
+                        best, c_best, rho_best = mid, float(rm["transparency_cost"][0]), float(rm["vector_margin"][0])
                 else:
                     hi = mid
-        v = self.ev.evaluate(best[None, :])
-        if not (v["stable"][0] and v["vector_margin"][0] >= epsilon - self.rho_tol):
-            return
-        if res.ok and not v["transparency_cost"][0] < res.transparency_cost:
+        if res.ok and not c_best < res.transparency_cost:
             return
         res.theta, res.stable = best, True
-        res.transparency_cost, res.vector_margin = float(v["transparency_cost"][0]), float(v["vector_margin"][0])
+        res.transparency_cost, res.vector_margin = c_best, rho_best
         res.status = "path_best"
 
 
@@ -1722,15 +1719,10 @@ def epsilon_front(
         # C has several local minima along ρ = ε (the front switches
         # branches); also descend from the best candidate, keep the better;
         # abandoned early when it cannot beat the warm-started result
-        alt = solver._solve_level(eps, t2, res if res.ok else None)
-        alt.iterations += res.iterations
-        alt.solve_time_s += res.solve_time_s
-        if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
-            return alt
-        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
-        if res.ok:
+        kept = _keep_better(res, solver._solve_level(eps, t2, res if res.ok else None))
+        if kept is res and res.ok:
             lost.add(k2)
-        return res
+        return kept
 
     def beat_baseline(eps: float, res: LevelResult) -> LevelResult:
         """The better of ``res`` and a descent from the baseline's best design with ρ ≥ ε, when that is cheaper."""
@@ -1740,13 +1732,7 @@ def epsilon_front(
         k = int(feas[np.argmin(b_cost[feas])])
         if res.ok and b_cost[k] >= res.transparency_cost:
             return res
-        alt = solver._solve_level(eps, b_theta[k])
-        alt.iterations += res.iterations
-        alt.solve_time_s += res.solve_time_s
-        if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
-            return alt
-        res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
-        return res
+        return _keep_better(res, solver._solve_level(eps, b_theta[k]))
 
     def carry_down(eps: float, res: LevelResult) -> LevelResult:
         """``res``, or the last verified level's design where that is cheaper (feasible here: ε falls).
@@ -1870,6 +1856,16 @@ def epsilon_front(
     out.attrs["rho_max"] = float(rho_start)
     out.attrs["coverage"] = _coverage(out, low_end, rho_min)
     return out
+
+
+def _keep_better(res: LevelResult, alt: LevelResult) -> LevelResult:
+    """The cheaper verified one of ``res`` and ``alt`` (a second descent at the same level), with the work of both."""
+    alt.iterations += res.iterations
+    alt.solve_time_s += res.solve_time_s
+    if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
+        return alt
+    res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
+    return res
 
 
 def _coverage(out: pd.DataFrame, low_end: str | None, rho_min: float) -> str:

@@ -127,7 +127,6 @@ __all__ = [
     "map_tables",
 ]
 
-_OK_STATUS = OK_STATUSES
 
 
 # ------------------------------------------------------------------ settings
@@ -439,7 +438,7 @@ class Comparison:
                 e = self.epsilon.get(sid)
                 if e is None:
                     continue
-                ok = e["status"].isin(_OK_STATUS) & e["stable"].astype(bool) & np.isfinite(e["transparency_cost"])
+                ok = e["status"].isin(OK_STATUSES) & e["stable"].astype(bool) & np.isfinite(e["transparency_cost"])
                 out[sid] = e[ok].sort_values("vector_margin").reset_index(drop=True)
             elif sid in self.baselines:
                 b = self.baselines[sid]
