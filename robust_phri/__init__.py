@@ -6,11 +6,11 @@ loop, their Pareto fronts per controller structure (weighted-sum grid
 baseline and ε-constraint), and design selection.
 """
 
-from .metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
-from .pareto import grid_front, hypervolume, nondominated_mask, weighted_sum_front
-from .problem import Problem, ProblemError, StructureSpec, load_problem, parse_problem
-from .scan import Evaluation, evaluate, evaluate_table, parameter_grid, scan
-from .structures import FOAC, IOAC, Parameter, Structure, available_structures, make_structure
+from .methods.metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
+from .methods.fronts.pareto import grid_front, hypervolume, nondominated_mask, weighted_sum_front
+from .methods.problem import Problem, ProblemError, StructureSpec, load_problem, parse_problem
+from .methods.scan import Evaluation, evaluate, evaluate_table, parameter_grid, scan
+from .model.structures import FOAC, IOAC, Parameter, Structure, available_structures, make_structure
 
 __version__ = "0.1.0"
 

@@ -1,5 +1,5 @@
 """``python -m robust_phri``: the command line, as ``robust-phri``."""
 
-from .cli import console_main
+from .applications.cli import console_main
 
 console_main()

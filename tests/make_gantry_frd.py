@@ -3,7 +3,7 @@
 Run from the repository root: ``python tests/make_gantry_frd.py`` (rewrites the CSV; the result is
 deterministic).  The data is NOT a measurement: it is the rational model below, sampled as a swept-sine
 identification would be (log-spaced, 100 points per decade over 0.01-1000 Hz), with
-robust_phri.frd.write_frd_csv.  ``tests/robot_reference.py`` checks designs against this same model.
+robust_phri.model.frd.write_frd_csv.  ``tests/robot_reference.py`` checks designs against this same model.
 
 Model P(s) = G(s) H(s) e^(-T s):
   G  velocity loop of a belt-driven linear axis: second-order 8 Hz, zeta = 0.7, times the belt's
@@ -46,7 +46,7 @@ def plant(s):
 
 def main(path: str | Path = CSV) -> Path:
     """Write the CSV (default: problems/gantry_frd.csv) and return its path."""
-    from robust_phri.frd import write_frd_csv
+    from robust_phri.model.frd import write_frd_csv
 
     comment = ("Invented belt-driven gantry, sampled (not measured) by tests/make_gantry_frd.py:\n"
                "P = G H e^(-Ts), see that script.  Columns: frequency [Hz], real and imaginary part of P [-].")

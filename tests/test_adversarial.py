@@ -19,10 +19,10 @@ import tomllib
 import numpy as np
 import pytest
 
-from robust_phri import files
-from robust_phri.cli import main
-from robust_phri.frd import MAX_PHASE_STEP_DEG, read_frd_csv
-from robust_phri.problem import ProblemError, load_problem, parse_problem
+from robust_phri.applications import files
+from robust_phri.applications.cli import main
+from robust_phri.model.frd import MAX_PHASE_STEP_DEG, read_frd_csv
+from robust_phri.methods.problem import ProblemError, load_problem, parse_problem
 
 from conftest import PAPER, paper_dict
 
@@ -81,7 +81,7 @@ SIDE_EFFECT_MODULE = """
 import pathlib
 print("IMPORTED-SIDE-EFFECT")
 pathlib.Path({marker!r}).write_text("imported")
-from robust_phri.structures import IOAC
+from robust_phri.model.structures import IOAC
 class Thing(IOAC):
     pass
 """
@@ -294,7 +294,7 @@ def test_frd_not_a_regular_file_and_size_cap(tmp_path, monkeypatch):
             read_frd_csv(p, 0)
     with pytest.raises(ProblemError, match=r"plant\.frd: must be a regular file"):
         load_problem(_frd_problem(tmp_path, "fifo.csv"))
-    monkeypatch.setattr("robust_phri.frd.MAX_FRD_BYTES", 100)
+    monkeypatch.setattr("robust_phri.model.frd.MAX_FRD_BYTES", 100)
     (tmp_path / "big.csv").write_text("frequency_hz,real,imag\n" + "1,1,1\n" * 50)
     with pytest.raises(ValueError, match="larger than the limit of 100 bytes"):
         read_frd_csv(tmp_path / "big.csv", 0)
@@ -391,8 +391,8 @@ def test_memory_budget_is_a_setting():
 
 
 def test_epsilon_start_grid_constant_matches():
-    from robust_phri.epsilon import most_robust_design
-    from robust_phri.problem import EPSILON_START_POINTS
+    from robust_phri.methods.epsilon import most_robust_design
+    from robust_phri.methods.problem import EPSILON_START_POINTS
 
     assert inspect.signature(most_robust_design).parameters["n"].default == EPSILON_START_POINTS
 
@@ -480,7 +480,7 @@ def test_published_contents_checked_at_load_and_before_any_computation(tmp_path,
         load_problem(path)
     with pytest.raises(ProblemError, match=re.escape(needle)):  # a dict in Python, with its folder
         parse_problem(d, source="p", base_dir=tmp_path)
-    from robust_phri.report import validate_report_settings
+    from robust_phri.applications.report import validate_report_settings
 
     pb = parse_problem(d, source="p")  # no folder: the file is not found at parse time ...
     with pytest.raises(ProblemError, match="report.published"):  # ... and refused before compare computes
@@ -493,7 +493,7 @@ def test_published_contents_checked_at_load_and_before_any_computation(tmp_path,
 
 
 def test_published_paper_file_passes_its_schema():
-    from robust_phri.problem import read_published
+    from robust_phri.methods.problem import read_published
 
     pb = load_problem(PAPER)
     data = read_published(pb.data_files["report.published"], "x", pb.structures, pb.scenarios)

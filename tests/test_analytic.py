@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from robust_phri.metrics import TransparencySettings
-from robust_phri.scan import evaluate_table, stability_boundary
+from robust_phri.methods.metrics import TransparencySettings
+from robust_phri.methods.scan import evaluate_table, stability_boundary
 
 from conftest import first_order_problem
 

@@ -17,12 +17,12 @@ import pytest
 import pandas as pd
 
 from robust_phri import DesignEvaluator, evaluate, parse_problem, scan
-from robust_phri.cli import main
-from robust_phri.epsilon import EpsilonSolver, epsilon_front
-from robust_phri.impedance import ImpedanceBounds
-from robust_phri.metrics import box_terms, zonotope_distance, zonotope_nearest
-from robust_phri.pareto import min_cost_at_margin
-from robust_phri.problem import ProblemError
+from robust_phri.applications.cli import main
+from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front
+from robust_phri.model.impedance import ImpedanceBounds
+from robust_phri.methods.metrics import box_terms, zonotope_distance, zonotope_nearest
+from robust_phri.methods.fronts.pareto import min_cost_at_margin
+from robust_phri.methods.problem import ProblemError
 
 from conftest import PAPER, coarse_problem, paper_dict
 
@@ -183,7 +183,7 @@ def test_report_box_comparison_on_a_coarse_front():
     from conftest import coarse_problem
 
     import robust_phri as rp
-    from robust_phri.report import box_comparison
+    from robust_phri.applications.report import box_comparison
 
     pb = coarse_problem(m_step=10.0, b_step=50.0)
     fronts = {sid: rp.grid_front(rp.scan(pb, sid)) for sid in ("ioac", "foac-0.4")}
@@ -281,7 +281,7 @@ def test_cli_front_epsilon_in_box_mode(tmp_path, capsys):
 
 def test_report_states_the_worst_case(problems):
     """The report's settings table and scenario roles name the worst case."""
-    from robust_phri.report import problem_tables
+    from robust_phri.applications.report import problem_tables
 
     pc, pb = problems
     for p, word in ((pc, "corners"), (pb, "box")):
@@ -367,8 +367,8 @@ def test_box_free_alpha_sections_are_the_fixed_alpha_box_evaluators(problems):
     """foac-free-alpha in box mode: each α group is evaluated by a FOAC(α) section evaluator that
     shares the θ-independent box terms but uses its own basis in the compiled box kernels: the
     same numbers as the FOAC(α) box evaluator bit for bit, and the numpy path's verdicts."""
-    from robust_phri.order import FREE_ID, _free_problem
-    from robust_phri.structures.foac import FOAC
+    from robust_phri.methods.studies.order import FREE_ID, _free_problem
+    from robust_phri.model.structures.foac import FOAC
 
     _, pb = problems
     free = _free_problem(pb, "foac-0.4", (0.05, 1.0))

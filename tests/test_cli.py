@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import robust_phri as rp
-from robust_phri.cli import main
+from robust_phri.applications.cli import main
 
 from conftest import PAPER, coarse_problem, coarse_problem_file
 

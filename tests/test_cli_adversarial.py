@@ -18,9 +18,10 @@ import warnings
 import pandas as pd
 import pytest
 
-import robust_phri.executor as executor
-from robust_phri import cli
-from robust_phri.cli import main
+import robust_phri.methods.scan.grid as scan_grid
+import robust_phri.methods.scan.runners as executor
+from robust_phri.applications import cli
+from robust_phri.applications.cli import main
 
 from conftest import paper_dict
 from test_adversarial import _write
@@ -83,13 +84,13 @@ def _interrupt_in_kernel(*_a, **_k):
 
 def test_ctrl_c_inside_a_kernel_during_a_serial_scan(pb, tmp_path, monkeypatch, capsys):
     calls = []
-    real = executor.evaluate_chunk
+    real = scan_grid.evaluate_chunk
 
     def chunk(*a, **k):
         calls.append(1)
         return real(*a, **k) if len(calls) < 3 else _interrupt_in_kernel()
 
-    monkeypatch.setattr(executor, "evaluate_chunk", chunk)
+    monkeypatch.setattr(scan_grid, "evaluate_chunk", chunk)
     out = tmp_path / "o"
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--chunk-size", "20", "--workers", "1", "--quiet"]
     assert main(argv) == 130
@@ -98,7 +99,7 @@ def test_ctrl_c_inside_a_kernel_during_a_serial_scan(pb, tmp_path, monkeypatch, 
 
 
 def test_ctrl_c_during_run_one_line_and_written_files_kept(tmp_path, monkeypatch, capsys):
-    import robust_phri.study as study
+    import robust_phri.methods.studies.baseline as study
 
     pb = _problem(tmp_path, structures=("ioac", "foac-0.4"))
     real = study.scan
@@ -118,7 +119,7 @@ def test_ctrl_c_during_run_one_line_and_written_files_kept(tmp_path, monkeypatch
 
 @pytest.mark.parametrize("swallowed", [False, True])
 def test_ctrl_c_during_front(pb, tmp_path, monkeypatch, capsys, swallowed):
-    import robust_phri.epsilon as epsilon
+    import robust_phri.methods.epsilon as epsilon
 
     def front(*a, **k):
         try:
@@ -234,7 +235,7 @@ def test_torn_chunk_notice_in_words(pb, tmp_path, capsys):
     chunks = out / "chunks"
     # a first, interrupted scan leaves its chunks; then one is torn
     calls = []
-    real = executor.evaluate_chunk
+    real = scan_grid.evaluate_chunk
 
     def chunk(*a, **k):
         calls.append(1)
@@ -244,7 +245,7 @@ def test_torn_chunk_notice_in_words(pb, tmp_path, capsys):
 
     import unittest.mock as mock
 
-    with mock.patch.object(executor, "evaluate_chunk", chunk):
+    with mock.patch.object(scan_grid, "evaluate_chunk", chunk):
         assert main(argv) == 130
     capsys.readouterr()
     first = chunks / "chunk_00000.parquet"
@@ -255,7 +256,7 @@ def test_torn_chunk_notice_in_words(pb, tmp_path, capsys):
 
 
 def test_computation_failures_without_class_names(pb, tmp_path, monkeypatch, capsys):
-    import robust_phri.epsilon as epsilon
+    import robust_phri.methods.epsilon as epsilon
 
     def no_start(*a, **k):
         raise ValueError("structure 'ioac': no stable design on the start grid")
@@ -288,7 +289,7 @@ def test_missing_trusted_module_in_words(tmp_path, capsys):
 # ------------------------------------------------------------ 10. --json stdout is one document
 def test_trusted_plugin_print_goes_to_stderr(tmp_path, monkeypatch, capsys):
     (tmp_path / "noisy_rp_struct.py").write_text(
-        "print('NOISY IMPORT')\nfrom robust_phri.structures.ioac import IOAC\n\n\nclass Noisy(IOAC):\n    pass\n")
+        "print('NOISY IMPORT')\nfrom robust_phri.model.structures.ioac import IOAC\n\n\nclass Noisy(IOAC):\n    pass\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "noisy_rp_struct", raising=False)
     d = paper_dict()

@@ -1,4 +1,4 @@
-"""The command line's entry points: ``robust-phri``, ``python -m robust_phri`` and ``python -m robust_phri.cli``."""
+"""The command line's entry points: ``robust-phri``, ``python -m robust_phri`` and ``python -m robust_phri.applications.cli``."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "problems" / "aydin2020.toml"
 
 
-@pytest.mark.parametrize("module", ["robust_phri", "robust_phri.cli"])
+@pytest.mark.parametrize("module", ["robust_phri", "robust_phri.applications.cli"])
 def test_python_dash_m_runs_the_cli(module):
-    """(was: ``python -m robust_phri.cli ...`` printed nothing and exited 0)"""
+    """(was: ``python -m robust_phri.applications.cli ...`` printed nothing and exited 0)"""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run([sys.executable, "-m", module, "evaluate", str(PAPER), "--structure", "ioac",
                           "--param", "m_F=3.2", "--param", "b_F=90", "--json"],

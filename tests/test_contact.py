@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from robust_phri import load_problem
-from robust_phri.epsilon import EpsilonSolver, epsilon_front, most_robust_design
+from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front, most_robust_design
 
 from conftest import PAPER, ROOT
 

@@ -1,4 +1,4 @@
-"""ε-constraint front (robust_phri.epsilon): optimality against the grid, verification,
+"""ε-constraint front (robust_phri.methods.epsilon): optimality against the grid, verification,
 monotone CCP, dominance, weighted-sum gap, paper designs, failures, CCP vs SCP."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import robust_phri.epsilon as eps_mod
+import robust_phri.methods.epsilon as eps_mod
 from robust_phri import evaluate, parse_problem, scan
-from robust_phri.epsilon import EpsilonSolver, epsilon_front, most_robust_design, solve_level
-from robust_phri.pareto import grid_front, hypervolume, min_cost_at_margin, weighted_sum_front
+from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front, most_robust_design, solve_level
+from robust_phri.methods.fronts.pareto import grid_front, hypervolume, min_cost_at_margin, weighted_sum_front
 
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "aydin2020.toml"
 SID = "foac-0.4"

@@ -7,8 +7,9 @@ import pytest
 from pandas.testing import assert_frame_equal
 
 import robust_phri as rp
-import robust_phri.executor as executor
-from robust_phri.cli import main
+import robust_phri.methods.scan.grid as scan_grid
+import robust_phri.methods.scan.runners as executor
+from robust_phri.applications.cli import main
 
 from conftest import coarse_problem, coarse_problem_file
 
@@ -53,13 +54,13 @@ def test_dask_local_cluster_equals_serial(problem, serial, tmp_path, monkeypatch
 
 def test_resume_after_interrupt_loses_no_chunk(problem, serial, tmp_path, monkeypatch):
     calls = []
-    real = executor.evaluate_chunk
+    real = scan_grid.evaluate_chunk
 
     def counting(*args):
         calls.append(args[3:])
         return real(*args)
 
-    monkeypatch.setattr(executor, "evaluate_chunk", counting)
+    monkeypatch.setattr(scan_grid, "evaluate_chunk", counting)
 
     def interrupt(done, total):
         if len(calls) == 3:

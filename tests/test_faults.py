@@ -14,11 +14,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import robust_phri.epsilon as eps_mod
-import robust_phri.study as study_mod
-from robust_phri.cli import main
-from robust_phri.epsilon import EpsilonSolver, epsilon_front
-from robust_phri.study import run_study
+import robust_phri.methods.epsilon as eps_mod
+import robust_phri.methods.studies.baseline as study_mod
+from robust_phri.applications.cli import main
+from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front
+from robust_phri.applications.study import run_study
 
 from conftest import PAPER, coarse_problem
 
@@ -163,7 +163,7 @@ def _coarse_toml(tmp_path: Path, m_step: float, b_step: float, name: str = "coar
 
 
 def _run(toml: Path, out: Path) -> subprocess.Popen:
-    code = "from robust_phri.cli import console_main; console_main()"
+    code = "from robust_phri.applications.cli import console_main; console_main()"
     return subprocess.Popen([sys.executable, "-c", code, "run", str(toml), "--out", str(out), "--quiet", "--no-report"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
@@ -248,7 +248,7 @@ def test_stale_temporary_of_a_killed_writer_is_removed(tmp_path):
     import subprocess
     import sys
 
-    from robust_phri.files import write_text
+    from robust_phri.applications.files import write_text
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
     stale = tmp_path / f".out.csv.{dead}.abc123.tmp"

@@ -23,13 +23,13 @@ import pandas as pd
 import pytest
 
 from robust_phri import load_problem, parse_problem
-from robust_phri.cli import main
-from robust_phri.epsilon import epsilon_front
-from robust_phri.frd import MeasuredPlant, plant_from_control, read_frd_csv, write_frd_csv
-from robust_phri.problem import ProblemError
-from robust_phri.scan import evaluate
-from robust_phri.simulate import simulate
-from robust_phri.study import baseline
+from robust_phri.applications.cli import main
+from robust_phri.methods.epsilon import epsilon_front
+from robust_phri.model.frd import MeasuredPlant, plant_from_control, read_frd_csv, write_frd_csv
+from robust_phri.methods.problem import ProblemError
+from robust_phri.methods.scan import evaluate
+from robust_phri.methods.simulation import simulate
+from robust_phri.methods.studies.baseline import baseline
 
 from conftest import PAPER, coarse_problem_file, paper_dict
 
@@ -246,7 +246,7 @@ def test_grid_fronts_agree(sid):
 def test_report_keeps_to_a_narrow_measured_range(tmp_path, pair, f_data, robustness, transparency):
     """Data over a narrow range only: the report's figures stay inside it (no extrapolation), nothing fails;
     the parasitic-impedance figure spans the data within 0.01–100 Hz, or the data range when outside it."""
-    from robust_phri.report import write_report
+    from robust_phri.applications.report import write_report
 
     tf, _ = pair
     csv = write_frd_csv(tmp_path / "narrow.csv", tf.plant, np.logspace(*np.log10(f_data), 741))

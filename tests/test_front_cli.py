@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 from robust_phri import load_problem
-from robust_phri.cli import main
-from robust_phri.epsilon import epsilon_front
+from robust_phri.applications.cli import main
+from robust_phri.methods.epsilon import epsilon_front
 
 from conftest import PAPER
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from robust_phri.metrics import DesignEvaluator
+from robust_phri.methods.metrics import DesignEvaluator
 
 
 @pytest.mark.parametrize("sid", ["ioac", "foac-0.7", "foac-0.05"])

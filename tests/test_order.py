@@ -8,14 +8,14 @@ import sys
 import numpy as np
 import pytest
 
-from robust_phri.epsilon import EpsilonSolver, epsilon_front
-from robust_phri.metrics import DesignEvaluator
-from robust_phri.order import (FREE_ID, _foac_at, _free_problem, _problem_with, free_alpha_front, grid_order,
+from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front
+from robust_phri.methods.metrics import DesignEvaluator
+from robust_phri.methods.studies.order import (FREE_ID, _foac_at, _free_problem, _problem_with, free_alpha_front, grid_order,
                                optimal_order, order_study)
-from robust_phri.frd import MeasuredPlant
-from robust_phri.problem import ProblemError, parse_problem
-from robust_phri.scan import evaluate
-from robust_phri.structures.foac import FOAC
+from robust_phri.model.frd import MeasuredPlant
+from robust_phri.methods.problem import ProblemError, parse_problem
+from robust_phri.methods.scan import evaluate
+from robust_phri.model.structures.foac import FOAC
 
 from conftest import paper_dict
 
@@ -148,7 +148,7 @@ def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(pap
     bound, α ≈ 0.16).  The SCP step ends on the linearised constraint, which the curvature in α makes
     the true one miss: without the second-order correction steps were rejected, the trust region
     collapsed and the level ended short or stalled with C ≈ 21.4."""
-    import robust_phri.epsilon as E
+    import robust_phri.methods.epsilon as E
 
     free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
     solver = EpsilonSolver(free, FREE_ID, method="scp")
@@ -240,7 +240,7 @@ def test_free_alpha_sections_follow_the_evaluators_dense_factors(paper, monkeypa
     """epsilon_front evaluates its restart candidates with ``dense_factors = ()`` and then restores them;
     the per-α section evaluators cached meanwhile must use the restored ones (were left at (), so designs
     near the stability edge came out marginal for good)."""
-    import robust_phri.epsilon as E
+    import robust_phri.methods.epsilon as E
 
     # α = 0.2 the top of the range: the last α of the candidate grid, still cached after the front
     fp = _free_problem(paper, "foac-0.4", (0.05, 0.2))
@@ -279,7 +279,7 @@ SCP_START = {"m_F": 70.6838, "b_F": 49.8306, "alpha": 0.2}
 def test_scp_correction_solves_once_per_checked_step(paper, monkeypatch, steps):
     """``_correct(steps=k)`` checks k + 1 points, the last one the k-th solve's result: k solves (was k + 1,
     the last result never looked at).  Here each solve is made to move nothing, so the target is never met."""
-    import robust_phri.epsilon as E
+    import robust_phri.methods.epsilon as E
 
     solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.05, 1.0)), FREE_ID, method="scp")
     theta = np.array(list(SCP_START.values()))
@@ -295,7 +295,7 @@ def test_scp_correction_solves_once_per_checked_step(paper, monkeypatch, steps):
 def test_scp_correction_crash_is_a_level_status(paper, monkeypatch):
     """A solver crash inside the second-order correction is recorded as the level's ``solver_error`` status,
     as in the main subproblem, and the front goes on to the next levels (was: the exception escaped)."""
-    import robust_phri.epsilon as E
+    import robust_phri.methods.epsilon as E
 
     solve = E._solve
     crashes = []

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import robust_phri as rp
-from robust_phri.pareto import min_cost_at_margin
-from robust_phri.scan import evaluate_table, stability_boundary
+from robust_phri.methods.fronts.pareto import min_cost_at_margin
+from robust_phri.methods.scan import evaluate_table, stability_boundary
 
 # (structure, m_F, b_F, published ρ, published C)
 PUBLISHED = [

@@ -21,9 +21,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import robust_phri as rp
-from robust_phri.cli import main
-from robust_phri.metrics import DesignEvaluator, FrequencyGrid
-from robust_phri.problem import ProblemError, parse_problem
+from robust_phri.applications.cli import main
+from robust_phri.methods.metrics import DesignEvaluator, FrequencyGrid
+from robust_phri.methods.problem import ProblemError, parse_problem
 
 from conftest import PAPER, paper_dict
 
@@ -379,7 +379,7 @@ def test_cli_debug_shows_traceback(tmp_path, capsys):
 def test_cli_process_exit_status(tmp_path):
     """The console entry point itself exits with status 2 and one stderr line."""
     p = _bad_file(tmp_path)
-    code = "from robust_phri.cli import console_main; console_main()"
+    code = "from robust_phri.applications.cli import console_main; console_main()"
     r = subprocess.run([sys.executable, "-c", code, "evaluate", str(p), "--structure", "ioac", "--param", "m_F=1",
                         "--param", "b_F=1"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr

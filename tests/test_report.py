@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import robust_phri as rp
-from robust_phri.cli import main
-from robust_phri.report import report_settings, write_report
+from robust_phri.applications.cli import main
+from robust_phri.applications.report import report_settings, write_report
 
 from conftest import ROOT, paper_dict
 

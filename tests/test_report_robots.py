@@ -18,10 +18,10 @@ import pandas as pd
 import pytest
 
 import robust_phri as rp
-from robust_phri import report as R
-from robust_phri.cli import main
-from robust_phri.pareto import grid_front
-from robust_phri.study import Baseline
+from robust_phri.applications import report as R
+from robust_phri.applications.cli import main
+from robust_phri.methods.fronts.pareto import grid_front
+from robust_phri.methods.studies.baseline import Baseline
 
 from conftest import paper_dict
 

@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 
 import robust_phri as rp
-from robust_phri.loop import DelayedTransferFunction, Plant
-from robust_phri.metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
-from robust_phri.problem import ProblemError
-from robust_phri.structures import FOAC, IOAC, FOACFreeAlpha, MassSpringDamper, Parameter, Structure
-from robust_phri.structures.foac import power_law_rhp_zeros
+from robust_phri.model.loop import DelayedTransferFunction, Plant
+from robust_phri.methods.metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
+from robust_phri.methods.problem import ProblemError
+from robust_phri.model.structures import FOAC, IOAC, FOACFreeAlpha, MassSpringDamper, Parameter, Structure
+from robust_phri.model.structures.foac import power_law_rhp_zeros
 
 from conftest import paper_dict
 from test_stability_certified import BOUNDARY_SKIP, in_lambda, matignon_margin, pade

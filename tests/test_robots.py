@@ -24,7 +24,7 @@ import pandas as pd
 import pytest
 
 import robust_phri as rp
-from robust_phri.cli import main
+from robust_phri.applications.cli import main
 
 import robot_reference as ref
 

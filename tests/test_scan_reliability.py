@@ -22,8 +22,9 @@ import pytest
 from pandas.testing import assert_frame_equal
 
 import robust_phri as rp
-import robust_phri.executor as executor
-from robust_phri.cli import main
+import robust_phri.methods.scan.grid as scan_grid
+import robust_phri.methods.scan.runners as executor
+from robust_phri.applications.cli import main
 
 from conftest import PAPER, coarse_problem_file, paper_dict
 
@@ -248,9 +249,9 @@ def test_grid_without_stable_design_keeps_the_grid_and_exits_1(tmp_path, capsys)
 # ------------------------------------------------------------ Ctrl-C
 SLOW_MODULE = '''
 import time
-import robust_phri.executor as ex
+import robust_phri.methods.scan.grid as scan_grid
 
-_real = ex.evaluate_chunk
+_real = scan_grid.evaluate_chunk
 
 
 def slow_chunk(*args, **kw):
@@ -260,7 +261,7 @@ def slow_chunk(*args, **kw):
 
 
 def test_ctrl_c_in_a_serial_scan_is_one_line(pb, tmp_path, monkeypatch, capsys):
-    real, calls = executor.evaluate_chunk, []
+    real, calls = scan_grid.evaluate_chunk, []
 
     def chunk(*args):
         if len(calls) == 3:
@@ -268,7 +269,7 @@ def test_ctrl_c_in_a_serial_scan_is_one_line(pb, tmp_path, monkeypatch, capsys):
         calls.append(args)
         return real(*args)
 
-    monkeypatch.setattr(executor, "evaluate_chunk", chunk)
+    monkeypatch.setattr(scan_grid, "evaluate_chunk", chunk)
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(tmp_path / "o"), "--chunk-size", "10", "--quiet"]
     assert main(argv) == 130
     assert one_line(capsys.readouterr().err) == \
@@ -281,8 +282,8 @@ def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
     workers = 2
     (tmp_path / "slowchunk.py").write_text(SLOW_MODULE)
     out = tmp_path / "out"
-    script = ("import sys, slowchunk, robust_phri.executor as ex; ex.evaluate_chunk = slowchunk.slow_chunk; "
-              "from robust_phri.cli import main; sys.exit(main(sys.argv[1:]))")
+    script = ("import sys, slowchunk, robust_phri.methods.scan.grid as scan_grid; scan_grid.evaluate_chunk = slowchunk.slow_chunk; "
+              "from robust_phri.applications.cli import main; sys.exit(main(sys.argv[1:]))")
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "5",
             "--workers", str(workers), "--allow-oversubscribe"]
     proc = subprocess.Popen([sys.executable, "-c", script, *argv], stderr=subprocess.PIPE, text=True,
@@ -403,8 +404,8 @@ THREADS = {"OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREA
 DETERMINISM_SCRIPT = textwrap.dedent("""
     import sys, numpy as np
     from robust_phri import load_problem
-    from robust_phri.cli import main
-    from robust_phri.scan import parameter_grid
+    from robust_phri.applications.cli import main
+    from robust_phri.methods.scan import parameter_grid
     p = load_problem(sys.argv[1])
     theta = parameter_grid(p.structure("ioac"))[450_000:]  # the paper's last ioac chunk (49,500 rows)
     np.save(sys.argv[2], p.evaluator("ioac").transparency_cost(theta))
@@ -469,8 +470,8 @@ def test_resume_without_scan_json_reuses_the_fingerprinted_chunks(pb, tmp_path, 
     partial_scan(problem, "ioac", out / "chunks", 3, 20)
     (out / "chunks" / "scan.json").unlink()
     (out / "chunks" / executor.LOCK_NAME).write_text("{}")  # as a killed API scan leaves it
-    calls, real = [], executor.evaluate_chunk
-    monkeypatch.setattr(executor, "evaluate_chunk", lambda *a: calls.append(a) or real(*a))
+    calls, real = [], scan_grid.evaluate_chunk
+    monkeypatch.setattr(scan_grid, "evaluate_chunk", lambda *a: calls.append(a) or real(*a))
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "20", "--resume"]
     assert main(argv) == 0
     assert len(calls) == 5 - 3 and capsys.readouterr().err == ""

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 
 from robust_phri import evaluate
-from robust_phri.cli import main
-from robust_phri.pareto import weighted_sum_front
-from robust_phri.selection import (
+from robust_phri.applications.cli import main
+from robust_phri.methods.fronts.pareto import weighted_sum_front
+from robust_phri.methods.fronts.selection import (
     add_cutoff,
     best_intervals,
     dominance_intervals,
@@ -179,8 +179,8 @@ def test_select_cli_missing_column(tmp_path, capsys):
 # ------------------------------------------------ issue 13 items 3, 4, 5, 8; issue 14
 def test_margin_tolerance_a_level_row_passes_its_own_level():
     """Item 5: front's row at ε = 0.5 has ρ = 0.49999954 (within the solver's rho_tol); select at 0.5 keeps it."""
-    from robust_phri.epsilon import EpsilonSolver
-    from robust_phri.selection import MARGIN_TOLERANCE
+    from robust_phri.methods.epsilon import EpsilonSolver
+    from robust_phri.methods.fronts.selection import MARGIN_TOLERANCE
 
     assert MARGIN_TOLERANCE == 1e-6
     fr = pd.DataFrame({"transparency_cost": [10.0, 9.0], "vector_margin": [0.49999954, 0.5 - 2e-6], "stable": True})

@@ -1,4 +1,4 @@
-"""Virtual experiment (robust_phri.simulate): GL operator accuracy, stability in the time domain,
+"""Virtual experiment (robust_phri.methods.simulation): GL operator accuracy, stability in the time domain,
 agreement with a direct ODE integration, metrics, CLI."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from scipy import signal
 from scipy.integrate import solve_ivp
 
 import robust_phri as rp
-from robust_phri.cli import main
-from robust_phri.metrics import DesignEvaluator
-from robust_phri.simulate import (
+from robust_phri.applications.cli import main
+from robust_phri.methods.metrics import DesignEvaluator
+from robust_phri.methods.simulation import (
     METRIC_KEYS,
     METRIC_UNITS,
     gl_frequency_response,

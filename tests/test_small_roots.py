@@ -19,7 +19,7 @@ import pytest
 
 import robot_reference as ref
 import robust_phri as rp
-from robust_phri.lowfreq import root_free_radius
+from robust_phri.model.lowfreq import root_free_radius
 
 #: |margin| [rad] below which the reference's root arguments are not trusted (np.roots, balanced)
 TOL = 1e-7
@@ -231,7 +231,7 @@ def test_zero_of_zc_near_origin_is_decided(name, sid, params, scenario):
 
 def test_cutoff_note_says_undecided_not_unstable():
     """A design with a zero of Z_c on the imaginary axis (msd, b_F = 0): undecided, and the note says so."""
-    from robust_phri.cli import _evaluate_details
+    from robust_phri.applications.cli import _evaluate_details
 
     pb = _problem("rev_a")
     ev = pb.evaluator("msd")

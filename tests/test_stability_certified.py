@@ -30,10 +30,10 @@ from scipy.linalg import expm, matrix_balance
 from scipy.signal import tf2ss
 
 import robust_phri as rp
-from robust_phri.loop import DelayedTransferFunction, Plant
-from robust_phri.metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
-from robust_phri.scan import stability_boundary
-from robust_phri.structures import FOAC, IOAC
+from robust_phri.model.loop import DelayedTransferFunction, Plant
+from robust_phri.methods.metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
+from robust_phri.methods.scan import stability_boundary
+from robust_phri.model.structures import FOAC, IOAC
 
 from conftest import paper_dict
 

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import robust_phri as rp
-from robust_phri import structures as S
-from robust_phri.problem import ProblemError, parse_problem
-from robust_phri.structures import (
+from robust_phri.model import structures as S
+from robust_phri.methods.problem import ProblemError, parse_problem
+from robust_phri.model.structures import (
     FOAC,
     IOAC,
     FOACFreeAlpha,
@@ -377,7 +377,7 @@ def test_plugin_end_to_end_evaluate_and_scan(plugin_env):
 
 def test_plugin_end_to_end_epsilon_front(plugin_env):
     """The ε-constraint front runs on a plugin structure (generic SCP path, no affine form)."""
-    epsilon = pytest.importorskip("robust_phri.epsilon")
+    epsilon = pytest.importorskip("robust_phri.methods.epsilon")
     pr = _plugin_problem({"plug": {"type": "example-ioac"}})
     front = epsilon.epsilon_front(pr, "plug", n_levels=3)
     assert len(front) == 3 and list(front["epsilon"]) == sorted(front["epsilon"], reverse=True)
@@ -394,7 +394,7 @@ def test_plugin_end_to_end_epsilon_front(plugin_env):
 def test_module_class_naming_in_a_problem_file(plugin_env):
     pr = _plugin_problem({
         "direct": {"type": "robust_phri_example_plugin:ExampleIOAC"},
-        "msd-by-path": {"type": "robust_phri.structures.msd:MassSpringDamper", "k_F": {"upper": 100.0, "step": 50.0}},
+        "msd-by-path": {"type": "robust_phri.model.structures.msd:MassSpringDamper", "k_F": {"upper": 100.0, "step": 50.0}},
     })
     assert type(pr.structures["direct"].structure).__name__ == "ExampleIOAC"
     assert isinstance(pr.structures["msd-by-path"].structure, MassSpringDamper)

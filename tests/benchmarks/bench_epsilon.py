@@ -6,13 +6,13 @@ Prints
 
 * the subproblem backends compared on the same SOCPs: built once in cvxpy
   with ``cp.Parameter`` (DPP) and re-solved with ``solver=cp.CLARABEL``, vs
-  the direct Clarabel call of :func:`robust_phri.epsilon._solve` (median
+  the direct Clarabel call of :func:`robust_phri.methods.epsilon._solve` (median
   setup + solve time per subproblem);
 * the total time of the ε-front (every point verified by the evaluator)
   for the default ``constraint="disc"`` and for ``"soc"``, the solver time
   per convex subproblem and the subproblems (CCP iterations) per level
   (median, max);
-* the time of ``robust_phri.scan`` of the same structure on the paper's grid
+* the time of ``robust_phri.methods.scan`` of the same structure on the paper's grid
   (m_F step 0.1, b_F step 1), the ratio ε-front / scan (target ≤ 1/10) and
   how the fronts compare.
 
@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-import robust_phri.epsilon as eps_mod
+import robust_phri.methods.epsilon as eps_mod
 from robust_phri import load_problem, scan
-from robust_phri.epsilon import epsilon_front
-from robust_phri.pareto import grid_front, min_cost_at_margin
+from robust_phri.methods.epsilon import epsilon_front
+from robust_phri.methods.fronts.pareto import grid_front, min_cost_at_margin
 
 PAPER = Path(__file__).resolve().parents[2] / "problems" / "aydin2020.toml"
 #: Timed runs of each front; the best is reported (timeit's convention: the

@@ -38,8 +38,8 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import robust_phri as rp  # noqa: E402
-from robust_phri.loop import equivalent_impedance  # noqa: E402
-from robust_phri.stability import contour_path  # noqa: E402
+from robust_phri.model.loop import equivalent_impedance  # noqa: E402
+from robust_phri.model.stability import contour_path  # noqa: E402
 
 PAPER = ROOT / "problems" / "aydin2020.toml"
 N_REF = 20_000

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from ._progress import ProgressBar
-from .executor import SCHEDULER_TIMEOUT_S, caused_by_interrupt
+from .. import __version__
+from .progress import ProgressBar
+from ..methods.scan.runners import SCHEDULER_TIMEOUT_S, caused_by_interrupt
 from .files import OutputPathError, check_output_dir
-from .problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
-from .structures import Structure, StructureLoadError, available_structures
+from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
+from ..model.structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
 
@@ -109,7 +109,7 @@ def _design_params(problem, structure: str, items: list[str]) -> dict[str, float
     spec = problem.structure(structure)
     if set(params) != set(spec.param_names):
         return params
-    from .problem import _probe_points
+    from ..methods.problem import _probe_points
 
     theta = np.array([[params[n] for n in spec.param_names]])
     given = ", ".join(f"--param {n}={params[n]:g}" for n in spec.param_names)
@@ -201,7 +201,7 @@ def cmd_structures(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .scan import evaluate
+    from ..methods.scan import evaluate
 
     problem = _load(args)
     params = _design_params(problem, args.structure, args.param)
@@ -261,10 +261,10 @@ def cmd_scan(args) -> int:
 
     import pandas as pd
 
-    from . import executor as ex
+    from ..methods.scan import runners as ex
     from .files import write_csv, write_parquet
-    from .pareto import grid_front, weighted_sum_front
-    from .scan import scan
+    from ..methods.fronts.pareto import grid_front, weighted_sum_front
+    from ..methods.scan import scan
 
     def notice(msg: str) -> None:
         print(f"robust-phri: scan: {msg}", file=sys.stderr)
@@ -356,7 +356,7 @@ def _remove_made(made: list[Path], clear_chunks) -> None:
 @contextlib.contextmanager
 def _out_lock(out: Path, command: str):
     """The output-folder lock the scan takes, held by ``run``/``compare`` on ``--out`` (a second writer: exit 2)."""
-    from . import executor as ex
+    from ..methods.scan import runners as ex
 
     lock = ex.OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
     try:
@@ -456,7 +456,7 @@ def _numeric_columns(front, name, columns) -> None:
 
 def _check_designs(front, name, problem, sid: str) -> None:
     """Rows of ``front`` whose parameters give Z_c zero or undefined are not designs (exit 2 naming the row)."""
-    from .problem import _probe_points
+    from ..methods.problem import _probe_points
 
     spec = problem.structure(sid)
     theta = front[list(spec.param_names)].to_numpy(dtype=float)
@@ -487,8 +487,8 @@ def cmd_select(args) -> int:
 
     import pandas as pd
 
-    from .frd import read_regular_file
-    from .selection import add_cutoff, add_stability, select_design
+    from ..model.frd import read_regular_file
+    from ..methods.fronts.selection import add_cutoff, add_stability, select_design
 
     try:
         # a device or FIFO is refused without reading (it would never end), a huge file by its size
@@ -505,7 +505,7 @@ def cmd_select(args) -> int:
     if missing:
         raise UsageError(f"{args.front}: missing column {missing[0]!r}")
     _numeric_columns(front, args.front, ["transparency_cost", "vector_margin", "cutoff_hz"])
-    from .selection import _bool_column
+    from ..methods.fronts.selection import _bool_column
 
     for col in [c for c in front.columns if c == "stable" or str(c).startswith("stable_")]:
         try:
@@ -582,7 +582,7 @@ def cmd_select(args) -> int:
 
 def cmd_simulate(args) -> int:
     from .files import write_csv
-    from .simulate import METRIC_UNITS, simulate
+    from ..methods.simulation import METRIC_UNITS, simulate
 
     problem = load_problem(args.problem, trusted=args.trusted)
     res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
@@ -603,7 +603,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_front(args) -> int:
     from .files import write_csv
-    from .problem import MAX_LEVELS
+    from ..methods.problem import MAX_LEVELS
 
     if args.n_levels is not None and not args.n_levels > 0:
         raise UsageError(f"--n-levels: must be a positive integer, got {args.n_levels}")
@@ -622,12 +622,12 @@ def cmd_front(args) -> int:
     spec = problem.structure(args.structure)
     bar = _guard(None if args.quiet else ProgressBar(f"front {spec.id}"))
     if args.method == "epsilon":
-        from .epsilon import epsilon_front
+        from ..methods.epsilon import epsilon_front
 
         front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels or 100, rho_min=args.rho_min,
                               progress=bar)
     else:
-        from .study import baseline
+        from ..methods.studies.baseline import baseline
 
         b = baseline(problem, spec.id, bar)
         front = b.front_grid if args.method == "grid" else b.front_weighted_sum
@@ -636,7 +636,7 @@ def cmd_front(args) -> int:
     print(args.out)
     if "status" not in front:  # grid and weighted-sum fronts: every row is a design, none failed
         return 0
-    from .epsilon import OK_STATUSES
+    from ..methods.epsilon import OK_STATUSES
 
     failed = front[~front["status"].isin(OK_STATUSES)]
     unreachable = failed[failed["status"] == "unreachable"]
@@ -866,5 +866,5 @@ def console_main() -> None:
     sys.exit(main())
 
 
-if __name__ == "__main__":  # python -m robust_phri.cli
+if __name__ == "__main__":  # python -m robust_phri.applications.cli
     console_main()

@@ -14,7 +14,7 @@ The paper leaves the optimal order open.  Three independent answers:
   coarse (m_F, b_F) grid, and at each level the best stable grid design with
   ρ ≥ ε (the grid envelope), the check of the other two.
 
-Every design reported is verified by :class:`~robust_phri.metrics.DesignEvaluator`
+Every design reported is verified by :class:`~robust_phri.methods.metrics.DesignEvaluator`
 (ρ, C and stability as ``evaluate`` computes them).  Numerical only: no I/O.
 """
 
@@ -27,9 +27,9 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .problem import Problem, ProblemError, StructureSpec
-from .structures.foac import FOAC
-from .structures.foac_free_alpha import FOACFreeAlpha
+from ..problem import Problem, ProblemError, StructureSpec
+from ...model.structures.foac import FOAC
+from ...model.structures.foac_free_alpha import FOACFreeAlpha
 
 __all__ = ["optimal_order", "free_alpha_front", "grid_order", "order_study", "OrderStudy", "FREE_ID",
            "FREE_ALPHA_COLUMNS", "COMPARED_ALPHAS"]
@@ -120,7 +120,7 @@ def optimal_order(
         the level failed), ``params`` ((m_F, b_F) of every front point, shape
         (n_alphas, n_levels, 2)), ``reference_alpha``.
     """
-    from .epsilon import epsilon_front
+    from ..epsilon import epsilon_front
 
     spec = _foac_spec(problem, base, "optimal_order")
     ref = float(spec.structure.settings["alpha"]) if reference_alpha is None else float(reference_alpha)
@@ -195,7 +195,7 @@ def free_alpha_front(
     alpha_range : (float, float), optional
         Bounds of α [-]; default the sweep's lowest and highest α.
     **options
-        Passed to :class:`~robust_phri.epsilon.EpsilonSolver` (``tol``,
+        Passed to :class:`~robust_phri.methods.epsilon.EpsilonSolver` (``tol``,
         ``trust_radius``, ...).
 
     Returns
@@ -205,7 +205,7 @@ def free_alpha_front(
         ``epsilon`` (ε [-]), ``alpha`` (α* [-]), ``m_F`` [kg s^(α−1)],
         ``b_F`` [N s/m], ``transparency_cost`` (verified C [-]),
         ``vector_margin`` (verified ρ [-]), ``stable``, ``status`` (see
-        :class:`~robust_phri.epsilon.LevelResult`), ``iterations`` (convex
+        :class:`~robust_phri.methods.epsilon.LevelResult`), ``iterations`` (convex
         subproblems of both descents), ``solve_time_s`` (time in the solver
         [s]), ``start`` (anchor of the kept result: ``"sweep"`` or
         ``"previous"``), ``alpha_sweep``, ``cost_sweep`` (the sweep's best α
@@ -214,7 +214,7 @@ def free_alpha_front(
         ``on_bound`` (names of the parameters on a range bound, ``"m_F=upper"``
         style, ``""`` if none; a fixed parameter, lower == upper, never).
     """
-    from .epsilon import EpsilonSolver, _one_thread
+    from ..epsilon import EpsilonSolver, _one_thread
 
     _foac_spec(problem, base, "free_alpha_front")
     alphas = np.asarray(sweep.attrs["alphas"], dtype=float)
@@ -278,7 +278,7 @@ def grid_order(
     For every α the (m_F, b_F) grid ``linspace(lower, upper, n)`` of the
     base's ranges (bounds included: the optima sit there) is evaluated by
     the ``foac-free-alpha`` evaluator (compiled kernel per α, see
-    :meth:`~robust_phri.metrics.DesignEvaluator._evaluate_sections`).
+    :meth:`~robust_phri.methods.metrics.DesignEvaluator._evaluate_sections`).
 
     Parameters
     ----------

@@ -48,7 +48,7 @@ class MassSpringDamper(Structure):
 
     Cut-off frequency.  With k_F > 0 the DC gain of T_disp is
     1/(k_F/P(0) + k_e) instead of 1/k_e; the cut-off of
-    :meth:`robust_phri.metrics.DesignEvaluator.cutoff_hz` assumes the latter.
+    :meth:`robust_phri.methods.metrics.DesignEvaluator.cutoff_hz` assumes the latter.
 
     >>> MassSpringDamper().impedance([1j], [2.0, 3.0, 4.0])
     array([3.-2.j])
@@ -63,6 +63,9 @@ class MassSpringDamper(Structure):
         Parameter("b_F", "N s/m", 0.001, 500.0, 5.0),
         Parameter("k_F", "N/m", 0.0, 500.0, 25.0),
     )
+
+    def time_domain_form(self, params):
+        return 1.0, float(params["m_F"]), float(params["b_F"]), float(params["k_F"])
 
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([s, np.ones_like(s), 1.0 / s])

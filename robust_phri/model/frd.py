@@ -1,6 +1,6 @@
 """Measured plants: P(jω) from frequency-response data (FRD), and python-control systems.
 
-A :class:`MeasuredPlant` stands in for :class:`robust_phri.loop.Plant`
+A :class:`MeasuredPlant` stands in for :class:`robust_phri.model.loop.Plant`
 wherever the metrics need P(s): it is called with complex ``s`` and states
 its open-loop right-half-plane pole count.
 

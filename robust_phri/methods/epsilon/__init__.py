@@ -132,10 +132,10 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
-from ._kernels import affine_offending
-from .loop import equivalent_impedance
-from .metrics import DesignEvaluator, box_terms, zonotope_distance, zonotope_nearest
-from .problem import Problem, StructureSpec
+from ..metrics.kernels import affine_offending
+from ...model.loop import equivalent_impedance
+from ..metrics import DesignEvaluator, box_terms, zonotope_distance, zonotope_nearest
+from ..problem import Problem, StructureSpec
 
 __all__ = [
     "EPSILON_COLUMNS",
@@ -547,7 +547,7 @@ class EpsilonSolver:
         """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s).
 
         Box mode: the centre and the generators of the value set of P Z_eq
-        over the robustness box (:func:`robust_phri.metrics.box_terms`),
+        over the robustness box (:func:`robust_phri.methods.metrics.box_terms`),
         shape (1 + n_gen, n_s).
         """
         if self.box:
@@ -1692,7 +1692,7 @@ def epsilon_front(
                              f"{rho_start:.6g} (its most robust design)")
         levels = np.linspace(rho_start, rho_min, n_levels)
     levels = np.sort(np.asarray(levels, dtype=float))[::-1]
-    from .selection import MARGIN_TOLERANCE
+    from ..fronts.selection import MARGIN_TOLERANCE
 
     # a level above the most robust design's ρ cannot be met from any anchor
     n_above = int(np.sum(levels > rho_start + MARGIN_TOLERANCE))

@@ -1,12 +1,12 @@
 """Compiled inner loop of the metrics for structures with an affine Z_c.
 
 One pass over the sampled contour per parameter set gives what
-:class:`robust_phri.metrics.DesignEvaluator` otherwise computes with numpy
+:class:`robust_phri.methods.metrics.DesignEvaluator` otherwise computes with numpy
 temporaries (``DesignEvaluator._contour_metrics_numpy``): for every corner,
 the smallest sample of |1 + L|² on the imaginary axis and where it is (for
 the refinement), the signed crossings of the negative real axis (winding
 number) and the chord-clearance trust test of
-:func:`robust_phri.stability.winding_from_samples`.  Z_c and 1/Z_c are
+:func:`robust_phri.model.stability.winding_from_samples`.  Z_c and 1/Z_c are
 computed once per sample and shared by all corners.  No fastmath: the
 arithmetic is the numpy path's up to the order of operations, and
 ``tests/test_kernels.py`` checks that both agree.
@@ -240,7 +240,7 @@ def affine_refine_minima(theta, phi0, phi, g, center, rob, half):  # pragma: no 
 def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pragma: no cover - compiled
     """Samples around the local minima of |1 + L|² below ``level2`` for one design (ε-solver).
 
-    The compiled form of :meth:`robust_phri.epsilon.EpsilonSolver.offending_frequencies`
+    The compiled form of :meth:`robust_phri.methods.epsilon.EpsilonSolver.offending_frequencies`
     on an aligned fine grid (fine index = ``q`` · dense index): one pass
     instead of some twenty numpy calls, which dominate for the few hundred
     samples of one design.
@@ -330,7 +330,7 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
 
 @njit(cache=True, fastmath=False)
 def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
-    """:func:`robust_phri.metrics.zonotope_distance` of one set: centre (cr, ci), generators gr/gi[:n_gen].
+    """:func:`robust_phri.methods.metrics.zonotope_distance` of one set: centre (cr, ci), generators gr/gi[:n_gen].
 
     The same candidate directions (the normals ±n_k of every generator, the
     directions of the 2^n points c ± g_1 ± … ± g_n) and the same arithmetic.

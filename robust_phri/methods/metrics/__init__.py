@@ -6,7 +6,7 @@
 * Robustness (eq. 8): ρ = min_ω |1 + L(jω)| (the vector margin 1/‖S‖∞),
   minimised over the impedance corners (the paper's *conservative* ρ), and
   given only to parameter sets that are closed-loop stable.
-* Stability: argument principle (:mod:`robust_phri.stability`) at every
+* Stability: argument principle (:mod:`robust_phri.model.stability`) at every
   corner of the stability scenario(s).
 * Cut-off (Sec. III-F): first frequency where |T_disp|, T_disp = X/F_h =
   1/(s Z_disp), Z_disp = 1/(G Y H) + k_e/s, is 3 dB below its DC gain.
@@ -32,12 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima
-from .impedance import ImpedanceBounds
-from .loop import Plant, equivalent_impedance
-from .lowfreq import EPS_FLOOR, indentation_radii, low_frequency_plant
-from .stability import TRUST_RATIO, contour_path, winding_from_samples
-from .structures.base import Structure
+from .kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima
+from ...model.impedance import ImpedanceBounds
+from ...model.loop import Plant, equivalent_impedance
+from ...model.lowfreq import EPS_FLOOR, indentation_radii, low_frequency_plant
+from ...model.stability import TRUST_RATIO, contour_path, winding_from_samples
+from ...model.structures.base import Structure
 
 __all__ = [
     "FrequencyGrid",
@@ -955,7 +955,7 @@ class DesignEvaluator:
         return out
 
     def _low_frequency(self):
-        """The plant's low-frequency model (:func:`~robust_phri.lowfreq.low_frequency_plant`), or None.
+        """The plant's low-frequency model (:func:`~robust_phri.model.lowfreq.low_frequency_plant`), or None.
 
         None also where the structure does not give ``impedance_terms``: then
         every contour keeps the grid's indentation ε.
@@ -972,7 +972,7 @@ class DesignEvaluator:
         ε (the grid's first frequency) where the closed right half-disc of
         radius ε provably holds no closed-loop root (no zero of
         h = s Z_c + P E) and no zero of Z_c closer than 2ε; otherwise a quarter
-        of the proved root-free radius (:func:`~robust_phri.lowfreq.root_free_radius`),
+        of the proved root-free radius (:func:`~robust_phri.model.lowfreq.root_free_radius`),
         0 where none could be proved.  Only the columns ``corners`` (bool mask)
         are computed.
         """
@@ -1002,7 +1002,7 @@ class DesignEvaluator:
 
         The indentation is rounded down to whole decades below ε (designs are
         grouped by it); an untrusted count is re-sampled on the dense grids.
-        Pairs whose radius is below :data:`~robust_phri.lowfreq.EPS_FLOOR`
+        Pairs whose radius is below :data:`~robust_phri.model.lowfreq.EPS_FLOOR`
         (or none was proved) stay undecided.
         """
         eps = float(self.omega[0])

@@ -281,7 +281,7 @@ def weight_of_design(weighted_sum: pd.DataFrame, cost: float, margin: float, rto
     Parameters
     ----------
     weighted_sum : DataFrame
-        :func:`robust_phri.pareto.weighted_sum_front` output.
+        :func:`robust_phri.methods.fronts.pareto.weighted_sum_front` output.
     cost, margin : float
         C [-] and ρ [-] of the design.
 

@@ -2,7 +2,7 @@
 
 :func:`compare` computes everything (grid baselines, ε-fronts, stability
 boundaries; no I/O); the ``*_table`` functions turn it into DataFrames; the
-figures come from :mod:`robust_phri.figures`; :func:`write_report` writes
+figures come from :mod:`robust_phri.applications.report.figures`; :func:`write_report` writes
 
 ``report.md`` / ``report.html``
     The same content; the HTML embeds the PNGs (base64), so it is self-contained.
@@ -14,11 +14,11 @@ figures come from :mod:`robust_phri.figures`; :func:`write_report` writes
     figure (the maps' data is each structure's ``grid.parquet``).
 ``<structure>/``
     ``grid.parquet``, ``front_grid.csv``, ``front_weighted_sum.csv`` (the
-    baseline, :mod:`robust_phri.study`) and ``front_epsilon.csv``.
+    baseline, :mod:`robust_phri.methods.studies.baseline`) and ``front_epsilon.csv``.
 
 Settings come from the problem file's optional ``[report]`` table, validated
 (and every file it names read) by :func:`validate_report_settings` before any
-computation; every list holds at most :data:`~robust_phri.problem.MAX_LIST`
+computation; every list holds at most :data:`~robust_phri.methods.problem.MAX_LIST`
 entries:
 
 ``paper``
@@ -45,7 +45,7 @@ entries:
     Scenarios whose upper k_eq stability boundary is drawn on the maps
     (default: every scenario other than the robustness scenario).
 ``epsilon_levels``
-    ε levels per structure (default 100, at most :data:`~robust_phri.problem.MAX_LEVELS`).
+    ε levels per structure (default 100, at most :data:`~robust_phri.methods.problem.MAX_LEVELS`).
 ``selection.<name>``
     Selection rules: ``title``, ``cost_max``, ``rho_min`` or
     ``rho_min_from = "<rule>.<structure>"`` (the ρ of the design another
@@ -60,17 +60,17 @@ parameters are 2-D slices through the selected (else the most robust) grid
 design, stated in the caption.  A structure without a stable grid design is
 a stated result.
 
-A plant given as frequency-response data (:mod:`robust_phri.frd`): every
+A plant given as frequency-response data (:mod:`robust_phri.model.frd`): every
 section needs only P(jω) and is computed from the data, except the plant
 table (the data's file, range, RHP poles and interpolation instead of G, H
 and their delays) and the virtual experiment, which is marked skipped (no
-time-domain model; :func:`robust_phri.simulate.no_time_domain_model`).
+time-domain model; :func:`robust_phri.methods.simulation.no_time_domain_model`).
 
 Which front the tables use: the selection is applied to the grid front
 (the non-dominated stable grid points: the paper's tables come from its
 grid) *and* to the ε-front; both are shown, the grid front first.  The
 weights w are those at which the paper's weighted-sum scan picks the
-selected grid design (:func:`robust_phri.selection.weight_of_design`).
+selected grid design (:func:`robust_phri.methods.fronts.selection.weight_of_design`).
 """
 
 from __future__ import annotations
@@ -87,14 +87,15 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import pandas as pd
 
-from . import __version__
-from .epsilon import OK_STATUSES
-from .files import write_csv, write_figure, write_text
-from .loop import Plant
-from .pareto import min_cost_at_margin
-from .problem import MAX_LEVELS, MAX_LIST, Problem, ProblemError, memory_budget, memory_message, read_published
-from .study import EMPTY_FRONT, output_path
-from .selection import (
+from ... import __version__
+from ...methods.epsilon import OK_STATUSES
+from ..files import write_csv, write_figure, write_text
+from ...model.loop import Plant
+from ...methods.fronts.pareto import min_cost_at_margin
+from ...methods.problem import MAX_LEVELS, MAX_LIST, Problem, ProblemError, memory_budget, memory_message, read_published
+from ...methods.studies.baseline import EMPTY_FRONT
+from ..study import output_path
+from ...methods.fronts.selection import (
     add_cutoff,
     best_intervals,
     dominance_intervals,
@@ -305,7 +306,7 @@ def _check_order_memory(problem: Problem, base: str, n_alphas: int, n_levels: in
                         alpha_field: str, level_field: str) -> None:
     """The grid check of the optimal-order section, refused up front over the memory budget.
 
-    :func:`robust_phri.order.grid_order` evaluates every α's (m_F, b_F) grid
+    :func:`robust_phri.methods.studies.order.grid_order` evaluates every α's (m_F, b_F) grid
     (at most 80 × 81, as :func:`_write_optimal_order` asks) at once, then
     masks it per level: arrays of designs × cost frequencies and of
     α × level × design.
@@ -410,7 +411,7 @@ class Comparison:
     ----------
     problem : Problem
     settings : ReportSettings
-    baselines : dict structure → :class:`robust_phri.study.Baseline`
+    baselines : dict structure → :class:`robust_phri.methods.studies.baseline.Baseline`
     epsilon : dict structure → ε-front DataFrame (all levels, incl. failed)
     boundaries : dict (structure, scenario) → stability-boundary DataFrame at the scenario's upper k_eq
     failures : dict "what" → one-line error (a failed part is reported, the rest still shown)
@@ -481,7 +482,7 @@ def compare(
     ----------
     problem : Problem
     baselines : mapping structure → Baseline, optional
-        Already computed baselines (e.g. from :func:`robust_phri.study.run_study`).
+        Already computed baselines (e.g. from :func:`robust_phri.methods.studies.baseline.run_study`).
     n_levels : int, optional
         ε levels per structure (default: the ``[report]`` setting).
     progress_factory : callable, optional
@@ -494,9 +495,9 @@ def compare(
     settings : ReportSettings, optional
         Already validated ``[report]`` settings.
     """
-    from .epsilon import epsilon_front
-    from .scan import stability_boundary
-    from .study import baseline
+    from ...methods.epsilon import epsilon_front
+    from ...methods.scan import stability_boundary
+    from ...methods.studies.baseline import baseline
 
     settings = settings or validate_report_settings(problem)
     comp = Comparison(problem, settings, dict(baselines or {}))
@@ -561,7 +562,7 @@ def _refine_epsilon_for_rules(comp: Comparison, n_extra: int = 8) -> None:
     levels between the selected level and the next higher one (where a
     cut-off or cost bound stops the selection).
     """
-    from .epsilon import epsilon_front
+    from ...methods.epsilon import epsilon_front
 
     for _ in range(2):  # second pass: ρ_min taken from another rule's refined selection
         for rule in comp.settings.rules:
@@ -706,7 +707,7 @@ def scenario_verdicts(problem: Problem, sid: str, theta: np.ndarray) -> dict[str
 
 def cutoff_with_reason(problem: Problem, sid: str, theta: np.ndarray, k_e: float) -> tuple[float, str]:
     """ω_c [Hz] of T_disp at ``k_e`` [N/m] of one design, NaN with the reason where that loop is unstable (I2)."""
-    from .metrics import DesignEvaluator
+    from ...methods.metrics import DesignEvaluator
 
     ev = problem.evaluator(sid)
     corner = np.array([[0.0, 0.0, float(k_e)]])
@@ -730,7 +731,7 @@ def comparison_tables(comp: Comparison, kind: str) -> dict[str, pd.DataFrame]:
     Returns
     -------
     dict
-        ``best`` (:func:`~robust_phri.selection.best_intervals`),
+        ``best`` (:func:`~robust_phri.methods.fronts.selection.best_intervals`),
         ``dominance`` (each structure against the first one, ρ intervals),
         ``gaps`` (largest envelope gap of each pair), ``hypervolume`` (with
         the reference point in the columns ``c_ref``, ``rho_ref``).
@@ -773,7 +774,7 @@ def reproduction_table(comp: Comparison, published: dict, selections: Mapping[st
     ``selections`` (rule → grid-front :func:`selection_table`) adds the
     selected designs' parameters.
     """
-    from .scan import evaluate
+    from ...methods.scan import evaluate
 
     problem = comp.problem
     rows = []
@@ -812,7 +813,7 @@ def reproduction_table(comp: Comparison, published: dict, selections: Mapping[st
         key = next((k for k in comp.boundaries if k[0] == b["structure"]
                     and problem.scenarios[k[1]].k_eq[1] == float(b["k_eq"])), None)
         if key is None:
-            from .scan import stability_boundary
+            from ...methods.scan import stability_boundary
             bnd = stability_boundary(problem, b["structure"], float(b["k_eq"]))
         else:
             bnd = comp.boundaries[key]
@@ -1213,7 +1214,7 @@ def _bode(comp, selections):
 
 def _nyquist(comp, selections):
     from . import figures as F
-    from .loop import equivalent_impedance
+    from ...model.loop import equivalent_impedance
 
     problem = comp.problem
     designs = _designs_or_note(comp, selections, "nyquist", "Nyquist plots")
@@ -1428,7 +1429,7 @@ def build_report(
         failed parts and sections) and ``empty`` (structures without a
         stable grid design).
     """
-    from .study import run_study, write_baseline
+    from ..study import run_study, write_baseline
 
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -1756,7 +1757,7 @@ def order_levels(comp: Comparison) -> np.ndarray:
 
 def _write_optimal_order(ctx: "_ReportContext") -> None:
     """Section "Optimal fractional order" (``[report.optimal_order]``): α*(ρ) from the free-α ε-front, the α sweep and the grid check."""
-    from .order import order_study
+    from ...methods.studies.order import order_study
 
     problem, doc, o = ctx.problem, ctx.doc, ctx.settings.optimal_order
     base = o.base
@@ -1858,7 +1859,7 @@ def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, p
     """
     import copy
 
-    from .problem import parse_problem
+    from ...methods.problem import parse_problem
 
     if problem.robustness.worst_case != "corners" or not problem.raw:
         return pd.DataFrame()
@@ -1891,7 +1892,7 @@ def box_comparison(problem: Problem, fronts_by_kind: Mapping[str, Mapping[str, p
 
 def _experiment_designs(problem: Problem, selections: Mapping[str, pd.DataFrame] | None):
     """The designs of ``[simulation].designs``, else those the last selection rule picks on the grid fronts."""
-    from .simulate import SimulationDesign, admittance_form
+    from ...methods.simulation import SimulationDesign, admittance_form
 
     sim = problem.simulation
     if sim is not None and sim.designs:
@@ -1928,15 +1929,15 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
     -------
     table : DataFrame
         One row per design: ``design``, ``structure``, ``alpha``, the parameters, ``vector_margin``,
-        ``transparency_cost``, ``diverged`` and the metrics of :data:`robust_phri.simulate.METRIC_KEYS`
+        ``transparency_cost``, ``diverged`` and the metrics of :data:`robust_phri.methods.simulation.METRIC_KEYS`
         (SI units: N, J, m).
     figures : dict
         ``"experiment_time_series"`` → (Figure of F_int(t) and E_int(t), caption, {csv name → data}).
     """
     import matplotlib.pyplot as plt
 
-    from .scan import evaluate
-    from .simulate import METRIC_KEYS, admittance_form, simulate
+    from ...methods.scan import evaluate
+    from ...methods.simulation import METRIC_KEYS, admittance_form, simulate
 
     designs = _experiment_designs(problem, selections)
     rows, series = [], {}
@@ -2014,7 +2015,7 @@ def virtual_experiment_verdicts(table: pd.DataFrame, paper: bool = True) -> list
 def _write_virtual_experiment(ctx: "_ReportContext", selections: Mapping[str, pd.DataFrame]) -> None:
     """The report section of the virtual experiment (nothing when the problem has no [simulation] table)."""
 
-    from .simulate import METRIC_UNITS, no_time_domain_model
+    from ...methods.simulation import METRIC_UNITS, no_time_domain_model
 
     problem, doc = ctx.problem, ctx.doc
     paper = bool(ctx.settings.paper)

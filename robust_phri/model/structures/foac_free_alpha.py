@@ -18,7 +18,7 @@ class FOACFreeAlpha(Structure):
     metrics use the numpy path and the ε-constraint solver its generic
     (non-convex) formulation; :meth:`_jacobian` is analytic.  For fixed α,
     Z_c is FOAC(α)'s affine form in (m_F, b_F): :meth:`affine_sections` and
-    :meth:`section_structure` let :class:`~robust_phri.metrics.DesignEvaluator`
+    :meth:`section_structure` let :class:`~robust_phri.methods.metrics.DesignEvaluator`
     evaluate the designs of each distinct α with the compiled affine kernel.
 
     Parameters (columns of θ)
@@ -33,7 +33,7 @@ class FOACFreeAlpha(Structure):
         the right-half-plane zeros of m_F s^α + b_F are counted exactly
         (:meth:`rhp_impedance_zeros`: one iff m_F b_F < 0, none on the
         imaginary axis unless b_F = 0), as the argument-principle test of
-        :mod:`robust_phri.stability` needs.  :meth:`impedance` rejects
+        :mod:`robust_phri.model.stability` needs.  :meth:`impedance` rejects
         α outside that interval instead of returning a silently wrong
         stability verdict.
 
@@ -56,6 +56,9 @@ class FOACFreeAlpha(Structure):
         Parameter("b_F", "N s/m", 0.001, 500.0, 5.0),
         Parameter("alpha", "-", 0.05, 1.0, 0.05),
     )
+
+    def time_domain_form(self, params):
+        return float(params["alpha"]), float(params["m_F"]), float(params["b_F"]), 0.0
 
     def label(self) -> str:
         return "FOAC free α"
@@ -114,7 +117,7 @@ class FOACFreeAlpha(Structure):
         return theta[:, :2].copy(), np.stack([theta[:, 2], np.zeros(theta.shape[0])], axis=1)
 
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
-        """RHP zeros of m_F s^α + b_F, α per row (:func:`~robust_phri.structures.foac.power_law_rhp_zeros`)."""
+        """RHP zeros of m_F s^α + b_F, α per row (:func:`~robust_phri.model.structures.foac.power_law_rhp_zeros`)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         self._check_alpha(theta[:, 2])
         return power_law_rhp_zeros(theta[:, 0], theta[:, 1], theta[:, 2], radii)

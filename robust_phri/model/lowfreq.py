@@ -1,6 +1,6 @@
 """How small the indentation of the Nyquist contour around s = 0 must be.
 
-The contour of :mod:`robust_phri.stability` is indented around s = 0 by a
+The contour of :mod:`robust_phri.model.stability` is indented around s = 0 by a
 quarter circle of radius ε (the first frequency of the robustness grid).
 Closed-loop roots and zeros of Z_c inside that half-disc are not enclosed.
 This module bounds, per design and corner, a radius r below which the
@@ -62,8 +62,8 @@ class LowFrequencyPlant:
 def low_frequency_plant(plant, eps: float) -> LowFrequencyPlant | None:
     """The low-frequency model of ``plant`` for an indentation of radius ``eps``, or None.
 
-    A transfer-function :class:`~robust_phri.loop.Plant` is exact at every s;
-    measured data (:class:`~robust_phri.frd.MeasuredPlant`) use, below the
+    A transfer-function :class:`~robust_phri.model.loop.Plant` is exact at every s;
+    measured data (:class:`~robust_phri.model.frd.MeasuredPlant`) use, below the
     grid, the linear model P(s) = Re P(jε) + s Im P(jε)/ε that the
     indentation already uses.  None (the contour stays as it is) where P(0)
     is 0 or infinite, a pole lies within 2ε of s = 0, or the plant is of

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from .loop import equivalent_impedance  # noqa: E402
+from ...model.loop import equivalent_impedance  # noqa: E402
 
 __all__ = ["pareto_figure", "map_figure", "cutoff_figure", "bode_figure", "nyquist_figure", "COLORS"]
 
@@ -107,10 +107,10 @@ def map_figure(
     ----------
     tables : mapping structure → scan rows over two parameters (the first two of
         ``param_names``; any others constant: a slice, see
-        :func:`robust_phri.report.map_tables`)
+        :func:`robust_phri.applications.report.map_tables`)
     value : {"transparency_cost", "vector_margin"}
         ρ is NaN (white) where the design is unstable in the stability scenario.
-    boundaries : mapping structure → {legend label → :func:`robust_phri.scan.stability_boundary` table}
+    boundaries : mapping structure → {legend label → :func:`robust_phri.methods.scan.stability_boundary` table}
         Drawn as dots (black, then grey, ...).
     """
     fig, axes = _panel_grid(len(tables))

@@ -1,12 +1,12 @@
 """Running a grid scan as independent chunks: serially, in local processes, or on Dask.
 
 A scan's parameter grid is cut into fixed, ordered chunks.  Each chunk is a
-task that needs only the :class:`~robust_phri.problem.Problem` *value* (sent
+task that needs only the :class:`~robust_phri.methods.problem.Problem` *value* (sent
 pickled: every data file was read once, by the client, so a worker never
 resolves a path against its own working directory), the structure id and
 the chunk's row range.  Results are gathered in chunk order, so every way of
 running gives the same table, bit for bit (see
-:func:`robust_phri.metrics.transparency_cost` on the fixed summation order).
+:func:`robust_phri.methods.metrics.transparency_cost` on the fixed summation order).
 
 With a ``chunk_dir``:
 
@@ -47,7 +47,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from .files import atomic_write, write_json
+from ...applications.files import atomic_write, write_json
 
 try:  # POSIX; elsewhere the lock falls back to an exclusive-create pid file
     import fcntl
@@ -55,7 +55,7 @@ except ImportError:  # pragma: no cover - not on Linux/macOS
     fcntl = None
 
 __all__ = [
-    "chunk_ranges", "run_chunks", "evaluate_chunk", "problem_fingerprint", "clear_chunks",
+    "chunk_ranges", "run_chunks", "problem_fingerprint", "clear_chunks",
     "OutputLock", "OutputLocked", "ResumeError", "ScanInterrupted", "SchedulerError", "ChunkNotice",
     "check_scheduler_address", "available_cores", "LOCK_NAME", "SCHEDULER_TIMEOUT_S",
 ]
@@ -77,7 +77,6 @@ _NOT_IN_CHUNKS = frozenset({"name", "title", "source", "path", "raw", "scenario_
 #: Attributes of data-holding objects that only say where the data came from.
 _LABELS = frozenset({"source", "path"})
 
-_CACHE: dict = {}
 #: Folders this process holds an OutputLock on (a folder inside one needs no lock of its own).
 _HELD: set = set()
 
@@ -237,29 +236,6 @@ def problem_fingerprint(problem, structure: str, chunk_size: int, n_rows: int = 
 
 
 # ------------------------------------------------------------ tasks
-def evaluate_chunk(problem, structure: str, start: int, stop: int, key: str = "") -> dict[str, np.ndarray]:
-    """Metrics of grid rows [start, stop) (a picklable task; the evaluator is cached per process).
-
-    Parameters
-    ----------
-    problem : Problem
-        The problem value (pickled to the worker as it is; nothing is re-read).
-    key : str
-        Cache key of the (problem, structure) pair, e.g. its fingerprint.
-    """
-    from .scan import parameter_grid, scan_columns
-
-    cache_key = (key or id(problem), structure)
-    if cache_key not in _CACHE:
-        _CACHE.clear()
-        _CACHE[cache_key] = (parameter_grid(problem.structure(structure)), problem.evaluator(structure))
-    theta, ev = _CACHE[cache_key]
-    # a grid point where Z_c vanishes (m_F = b_F = 0) evaluates to NaN C / unstable: a value, not a warning
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        r = ev.evaluate(theta[start:stop])
-    return {k: r[k] for k in scan_columns(r)}
-
-
 def _init_worker() -> None:
     # Ctrl-C is the parent's to handle (it stops the pool): no traceback from every worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -493,6 +469,7 @@ def _prepare_chunk_dir(cdir: Path, meta: dict, resume: bool, ranges, notice) -> 
 
 # ------------------------------------------------------------ running
 def run_chunks(
+    task: Callable[..., dict[str, np.ndarray]],
     problem,
     structure: str,
     ranges: Sequence[tuple[int, int]],
@@ -509,6 +486,10 @@ def run_chunks(
 
     Parameters
     ----------
+    task : callable
+        ``task(problem, structure, start, stop, key)`` -> dict of arrays: the
+        work of one chunk, a picklable module-level function (e.g.
+        :func:`robust_phri.methods.scan.grid.evaluate_chunk`).
     problem : Problem
         Shipped as a value to the workers.
     structure : str
@@ -555,14 +536,14 @@ def run_chunks(
             results = _prepare_chunk_dir(cdir, meta, resume, ranges, notice)
         else:
             results = [None] * len(ranges)
-        _run(problem, structure, ranges, results, fp, workers, scheduler, cdir, progress)
+        _run(task, problem, structure, ranges, results, fp, workers, scheduler, cdir, progress)
     finally:
         if lock is not None:
             lock.release()
     return results  # type: ignore[return-value]
 
 
-def _run(problem, structure, ranges, results, fp, workers, scheduler, cdir, progress) -> None:
+def _run(task, problem, structure, ranges, results, fp, workers, scheduler, cdir, progress) -> None:
     total = ranges[-1][1] if ranges else 0
     done = sum(b - a for (a, b), r in zip(ranges, results) if r is not None)
     if progress:
@@ -581,12 +562,12 @@ def _run(problem, structure, ranges, results, fp, workers, scheduler, cdir, prog
 
     try:
         if scheduler:
-            _run_dask(problem, structure, ranges, todo, scheduler, fp, finish)
+            _run_dask(task, problem, structure, ranges, todo, scheduler, fp, finish)
         elif workers > 1 and len(todo) > 1:
-            _run_processes(problem, structure, ranges, todo, workers, fp, finish)
+            _run_processes(task, problem, structure, ranges, todo, workers, fp, finish)
         else:
             for k in todo:
-                finish(k, evaluate_chunk(problem, structure, *ranges[k], fp))
+                finish(k, task(problem, structure, *ranges[k], fp))
     except BaseException as exc:
         # a Ctrl-C inside a numba kernel surfaces as a SystemError caused by the KeyboardInterrupt
         if not caused_by_interrupt(exc):
@@ -605,12 +586,12 @@ def caused_by_interrupt(exc: BaseException | None) -> bool:
     return False
 
 
-def _run_processes(problem, structure, ranges, todo, workers, fp, finish) -> None:
+def _run_processes(task, problem, structure, ranges, todo, workers, fp, finish) -> None:
     # spawn, not fork: forking a process whose numba kernels started OpenMP threads aborts
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), initializer=_init_worker, mp_context=ctx)
     try:
-        futures = {k: pool.submit(evaluate_chunk, problem, structure, *ranges[k], fp) for k in todo}
+        futures = {k: pool.submit(task, problem, structure, *ranges[k], fp) for k in todo}
         for k in todo:  # in order: results are written and reported chunk by chunk
             finish(k, futures[k].result())
     except BaseException:
@@ -625,7 +606,7 @@ def _run_processes(problem, structure, ranges, todo, workers, fp, finish) -> Non
     pool.shutdown(wait=True)
 
 
-def _run_dask(problem, structure, ranges, todo, scheduler: str, fp, finish) -> None:
+def _run_dask(task, problem, structure, ranges, todo, scheduler: str, fp, finish) -> None:
     try:
         from dask.distributed import Client, as_completed
     except ImportError:  # pragma: no cover - depends on the optional extra
@@ -640,7 +621,7 @@ def _run_dask(problem, structure, ranges, todo, scheduler: str, fp, finish) -> N
         todo = list(todo)
         # the problem value once per worker, not once per task
         pf = client.scatter(problem, broadcast=True, hash=False)
-        futs = [client.submit(evaluate_chunk, pf, structure, *ranges[k], fp, pure=False) for k in todo]
+        futs = [client.submit(task, pf, structure, *ranges[k], fp, pure=False) for k in todo]
         index = {f.key: k for f, k in zip(futs, todo)}
         for fut in as_completed(futs):
             finish(index[fut.key], fut.result())

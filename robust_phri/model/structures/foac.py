@@ -98,6 +98,9 @@ class FOAC(Structure):
     def label(self) -> str:
         return f"FOAC α={self.alpha:g}" if self.alpha != 1.0 else "FOAC α=1"
 
+    def time_domain_form(self, params):
+        return float(self.alpha), float(params["m_F"]), float(params["b_F"]), 0.0
+
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([fractional_power(s, self.alpha), np.ones_like(s)])
 

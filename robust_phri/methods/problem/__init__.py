@@ -5,7 +5,7 @@
 (e.g. ``structures.foac-0.7.m_F.upper``) and the offending value.
 
 A problem file is data.  Untrusted (the default), it can name only
-structures registered as ``robust_phri.structures`` entry points (no
+structures registered as ``robust_phri.model.structures`` entry points (no
 ``module:Class``, which would import code) and read data files (``plant.frd``,
 ``report.published``) only inside its own folder.  ``trusted=True`` (CLI
 ``--trusted``) lifts both.  Ids that become file names (``problem.name``,
@@ -27,11 +27,12 @@ from typing import Any, Mapping, NoReturn
 
 import numpy as np
 
-from .impedance import ImpedanceBounds
-from .loop import PLANT_RESPONSE_LIMITS, DelayedTransferFunction, Plant
-from .metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
-from .stability import contour_path
-from .structures import Parameter, Structure, StructureLoadError, get_structure_class
+from ...model.impedance import ImpedanceBounds
+from ...model.loop import PLANT_RESPONSE_LIMITS, DelayedTransferFunction, Plant
+from ..metrics import DesignEvaluator, FrequencyGrid, TransparencySettings
+from ...model.stability import contour_path
+from ...model.structures import Parameter, Structure, StructureLoadError, get_structure_class
+from .simulation import SimulationDesign, SimulationSettings
 
 __all__ = ["Problem", "StructureSpec", "RobustnessSettings", "ProblemError", "load_problem", "parse_problem",
            "read_published"]
@@ -80,6 +81,28 @@ class StructureSpec:
     def label(self) -> str:
         return self.structure.label()
 
+    def theta(self, params: Mapping[str, float]) -> np.ndarray:
+        """Parameter vector θ (columns as :attr:`param_names`) of a design given by name.
+
+        Raises
+        ------
+        ProblemError
+            A name that is not a parameter, a missing parameter or a value that is not finite.
+        """
+        names = self.param_names
+        unknown = set(params) - set(names)
+        if unknown:
+            k = sorted(unknown)[0]
+            raise ProblemError(f"parameter {k!r} is not a parameter of structure {self.id!r} ({', '.join(names)})")
+        missing = [n for n in names if n not in params]
+        if missing:
+            raise ProblemError(f"structure {self.id!r} needs parameter {missing[0]!r} ({', '.join(names)})")
+        theta = np.array([float(params[n]) for n in names])
+        for n, v in zip(names, theta):
+            if not np.isfinite(v):
+                raise ProblemError(f"parameter {n} must be finite (got {v!r})")
+        return theta
+
 
 @dataclass(frozen=True)
 class RobustnessSettings:
@@ -125,7 +148,7 @@ class Problem:
     structures: Mapping[str, StructureSpec]
     path: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
-    #: [simulation] table (robust_phri.simulate.SimulationSettings), None when absent
+    #: [simulation] table (robust_phri.methods.problem.simulation.SimulationSettings), None when absent
     simulation: Any = field(default=None, repr=False, compare=False)
     #: every setting that changes a number: (field_path, value, defaulted) rows, in file order
     settings: tuple = field(default=(), repr=False, compare=False)
@@ -419,7 +442,7 @@ def load_problem(path: str | Path, *, trusted: bool = False) -> Problem:
         raise ProblemError("problem file: empty path (got '')")
     path = Path(path)
     try:
-        from .frd import read_regular_file
+        from ...model.frd import read_regular_file
 
         text = read_regular_file(path, MAX_PROBLEM_BYTES).decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -571,7 +594,7 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
     w_step = cx.opt(ws_t, "w_step", 0.001, "weighted_sum.w_step",
                     lambda v, p: cx.number(v, p, lo=MIN_W_STEP, hi=1.0))
 
-    # [report]: settings of the comparison report; checked in depth by robust_phri.report
+    # [report]: settings of the comparison report; checked in depth by robust_phri.applications.report
     cx.table(data.get("report", {}), "report", set(), {"published", "paper", "cutoff_stiffness", "boundary_scenarios", "epsilon_levels", "selection", "optimal_order"})
     _report_files_and_names(cx, data.get("report", {}))
 
@@ -616,12 +639,14 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
     )
 
 
+#: Designs per chunk of a grid scan (robust_phri.methods.scan.scan's default; the memory estimates use it).
+SCAN_CHUNK_SIZE = 50_000
 #: Default memory budget: this fraction of the machine's physical memory.
 MEMORY_FRACTION = 0.5
 #: Rows of a grid-front estimate per grid-axis point (the weighted-sum array is weights x front rows;
 #: the front of a 2-D grid is a curve through it, of the order of the axes' sizes).
 FRONT_ROWS_PER_AXIS_POINT = 10
-#: Points per parameter of the epsilon-front's start grid (robust_phri.epsilon.most_robust_design's
+#: Points per parameter of the epsilon-front's start grid (robust_phri.methods.epsilon.most_robust_design's
 #: default n; not imported here, which would load the solvers: a test keeps the two equal).
 EPSILON_START_POINTS = 15
 #: Bytes per (row, frequency) sample of the metric arrays: complex Z_c or L plus temporaries (abs, log).
@@ -646,10 +671,7 @@ def memory_estimates(grid: FrequencyGrid, transparency: TransparencySettings, ro
     signatures); the estimates count a complex sample and its temporaries as
     :data:`_SAMPLE_BYTES` bytes.
     """
-    from .metrics import DesignEvaluator
-    from .scan import scan
-
-    chunk = int(inspect.signature(scan).parameters["chunk_size"].default)
+    chunk = SCAN_CHUNK_SIZE
     n_start = EPSILON_START_POINTS
     dense = max(inspect.signature(DesignEvaluator).parameters["dense_factors"].default)
     n_freq = grid.omega().size
@@ -877,7 +899,7 @@ def read_published(path: Path, source: str, structures: Mapping[str, StructureSp
 
     A regular file of at most :data:`MAX_PUBLISHED_BYTES` (refused
     without reading it otherwise), TOML, with the tables and types that
-    :func:`robust_phri.report.reproduction_table` reads.
+    :func:`robust_phri.applications.report.reproduction_table` reads.
 
     Raises
     ------
@@ -885,7 +907,7 @@ def read_published(path: Path, source: str, structures: Mapping[str, StructureSp
         One line naming the problem, the file, the key path and the value's
         type (never the file's content).
     """
-    from .frd import read_regular_file
+    from ...model.frd import read_regular_file
 
     path = Path(path)
     prefix = f"{source}: report.published: {path.name}"
@@ -954,8 +976,8 @@ def _transfer_function(cx: _Ctx, t: Any, path: str) -> DelayedTransferFunction:
 
 
 def _measured_plant(cx: _Ctx, t: Mapping, source: str):
-    """[plant] frd = "file.csv", rhp_poles = n: a measured plant (robust_phri.frd), path relative to the problem file."""
-    from .frd import read_frd_csv
+    """[plant] frd = "file.csv", rhp_poles = n: a measured plant (robust_phri.model.frd), path relative to the problem file."""
+    from ...model.frd import read_frd_csv
 
     t = cx.table(t, "plant", {"frd", "rhp_poles"})
     name = cx.string(t["frd"], "plant.frd")
@@ -1033,7 +1055,7 @@ def _structure(cx: _Ctx, sid: str, t: Any, probe_s: np.ndarray) -> StructureSpec
     stype = cx.string(t.get("type", sid), f"{path}.type")
     if ":" in stype and not cx.trusted:
         cx.fail(f"{path}.type", "a 'module:Class' structure imports code, refused for an untrusted problem; name a "
-                f"structure registered as a robust_phri.structures entry point, or {TRUSTED_HINT}", stype)
+                f"structure registered as a robust_phri.model.structures entry point, or {TRUSTED_HINT}", stype)
     try:
         cls = get_structure_class(stype, trusted=cx.trusted)
     except StructureLoadError as exc:
@@ -1157,8 +1179,7 @@ MAX_SIM_STEPS = 5_000_000
 
 def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], structures: Mapping[str, StructureSpec],
                 plant: Plant, probe_s: np.ndarray | None = None):
-    """[simulation]: the virtual experiment of :mod:`robust_phri.simulate` (paper Sec. IV)."""
-    from .simulate import SimulationDesign, SimulationSettings, admittance_form
+    """[simulation]: the virtual experiment of :mod:`robust_phri.methods.simulation` (paper Sec. IV)."""
 
     d = SimulationSettings()
     keys = {"k1", "k2", "engage_mm", "target_mm", "speed_mm_s", "hold_s", "dt", "m_h", "b_h", "k_h",
@@ -1223,7 +1244,7 @@ def _simulation(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds], stru
             if not np.all(np.isfinite(z) & (z != 0)):
                 cx.fail(p, "Z_c of this design is zero or not finite (Y = 1/Z_c undefined)", params)
         try:
-            admittance_form(spec, params)
+            spec.structure.time_domain_form(params)
         except (ValueError, KeyError) as exc:
             cx.fail(f"{p}.structure", str(exc), sid)
         designs.append(SimulationDesign(sid, params, label))

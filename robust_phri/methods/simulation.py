@@ -47,18 +47,18 @@ discretise: :func:`simulate` refuses it (:func:`no_time_domain_model`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Mapping
+from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 import pandas as pd
 from numba import njit
 from scipy import signal
 
-from .loop import DelayedTransferFunction, Plant
+from ..model.loop import DelayedTransferFunction, Plant
+from .problem import Problem, ProblemError
+from .problem.simulation import SimulationDesign, SimulationSettings
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .problem import Problem
 
 __all__ = [
     "SimulationSettings",
@@ -86,85 +86,6 @@ METRIC_UNITS = {
     "A_P": "m",               # same, position x
 }
 METRIC_KEYS = tuple(METRIC_UNITS)
-
-
-@dataclass(frozen=True)
-class SimulationDesign:
-    """A design to simulate (and compare in the report): structure id and parameters."""
-
-    structure: str
-    params: Mapping[str, float]
-    label: str = ""
-
-
-@dataclass(frozen=True)
-class SimulationSettings:
-    """The task, the human model and the numerics of the virtual experiment.
-
-    Attributes
-    ----------
-    k1, k2 : float
-        Stiffness of spring 1 (engaged from x = 0) and spring 2 [N/m].
-    engage_mm : float
-        Compression at which spring 2 engages [mm].
-    target_mm : float
-        Depth of the ramp [mm].
-    speed_mm_s : float
-        Cursor speed during the ramp [mm/s].
-    hold_s : float
-        Duration of the hold phase [s].
-    dt : float
-        Time step [s]; the plant delays must be integer multiples of it.
-    m_h, b_h, k_h : float
-        Human arm mass [kg], damping [N s/m] and stiffness [N/m], inside the
-        bounds of the scenario ``human_scenario``.
-    feedforward : bool
-        The subject adds the spring force at the cursor position (see module doc).
-    gl_memory_s : float
-        Memory of the Grünwald–Letnikov sum [s] (≥ trial duration: full memory).
-    diverge_m : float
-        |x| beyond which the run is stopped as diverged [m].
-    human_scenario : str
-        Scenario whose impedance box bounds (m_h, b_h, k_h).
-    designs : tuple of SimulationDesign
-        Designs the report compares (may be empty).
-    """
-
-    k1: float = 610.0
-    k2: float = 400.0
-    engage_mm: float = 45.0
-    target_mm: float = 55.0
-    speed_mm_s: float = 20.0
-    hold_s: float = 5.0
-    dt: float = 0.0004
-    m_h: float = 2.0
-    b_h: float = 20.0
-    k_h: float = 300.0
-    feedforward: bool = True
-    gl_memory_s: float = 10.0
-    diverge_m: float = 1.0
-    human_scenario: str = "S1"
-    designs: tuple[SimulationDesign, ...] = field(default_factory=tuple)
-
-    @property
-    def ramp_s(self) -> float:
-        """Duration of the ramp phase, target / speed [s]."""
-        return self.target_mm / self.speed_mm_s
-
-    @property
-    def duration_s(self) -> float:
-        """Duration of the trial, ramp + hold [s]."""
-        return self.ramp_s + self.hold_s
-
-    def n_steps(self) -> int:
-        """Number of time samples (t = 0 … duration)."""
-        return int(round(self.duration_s / self.dt)) + 1
-
-    def spring_force(self, x) -> np.ndarray:
-        """F_e(x) = k1 x + k2 max(x − x_engage, 0) for x ≥ 0, 0 for x < 0 (springs only push) [N]."""
-        x = np.asarray(x, dtype=float)
-        xe = self.engage_mm * 1e-3
-        return self.k1 * np.maximum(x, 0.0) + self.k2 * np.maximum(x - xe, 0.0)
 
 
 @dataclass
@@ -235,34 +156,19 @@ def gl_frequency_response(alpha: float, dt: float, memory: int, omega) -> np.nda
 
 # ------------------------------------------------------------ the design
 def admittance_form(spec, params: Mapping[str, float]) -> tuple[float, float, float, float]:
-    """(α, m_F, b_F, k_F) of Z_c = m_F s^α + b_F + k_F/s for a structure with a time-domain model.
+    """(α, m_F, b_F, k_F) of Z_c = m_F s^α + b_F + k_F/s of a structure with a time-domain model.
 
-    Supported: ``ioac`` (α = 1), ``foac`` (fixed α), ``foac-free-alpha`` (α a
-    parameter) and ``msd`` (α = 1, virtual spring k_F).
+    The structure's :meth:`~robust_phri.model.structures.base.Structure.time_domain_form`.
 
     Raises
     ------
     ValueError
-        For another structure or a missing parameter.
+        For a structure without a time-domain model, or a missing parameter.
     """
-    from .structures import FOAC, IOAC
-    from .structures.foac_free_alpha import FOACFreeAlpha
-    from .structures.msd import MassSpringDamper
-
-    st = spec.structure
-    p = dict(params)
-    if isinstance(st, FOAC):
-        alpha = st.alpha
-    elif isinstance(st, IOAC):
-        alpha = 1.0
-    elif isinstance(st, FOACFreeAlpha):
-        alpha = float(p["alpha"])
-    elif isinstance(st, MassSpringDamper):
-        alpha = 1.0
-    else:
-        raise ValueError(f"structure {spec.id!r} ({type(st).__name__}) has no time-domain model "
-                         "(supported: Z_c = m_F s^alpha + b_F (+ k_F/s))")
-    return float(alpha), float(p["m_F"]), float(p["b_F"]), float(p.get("k_F", 0.0))
+    try:
+        return spec.structure.time_domain_form(dict(params))
+    except KeyError as exc:
+        raise ValueError(f"structure {spec.id!r} needs parameter {exc.args[0]!r}") from None
 
 
 def reference_profile(settings: SimulationSettings, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -275,12 +181,12 @@ def reference_profile(settings: SimulationSettings, t: np.ndarray) -> tuple[np.n
     return x_ref, v_c
 
 
-def no_time_domain_model(problem: "Problem") -> str | None:
+def no_time_domain_model(problem: Problem) -> str | None:
     """Why the problem's plant cannot be simulated, or None when it can.
 
     The simulation needs G and H as transfer functions (with their dead
     times).  A plant given as frequency-response data (``[plant] frd``, or
-    :class:`robust_phri.frd.MeasuredPlant` from Python) has none: fitting a
+    :class:`robust_phri.model.frd.MeasuredPlant` from Python) has none: fitting a
     model to it would be a modelling choice this package does not make.
 
     Returns
@@ -306,7 +212,7 @@ def _state_space(tf: DelayedTransferFunction):
     return A, B.ravel(), C.ravel(), float(np.squeeze(D)) if np.size(D) else 0.0
 
 
-def _discretise(problem: "Problem", dt: float):
+def _discretise(problem: Problem, dt: float):
     """ZOH discretisations of [G; ∫] and H, and the rows that give v and a from G's state."""
     A, B, C, D = _state_space(problem.plant.G)
     n = A.shape[0]
@@ -443,7 +349,7 @@ def _metrics(t, x, v, fint, fh, e_int, settings: SimulationSettings, valid: bool
     }
 
 
-def simulate(problem: "Problem", structure_id: str, params: Mapping[str, float],
+def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
              settings: SimulationSettings | None = None) -> SimulationResult:
     """Simulate the two-stage spring task for one design.
 
@@ -470,8 +376,6 @@ def simulate(problem: "Problem", structure_id: str, params: Mapping[str, float],
         problem has no ``[simulation]`` table (and no ``settings``), or a
         parameter is missing.
     """
-    from .problem import ProblemError
-    from .scan import _theta_from_params
 
     why = no_time_domain_model(problem)
     if why is not None:
@@ -480,7 +384,7 @@ def simulate(problem: "Problem", structure_id: str, params: Mapping[str, float],
     if settings is None:
         raise ProblemError(f"{problem.path or problem.name}: simulation: the problem has no [simulation] table")
     spec = problem.structure(structure_id)
-    theta = _theta_from_params(spec, params)
+    theta = spec.theta(params)
     pdict = dict(zip(spec.param_names, theta.tolist()))
     try:
         alpha, m_F, b_F, k_F = admittance_form(spec, pdict)

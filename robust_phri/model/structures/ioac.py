@@ -27,6 +27,9 @@ class IOAC(Structure):
         Parameter("b_F", "N s/m", 0.001, 500.0, 1.0),
     )
 
+    def time_domain_form(self, params):
+        return 1.0, float(params["m_F"]), float(params["b_F"]), 0.0
+
     def _affine_basis(self, s):
         return np.zeros_like(s), np.vstack([s, np.ones_like(s)])
 

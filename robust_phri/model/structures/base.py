@@ -5,7 +5,7 @@ with a few real design parameters θ.  Everything in robust_phri (evaluation,
 grid scans, ε-constraint fronts, reports) talks to a structure only through
 this interface, so a third-party package can add one without touching the
 core: subclass :class:`Structure`, implement :meth:`Structure._impedance`
-and declare it under the entry-point group ``robust_phri.structures``.
+and declare it under the entry-point group ``robust_phri.model.structures``.
 
 Shape conventions
 -----------------
@@ -127,6 +127,21 @@ class Structure:
         """True when the structure declares the affine form of Z_c."""
         return type(self)._affine_basis is not Structure._affine_basis
 
+    def time_domain_form(self, params: Mapping[str, float]) -> tuple[float, float, float, float]:
+        """(α, m_F, b_F, k_F) of Z_c = m_F s^α + b_F + k_F/s, the form the time-domain simulator runs.
+
+        Structures with a time-domain model override it; the base raises.
+
+        Raises
+        ------
+        ValueError
+            The structure has no time-domain model.
+        KeyError
+            A parameter is missing from ``params``.
+        """
+        raise ValueError(f"structure {self.name!r} ({type(self).__name__}) has no time-domain model "
+                         "(supported: Z_c = m_F s^alpha + b_F (+ k_F/s))")
+
     def label(self) -> str:
         """Short human-readable name with the fixed settings, for plots and tables."""
         if not self.settings:
@@ -220,7 +235,7 @@ class Structure:
         """Z_c as a sum of monomials, Z_c(s) = Σ_t coef[:, t] s^expo[:, t] (principal branch), or None.
 
         The stability test uses it to size the contour's indentation around
-        s = 0 per design (:mod:`robust_phri.lowfreq`); a structure without it
+        s = 0 per design (:mod:`robust_phri.model.lowfreq`); a structure without it
         keeps the grid's indentation.
 
         Parameters
@@ -261,7 +276,7 @@ class Structure:
         principle on Z_c itself along the boundary of the half-annulus
         {r_min < |s| < r_max, Re s > 0} (the imaginary axis indented around
         s = 0, closed by a large semicircle), sampled as
-        :func:`robust_phri.stability.winding_from_samples` samples the
+        :func:`robust_phri.model.stability.winding_from_samples` samples the
         Nyquist contour and trusted on the same test; without ``radii`` the
         count is that of the widest half-annulus, 1e-12 < |s| < 1e13 rad/s,
         kept when widening it from 1e-9 < |s| < 1e10 did not change it (zeros
