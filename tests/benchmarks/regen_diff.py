@@ -117,6 +117,11 @@ def _same_values(a, b) -> bool:
     return a == b
 
 
+def _text(x: np.ndarray) -> np.ndarray:
+    """Values as plain strings, every missing value as one token (pandas 3 keeps NaN in string columns)."""
+    return np.array(["<NA>" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v) for v in x], dtype=object)
+
+
 def diff_frames(a: pd.DataFrame, b: pd.DataFrame) -> str | None:
     cols_a = [c for c in a.columns if c not in TIMING]
     cols_b = [c for c in b.columns if c not in TIMING]
@@ -132,7 +137,7 @@ def diff_frames(a: pd.DataFrame, b: pd.DataFrame) -> str | None:
             try:
                 xf, yf = x.astype(float), y.astype(float)
             except (TypeError, ValueError):
-                bad = ~(pd.Series(x).astype(str).values == pd.Series(y).astype(str).values)
+                bad = _text(x) != _text(y)
                 if bad.any():
                     return f"column {c}: {bad.sum()} differ"
                 continue
@@ -141,7 +146,7 @@ def diff_frames(a: pd.DataFrame, b: pd.DataFrame) -> str | None:
                 i = int(np.flatnonzero(~close)[0])
                 return f"column {c}: {int((~close).sum())} differ, first row {i}: {xf[i]!r} vs {yf[i]!r}"
         else:
-            xs, ys = pd.Series(x).astype(str).values, pd.Series(y).astype(str).values
+            xs, ys = _text(x), _text(y)
             bad = xs != ys
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
