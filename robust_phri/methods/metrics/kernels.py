@@ -29,6 +29,9 @@ __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending",
 def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio):  # pragma: no cover - compiled
     """Contour metrics of an affine structure.
 
+    One function, not several: the pass over the samples is fused (Z_c once
+    per sample, shared by every corner), which a split into calls would undo.
+
     Parameters
     ----------
     theta : float64 (n, p)
@@ -243,7 +246,7 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
     The compiled form of :meth:`robust_phri.methods.epsilon.EpsilonSolver.offending_frequencies`
     on an aligned fine grid (fine index = ``q`` · dense index): one pass
     instead of some twenty numpy calls, which dominate for the few hundred
-    samples of one design.
+    samples of one design (so one long fused function).
 
     Parameters
     ----------
@@ -466,7 +469,7 @@ def _sec_at(cr, ci, gr, gi, j):  # pragma: no cover - compiled
 
 @njit(cache=True, fastmath=False)
 def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma: no cover - compiled
-    """Mark the sample intervals proved free of 0 in one plane (see ``metrics._zero_exclusion``)."""
+    """Mark the sample intervals proved free of 0 in one plane (see :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`)."""
     n = cr.shape[0]
     sec = np.empty(n)
     for j in range(1, n - 1):
@@ -488,10 +491,11 @@ def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma:
 def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # pragma: no cover - compiled
     """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
 
-    ``DesignEvaluator._box_stability`` on one path (all boxes): per box the
+    ``BoxWorstCase._box_stability`` on one path (all boxes): per box the
     value sets in the polynomial plane, s Z_c/P + (m s² + b s + k), and in
     the f-plane (the same divided by s Z_c/P); an interval between samples
-    is proved free of 0 in either plane as in ``metrics._zero_exclusion``.
+    is proved free of 0 in either plane as in :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`.
+    One fused pass per design and box, hence its length.
 
     Parameters
     ----------
