@@ -21,7 +21,8 @@ from .. import __version__
 from .progress import ProgressBar
 from ..methods.scan.runners import SCHEDULER_TIMEOUT_S, caused_by_interrupt
 from .files import OutputPathError, check_output_dir
-from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
+from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem
+from ..methods.problem.parse import probe_points
 from ..model.structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
@@ -109,14 +110,12 @@ def _design_params(problem, structure: str, items: list[str]) -> dict[str, float
     spec = problem.structure(structure)
     if set(params) != set(spec.param_names):
         return params
-    from ..methods.problem import _probe_points
-
     theta = np.array([[params[n] for n in spec.param_names]])
     given = ", ".join(f"--param {n}={params[n]:g}" for n in spec.param_names)
     try:
         # Z_c on the contour's probe points: where a structure checks its parameters' valid ranges
         with np.errstate(all="ignore"):
-            z = np.asarray(spec.structure.impedance(_probe_points(problem.robustness.grid), theta), dtype=complex)
+            z = np.asarray(spec.structure.impedance(probe_points(problem.robustness.grid), theta), dtype=complex)
     except ValueError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         names = [n for n in spec.param_names if n in msg] or list(spec.param_names)
@@ -149,14 +148,12 @@ def _parse_levels(text: str) -> list[float]:
 
 
 def _load(args):
-    """The problem file; ``--worst-case`` re-parses it with ``robustness.worst_case`` replaced."""
+    """The problem file; with ``--worst-case``, that ``robustness.worst_case`` instead of the file's."""
     with _quiet_imports():
         problem = load_problem(args.problem, trusted=args.trusted)
         wc = getattr(args, "worst_case", None)
-        if wc and wc != problem.robustness.worst_case:
-            raw = dict(problem.raw)
-            raw["robustness"] = {**raw["robustness"], "worst_case": wc}
-            problem = parse_problem(raw, source=problem.path, trusted=args.trusted, base_dir=Path(args.problem).parent)
+        if wc:
+            problem = problem.with_worst_case(wc)
         for sid in problem.structures:  # a lazily imported structure class prints now, to stderr
             problem.structure(sid)
     return problem
@@ -456,11 +453,9 @@ def _numeric_columns(front, name, columns) -> None:
 
 def _check_designs(front, name, problem, sid: str) -> None:
     """Rows of ``front`` whose parameters give Z_c zero or undefined are not designs (exit 2 naming the row)."""
-    from ..methods.problem import _probe_points
-
     spec = problem.structure(sid)
     theta = front[list(spec.param_names)].to_numpy(dtype=float)
-    s = _probe_points(problem.robustness.grid)
+    s = probe_points(problem.robustness.grid)
     rows = np.flatnonzero(np.all(np.isfinite(theta), axis=1))  # NaN rows are failed levels: left to select
     try:
         with np.errstate(all="ignore"):
