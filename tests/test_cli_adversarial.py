@@ -19,6 +19,7 @@ import pandas as pd
 import pytest
 
 import robust_phri.methods.scan.grid as scan_grid
+import robust_phri.applications.checkpoint as checkpoint
 import robust_phri.methods.scan.runners as executor
 from robust_phri.applications import cli
 from robust_phri.applications.cli import main
@@ -114,7 +115,7 @@ def test_ctrl_c_during_run_one_line_and_written_files_kept(tmp_path, monkeypatch
     assert main(["run", str(pb), "--out", str(out), "--quiet", "--no-report"]) == 130
     assert one_line(capsys.readouterr().err) == "robust-phri: run: interrupted; results written so far are kept"
     assert len(pd.read_parquet(out / "ioac" / "grid.parquet")) > 0
-    assert not (out / executor.LOCK_NAME).exists()
+    assert not (out / checkpoint.LOCK_NAME).exists()
 
 
 @pytest.mark.parametrize("swallowed", [False, True])

@@ -8,7 +8,7 @@ from pandas.testing import assert_frame_equal
 
 import robust_phri as rp
 import robust_phri.methods.scan.grid as scan_grid
-import robust_phri.methods.scan.runners as executor
+from robust_phri.applications.checkpoint import ChunkFiles
 from robust_phri.applications.cli import main
 
 from conftest import coarse_problem, coarse_problem_file
@@ -67,19 +67,19 @@ def test_resume_after_interrupt_loses_no_chunk(problem, serial, tmp_path, monkey
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        rp.scan(problem, "foac-0.7", chunk_size=50, chunk_dir=tmp_path, progress=interrupt)
+        rp.scan(problem, "foac-0.7", chunk_size=50, store=ChunkFiles(tmp_path), progress=interrupt)
     assert len(list(tmp_path.glob("chunk_*.parquet"))) == 3
     n_chunks = -(-len(serial) // 50)
     calls.clear()
-    table = rp.scan(problem, "foac-0.7", chunk_size=50, chunk_dir=tmp_path, resume=True)
+    table = rp.scan(problem, "foac-0.7", chunk_size=50, store=ChunkFiles(tmp_path, resume=True))
     assert len(calls) == n_chunks - 3  # only the missing chunks were computed
     assert_frame_equal(table, serial, check_exact=True)
 
 
 def test_resume_refuses_chunks_of_another_scan(problem, tmp_path):
-    rp.scan(problem, "foac-0.7", chunk_size=50, chunk_dir=tmp_path)
+    rp.scan(problem, "foac-0.7", chunk_size=50, store=ChunkFiles(tmp_path))
     with pytest.raises(ValueError, match="another scan"):
-        rp.scan(problem, "foac-0.7", chunk_size=40, chunk_dir=tmp_path, resume=True)
+        rp.scan(problem, "foac-0.7", chunk_size=40, store=ChunkFiles(tmp_path, resume=True))
 
 
 def test_cli_scan_resume_gives_identical_files(tmp_path):
@@ -88,7 +88,7 @@ def test_cli_scan_resume_gives_identical_files(tmp_path):
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(a), "--quiet"]) == 0
     # a partial chunk folder as an interrupted run leaves it
     problem = rp.load_problem(pb)
-    rp.scan(problem, "ioac", chunk_size=50_000, chunk_dir=b / "chunks")
+    rp.scan(problem, "ioac", chunk_size=50_000, store=ChunkFiles(b / "chunks"))
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(b), "--quiet", "--resume"]) == 0
     for name in ["front_grid.csv", "front_weighted_sum.csv"]:
         assert (a / name).read_bytes() == (b / name).read_bytes()

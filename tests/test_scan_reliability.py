@@ -23,7 +23,10 @@ from pandas.testing import assert_frame_equal
 
 import robust_phri as rp
 import robust_phri.methods.scan.grid as scan_grid
+import robust_phri.applications.checkpoint as checkpoint
 import robust_phri.methods.scan.runners as executor
+from robust_phri.applications.checkpoint import ChunkFiles
+from robust_phri.methods.scan.fingerprint import problem_fingerprint
 from robust_phri.applications.cli import main
 
 from conftest import PAPER, coarse_problem_file, paper_dict
@@ -82,7 +85,7 @@ def partial_scan(problem, structure, chunk_dir, n_chunks, chunk_size):
             raise KeyboardInterrupt
 
     with pytest.raises(executor.ScanInterrupted) as info:
-        rp.scan(problem, structure, chunk_size=chunk_size, chunk_dir=chunk_dir, progress=interrupt)
+        rp.scan(problem, structure, chunk_size=chunk_size, store=ChunkFiles(chunk_dir), progress=interrupt)
     return info.value
 
 
@@ -96,7 +99,7 @@ def lock_held_elsewhere(folder: Path):
     folder.mkdir(parents=True, exist_ok=True)
     holder = subprocess.Popen(
         [sys.executable, "-c", "import fcntl, json, os, socket, sys; "
-         f"fd = os.open({str(folder / executor.LOCK_NAME)!r}, os.O_RDWR | os.O_CREAT); fcntl.flock(fd, fcntl.LOCK_EX); "
+         f"fd = os.open({str(folder / checkpoint.LOCK_NAME)!r}, os.O_RDWR | os.O_CREAT); fcntl.flock(fd, fcntl.LOCK_EX); "
          "os.write(fd, json.dumps({'pid': os.getpid(), 'host': socket.gethostname(), "
          "'started': '2026-12-16T16:00:00+00:00'}).encode()); print('locked', flush=True); sys.stdin.read()"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
@@ -119,7 +122,7 @@ def test_second_writer_is_refused_naming_the_holder(pb, tmp_path, capsys):
     # the holder is gone (its record stays): the scan takes the lock over and runs
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 0
     assert f"taking over the stale lock of pid {pid}" in one_line(capsys.readouterr().err)
-    assert not (out / executor.LOCK_NAME).exists()
+    assert not (out / checkpoint.LOCK_NAME).exists()
 
 
 def test_stale_lock_of_a_dead_process_is_taken_over_with_a_notice(pb, tmp_path, capsys):
@@ -127,18 +130,18 @@ def test_stale_lock_of_a_dead_process_is_taken_over_with_a_notice(pb, tmp_path, 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     pid = int(dead.stdout)
     out.mkdir()
-    (out / executor.LOCK_NAME).write_text(json.dumps({"pid": pid, "host": socket.gethostname(),
+    (out / checkpoint.LOCK_NAME).write_text(json.dumps({"pid": pid, "host": socket.gethostname(),
                                                        "started": "2026-12-16T10:00:00+00:00"}))
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 0
     line = one_line(capsys.readouterr().err)
     assert f"taking over the stale lock of pid {pid}" in line, line
-    assert (out / "grid.parquet").exists() and not (out / executor.LOCK_NAME).exists()
+    assert (out / "grid.parquet").exists() and not (out / checkpoint.LOCK_NAME).exists()
 
 
 def test_lock_of_another_host_is_refused(pb, tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
-    (out / executor.LOCK_NAME).write_text(json.dumps({"pid": 1, "host": "elsewhere.example", "started": "x"}))
+    (out / checkpoint.LOCK_NAME).write_text(json.dumps({"pid": 1, "host": "elsewhere.example", "started": "x"}))
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet"]) == 2
     line = one_line(capsys.readouterr().err)
     assert "pid 1 on elsewhere.example" in line and "delete" in line
@@ -147,8 +150,8 @@ def test_lock_of_another_host_is_refused(pb, tmp_path, capsys):
 def test_api_scan_locks_its_chunk_dir(tmp_path):
     problem = rp.load_problem(coarse_problem_file(tmp_path))
     with lock_held_elsewhere(tmp_path / "chunks") as pid:
-        with pytest.raises(executor.OutputLocked, match=f"pid {pid} on "):
-            rp.scan(problem, "ioac", chunk_dir=tmp_path / "chunks")
+        with pytest.raises(checkpoint.OutputLocked, match=f"pid {pid} on "):
+            rp.scan(problem, "ioac", store=ChunkFiles(tmp_path / "chunks"))
 
 
 # ------------------------------------------------------------ fingerprints
@@ -162,12 +165,12 @@ def test_chunk_of_another_scan_is_not_reused(tmp_path):
     d2["transparency"]["z_ref"] = 2 * d["transparency"]["z_ref"]  # another scan, same grid and chunking
     b = rp.parse_problem(d2, source="b")
     clean = rp.scan(b, "ioac", chunk_size=20)
-    rp.scan(a, "ioac", chunk_size=20, chunk_dir=tmp_path / "a")
+    rp.scan(a, "ioac", chunk_size=20, store=ChunkFiles(tmp_path / "a"))
     partial_scan(b, "ioac", tmp_path / "b", 2, 20)
     foreign = (tmp_path / "a" / "chunk_00001.parquet").read_bytes()
     (tmp_path / "b" / "chunk_00001.parquet").write_bytes(foreign)
     notes = []
-    table = rp.scan(b, "ioac", chunk_size=20, chunk_dir=tmp_path / "b", resume=True, notice=notes.append)
+    table = rp.scan(b, "ioac", chunk_size=20, store=ChunkFiles(tmp_path / "b", resume=True, notice=notes.append))
     assert notes == ["chunk_00001.parquet is of another scan; recomputing it"]
     assert_frame_equal(table, clean, check_exact=True)
 
@@ -192,10 +195,10 @@ def test_fingerprint_covers_data_not_path(tmp_path):
     """The same data under another folder resumes; the same path with other data does not."""
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
-    fa, fb = (executor.problem_fingerprint(rp.load_problem(frd_problem_file(p)), "ioac", 50) for p in (a, b))
+    fa, fb = (problem_fingerprint(rp.load_problem(frd_problem_file(p)), "ioac", 50) for p in (a, b))
     assert fa == fb
     scale_frd(b / "aydin2020_reference_frd.csv", 1.2)
-    assert executor.problem_fingerprint(rp.load_problem(b / "coarse_frd.toml"), "ioac", 50) != fa
+    assert problem_fingerprint(rp.load_problem(b / "coarse_frd.toml"), "ioac", 50) != fa
 
 
 # ------------------------------------------------------------ torn chunk, corrupt scan.json
@@ -306,7 +309,7 @@ def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
     kept = len(list((out / "chunks").glob("chunk_*.parquet")))
     # K counts the chunks the parent has collected; workers may have written more (under load, seen: 1 of 2)
     assert kept >= int(m[1])
-    assert not (out / executor.LOCK_NAME).exists() and not (out / "chunks" / executor.LOCK_NAME).exists()
+    assert not (out / checkpoint.LOCK_NAME).exists() and not (out / "chunks" / checkpoint.LOCK_NAME).exists()
     assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "5",
                  "--resume"]) == 0
     assert_frame_equal(pd.read_parquet(out / "grid.parquet"), rp.scan(rp.load_problem(pb), "ioac"),
@@ -396,7 +399,7 @@ def test_problem_pickles_and_needs_no_file_afterwards(tmp_path, name):
         for k in a:
             np.testing.assert_array_equal(a[k], b[k])  # exactly equal
     assert copy_.simulation == problem.simulation
-    assert executor.problem_fingerprint(copy_, "ioac", 50) == executor.problem_fingerprint(problem, "ioac", 50)
+    assert problem_fingerprint(copy_, "ioac", 50) == problem_fingerprint(problem, "ioac", 50)
 
 
 # ------------------------------------------------------------ determinism
@@ -469,7 +472,7 @@ def test_resume_without_scan_json_reuses_the_fingerprinted_chunks(pb, tmp_path, 
     problem = rp.load_problem(pb)
     partial_scan(problem, "ioac", out / "chunks", 3, 20)
     (out / "chunks" / "scan.json").unlink()
-    (out / "chunks" / executor.LOCK_NAME).write_text("{}")  # as a killed API scan leaves it
+    (out / "chunks" / checkpoint.LOCK_NAME).write_text("{}")  # as a killed API scan leaves it
     calls, real = [], scan_grid.evaluate_chunk
     monkeypatch.setattr(scan_grid, "evaluate_chunk", lambda *a: calls.append(a) or real(*a))
     argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "20", "--resume"]

@@ -23,6 +23,7 @@ from ..methods.scan.runners import SCHEDULER_TIMEOUT_S, caused_by_interrupt
 from .files import OutputPathError, check_output_dir
 from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem
 from ..methods.problem.parse import probe_points
+from ..methods.metrics import names
 from ..model.structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
@@ -212,7 +213,7 @@ def cmd_evaluate(args) -> int:
     print(f"structure          {d['structure']}")
     for k, v in d["params"].items():
         print(f"{k:<18} {_fmt(v)}")
-    print(f"stable             {d['stable']}" + ("  (marginal)" if d["marginal"] else ""))
+    print(f"stable             {d[names.STABLE]}" + ("  (marginal)" if d[names.MARGINAL] else ""))
     print(f"vector_margin      {_fmt(result.vector_margin)}   conservative rho [-]")
     print(f"transparency_cost  {_fmt(result.transparency_cost)}   C [-]")
     for k, v in d.items():
@@ -259,6 +260,7 @@ def cmd_scan(args) -> int:
     import pandas as pd
 
     from ..methods.scan import runners as ex
+    from . import checkpoint
     from .files import write_csv, write_parquet
     from ..methods.fronts.pareto import grid_front, weighted_sum_front
     from ..methods.scan import scan
@@ -292,9 +294,10 @@ def cmd_scan(args) -> int:
     made += [] if chunks.exists() else [chunks]
     t0 = time.perf_counter()
     try:
-        with ex.OutputLock(out, notice, what=f"--out {out}"):
+        with checkpoint.OutputLock(out, notice, what=f"--out {out}"):
+            store = checkpoint.ChunkFiles(chunks, resume=args.resume, notice=notice)
             table = scan(problem, spec.id, progress=bar, workers=workers, scheduler=args.scheduler,
-                         chunk_dir=chunks, resume=args.resume, chunk_size=args.chunk_size, notice=notice)
+                         store=store, chunk_size=args.chunk_size)
             dt = time.perf_counter() - t0
             # the evaluated grid first: whatever happens to the fronts, it is kept
             paths = [write_parquet(table, out / "grid.parquet")]
@@ -302,18 +305,18 @@ def cmd_scan(args) -> int:
             if len(front):
                 ws = weighted_sum_front(table, spec.param_names, problem.w_step)
             else:  # no stable design: empty fronts, a stated result
-                ws = pd.DataFrame(columns=["w", *spec.param_names, "transparency_cost", "vector_margin",
+                ws = pd.DataFrame(columns=["w", *spec.param_names, names.TRANSPARENCY_COST, names.VECTOR_MARGIN,
                                            "cost_normalised", "margin_normalised"])
             paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
-            ex.clear_chunks(chunks)
+            checkpoint.clear_chunks(chunks)
     except ex.ScanInterrupted as exc:
         bar.abort()
         notice(str(exc))
         return 130
-    except (ex.OutputLocked, ex.ResumeError) as exc:
+    except (checkpoint.OutputLocked, checkpoint.ResumeError) as exc:
         raise UsageError(str(exc)) from None
     except ex.SchedulerError as exc:
-        _remove_made(made, ex.clear_chunks)
+        _remove_made(made, checkpoint.clear_chunks)
         notice(str(exc))
         return 1
     except BaseException as exc:
@@ -322,9 +325,9 @@ def cmd_scan(args) -> int:
         bar.abort()
         notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
         return 130
-    n_stable = int(table["stable"].sum())
+    n_stable = int(table[names.STABLE].sum())
     if not args.quiet:
-        rho = (f" (rho {front['vector_margin'].min():.4f}..{front['vector_margin'].max():.4f})" if len(front) else "")
+        rho = (f" (rho {front[names.VECTOR_MARGIN].min():.4f}..{front[names.VECTOR_MARGIN].max():.4f})" if len(front) else "")
         print(f"{spec.id}: {len(table)} grid points, {n_stable} stable, {len(front)} on the grid front{rho}, "
               f"{dt:.1f} s", file=sys.stderr)
     for p in paths:
@@ -353,12 +356,12 @@ def _remove_made(made: list[Path], clear_chunks) -> None:
 @contextlib.contextmanager
 def _out_lock(out: Path, command: str):
     """The output-folder lock the scan takes, held by ``run``/``compare`` on ``--out`` (a second writer: exit 2)."""
-    from ..methods.scan import runners as ex
+    from .checkpoint import OutputLock, OutputLocked
 
-    lock = ex.OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
+    lock = OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
     try:
         lock.acquire()
-    except ex.OutputLocked as exc:
+    except OutputLocked as exc:
         raise UsageError(str(exc)) from None
     try:
         yield lock
@@ -496,13 +499,13 @@ def cmd_select(args) -> int:
         why = "no data" if isinstance(exc, pd.errors.EmptyDataError) else (
             "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "not a CSV table")
         raise UsageError(f"FRONT: {args.front}: cannot be read as CSV: {why}") from None
-    missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
+    missing = [c for c in (names.TRANSPARENCY_COST, names.VECTOR_MARGIN) if c not in front]
     if missing:
         raise UsageError(f"{args.front}: missing column {missing[0]!r}")
-    _numeric_columns(front, args.front, ["transparency_cost", "vector_margin", "cutoff_hz"])
+    _numeric_columns(front, args.front, [names.TRANSPARENCY_COST, names.VECTOR_MARGIN, names.CUTOFF_HZ])
     from ..methods.fronts.selection import _bool_column
 
-    for col in [c for c in front.columns if c == "stable" or str(c).startswith("stable_")]:
+    for col in [c for c in front.columns if c == names.STABLE or str(c).startswith(names.STABLE_PREFIX)]:
         try:
             front[col] = _bool_column(front, col)
         except ValueError as exc:
@@ -744,8 +747,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cutoff-min-hz", type=float, help="lower bound on omega_c [Hz]")
     s.add_argument("--stiffness", type=float, help="environment stiffness k_e for omega_c [N/m] (default: problem's)")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--maximize", choices=["vector_margin"], help="maximise rho (default)")
-    g.add_argument("--minimize", choices=["transparency_cost"], help="minimise C")
+    g.add_argument("--maximize", choices=[names.VECTOR_MARGIN], help="maximise rho (default)")
+    g.add_argument("--minimize", choices=[names.TRANSPARENCY_COST], help="minimise C")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_select)
 

@@ -404,7 +404,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             self._stable_at[key] = ev
         ev.dense_factors = self.dense_factors
         out = ev.evaluate(theta)
-        return (out["stable"], out["marginal"]) if marginal else out["stable"]
+        return (out[names.STABLE], out[names.MARGINAL]) if marginal else out[names.STABLE]
 
     #: Section evaluators kept (an SCP front meets a new α at nearly every design).
     SECTION_CACHE = 32

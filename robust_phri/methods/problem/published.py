@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Mapping, NoReturn
 
 from ...model.frd import read_regular_file
+from ..metrics import names
 from .fields import join_path, key_text, toml_error
 from .limits import MAX_LIST, MAX_MAGNITUDE, MAX_PUBLISHED_BYTES
 from .value import ProblemError, StructureSpec
@@ -129,9 +130,9 @@ class _Published:
                     self.fail(self.join("source", k), "must be a string", v)
         for i, t in enumerate(self.items(data.get("point", []), "point")):
             p = f"point[{i}]"
-            t = self.table(t, p, {"structure", "params", "vector_margin", "transparency_cost"})
+            t = self.table(t, p, {"structure", "params", names.VECTOR_MARGIN, names.TRANSPARENCY_COST})
             self.design(t, p)
-            for k in ("vector_margin", "transparency_cost"):
+            for k in (names.VECTOR_MARGIN, names.TRANSPARENCY_COST):
                 self.number(t[k], f"{p}.{k}")
         for i, t in enumerate(self.items(data.get("cutoff", []), "cutoff")):
             p = f"cutoff[{i}]"
@@ -141,12 +142,12 @@ class _Published:
                 self.number(t[k], f"{p}.{k}", lo=0.0)
         for i, t in enumerate(self.items(data.get("boundary", []), "boundary")):
             p = f"boundary[{i}]"
-            t = self.table(t, p, {"structure", "k_eq", "vector_margin"})
+            t = self.table(t, p, {"structure", "k_eq", names.VECTOR_MARGIN})
             self.string(t["structure"], f"{p}.structure")
             self.number(t["k_eq"], f"{p}.k_eq", lo=0.0)
-            self.number(t["vector_margin"], f"{p}.vector_margin")
-        for name, keys in (("point_tolerance", {"vector_margin", "transparency_cost"}), ("cutoff_tolerance", {"hz"}),
-                           ("boundary_tolerance", {"vector_margin"}), ("on_front", {"tolerance"})):
+            self.number(t[names.VECTOR_MARGIN], f"{p}.{names.VECTOR_MARGIN}")
+        for name, keys in (("point_tolerance", {names.VECTOR_MARGIN, names.TRANSPARENCY_COST}), ("cutoff_tolerance", {"hz"}),
+                           ("boundary_tolerance", {names.VECTOR_MARGIN}), ("on_front", {"tolerance"})):
             if name in data:
                 t = self.table(data[name], name, {"tolerance"} if name == "on_front" else set(), keys)
                 for k, v in t.items():
@@ -160,10 +161,10 @@ class _Published:
                 else:
                     self.numbers(t, p, lo)
         if "front_at_cost" in data:
-            t = self.table(data["front_at_cost"], "front_at_cost", {"structure", "cost", "vector_margin", "tolerance"},
+            t = self.table(data["front_at_cost"], "front_at_cost", {"structure", "cost", names.VECTOR_MARGIN, "tolerance"},
                            {"known_gap"})
             self.string(t["structure"], "front_at_cost.structure")
-            for k in ("cost", "vector_margin", "tolerance"):
+            for k in ("cost", names.VECTOR_MARGIN, "tolerance"):
                 self.number(t[k], f"front_at_cost.{k}", lo=0.0 if k == "tolerance" else None)
             if not isinstance(t.get("known_gap", False), bool):
                 self.fail("front_at_cost.known_gap", "must be true or false", t["known_gap"])

@@ -2,8 +2,9 @@
 
 Sub-modules: :mod:`.evaluate` (single designs and tables), :mod:`.grid` (the
 grid scan and its columns), :mod:`.boundary` (D-decomposition boundaries),
-:mod:`.runners` (serial, process and Dask execution of chunks, which know no
-domain type).
+:mod:`.fingerprint` (the identity of a scan's chunks), :mod:`.runners`
+(serial, process and Dask execution of chunks, which know no domain type and
+keep finished chunks in a :class:`~.runners.ChunkStore` they are given).
 """
 
 from .boundary import stability_boundary

@@ -7,6 +7,7 @@ import pandas as pd
 
 from ...model.loop import equivalent_impedance
 from ...model.stability import d_decomposition
+from ..metrics import DesignEvaluator, FrequencyGrid, names
 from ..problem import Problem, ProblemError
 
 __all__ = ["stability_boundary"]
@@ -71,15 +72,15 @@ def stability_boundary(
     cols = ["omega", "m_eq", "b_eq", *spec.param_names]
     cand = pd.DataFrame(np.vstack(blocks), columns=cols)
     if cand.empty:
-        return cand.assign(vector_margin=np.array([], dtype=float))
+        return cand.assign(**{names.VECTOR_MARGIN: np.array([], dtype=float)})
     th = cand[list(spec.param_names)].to_numpy()
     step = np.zeros_like(th)
     step[:, -1] = relative_step * np.maximum(np.abs(th[:, -1]), 1.0)
     ev = problem.evaluator(structure)
     ev_k = DesignEvaluator(spec.structure, problem.plant, problem.robustness_corners(), corners, grid, problem.transparency)
-    up, down = ev_k.evaluate(th + step)["stable"], ev_k.evaluate(th - step)["stable"]
+    up, down = ev_k.evaluate(th + step)[names.STABLE], ev_k.evaluate(th - step)[names.STABLE]
     on = up != down
     stable_side = np.where(up[:, None], th + step, th - step)[on]
     out = cand[on].reset_index(drop=True)
-    out["vector_margin"] = ev.evaluate(stable_side)["min_return_difference"]
+    out[names.VECTOR_MARGIN] = ev.evaluate(stable_side)["min_return_difference"]
     return out

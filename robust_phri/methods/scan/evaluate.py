@@ -13,7 +13,9 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from ..metrics import names
 from ..problem import Problem
+from .grid import scan_columns
 
 __all__ = ["Evaluation", "evaluate", "evaluate_table"]
 
@@ -54,11 +56,11 @@ class Evaluation:
         return {
             "structure": self.structure,
             "params": {k: float(v) for k, v in self.params.items()},
-            "stable": bool(self.stable),
-            "vector_margin": clean(float(self.vector_margin)),
-            "transparency_cost": clean(float(self.transparency_cost)),
+            names.STABLE: bool(self.stable),
+            names.VECTOR_MARGIN: clean(float(self.vector_margin)),
+            names.TRANSPARENCY_COST: clean(float(self.transparency_cost)),
             "cutoff_hz": clean(float(self.cutoff_hz)),
-            "marginal": bool(self.marginal),
+            names.MARGINAL: bool(self.marginal),
         }
 
 
@@ -87,11 +89,11 @@ def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> E
     return Evaluation(
         structure=spec.id,
         params=dict(zip(spec.param_names, theta.tolist())),
-        stable=bool(r["stable"][0]),
-        vector_margin=float(r["vector_margin"][0]),
-        transparency_cost=float(r["transparency_cost"][0]),
+        stable=bool(r[names.STABLE][0]),
+        vector_margin=float(r[names.VECTOR_MARGIN][0]),
+        transparency_cost=float(r[names.TRANSPARENCY_COST][0]),
         cutoff_hz=float(wc[0]),
-        marginal=bool(r["marginal"][0]),
+        marginal=bool(r[names.MARGINAL][0]),
     )
 
 

@@ -36,19 +36,21 @@ from typing import Callable, Mapping
 import numpy as np
 import pandas as pd
 
+from ..metrics import names
 from ..problem import SCAN_CHUNK_SIZE, Problem, StructureSpec
-from .runners import chunk_ranges, fingerprint_parts, run_chunks
+from .fingerprint import fingerprint_parts
+from .runners import ChunkStore, chunk_ranges, run_chunks
 
 __all__ = ["parameter_grid", "scan", "scan_columns", "SCAN_COLUMNS", "evaluate_chunk"]
 
 #: Metric columns of every scan table (besides the ``stable_<scenario>`` ones, see :func:`scan_columns`).
-SCAN_COLUMNS = ("stable", "vector_margin", "transparency_cost", "marginal")
+SCAN_COLUMNS = (names.STABLE, names.VECTOR_MARGIN, names.TRANSPARENCY_COST, names.MARGINAL)
 
 
 def scan_columns(result: Mapping[str, np.ndarray]) -> list[str]:
     """Metric columns of a scan table from an evaluator's result: :data:`SCAN_COLUMNS`, then every
     per-scenario ``stable_<scenario>`` verdict (after them, so the older columns keep their places)."""
-    return [*SCAN_COLUMNS, *(k for k in result if k.startswith("stable_"))]
+    return [*SCAN_COLUMNS, *(k for k in result if k.startswith(names.STABLE_PREFIX))]
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -74,9 +76,7 @@ def scan(
     progress: ProgressCallback | None = None,
     workers: int = 1,
     scheduler: str | None = None,
-    chunk_dir=None,
-    resume: bool = False,
-    notice: Callable[[str], None] | None = None,
+    store: ChunkStore | None = None,
 ) -> pd.DataFrame:
     """Evaluate the structure's whole parameter grid.
 
@@ -99,14 +99,9 @@ def scan(
         Local worker processes (>= 1).
     scheduler : str, optional
         Address of a Dask scheduler (``robust_phri[dask]`` extra).
-    chunk_dir : path, optional
-        Keep finished chunks there, locked while the scan runs (see
-        :mod:`robust_phri.methods.scan.runners`).
-    resume : bool
-        Reuse the chunks of this same scan already in ``chunk_dir``.
-    notice : callable, optional
-        Called with one-line notices (a torn chunk recomputed, a stale lock
-        taken over); default a :class:`robust_phri.methods.scan.runners.ChunkNotice` warning.
+    store : ChunkStore, optional
+        Where finished chunks are kept and, on a resume, found again (e.g.
+        :class:`robust_phri.applications.checkpoint.ChunkFiles`); None: in memory.
 
     Returns
     -------
@@ -116,20 +111,18 @@ def scan(
     Raises
     ------
     robust_phri.methods.scan.runners.ScanInterrupted
-        On Ctrl-C (a KeyboardInterrupt); the finished chunks stay in ``chunk_dir``.
-    robust_phri.methods.scan.runners.OutputLocked
-        Another live process scans into ``chunk_dir``.
-    robust_phri.methods.scan.runners.ResumeError
-        ``resume`` and ``chunk_dir`` holds another scan's chunks or an unreadable ``scan.json``.
+        On Ctrl-C (a KeyboardInterrupt); the finished chunks stay in the ``store``.
+    Exception
+        Whatever the ``store`` raises when it cannot be used (e.g. another
+        live process writes into its folder).
     """
     spec = problem.structure(structure)
     theta = parameter_grid(spec)
     ranges = chunk_ranges(theta.shape[0], chunk_size)
     parts = run_chunks(
-        evaluate_chunk, problem, spec.id, ranges,
-        workers=workers, scheduler=scheduler, chunk_dir=chunk_dir, resume=resume,
-        fingerprint=fingerprint_parts(problem, spec.id, chunk_size, theta.shape[0]),
-        progress=progress, notice=notice,
+        evaluate_chunk, problem, ranges, args=(spec.id,),
+        identity=fingerprint_parts(problem, spec.id, chunk_size, theta.shape[0]),
+        store=store, workers=workers, scheduler=scheduler, progress=progress,
     )
     out = pd.DataFrame(theta, columns=list(spec.param_names))
     if not parts:  # an empty grid: the columns of an evaluation of no design
@@ -137,7 +130,7 @@ def scan(
     for k in scan_columns(parts[0]):
         out[k] = np.concatenate([p[k] for p in parts])
     for k in out.columns[len(spec.param_names):]:
-        if k == "marginal" or k.startswith("stable"):
+        if k == names.MARGINAL or k.startswith(names.STABLE):
             out[k] = out[k].astype(bool)
     return out
 

@@ -57,7 +57,7 @@ def baseline(problem: Problem, structure: str, progress: Callable[[int, int], No
     """Scan the structure's grid and extract its grid and weighted-sum fronts.
 
     ``scan_options`` go to :func:`robust_phri.methods.scan.scan` (``workers``,
-    ``scheduler``, ``chunk_dir``, ``resume``, ``chunk_size``).
+    ``scheduler``, ``store``, ``chunk_size``).
     """
     t0 = time.perf_counter()
     table = scan(problem, structure, progress=progress, **scan_options)
