@@ -257,26 +257,14 @@ def cmd_scan(args) -> int:
     """
     import time
 
-    import pandas as pd
-
     from ..methods.scan import runners as ex
     from . import checkpoint
-    from .files import write_csv, write_parquet
-    from ..methods.fronts.pareto import grid_front, weighted_sum_front
     from ..methods.scan import scan
 
     def notice(msg: str) -> None:
         print(f"robust-phri: scan: {msg}", file=sys.stderr)
 
-    if args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    if args.chunk_size < 1:
-        raise UsageError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
-    if args.scheduler is not None:
-        try:
-            ex.check_scheduler_address(args.scheduler)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
+    _check_scan_arguments(args, ex)
     out = check_output_dir(args.out, field="--out")  # before any computation (exit 2)
     problem = _load(args)
     spec = problem.structure(args.structure)
@@ -287,11 +275,7 @@ def cmd_scan(args) -> int:
         workers = cores
     bar = _guard(None if args.quiet else ProgressBar(f"scan {spec.id}"))
     chunks = out / "chunks"
-    made, d = [], out  # folders this run creates: removed again if the scheduler cannot be reached
-    while not d.exists() and d.parent != d:
-        made.insert(0, d)
-        d = d.parent
-    made += [] if chunks.exists() else [chunks]
+    made = _folders_to_make(out, chunks)  # removed again if the scheduler cannot be reached
     t0 = time.perf_counter()
     try:
         with checkpoint.OutputLock(out, notice, what=f"--out {out}"):
@@ -299,15 +283,7 @@ def cmd_scan(args) -> int:
             table = scan(problem, spec.id, progress=bar, workers=workers, scheduler=args.scheduler,
                          store=store, chunk_size=args.chunk_size)
             dt = time.perf_counter() - t0
-            # the evaluated grid first: whatever happens to the fronts, it is kept
-            paths = [write_parquet(table, out / "grid.parquet")]
-            front = grid_front(table)
-            if len(front):
-                ws = weighted_sum_front(table, spec.param_names, problem.w_step)
-            else:  # no stable design: empty fronts, a stated result
-                ws = pd.DataFrame(columns=["w", *spec.param_names, names.TRANSPARENCY_COST, names.VECTOR_MARGIN,
-                                           "cost_normalised", "margin_normalised"])
-            paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
+            paths, front = _write_scan(table, problem, spec, out)
             checkpoint.clear_chunks(chunks)
     except ex.ScanInterrupted as exc:
         bar.abort()
@@ -337,6 +313,46 @@ def cmd_scan(args) -> int:
                f"({out / 'grid.parquet'} holds the evaluated grid)")
         return 1
     return 0
+
+
+def _check_scan_arguments(args, runners) -> None:
+    """``--workers``, ``--chunk-size`` and the form of ``--scheduler`` (usage errors, before anything is read)."""
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.chunk_size < 1:
+        raise UsageError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
+    if args.scheduler is not None:
+        try:
+            runners.check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+
+
+def _write_scan(table, problem, spec, out: Path):
+    """``grid.parquet`` (first: whatever happens to the fronts, it is kept), then the two fronts; (paths, grid front)."""
+    import pandas as pd
+
+    from ..methods.fronts.pareto import grid_front, weighted_sum_front
+    from .files import write_csv, write_parquet
+
+    paths = [write_parquet(table, out / "grid.parquet")]
+    front = grid_front(table)
+    if len(front):
+        ws = weighted_sum_front(table, spec.param_names, problem.w_step)
+    else:  # no stable design: empty fronts, a stated result
+        ws = pd.DataFrame(columns=["w", *spec.param_names, names.TRANSPARENCY_COST, names.VECTOR_MARGIN,
+                                   "cost_normalised", "margin_normalised"])
+    paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
+    return paths, front
+
+
+def _folders_to_make(out: Path, chunks: Path) -> list[Path]:
+    """The folders a scan into ``out`` creates (absent now), outermost first, ``chunks`` last."""
+    made, d = [], out
+    while not d.exists() and d.parent != d:
+        made.insert(0, d)
+        d = d.parent
+    return made + ([] if chunks.exists() else [chunks])
 
 
 def _remove_made(made: list[Path], clear_chunks) -> None:
@@ -480,17 +496,18 @@ def _check_designs(front, name, problem, sid: str) -> None:
                              f"{sid!r}: {why} (got {given})")
 
 
-def cmd_select(args) -> int:
+def _read_front(path):
+    """``select``'s FRONT CSV: a regular file of at most MAX_FRONT_BYTES, with numeric metric and bool stability columns."""
     import io
 
     import pandas as pd
 
     from ..model.frd import read_regular_file
-    from ..methods.fronts.selection import add_cutoff, add_stability, select_design
+    from ..methods.fronts.selection import _bool_column
 
     try:
         # a device or FIFO is refused without reading (it would never end), a huge file by its size
-        data = read_regular_file(args.front, MAX_FRONT_BYTES)
+        data = read_regular_file(path, MAX_FRONT_BYTES)
     except ValueError as exc:
         raise UsageError(f"FRONT: {exc}") from None
     try:
@@ -498,18 +515,25 @@ def cmd_select(args) -> int:
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         why = "no data" if isinstance(exc, pd.errors.EmptyDataError) else (
             "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "not a CSV table")
-        raise UsageError(f"FRONT: {args.front}: cannot be read as CSV: {why}") from None
+        raise UsageError(f"FRONT: {path}: cannot be read as CSV: {why}") from None
     missing = [c for c in (names.TRANSPARENCY_COST, names.VECTOR_MARGIN) if c not in front]
     if missing:
-        raise UsageError(f"{args.front}: missing column {missing[0]!r}")
-    _numeric_columns(front, args.front, [names.TRANSPARENCY_COST, names.VECTOR_MARGIN, names.CUTOFF_HZ])
-    from ..methods.fronts.selection import _bool_column
-
+        raise UsageError(f"{path}: missing column {missing[0]!r}")
+    _numeric_columns(front, path, [names.TRANSPARENCY_COST, names.VECTOR_MARGIN, names.CUTOFF_HZ])
     for col in [c for c in front.columns if c == names.STABLE or str(c).startswith(names.STABLE_PREFIX)]:
         try:
             front[col] = _bool_column(front, col)
         except ValueError as exc:
-            raise UsageError(f"{args.front}: {exc}") from None
+            raise UsageError(f"{path}: {exc}") from None
+    return front
+
+
+def cmd_select(args) -> int:
+    import pandas as pd
+
+    from ..methods.fronts.selection import add_cutoff, add_stability, select_design
+
+    front = _read_front(args.front)
     for name in ("rho_min", "cost_max", "cutoff_min_hz", "stiffness"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
@@ -532,7 +556,7 @@ def cmd_select(args) -> int:
     else:
         groups = [("", front)]
     need_cutoff = args.cutoff_min_hz is not None
-    if need_cutoff and problem is None and "cutoff_hz" not in front:
+    if need_cutoff and problem is None and names.CUTOFF_HZ not in front:
         raise UsageError("--cutoff-min-hz needs --problem (to compute omega_c) or a cutoff_hz column in the CSV")
     objective = "minimize_cost" if args.minimize else "maximize_margin"
     rows, failed = [], []
@@ -673,6 +697,7 @@ def _global_arguments(p: argparse.ArgumentParser, default) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every command (one declaration per option, so it reads as the CLI reference)."""
     p = _Parser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
     _global_arguments(p, False)
