@@ -395,3 +395,39 @@ def test_zz_summary(capsys):
               f"{OUTCOMES['ProblemError']} ProblemError, {OUTCOMES['other']} other exceptions")
     if total:
         assert OUTCOMES["other"] == 0
+
+
+# ------------------------------------------------------------ the problem as a value
+def test_with_worst_case_equals_the_file_stating_it():
+    """Problem.with_worst_case gives the value (settings rows and raw table too) of a file with that worst case."""
+    from dataclasses import replace
+
+    base = parse_problem(paper_dict(), source=str(PAPER))
+    d = paper_dict()
+    d["robustness"]["worst_case"] = "box"
+    stated = parse_problem(d, source=str(PAPER))
+    changed = base.with_worst_case("box")
+    # Structure instances of two parses are equal in value, not by ==: compared by their repr
+    assert repr(changed.structures) == repr(stated.structures)
+    assert replace(changed, structures=stated.structures) == stated
+    assert changed.settings == stated.settings and changed.raw == stated.raw
+    assert changed.with_worst_case("box") is changed
+    assert changed.with_worst_case("corners").robustness == base.robustness
+    with pytest.raises(ProblemError, match="robustness.worst_case"):
+        base.with_worst_case("edges")
+
+
+def test_a_problem_built_in_python_is_scanned_as_its_file():
+    """Nothing of a scan reads ``raw``: a problem changed with dataclasses.replace (raw={}) scans the same, pickled too."""
+    import dataclasses
+    import pickle
+
+    from conftest import coarse_problem
+
+    problem = coarse_problem(m_step=20.0, b_step=100.0)
+    from robust_phri.methods.scan.fingerprint import problem_fingerprint
+
+    bare = pickle.loads(pickle.dumps(dataclasses.replace(problem, raw={})))
+    assert problem_fingerprint(bare, "ioac", 50) == problem_fingerprint(problem, "ioac", 50)
+    a, b = rp.scan(problem, "ioac"), rp.scan(bare, "ioac", workers=2)
+    assert a.equals(b)
