@@ -217,7 +217,7 @@ def cmd_evaluate(args) -> int:
     print(f"vector_margin      {_fmt(result.vector_margin)}   conservative rho [-]")
     print(f"transparency_cost  {_fmt(result.transparency_cost)}   C [-]")
     for k, v in d.items():
-        if k.startswith("stable_"):
+        if k.startswith(names.STABLE_PREFIX):
             print(f"{k:<18} {v}")
     print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]"
           + (f"  ({d['cutoff_note']})" if d.get("cutoff_note") else ""))
@@ -229,7 +229,7 @@ def _evaluate_details(problem, result) -> dict:
     spec = problem.structure(result.structure)
     theta = np.array([[result.params[n] for n in spec.param_names]])
     ev = problem.evaluator(result.structure)
-    out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith("stable_")}
+    out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith(names.STABLE_PREFIX)}
     k_e = problem.selection_stiffness
     out["cutoff_stiffness"] = k_e  # k_e of cutoff_hz [N/m], so the JSON reads on its own
     note = None

@@ -59,7 +59,7 @@ class Evaluation:
             names.STABLE: bool(self.stable),
             names.VECTOR_MARGIN: clean(float(self.vector_margin)),
             names.TRANSPARENCY_COST: clean(float(self.transparency_cost)),
-            "cutoff_hz": clean(float(self.cutoff_hz)),
+            names.CUTOFF_HZ: clean(float(self.cutoff_hz)),
             names.MARGINAL: bool(self.marginal),
         }
 
@@ -116,5 +116,5 @@ def evaluate_table(problem: Problem, structure: str, theta, cutoff: bool = False
     for k in scan_columns(r):
         out[k] = r[k]
     if cutoff:
-        out["cutoff_hz"] = wc
+        out[names.CUTOFF_HZ] = wc
     return out
