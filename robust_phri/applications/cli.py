@@ -21,7 +21,9 @@ from .. import __version__
 from .progress import ProgressBar
 from ..methods.scan.runners import SCHEDULER_TIMEOUT_S, caused_by_interrupt
 from .files import OutputPathError, check_output_dir
-from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem, parse_problem
+from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem
+from ..methods.problem.parse import probe_points
+from ..methods.metrics import names
 from ..model.structures import Structure, StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
@@ -109,14 +111,12 @@ def _design_params(problem, structure: str, items: list[str]) -> dict[str, float
     spec = problem.structure(structure)
     if set(params) != set(spec.param_names):
         return params
-    from ..methods.problem import _probe_points
-
     theta = np.array([[params[n] for n in spec.param_names]])
     given = ", ".join(f"--param {n}={params[n]:g}" for n in spec.param_names)
     try:
         # Z_c on the contour's probe points: where a structure checks its parameters' valid ranges
         with np.errstate(all="ignore"):
-            z = np.asarray(spec.structure.impedance(_probe_points(problem.robustness.grid), theta), dtype=complex)
+            z = np.asarray(spec.structure.impedance(probe_points(problem.robustness.grid), theta), dtype=complex)
     except ValueError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         names = [n for n in spec.param_names if n in msg] or list(spec.param_names)
@@ -149,14 +149,12 @@ def _parse_levels(text: str) -> list[float]:
 
 
 def _load(args):
-    """The problem file; ``--worst-case`` re-parses it with ``robustness.worst_case`` replaced."""
+    """The problem file; with ``--worst-case``, that ``robustness.worst_case`` instead of the file's."""
     with _quiet_imports():
         problem = load_problem(args.problem, trusted=args.trusted)
         wc = getattr(args, "worst_case", None)
-        if wc and wc != problem.robustness.worst_case:
-            raw = dict(problem.raw)
-            raw["robustness"] = {**raw["robustness"], "worst_case": wc}
-            problem = parse_problem(raw, source=problem.path, trusted=args.trusted, base_dir=Path(args.problem).parent)
+        if wc:
+            problem = problem.with_worst_case(wc)
         for sid in problem.structures:  # a lazily imported structure class prints now, to stderr
             problem.structure(sid)
     return problem
@@ -215,11 +213,11 @@ def cmd_evaluate(args) -> int:
     print(f"structure          {d['structure']}")
     for k, v in d["params"].items():
         print(f"{k:<18} {_fmt(v)}")
-    print(f"stable             {d['stable']}" + ("  (marginal)" if d["marginal"] else ""))
+    print(f"stable             {d[names.STABLE]}" + ("  (marginal)" if d[names.MARGINAL] else ""))
     print(f"vector_margin      {_fmt(result.vector_margin)}   conservative rho [-]")
     print(f"transparency_cost  {_fmt(result.transparency_cost)}   C [-]")
     for k, v in d.items():
-        if k.startswith("stable_"):
+        if k.startswith(names.STABLE_PREFIX):
             print(f"{k:<18} {v}")
     print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]"
           + (f"  ({d['cutoff_note']})" if d.get("cutoff_note") else ""))
@@ -231,7 +229,7 @@ def _evaluate_details(problem, result) -> dict:
     spec = problem.structure(result.structure)
     theta = np.array([[result.params[n] for n in spec.param_names]])
     ev = problem.evaluator(result.structure)
-    out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith("stable_")}
+    out = {k: bool(v[0]) for k, v in ev.evaluate(theta).items() if k.startswith(names.STABLE_PREFIX)}
     k_e = problem.selection_stiffness
     out["cutoff_stiffness"] = k_e  # k_e of cutoff_hz [N/m], so the JSON reads on its own
     note = None
@@ -259,25 +257,14 @@ def cmd_scan(args) -> int:
     """
     import time
 
-    import pandas as pd
-
     from ..methods.scan import runners as ex
-    from .files import write_csv, write_parquet
-    from ..methods.fronts.pareto import grid_front, weighted_sum_front
+    from . import checkpoint
     from ..methods.scan import scan
 
     def notice(msg: str) -> None:
         print(f"robust-phri: scan: {msg}", file=sys.stderr)
 
-    if args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    if args.chunk_size < 1:
-        raise UsageError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
-    if args.scheduler is not None:
-        try:
-            ex.check_scheduler_address(args.scheduler)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
+    _check_scan_arguments(args, ex)
     out = check_output_dir(args.out, field="--out")  # before any computation (exit 2)
     problem = _load(args)
     spec = problem.structure(args.structure)
@@ -288,35 +275,24 @@ def cmd_scan(args) -> int:
         workers = cores
     bar = _guard(None if args.quiet else ProgressBar(f"scan {spec.id}"))
     chunks = out / "chunks"
-    made, d = [], out  # folders this run creates: removed again if the scheduler cannot be reached
-    while not d.exists() and d.parent != d:
-        made.insert(0, d)
-        d = d.parent
-    made += [] if chunks.exists() else [chunks]
+    made = _folders_to_make(out, chunks)  # removed again if the scheduler cannot be reached
     t0 = time.perf_counter()
     try:
-        with ex.OutputLock(out, notice, what=f"--out {out}"):
+        with checkpoint.OutputLock(out, notice, what=f"--out {out}"):
+            store = checkpoint.ChunkFiles(chunks, resume=args.resume, notice=notice)
             table = scan(problem, spec.id, progress=bar, workers=workers, scheduler=args.scheduler,
-                         chunk_dir=chunks, resume=args.resume, chunk_size=args.chunk_size, notice=notice)
+                         store=store, chunk_size=args.chunk_size)
             dt = time.perf_counter() - t0
-            # the evaluated grid first: whatever happens to the fronts, it is kept
-            paths = [write_parquet(table, out / "grid.parquet")]
-            front = grid_front(table)
-            if len(front):
-                ws = weighted_sum_front(table, spec.param_names, problem.w_step)
-            else:  # no stable design: empty fronts, a stated result
-                ws = pd.DataFrame(columns=["w", *spec.param_names, "transparency_cost", "vector_margin",
-                                           "cost_normalised", "margin_normalised"])
-            paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
-            ex.clear_chunks(chunks)
+            paths, front = _write_scan(table, problem, spec, out)
+            checkpoint.clear_chunks(chunks)
     except ex.ScanInterrupted as exc:
         bar.abort()
         notice(str(exc))
         return 130
-    except (ex.OutputLocked, ex.ResumeError) as exc:
+    except (checkpoint.OutputLocked, checkpoint.ResumeError) as exc:
         raise UsageError(str(exc)) from None
     except ex.SchedulerError as exc:
-        _remove_made(made, ex.clear_chunks)
+        _remove_made(made, checkpoint.clear_chunks)
         notice(str(exc))
         return 1
     except BaseException as exc:
@@ -325,9 +301,9 @@ def cmd_scan(args) -> int:
         bar.abort()
         notice("interrupted" + ("; rerun with --resume" if chunks.exists() else ""))
         return 130
-    n_stable = int(table["stable"].sum())
+    n_stable = int(table[names.STABLE].sum())
     if not args.quiet:
-        rho = (f" (rho {front['vector_margin'].min():.4f}..{front['vector_margin'].max():.4f})" if len(front) else "")
+        rho = (f" (rho {front[names.VECTOR_MARGIN].min():.4f}..{front[names.VECTOR_MARGIN].max():.4f})" if len(front) else "")
         print(f"{spec.id}: {len(table)} grid points, {n_stable} stable, {len(front)} on the grid front{rho}, "
               f"{dt:.1f} s", file=sys.stderr)
     for p in paths:
@@ -337,6 +313,46 @@ def cmd_scan(args) -> int:
                f"({out / 'grid.parquet'} holds the evaluated grid)")
         return 1
     return 0
+
+
+def _check_scan_arguments(args, runners) -> None:
+    """``--workers``, ``--chunk-size`` and the form of ``--scheduler`` (usage errors, before anything is read)."""
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if args.chunk_size < 1:
+        raise UsageError(f"--chunk-size: must be >= 1, got {args.chunk_size}")
+    if args.scheduler is not None:
+        try:
+            runners.check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+
+
+def _write_scan(table, problem, spec, out: Path):
+    """``grid.parquet`` (first: whatever happens to the fronts, it is kept), then the two fronts; (paths, grid front)."""
+    import pandas as pd
+
+    from ..methods.fronts.pareto import grid_front, weighted_sum_front
+    from .files import write_csv, write_parquet
+
+    paths = [write_parquet(table, out / "grid.parquet")]
+    front = grid_front(table)
+    if len(front):
+        ws = weighted_sum_front(table, spec.param_names, problem.w_step)
+    else:  # no stable design: empty fronts, a stated result
+        ws = pd.DataFrame(columns=["w", *spec.param_names, names.TRANSPARENCY_COST, names.VECTOR_MARGIN,
+                                   "cost_normalised", "margin_normalised"])
+    paths += [write_csv(front, out / "front_grid.csv"), write_csv(ws, out / "front_weighted_sum.csv")]
+    return paths, front
+
+
+def _folders_to_make(out: Path, chunks: Path) -> list[Path]:
+    """The folders a scan into ``out`` creates (absent now), outermost first, ``chunks`` last."""
+    made, d = [], out
+    while not d.exists() and d.parent != d:
+        made.insert(0, d)
+        d = d.parent
+    return made + ([] if chunks.exists() else [chunks])
 
 
 def _remove_made(made: list[Path], clear_chunks) -> None:
@@ -356,12 +372,12 @@ def _remove_made(made: list[Path], clear_chunks) -> None:
 @contextlib.contextmanager
 def _out_lock(out: Path, command: str):
     """The output-folder lock the scan takes, held by ``run``/``compare`` on ``--out`` (a second writer: exit 2)."""
-    from ..methods.scan import runners as ex
+    from .checkpoint import OutputLock, OutputLocked
 
-    lock = ex.OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
+    lock = OutputLock(out, lambda m: print(f"robust-phri: {command}: {m}", file=sys.stderr), what=f"--out {out}")
     try:
         lock.acquire()
-    except ex.OutputLocked as exc:
+    except OutputLocked as exc:
         raise UsageError(str(exc)) from None
     try:
         yield lock
@@ -456,11 +472,9 @@ def _numeric_columns(front, name, columns) -> None:
 
 def _check_designs(front, name, problem, sid: str) -> None:
     """Rows of ``front`` whose parameters give Z_c zero or undefined are not designs (exit 2 naming the row)."""
-    from ..methods.problem import _probe_points
-
     spec = problem.structure(sid)
     theta = front[list(spec.param_names)].to_numpy(dtype=float)
-    s = _probe_points(problem.robustness.grid)
+    s = probe_points(problem.robustness.grid)
     rows = np.flatnonzero(np.all(np.isfinite(theta), axis=1))  # NaN rows are failed levels: left to select
     try:
         with np.errstate(all="ignore"):
@@ -482,17 +496,18 @@ def _check_designs(front, name, problem, sid: str) -> None:
                              f"{sid!r}: {why} (got {given})")
 
 
-def cmd_select(args) -> int:
+def _read_front(path):
+    """``select``'s FRONT CSV: a regular file of at most MAX_FRONT_BYTES, with numeric metric and bool stability columns."""
     import io
 
     import pandas as pd
 
     from ..model.frd import read_regular_file
-    from ..methods.fronts.selection import add_cutoff, add_stability, select_design
+    from ..methods.fronts.selection import _bool_column
 
     try:
         # a device or FIFO is refused without reading (it would never end), a huge file by its size
-        data = read_regular_file(args.front, MAX_FRONT_BYTES)
+        data = read_regular_file(path, MAX_FRONT_BYTES)
     except ValueError as exc:
         raise UsageError(f"FRONT: {exc}") from None
     try:
@@ -500,18 +515,25 @@ def cmd_select(args) -> int:
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         why = "no data" if isinstance(exc, pd.errors.EmptyDataError) else (
             "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else "not a CSV table")
-        raise UsageError(f"FRONT: {args.front}: cannot be read as CSV: {why}") from None
-    missing = [c for c in ("transparency_cost", "vector_margin") if c not in front]
+        raise UsageError(f"FRONT: {path}: cannot be read as CSV: {why}") from None
+    missing = [c for c in (names.TRANSPARENCY_COST, names.VECTOR_MARGIN) if c not in front]
     if missing:
-        raise UsageError(f"{args.front}: missing column {missing[0]!r}")
-    _numeric_columns(front, args.front, ["transparency_cost", "vector_margin", "cutoff_hz"])
-    from ..methods.fronts.selection import _bool_column
-
-    for col in [c for c in front.columns if c == "stable" or str(c).startswith("stable_")]:
+        raise UsageError(f"{path}: missing column {missing[0]!r}")
+    _numeric_columns(front, path, [names.TRANSPARENCY_COST, names.VECTOR_MARGIN, names.CUTOFF_HZ])
+    for col in [c for c in front.columns if c == names.STABLE or str(c).startswith(names.STABLE_PREFIX)]:
         try:
             front[col] = _bool_column(front, col)
         except ValueError as exc:
-            raise UsageError(f"{args.front}: {exc}") from None
+            raise UsageError(f"{path}: {exc}") from None
+    return front
+
+
+def cmd_select(args) -> int:
+    import pandas as pd
+
+    from ..methods.fronts.selection import add_cutoff, add_stability, select_design
+
+    front = _read_front(args.front)
     for name in ("rho_min", "cost_max", "cutoff_min_hz", "stiffness"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
@@ -534,7 +556,7 @@ def cmd_select(args) -> int:
     else:
         groups = [("", front)]
     need_cutoff = args.cutoff_min_hz is not None
-    if need_cutoff and problem is None and "cutoff_hz" not in front:
+    if need_cutoff and problem is None and names.CUTOFF_HZ not in front:
         raise UsageError("--cutoff-min-hz needs --problem (to compute omega_c) or a cutoff_hz column in the CSV")
     objective = "minimize_cost" if args.minimize else "maximize_margin"
     rows, failed = [], []
@@ -675,6 +697,7 @@ def _global_arguments(p: argparse.ArgumentParser, default) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every command (one declaration per option, so it reads as the CLI reference)."""
     p = _Parser(prog="robust-phri", description="Transparency-robustness design of pHRI admittance controllers.")
     p.add_argument("--version", action="version", version=f"robust-phri {__version__}")
     _global_arguments(p, False)
@@ -749,8 +772,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cutoff-min-hz", type=float, help="lower bound on omega_c [Hz]")
     s.add_argument("--stiffness", type=float, help="environment stiffness k_e for omega_c [N/m] (default: problem's)")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--maximize", choices=["vector_margin"], help="maximise rho (default)")
-    g.add_argument("--minimize", choices=["transparency_cost"], help="minimise C")
+    g.add_argument("--maximize", choices=[names.VECTOR_MARGIN], help="maximise rho (default)")
+    g.add_argument("--minimize", choices=[names.TRANSPARENCY_COST], help="minimise C")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_select)
 

@@ -13,6 +13,7 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from ..metrics import names
 from ..problem import Problem
 from .grid import scan_columns
 
@@ -55,11 +56,11 @@ class Evaluation:
         return {
             "structure": self.structure,
             "params": {k: float(v) for k, v in self.params.items()},
-            "stable": bool(self.stable),
-            "vector_margin": clean(float(self.vector_margin)),
-            "transparency_cost": clean(float(self.transparency_cost)),
-            "cutoff_hz": clean(float(self.cutoff_hz)),
-            "marginal": bool(self.marginal),
+            names.STABLE: bool(self.stable),
+            names.VECTOR_MARGIN: clean(float(self.vector_margin)),
+            names.TRANSPARENCY_COST: clean(float(self.transparency_cost)),
+            names.CUTOFF_HZ: clean(float(self.cutoff_hz)),
+            names.MARGINAL: bool(self.marginal),
         }
 
 
@@ -88,11 +89,11 @@ def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> E
     return Evaluation(
         structure=spec.id,
         params=dict(zip(spec.param_names, theta.tolist())),
-        stable=bool(r["stable"][0]),
-        vector_margin=float(r["vector_margin"][0]),
-        transparency_cost=float(r["transparency_cost"][0]),
+        stable=bool(r[names.STABLE][0]),
+        vector_margin=float(r[names.VECTOR_MARGIN][0]),
+        transparency_cost=float(r[names.TRANSPARENCY_COST][0]),
         cutoff_hz=float(wc[0]),
-        marginal=bool(r["marginal"][0]),
+        marginal=bool(r[names.MARGINAL][0]),
     )
 
 
@@ -115,5 +116,5 @@ def evaluate_table(problem: Problem, structure: str, theta, cutoff: bool = False
     for k in scan_columns(r):
         out[k] = r[k]
     if cutoff:
-        out["cutoff_hz"] = wc
+        out[names.CUTOFF_HZ] = wc
     return out
