@@ -625,7 +625,7 @@ def cmd_front(args) -> int:
         from ..methods.epsilon import epsilon_front
 
         front = epsilon_front(problem, spec.id, levels=levels, n_levels=args.n_levels or 100, rho_min=args.rho_min,
-                              progress=bar)
+                              progress=bar).to_frame()
     else:
         from ..methods.studies.baseline import baseline
 

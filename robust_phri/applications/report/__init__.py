@@ -526,7 +526,7 @@ def compare(
             # down to the grid front's low end, and never above it at any level
             grid = comp.baselines[sid].front_grid if sid in comp.baselines else None
             comp.epsilon[sid] = epsilon_front(problem, sid, n_levels=n_levels, progress=pf(f"epsilon {sid}"),
-                                              baseline=grid)
+                                              baseline=grid).to_frame()
             if on_epsilon is not None:
                 on_epsilon(sid, comp.epsilon[sid])
         except Exception as exc:
@@ -585,7 +585,7 @@ def _refine_epsilon_for_rules(comp: Comparison, n_extra: int = 8) -> None:
                 if not levels:
                     continue
                 try:
-                    extra = epsilon_front(comp.problem, sid, levels=levels)
+                    extra = epsilon_front(comp.problem, sid, levels=levels).to_frame()
                 except Exception as exc:
                     comp.failures[f"epsilon {sid} (rule {rule.name})"] = _one_line(exc)
                     continue
@@ -1770,8 +1770,8 @@ def _write_optimal_order(ctx: "_ReportContext") -> None:
     st = order_study(problem, base, alphas, levels, grid_alphas, n_m=n_m, n_b=n_b, at=at, compared_alphas=o.compared_alphas)
     sm = st.summary
     ref = sm["reference_alpha"]
-    n_m, n_b = st.grid.attrs["n"]
-    dm, db = st.grid.attrs["steps"]
+    n_m, n_b = st.grid.n
+    dm, db = st.grid.steps
     bound = "".join(f", {b.split('=')[0]} on its {b.split('=')[1]} bound" for b in sm["at_on_bound"].split(", ") if b)
     doc.h(2, "Optimal fractional order")
     doc.p(f"Which order α of FOAC (Z_c = m_F s^α + b_F, (m_F, b_F) ranges of `{base}`) gives the lowest transparency cost C "
@@ -1810,8 +1810,8 @@ def _write_optimal_order(ctx: "_ReportContext") -> None:
     doc.h(3, "Fronts: fixed α, the α-sweep envelope, the free-α front and the grid envelope")
     ctx.table(st.fronts, "optimal_order_fronts")
     doc.h(3, "α sweep (fixed-α ε-fronts) and grid envelope")
-    ctx.table(st.sweep, "optimal_order")
-    ctx.table(st.grid, "optimal_order_grid")
+    ctx.table(st.sweep.table, "optimal_order")
+    ctx.table(st.grid.table, "optimal_order_grid")
     fig = _optimal_order_figure(st)
     cap = (f"Left: C against ρ for fixed α, the α-sweep envelope, the free-α ε-front and the grid envelope. "
            f"Middle: optimal order α*(ρ) by the three methods. Right: gain in C of the free-α optimum over α = {ref:g}.")

@@ -27,12 +27,13 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from ..metrics.names import LevelStatus
 from ..problem import Problem, ProblemError, StructureSpec
 from ...model.structures.foac import FOAC
 from ...model.structures.foac_free_alpha import FOACFreeAlpha
 
-__all__ = ["optimal_order", "free_alpha_front", "grid_order", "order_study", "OrderStudy", "FREE_ID",
-           "FREE_ALPHA_COLUMNS", "COMPARED_ALPHAS"]
+__all__ = ["optimal_order", "free_alpha_front", "grid_order", "order_study", "OrderSweep", "GridOrder", "OrderStudy",
+           "FREE_ID", "FREE_ALPHA_COLUMNS", "COMPARED_ALPHAS"]
 
 #: Structure id of the free-α FOAC in the problems made here.
 FREE_ID = "_free_alpha"
@@ -42,7 +43,8 @@ FREE_ALPHA_COLUMNS = ("epsilon", "alpha", "m_F", "b_F", "transparency_cost", "ve
                       "iterations", "solve_time_s", "start", "alpha_sweep", "cost_sweep", "gain_over_sweep",
                       "cost_reference", "gain", "on_bound")
 
-_OK = ("optimal", "refined")
+#: Level statuses of a converged optimum (the order study counts only these).
+_OK = frozenset({LevelStatus.OPTIMAL, LevelStatus.REFINED})
 
 #: Fixed orders whose fronts :func:`order_study` lists beside the envelope (IOAC and the paper's FOACs).
 COMPARED_ALPHAS = (1.0, 0.7, 0.4, 0.05)
@@ -83,6 +85,63 @@ def _free_problem(problem: Problem, base: str, alpha_range: tuple[float, float])
     return _problem_with(problem, {FREE_ID: free})
 
 
+@dataclass
+class OrderSweep:
+    """α*(ε) on an α sweep (:func:`optimal_order`).
+
+    Attributes
+    ----------
+    table : DataFrame
+        One row per level, ε increasing: ``epsilon``, ``alpha_opt`` (best
+        swept α), ``alpha_opt_refined`` (parabola through the three best),
+        ``cost_opt`` (C* [-]), ``m_F``, ``b_F`` of the best design,
+        ``cost_reference`` (C of the reference α at that level) and ``gain``
+        = cost_reference − C*.  NaN where no α reaches the level.
+    alphas : ndarray
+        The swept orders, sorted [-].
+    cost : ndarray, shape (n_alphas, n_levels)
+        C [-] of every α at every level (levels as the table's rows; NaN where the level failed).
+    params : ndarray, shape (n_alphas, n_levels, 2)
+        (m_F, b_F) of every front point.
+    reference_alpha : float
+        The order compared with [-].
+    """
+
+    table: pd.DataFrame
+    alphas: np.ndarray
+    cost: np.ndarray
+    params: np.ndarray
+    reference_alpha: float
+
+
+@dataclass
+class GridOrder:
+    """The grid envelope (:func:`grid_order`).
+
+    Attributes
+    ----------
+    table : DataFrame
+        One row per level, ε increasing: ``epsilon``, ``alpha_opt`` (α of
+        the best grid design), ``cost_opt`` (its C [-]), ``m_F``, ``b_F``,
+        ``vector_margin`` (its ρ [-]); NaN where no grid design reaches the
+        level.
+    alphas : ndarray
+        The orders, sorted [-].
+    cost : ndarray, shape (n_alphas, n_levels)
+        Best grid C of every α at every level [-].
+    steps : (float, float)
+        (Δm_F, Δb_F) of the grid, 0 for a fixed parameter.
+    n : (int, int)
+        (n_m, n_b).
+    """
+
+    table: pd.DataFrame
+    alphas: np.ndarray
+    cost: np.ndarray
+    steps: tuple
+    n: tuple
+
+
 def optimal_order(
     problem: Problem,
     base: str,
@@ -90,7 +149,7 @@ def optimal_order(
     levels: Sequence[float],
     reference_alpha: float | None = None,
     progress: Callable[[int, int], None] | None = None,
-) -> pd.DataFrame:
+) -> OrderSweep:
     """α*(ε) on an α sweep: the FOAC order of lowest transparency cost at each robustness level.
 
     Parameters
@@ -109,16 +168,7 @@ def optimal_order(
 
     Returns
     -------
-    DataFrame
-        One row per level, ε increasing: ``epsilon``, ``alpha_opt`` (best
-        swept α), ``alpha_opt_refined`` (parabola through the three best),
-        ``cost_opt`` (C* [-]), ``m_F``, ``b_F`` of the best design,
-        ``cost_reference`` (C of the reference α at that level) and ``gain``
-        = cost_reference − C*.  NaN where no α reaches the level.
-        ``attrs``: ``alphas`` (swept, sorted), ``cost`` (C [-] of every α at
-        every level, shape (n_alphas, n_levels), levels as the rows; NaN where
-        the level failed), ``params`` ((m_F, b_F) of every front point, shape
-        (n_alphas, n_levels, 2)), ``reference_alpha``.
+    OrderSweep
     """
     from ..epsilon import epsilon_front
 
@@ -130,7 +180,7 @@ def optimal_order(
     cost = np.full((alphas.size, levels.size), np.nan)
     params = np.full((alphas.size, levels.size, 2), np.nan)
     for i, a in enumerate(alphas):
-        fr = epsilon_front(swept, f"_alpha_{a:g}", levels=list(levels))
+        fr = epsilon_front(swept, f"_alpha_{a:g}", levels=list(levels)).to_frame()
         # epsilon_front returns the levels in decreasing order
         fr = fr.iloc[::-1].reset_index(drop=True)
         ok = fr["status"].isin(_OK).to_numpy() & fr["stable"].to_numpy(dtype=bool)
@@ -165,14 +215,13 @@ def optimal_order(
         }
     )
     out["gain"] = out["cost_reference"] - out["cost_opt"]
-    out.attrs.update(alphas=alphas, cost=cost, params=params, reference_alpha=ref)
-    return out
+    return OrderSweep(out, alphas, cost, params, ref)
 
 
 def free_alpha_front(
     problem: Problem,
     base: str,
-    sweep: pd.DataFrame,
+    sweep: OrderSweep,
     *,
     alpha_range: tuple[float, float] | None = None,
     **options,
@@ -190,7 +239,7 @@ def free_alpha_front(
     problem : Problem
     base : str
         The FOAC structure whose (m_F, b_F) ranges are used (as for ``sweep``).
-    sweep : DataFrame
+    sweep : OrderSweep
         :func:`optimal_order` of the same problem and base.
     alpha_range : (float, float), optional
         Bounds of α [-]; default the sweep's lowest and highest α.
@@ -214,16 +263,17 @@ def free_alpha_front(
         ``on_bound`` (names of the parameters on a range bound, ``"m_F=upper"``
         style, ``""`` if none; a fixed parameter, lower == upper, never).
     """
-    from ..epsilon import EpsilonSolver, _one_thread
+    from ..epsilon import EpsilonSolver
+    from ..epsilon.threads import one_thread
 
     _foac_spec(problem, base, "free_alpha_front")
-    alphas = np.asarray(sweep.attrs["alphas"], dtype=float)
+    alphas = np.asarray(sweep.alphas, dtype=float)
     if alpha_range is None:
         alpha_range = (float(alphas.min()), float(alphas.max()))
     free = _free_problem(problem, base, alpha_range)
-    table = sweep.sort_values("epsilon", ascending=False).reset_index(drop=True)
+    table = sweep.table.sort_values("epsilon", ascending=False).reset_index(drop=True)
     rows = []
-    with _one_thread():
+    with one_thread():
         solver = EpsilonSolver(free, FREE_ID, method="scp", **options)
         bounds = solver.bounds
         previous = None
@@ -241,7 +291,7 @@ def free_alpha_front(
                 if res.status in _OK and (best is None or res.transparency_cost < best.transparency_cost):
                     best, start = res, name
             if best is None:
-                rows.append({"epsilon": eps, "status": res.status if anchors else "no_start",
+                rows.append({"epsilon": eps, "status": res.label if anchors else "no_start",
                              "iterations": iters, "solve_time_s": t, "stable": False, "start": "", "on_bound": ""})
                 continue
             previous = best.theta
@@ -252,7 +302,7 @@ def free_alpha_front(
                   zip(("m_F", "b_F", "alpha"), best.theta, bounds, tol) if lo < hi and (v <= lo + t or v >= hi - t)]
             rows.append({"epsilon": eps, "alpha": best.theta[2], "m_F": best.theta[0], "b_F": best.theta[1],
                          "transparency_cost": best.transparency_cost, "vector_margin": best.vector_margin,
-                         "stable": best.stable, "status": best.status, "iterations": iters, "solve_time_s": t,
+                         "stable": best.stable, "status": best.label, "iterations": iters, "solve_time_s": t,
                          "start": start, "on_bound": ", ".join(on)})
     out = pd.DataFrame(rows).reindex(columns=FREE_ALPHA_COLUMNS)
     out["alpha_sweep"] = table["alpha_opt"].to_numpy()
@@ -261,7 +311,6 @@ def free_alpha_front(
     out["gain_over_sweep"] = out["cost_sweep"] - out["transparency_cost"]
     out["gain"] = out["cost_reference"] - out["transparency_cost"]
     out["stable"] = out["stable"].astype(bool)
-    out.attrs["reference_alpha"] = sweep.attrs["reference_alpha"]
     return out.iloc[::-1].reset_index(drop=True)
 
 
@@ -272,7 +321,7 @@ def grid_order(
     levels: Sequence[float],
     n_m: int = 100,
     n_b: int = 101,
-) -> pd.DataFrame:
+) -> GridOrder:
     """The grid envelope: at each level the best stable grid design with ρ ≥ ε over all α of a list.
 
     For every α the (m_F, b_F) grid ``linspace(lower, upper, n)`` of the
@@ -295,13 +344,7 @@ def grid_order(
 
     Returns
     -------
-    DataFrame
-        One row per level, ε increasing: ``epsilon``, ``alpha_opt`` (α of
-        the best grid design), ``cost_opt`` (its C [-]), ``m_F``, ``b_F``,
-        ``vector_margin`` (its ρ [-]); NaN where no grid design reaches the
-        level.  ``attrs``: ``alphas`` (sorted), ``cost`` (best grid C of
-        every α at every level, shape (n_alphas, n_levels)), ``steps``
-        ((Δm_F, Δb_F) of the grid, 0 for a fixed parameter), ``n`` ((n_m, n_b)).
+    GridOrder
     """
     spec = _foac_spec(problem, base, "grid_order")
     bounds = spec.bounds()
@@ -341,9 +384,8 @@ def grid_order(
         "b_F": pick(bb[kk]),
         "vector_margin": pick(rho[i, kk]),
     })
-    out.attrs.update(alphas=alphas, cost=np.where(np.isfinite(best_c), best_c, np.nan),
-                     steps=tuple(float(x[1] - x[0]) if x.size > 1 else 0.0 for x in (m, b)), n=(n_m, n_b))
-    return out
+    return GridOrder(out, alphas, np.where(np.isfinite(best_c), best_c, np.nan),
+                     tuple(float(x[1] - x[0]) if x.size > 1 else 0.0 for x in (m, b)), (n_m, n_b))
 
 
 @dataclass
@@ -352,11 +394,11 @@ class OrderStudy:
 
     Attributes
     ----------
-    sweep : DataFrame
+    sweep : OrderSweep
         :func:`optimal_order` (fixed-α ε-fronts, CCP).
     free : DataFrame
         :func:`free_alpha_front` (α a design variable, SCP).
-    grid : DataFrame
+    grid : GridOrder
         :func:`grid_order` (grid envelope over a finer α list).
     fronts : DataFrame
         One row per level, ε increasing: ``epsilon``, ``cost_alpha_<α>`` (C
@@ -379,9 +421,9 @@ class OrderStudy:
         ``n_levels``, ``n_failed`` (free-α levels not solved).
     """
 
-    sweep: pd.DataFrame
+    sweep: OrderSweep
     free: pd.DataFrame
-    grid: pd.DataFrame
+    grid: GridOrder
     fronts: pd.DataFrame
     summary: dict
 
@@ -425,29 +467,29 @@ def order_study(
     sweep = optimal_order(problem, base, alphas, levels)
     free = free_alpha_front(problem, base, sweep)
     grid = grid_order(problem, base, grid_alphas, levels, n_m=n_m, n_b=n_b)
-    sa, ga = sweep.attrs["alphas"], grid.attrs["alphas"]
-    fronts = pd.DataFrame({"epsilon": sweep["epsilon"]})
+    sa, ga = sweep.alphas, grid.alphas
+    fronts = pd.DataFrame({"epsilon": sweep.table["epsilon"]})
     for a in compared_alphas:
         i = np.flatnonzero(np.isclose(sa, a))
         if i.size:
-            fronts[f"cost_alpha_{a:g}"] = sweep.attrs["cost"][i[0]]
-    fronts["cost_envelope"] = sweep["cost_opt"]
-    fronts["alpha_envelope"] = sweep["alpha_opt"]
+            fronts[f"cost_alpha_{a:g}"] = sweep.cost[i[0]]
+    fronts["cost_envelope"] = sweep.table["cost_opt"]
+    fronts["alpha_envelope"] = sweep.table["alpha_opt"]
     fronts["cost_free"] = free["transparency_cost"].to_numpy()
     fronts["alpha_free"] = free["alpha"].to_numpy()
-    fronts["cost_grid"] = grid["cost_opt"].to_numpy()
-    fronts["alpha_grid"] = grid["alpha_opt"].to_numpy()
+    fronts["cost_grid"] = grid.table["cost_opt"].to_numpy()
+    fronts["alpha_grid"] = grid.table["alpha_opt"].to_numpy()
 
     # grid vs ε-sweep at the orders both have: the ε-front is the exact optimum of
     # its α, so the grid's best can only be worse, by about its step's worth of C
     both = [(i, int(np.flatnonzero(np.isclose(ga, a))[0])) for i, a in enumerate(sa) if np.isclose(ga, a).any()]
-    diff = np.array([grid.attrs["cost"][j] - sweep.attrs["cost"][i] for i, j in both]).reshape(-1, len(sweep))
+    diff = np.array([grid.cost[j] - sweep.cost[i] for i, j in both]).reshape(-1, len(sweep.table))
     ok = free["status"].isin(_OK).to_numpy()
     k = int(np.argmin(np.abs(free["epsilon"].to_numpy() - at)))
     row = free.iloc[k]
     f = free[ok]
     summary = {
-        "reference_alpha": float(sweep.attrs["reference_alpha"]),
+        "reference_alpha": float(sweep.reference_alpha),
         "at_epsilon": float(row["epsilon"]),
         "at_alpha": float(row["alpha"]),
         "at_cost": float(row["transparency_cost"]),

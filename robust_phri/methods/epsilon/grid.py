@@ -1,0 +1,335 @@
+"""The constraint grid: the frequencies where |1 + L| ≥ ε is imposed, and its screening.
+
+The constraint grid is a subset of the evaluator's robustness grid: every
+``stride``-th point plus the neighbourhood of each corner's minimum of
+|1 + L|; it grows as the descent follows the minima (on the evaluator's
+refinement grid, :meth:`ConstraintGrid.offending_frequencies`).  Per
+constraint row (a robustness corner, or a stability corner of another
+scenario, e.g. contact) it holds g = P Z_eq; in box mode the centre and the
+generators of the value set of P Z_eq over the box.  The stability rows are
+written κ|1 + L| ≥ ε with κ = max(1, ε/margin) (:meth:`set_level`), so
+every comparison with ε holds for them unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...model.loop import equivalent_impedance
+from ..metrics import box_terms, zonotope_distance, zonotope_nearest
+from ..metrics.kernels import affine_offending
+
+__all__ = ["ConstraintGrid", "local_minima"]
+
+
+def local_minima(y: np.ndarray, level: float) -> np.ndarray:
+    """Mask of the samples of each row that are local minima below ``level`` (ends compared with their one neighbour)."""
+    idx = y < level
+    idx[:, 1:] &= y[:, 1:] <= y[:, :-1]
+    idx[:, :-1] &= y[:, :-1] <= y[:, 1:]
+    return idx
+
+
+class ConstraintGrid:
+    """Constraint rows and frequencies of one structure's ε-subproblems.
+
+    Parameters
+    ----------
+    problem : Problem
+    structure : Structure
+    evaluator : DesignEvaluator
+        Its robustness grid, refinement grid and worst-case mode are used.
+    n_params : int
+    stride : int
+        The initial grid is every ``stride``-th point of the robustness grid.
+    stability_margin : float
+        |1 + L| required at the stability rows while ε ≥ it [-].
+    """
+
+    def __init__(self, problem, structure, evaluator, n_params: int, *, stride: int,
+                 stability_margin: float) -> None:
+        self.problem, self.structure, self.ev = problem, structure, evaluator
+        self.n_p = int(n_params)
+        self.stride = stride
+        ev = evaluator
+        #: ``worst_case = "box"``: one constraint per frequency on the value set of P Z_eq over the box
+        self.box = ev.worst_case == "box"
+        rob = ev.corners[ev.rob_idx]
+        # a corner with Z_eq ≡ 0 has |1 + L| ≡ 1: no constraint for ε ≤ 1
+        self.rob = rob[np.any(rob != 0, axis=1)]
+        # the corners of the stability scenarios other than the robustness one
+        # (e.g. contact) that are not robustness corners: constraint rows
+        # |1 + L| ≥ min(stability_margin, ε) after the ρ rows.  The robustness
+        # scenario's own other corners stay with the verification, as before
+        # (its fronts are unchanged); the box mode's stability is its zero
+        # exclusion, verified.
+        others = tuple(n for n in problem.stability_scenarios if n != problem.robustness.scenario)
+        stab = problem.stability_corners(others) if others and not self.box else np.empty((0, 3))
+        stab = stab[np.any(stab != 0, axis=1)]
+        self.stab_rows = stab[~(stab[:, None, :] == self.rob[None, :, :]).all(axis=2).any(axis=1)]
+        self.n_rob = self.rob.shape[0]
+        self.stability_margin = float(stability_margin)
+        #: per constraint row, the factor κ of the scaled ratio κ|1 + L| ≥ ε (1 on the ρ rows)
+        self.kappa = np.ones(self.n_rob + self.stab_rows.shape[0])
+        self._stab_req = self.stability_margin  # |1 + L| required at those rows at the current level
+        self.omega_dense = ev.omega
+        self._log_omega_dense = np.log(ev.omega)
+        # the evaluator refines ρ on a grid refine_factor times denser (its
+        # samples at every refine_factor-th point are the dense grid's, checked
+        # below); the constraint grid follows the minima on that fine grid
+        self._fine_factor = int(getattr(ev, "refine_factor", 32))
+        fine = ev.robustness_grid.denser(self._fine_factor).omega()
+        aligned = fine.size == (ev.omega.size - 1) * self._fine_factor + 1 and np.allclose(
+            fine[:: self._fine_factor], ev.omega, rtol=1e-12)
+        self._omega_fine = fine if aligned else None
+        self._fine_cache = None  # (g, affine model) on the fine grid, built on first use
+        self.dense_basis = self.structure.affine_basis(1j * self.omega_dense) if self.structure.is_affine else None
+        self.g_dense = self.g(1j * self.omega_dense)
+        self.omega_con = np.empty(0)
+        self._con_sorted = np.empty(0)
+        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
+        self._reset_con_model()
+
+    @property
+    def has_stability_rows(self) -> bool:
+        """Rows of stability scenarios other than the robustness one (scaled by κ)."""
+        return bool(self.stab_rows.size)
+
+    def g(self, s: np.ndarray) -> np.ndarray:
+        """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s).
+
+        Box mode: the centre and the generators of the value set of P Z_eq
+        over the robustness box (:func:`robust_phri.methods.metrics.box_terms`),
+        shape (1 + n_gen, n_s).
+        """
+        if self.box:
+            a0, a = box_terms(self.problem.plant(s), s, self.ev.robustness_box)
+            return np.vstack([a0[None, :], a])
+        c = np.vstack([self.rob, self.stab_rows]) if self.stab_rows.size else self.rob
+        return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
+
+    def fit_stability_rows(self, r: np.ndarray, epsilon: float) -> np.ndarray:
+        """Lower the stability rows' requirement to what the current iterate has, when it has less.
+
+        ``r``: :meth:`ratio` at the iterate (rescaled in place and returned).
+        The iterate (a stable anchor, or reached from one inside the convex
+        set) keeps its contact margin; without this its shortfall at a
+        stability row would lower ε of the ρ rows too (``_iterate`` never asks
+        more than the anchor has), and the level would slide.
+        """
+        if not self.stab_rows.size or self.box:
+            return r
+        m = float(r[self.n_rob :].min(initial=np.inf))
+        if 0.0 < m < epsilon:
+            f = m / epsilon
+            self.kappa[self.n_rob :] /= f
+            self._stab_req *= f
+            r[self.n_rob :] /= f
+        return r
+
+    def set_level(self, epsilon: float) -> None:
+        """Scale the stability rows for level ``epsilon``: κ|1 + L| ≥ ε ⇔ |1 + L| ≥ min(stability_margin, ε)."""
+        self._stab_req = min(self.stability_margin, float(epsilon))
+        self.kappa[self.n_rob :] = max(1.0, float(epsilon) / self.stability_margin)
+
+    def _reset_con_model(self) -> None:
+        # affine model c + B θ of Z_c on the constraint grid (CCP): it only
+        # changes when the grid grows, so it is extended, never rebuilt
+        self.con_model = (np.empty(0, dtype=complex), np.empty((0, self.n_p), dtype=complex))
+
+    def add_frequencies(self, omega) -> int:
+        """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
+        omega = np.asarray(omega, dtype=float).ravel()
+        # membership by binary search in a sorted copy of the grid: setdiff1d
+        # (sort and unique of the whole grid) cost more than the rest of a
+        # step's bookkeeping
+        known = self._con_sorted
+        k = np.minimum(np.searchsorted(known, omega), max(known.size - 1, 0))
+        new = np.unique(omega[known[k] != omega] if known.size else omega)
+        if new.size:
+            self._con_sorted = np.sort(np.concatenate([known, new]))
+        if new.size:
+            self.omega_con = np.concatenate([self.omega_con, new])
+            self.g_con = np.concatenate([self.g_con, self.g(1j * new)], axis=1)
+            if self.structure.is_affine:
+                basis = self.structure.affine_basis(1j * new)
+                c0, B0 = self.con_model
+                self.con_model = (np.concatenate([c0, basis.phi0]), np.vstack([B0, basis.phi.T]))
+        return int(new.size)
+
+    def init(self, theta) -> None:
+        """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
+        self.omega_con = np.empty(0)
+        self._con_sorted = np.empty(0)
+        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
+        self._reset_con_model()
+        self.add_frequencies(self.omega_dense[:: self.stride])
+        self.add_frequencies(self.offending_frequencies(theta, np.inf))
+
+    def z_con(self, theta) -> np.ndarray:
+        """Z_c on the constraint grid, shape (n_con,) or (n_sets, n_con) for 2-D ``theta``."""
+        theta = np.asarray(theta, dtype=float)
+        if self.structure.is_affine:
+            c, B = self.con_model
+            return c + theta @ B.T
+        return self.structure.impedance(1j * self.omega_con, theta)
+
+    def ratio(self, theta) -> np.ndarray:
+        """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con).
+
+        The stability rows (after the ρ rows) are scaled by κ (:meth:`set_level`),
+        so that every row's constraint reads ratio ≥ ε.
+        """
+        z = self.z_con(theta)
+        if self.box:
+            return self.box_ratio(z, self.g_con)[None, :]
+        r = np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
+        if self.stab_rows.size:
+            r[self.n_rob :] *= self.kappa[self.n_rob :, None]
+        return r
+
+    def dense_ratio(self, theta) -> np.ndarray:
+        """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega) (stability rows unscaled)."""
+        theta = np.asarray(theta, dtype=float)
+        if self.dense_basis is not None:
+            b = self.dense_basis
+            z = b.phi0 + theta @ b.phi
+        else:
+            z = self.structure.impedance(1j * self.omega_dense, theta)
+        if self.box:
+            return self.box_ratio(z, self.g_dense)[None, :]
+        return np.abs(1.0 + self.g_dense / z[None, :])
+
+    def ratio_at(self, omega: np.ndarray, theta) -> np.ndarray:
+        """|1 + L| (ρ corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
+        z = self.structure.impedance(1j * omega, theta)
+        if self.box:
+            return self.box_ratio(z, self.g(1j * omega))[None, :]
+        return np.abs(1.0 + self.g(1j * omega)[: self.n_rob] / z[None, :])
+
+    # --------------------------------------------------------- box worst case
+    @staticmethod
+    def box_ratio(z: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """min over the box of |Z_c + P Z_eq| / |Z_c| = min |1 + L|, shape of ``z``.
+
+        ``g`` holds the centre and the generators of P Z_eq over the box
+        (rows of :meth:`_g`), broadcast against ``z`` along the last axes.
+        """
+        return zonotope_distance(1.0 + g[0] / z, g[1:] / z[None])
+
+    def anchor_g(self, z0: np.ndarray) -> np.ndarray:
+        """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0`` (constraint grid).
+
+        Corners: every corner's P Z_eq (``g_con``).  Box: per frequency the
+        point g* of the value set G nearest −Z_c(θ0), shape (1, n_con): with
+        n0 = (z0 + g*)/|z0 + g*|, Re(conj(n0) g*) = min_{g ∈ G} Re(conj(n0) g)
+        (support function), so the corners' tangent row Re(conj(n0)(Z_c +
+        g*)) ≥ ε|Z_c| is min_{g ∈ G} |Z_c + g| ≥ … linearised: an inner
+        approximation valid for every g ∈ G, exact at θ0 (the tangent of the
+        convex distance from −Z_c to G).
+        """
+        if not self.box:
+            return self.g_con
+        g = self.g_con
+        return (zonotope_nearest(z0 + g[0], g[1:]) - z0)[None, :]
+
+    def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
+        """Dense-grid frequencies near each local minimum of |1 + L| below ``epsilon`` [rad/s].
+
+        For each such minimum the sample, its two neighbours and the vertex of
+        the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
+        Each corner's global minimum is always included (the evaluator
+        refines ρ there); with ``epsilon = inf`` only those.  The stability
+        rows are treated alike, unscaled (|1 + L| below ``epsilon``): the
+        samples must follow the minima where a contact loop could cross −1
+        between them, not only those near its requirement.
+        """
+        return self._offending(np.asarray(theta, dtype=float), float(epsilon), None, True)
+
+    def _offending(self, theta, epsilon: float, rows, always: bool) -> np.ndarray:
+        """:meth:`offending_frequencies` of constraint rows ``rows`` (None: all) [rad/s].
+
+        ``always``: each row's global minimum too (the compiled pass always
+        includes it, so rows without a minimum below ``epsilon`` must not be
+        passed with ``always=False``).
+        """
+        w = self.omega_dense
+        # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
+        if self._omega_fine is not None and self.dense_basis is not None and not self.box:
+            g_f, basis_f = self._fine_terms()
+            g_d = self.g_dense
+            if rows is not None:
+                g_d, g_f = np.ascontiguousarray(g_d[rows]), np.ascontiguousarray(g_f[rows])
+            b = self.dense_basis
+            near, vertex = affine_offending(theta, b.phi0, b.phi, g_d,
+                                            basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
+            return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
+        y = self.dense_ratio(theta) ** 2
+        row_id = np.arange(y.shape[0])
+        if rows is not None:
+            y, row_id = y[rows], row_id[rows]
+        idx = np.zeros_like(y, dtype=bool) if np.isinf(epsilon) else local_minima(y, epsilon**2)
+        if always:
+            # each corner's smallest sample always: the evaluator refines ρ around
+            # it, where a dip between samples can be far deeper than the samples
+            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
+        rows_i, cols = np.nonzero(idx)
+        inner = (cols > 0) & (cols < w.size - 1)
+        r, c = rows_i[inner], cols[inner]
+        y0, y1, y2 = y[r, c - 1], y[r, c], y[r, c + 1]
+        curv = y0 - 2 * y1 + y2
+        lw = self._log_omega_dense
+        h = lw[1] - lw[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
+        near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
+        q = self._fine_factor
+        if self._omega_fine is not None and c.size:
+            # the smallest fine-grid sample within one coarse step of each
+            # minimum, and its neighbours: where the evaluator's refinement
+            # finds ρ, so that a design feasible on the constraint grid is
+            # rarely short when verified
+            wf = self._omega_fine
+            J = np.clip(c[:, None] * q + np.arange(-q, q + 1)[None, :], 0, wf.size - 1)
+            yf = self._fine_ratio2(theta, row_id[r][:, None], J)
+            j = J[np.arange(J.shape[0]), np.argmin(yf, axis=1)]
+            vertex = wf[np.clip(np.concatenate([j - 1, j, j + 1]), 0, wf.size - 1)]
+        else:
+            # quantised so that the vertices of successive iterates mostly
+            # coincide and the constraint grid grows slowly
+            k = np.round(np.clip(off, -h, h) * q / h).astype(int)
+            vertex = np.exp(lw[c] + k * h / q)
+        return np.unique(np.concatenate([w[near], vertex]))
+
+
+    def fine_window(self, theta, level: float) -> np.ndarray:
+        """Fine-grid frequencies within one dense step of each local minimum of |1 + L| below ``level`` [rad/s]."""
+        if self._omega_fine is None:
+            return self.offending_frequencies(theta, level)
+        cols = np.unique(np.nonzero(local_minima(self.dense_ratio(theta), level))[1])
+        q = self._fine_factor
+        J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
+        return self._omega_fine[np.unique(J)]
+
+    def _fine_terms(self):
+        """(P Z_eq per constraint corner, affine basis or None) on the fine grid, built on first use."""
+        if self._fine_cache is None:
+            s = 1j * self._omega_fine
+            basis = self.structure.affine_basis(s) if self.structure.is_affine else None
+            self._fine_cache = (self.g(s), basis)
+        return self._fine_cache
+
+    def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
+        """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
+        g, basis = self._fine_terms()
+        theta = np.asarray(theta, dtype=float)
+        if basis is not None:
+            # only the samples asked for (a product over the whole fine grid
+            # would cost more than everything else here)
+            z = basis.phi0[idx] + sum(t * basis.phi[k][idx] for k, t in enumerate(theta))
+        else:
+            z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
+        if self.box:
+            return self.box_ratio(z, g[:, idx]) ** 2
+        f = 1.0 + g[corner, idx] / z
+        return f.real**2 + f.imag**2

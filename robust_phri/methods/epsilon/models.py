@@ -1,0 +1,62 @@
+"""Linear models Z_c(s; θ) ≈ c + B θ of the controller impedance, at an anchor θ0.
+
+Two cases, chosen once by the solver's method: :class:`AffineModel` (CCP,
+structures with an affine form: exact, independent of θ0) and
+:class:`LinearisedModel` (SCP: the Jacobian linearisation at θ0).  Each gives
+the model on the transparency-cost grid (:meth:`cost`), on the constraint
+grid (:meth:`constraint`) and at any frequencies (:meth:`at`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["AffineModel", "LinearisedModel", "make_model"]
+
+
+class AffineModel:
+    """Z_c = c + B θ exactly (the structure's affine basis); the constraint-grid part is the grid's cache."""
+
+    def __init__(self, structure, s_cost: np.ndarray, grid) -> None:
+        self.structure, self.grid = structure, grid
+        basis = structure.affine_basis(s_cost)
+        self._cost = (basis.phi0, basis.phi.T)
+
+    def cost(self, theta0) -> tuple[np.ndarray, np.ndarray]:
+        """(c, B) on the transparency-cost frequencies, shapes (K,), (K, n_p)."""
+        return self._cost
+
+    def constraint(self, theta0) -> tuple[np.ndarray, np.ndarray]:
+        """(c, B) on the constraint grid, shapes (M,), (M, n_p)."""
+        return self.grid.con_model
+
+    def at(self, s: np.ndarray, theta0) -> tuple[np.ndarray, np.ndarray]:
+        """(c, B) at the complex frequencies ``s``."""
+        basis = self.structure.affine_basis(s)
+        return basis.phi0, basis.phi.T
+
+
+class LinearisedModel:
+    """Z_c ≈ Z_c(θ0) + J(θ0)(θ − θ0) (:meth:`Structure.jacobian`), for any structure."""
+
+    def __init__(self, structure, s_cost: np.ndarray, grid) -> None:
+        self.structure, self.s_cost, self.grid = structure, s_cost, grid
+
+    def cost(self, theta0):
+        """(c, B) on the transparency-cost frequencies at θ0."""
+        return self.at(self.s_cost, theta0)
+
+    def constraint(self, theta0):
+        """(c, B) on the constraint grid at θ0."""
+        return self.at(1j * self.grid.omega_con, theta0)
+
+    def at(self, s: np.ndarray, theta0):
+        """(c, B) at the complex frequencies ``s``, linearised at θ0."""
+        z0 = self.structure.impedance(s, theta0)
+        B = self.structure.jacobian(s, theta0).T
+        return z0 - B @ theta0, B
+
+
+def make_model(method: str, structure, s_cost: np.ndarray, grid):
+    """:class:`AffineModel` for ``method="ccp"``, :class:`LinearisedModel` for ``"scp"``."""
+    return (AffineModel if method == "ccp" else LinearisedModel)(structure, s_cost, grid)
