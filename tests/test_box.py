@@ -201,7 +201,7 @@ LEVELS = [0.65, 0.55, 0.45]
 @pytest.fixture(scope="module")
 def fronts(problems):
     pc, pb = problems
-    return {sid: (epsilon_front(pc, sid, levels=LEVELS), epsilon_front(pb, sid, levels=LEVELS))
+    return {sid: (epsilon_front(pc, sid, levels=LEVELS).to_frame(), epsilon_front(pb, sid, levels=LEVELS).to_frame())
             for sid in ("ioac", "foac-0.4")}
 
 
@@ -250,21 +250,21 @@ def test_box_constraint_is_an_inner_approximation_exact_at_the_anchor(problems):
     solver = EpsilonSolver(pb, "ioac")
     theta0 = np.array([3.2, 90.0])
     solver.init_constraint_grid(theta0)
-    solver.add_frequencies(solver.omega_dense)
-    z0 = solver._z_con(theta0)
-    g0 = solver._anchor_g(z0)[0]
+    solver.grid.add_frequencies(solver.grid.omega_dense)
+    z0 = solver.grid.z_con(theta0)
+    g0 = solver.grid.anchor_g(z0)[0]
     n0 = (z0 + g0) / np.abs(z0 + g0)
     exact0 = solver.ratio(theta0)[0] * np.abs(z0)
     np.testing.assert_allclose(np.real(np.conj(n0) * (z0 + g0)), exact0, rtol=1e-12)
     rng = np.random.default_rng(2)
     for theta in rng.uniform([0.2, 0.001], [100.0, 500.0], size=(40, 2)):
-        z = solver._z_con(theta)
+        z = solver.grid.z_con(theta)
         lin = np.real(np.conj(n0) * (z + g0))
         true = solver.ratio(theta)[0] * np.abs(z)
         assert np.all(lin <= true + 1e-9 * np.abs(z))
     # the corners' |1 + L| at θ0 on the same grid: the box is strictly lower somewhere
     c = pb.robustness_corners()
-    s = 1j * solver.omega_con
+    s = 1j * solver.grid.omega_con
     corner = np.min(np.abs(1 + pb.plant(s) * (c[:, :1] * s + c[:, 1:2] + c[:, 2:] / s) / z0), axis=0)
     assert (corner - solver.ratio(theta0)[0]).max() > 0.05
 
@@ -323,8 +323,8 @@ def test_box_epsilon_front_where_box_is_below_corners():
     s = gb["stable"].to_numpy()
     assert (gc["vector_margin"].to_numpy()[s] - gb["vector_margin"].to_numpy()[s]).max() > 0.03
     levels = [0.45, 0.31, 0.25, 0.2]
-    fc = epsilon_front(pc, "ioac", levels=levels)
-    fb = epsilon_front(pb, "ioac", levels=levels)
+    fc = epsilon_front(pc, "ioac", levels=levels).to_frame()
+    fb = epsilon_front(pb, "ioac", levels=levels).to_frame()
     assert set(fb["status"]) <= {"optimal", "refined"}
     for _, row in fb.iterrows():
         e = evaluate(pb, "ioac", {"m_F": row["m_F"], "b_F": row["b_F"]})
@@ -403,7 +403,7 @@ def test_box_front_at_small_epsilon_stays_verified_and_bounded():
     set of 1 + L (box ratio 0); the descent then keeps its last iterate instead
     of going on at ε = 0 (which took 946 subproblems and ended unstable)."""
     problem = coarse_problem(worst_case="box")
-    front = epsilon_front(problem, "ioac", levels=[0.3, 0.01])
+    front = epsilon_front(problem, "ioac", levels=[0.3, 0.01]).to_frame()
     assert front["stable"].all(), front
     assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
     assert front["iterations"].sum() < 200

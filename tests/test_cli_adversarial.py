@@ -14,6 +14,7 @@ import re
 import socket
 import sys
 import warnings
+from types import SimpleNamespace
 
 import pandas as pd
 import pytest
@@ -126,7 +127,7 @@ def test_ctrl_c_during_front(pb, tmp_path, monkeypatch, capsys, swallowed):
             cli._on_sigint(2, None)  # the CLI's own SIGINT handler, as the signal would run it
         except KeyboardInterrupt:
             if swallowed:  # a level's failure handler recorded the SystemError numba made of it
-                return pd.DataFrame({"epsilon": [0.5], "status": ["failed"]})
+                return SimpleNamespace(to_frame=lambda: pd.DataFrame({"epsilon": [0.5], "status": ["failed"]}))
             _interrupt_in_kernel()
 
     monkeypatch.setattr(epsilon, "epsilon_front", front)

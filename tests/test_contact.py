@@ -39,7 +39,7 @@ LEVELS = [0.8, 0.75, 0.7, 0.6]
 
 @pytest.fixture(scope="module")
 def front(contact):
-    return epsilon_front(contact, SID, levels=LEVELS, restarts=False)
+    return epsilon_front(contact, SID, levels=LEVELS, restarts=False).to_frame()
 
 
 def _stable_in(problem, scenario, theta):
@@ -73,7 +73,7 @@ def test_levels_are_stable_in_both_scenarios(front, contact):
 
 def test_contact_unstable_optimum_is_replaced_by_the_best_stable_design(front, contact, free_only):
     """At ε = 0.7 the free-only optimum is unstable in contact; the front returns a stable design, costing more C."""
-    free = epsilon_front(free_only, SID, levels=[0.8, 0.75, 0.7], restarts=False)
+    free = epsilon_front(free_only, SID, levels=[0.8, 0.75, 0.7], restarts=False).to_frame()
     row_free = free.iloc[-1]
     assert row_free["status"] in ("optimal", "refined")
     assert not _stable_in(contact, "contact", row_free[["m_F", "b_F"]].to_numpy(float)).any()
@@ -96,7 +96,7 @@ def test_paper_problem_has_no_stability_rows():
 
 def test_scp_path_enforces_contact_too(contact):
     """The SCP linearisation (any structure) carries the stability rows as well (κ in the correction steps)."""
-    fr = epsilon_front(contact, "foac-0.5", levels=[0.8, 0.75, 0.7], method="scp", restarts=False)
+    fr = epsilon_front(contact, "foac-0.5", levels=[0.8, 0.75, 0.7], method="scp", restarts=False).to_frame()
     assert set(fr["status"]) <= {"optimal", "refined"}
     theta = fr[["m_F", "b_F"]].to_numpy()
     for name in ("free", "contact"):

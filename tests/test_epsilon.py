@@ -12,7 +12,9 @@ import pytest
 
 import robust_phri.methods.epsilon as eps_mod
 from robust_phri import evaluate, parse_problem, scan
-from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front, most_robust_design, solve_level
+from robust_phri.methods.epsilon import backend as backends
+from robust_phri.methods.epsilon import (ClarabelBackend, EpsilonSolver, LevelStatus, SubproblemError, epsilon_front,
+                                         most_robust_design, solve_level)
 from robust_phri.methods.fronts.pareto import grid_front, hypervolume, min_cost_at_margin, weighted_sum_front
 
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "aydin2020.toml"
@@ -59,7 +61,7 @@ def front(coarse, grid):
     rho = gf["vector_margin"].to_numpy()
     rho = rho[rho >= 0.3]
     rho = rho[np.unique(np.linspace(0, rho.size - 1, min(24, rho.size)).round().astype(int))]
-    return epsilon_front(coarse, SID, levels=rho)
+    return epsilon_front(coarse, SID, levels=rho).to_frame()
 
 
 def test_columns_and_statuses(front):
@@ -175,26 +177,33 @@ def test_paper_designs(paper, sid, m_F, b_F, cost, dm):
         assert abs(res.theta[0] - m_F) <= 1.0
 
 
-def test_failure_is_recorded_and_trace_continues(coarse, monkeypatch):
-    real = eps_mod._solve
-    levels = [0.85, 0.8, 0.75, 0.7]
-    calls = {"level": None}
+class _Flaky(ClarabelBackend):
+    """Clarabel, failing every subproblem while ``level`` is 0.8."""
 
-    def flaky(problem):
-        if calls["level"] == 0.8:
-            raise eps_mod.SubproblemError("solver_error: injected")
-        return real(problem)
+    level = None
+
+    def solve(self, problem):
+        if self.level == 0.8:
+            raise SubproblemError(LevelStatus.SOLVER_ERROR, "injected")
+        return super().solve(problem)
+
+
+def test_failure_is_recorded_and_trace_continues(coarse, monkeypatch):
+    levels = [0.85, 0.8, 0.75, 0.7]
+    flaky = _Flaky()
 
     orig = EpsilonSolver.solve_level
 
     def tagged(self, epsilon, theta0, **kw):
-        calls["level"] = epsilon
+        flaky.level = epsilon
         return orig(self, epsilon, theta0, **kw)
 
-    monkeypatch.setattr(eps_mod, "_solve", flaky)
     monkeypatch.setattr(EpsilonSolver, "solve_level", tagged)
-    df = epsilon_front(coarse, "ioac", levels=levels)
+    result = epsilon_front(coarse, "ioac", levels=levels, backend=flaky)
+    df = result.to_frame()
     assert len(df) == 4
+    failed = result.levels[1]
+    assert failed.status == LevelStatus.SOLVER_ERROR and failed.message == "injected" and not failed.success
     st = dict(zip(df["epsilon"], df["status"]))
     assert st[0.8] == "solver_error: injected"
     assert df.loc[df["epsilon"] == 0.8, ["m_F", "b_F"]].isna().all(axis=None)
@@ -203,12 +212,15 @@ def test_failure_is_recorded_and_trace_continues(coarse, monkeypatch):
     assert df["transparency_cost"].dropna().is_monotonic_decreasing
 
 
-def test_infeasible_status_from_solver(coarse, monkeypatch):
-    def infeasible(problem):
-        raise eps_mod.SubproblemError("infeasible")
+class _Infeasible:
+    """A backend whose every subproblem is infeasible."""
 
-    monkeypatch.setattr(eps_mod, "_solve", infeasible)
-    df = epsilon_front(coarse, "ioac", levels=[0.8, 0.7])
+    def solve(self, problem):
+        raise SubproblemError(LevelStatus.INFEASIBLE)
+
+
+def test_infeasible_status_from_solver(coarse):
+    df = epsilon_front(coarse, "ioac", levels=[0.8, 0.7], backend=_Infeasible()).to_frame()
     assert list(df["status"]) == ["infeasible", "infeasible"]
     assert not df["stable"].any()
 
@@ -218,11 +230,11 @@ def test_scp_matches_ccp_for_ioac(coarse):
     same front for IOAC: C within 1e-4 relative, θ within 1 % (both stop on a
     relative change of C below 1e-6, on a flat valley of C along ρ = ε)."""
     levels = [0.8, 0.65, 0.553]
-    a = epsilon_front(coarse, "ioac", levels=levels, method="ccp")
+    a = epsilon_front(coarse, "ioac", levels=levels, method="ccp").to_frame()
     # a trust region as large as the box: with an exact (affine) model every
     # SCP step is then the CCP step; smaller regions may steer the descent
     # into another local minimum (at ε = 0.8 IOAC has one at m_F = 0.2)
-    b = epsilon_front(coarse, "ioac", levels=levels, method="scp", trust_radius=1.0)
+    b = epsilon_front(coarse, "ioac", levels=levels, method="scp", trust_radius=1.0).to_frame()
     assert set(a["status"]) <= {"optimal", "refined"} and set(b["status"]) <= {"optimal", "refined"}
     np.testing.assert_allclose(b["transparency_cost"], a["transparency_cost"], rtol=1e-4)
     np.testing.assert_allclose(b[["m_F", "b_F"]].to_numpy(), a[["m_F", "b_F"]].to_numpy(), rtol=1e-2)
@@ -230,7 +242,7 @@ def test_scp_matches_ccp_for_ioac(coarse):
 
 def test_progress_and_default_levels(coarse):
     seen = []
-    df = epsilon_front(coarse, "ioac", n_levels=3, rho_min=0.7, progress=lambda d, t: seen.append((d, t)))
+    df = epsilon_front(coarse, "ioac", n_levels=3, rho_min=0.7, progress=lambda d, t: seen.append((d, t))).to_frame()
     assert seen == [(1, 3), (2, 3), (3, 3)]
     assert df["epsilon"].iloc[-1] == pytest.approx(0.7)
     assert np.all(df["vector_margin"] >= df["epsilon"] - 1e-6)
@@ -271,17 +283,13 @@ def test_evaluator_threads_restored(coarse):
 
     n = numba.get_num_threads()
     seen = []
-    real = eps_mod._solve
 
-    def spy(problem):
-        seen.append(numba.get_num_threads())
-        return real(problem)
+    class Spy(ClarabelBackend):
+        def solve(self, problem):
+            seen.append(numba.get_num_threads())
+            return super().solve(problem)
 
-    eps_mod._solve = spy
-    try:
-        epsilon_front(coarse, "ioac", levels=[0.8, 0.7])
-    finally:
-        eps_mod._solve = real
+    epsilon_front(coarse, "ioac", levels=[0.8, 0.7], backend=Spy())
     assert seen and set(seen) == {1}
     assert numba.get_num_threads() == n
 
@@ -292,8 +300,8 @@ def test_predictor_and_restart_abandoning_keep_the_front(coarse):
     the last optimum) and with a restart tried at every level, C is the same
     within the CCP tolerance of test_not_worse_than_grid, or lower."""
     levels = np.linspace(0.9, 0.4, 16)
-    fast = epsilon_front(coarse, SID, levels=levels)
-    slow = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1)
+    fast = epsilon_front(coarse, SID, levels=levels).to_frame()
+    slow = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1).to_frame()
     assert set(fast["status"]) <= {"optimal", "refined"}
     c_f, c_s = fast["transparency_cost"].to_numpy(), slow["transparency_cost"].to_numpy()
     assert np.all(c_f <= c_s + 2e-4 * np.maximum(1.0, np.abs(c_s))), np.c_[levels, c_f, c_s]
@@ -320,11 +328,11 @@ def test_compiled_offending_frequencies_match_numpy(coarse, sid):
     for theta in lo + rng.random((60, 2)) * (up - lo):
         for level in (np.inf, 0.3, 0.6, 0.9, 2.0):
             fast = solver.offending_frequencies(theta, level)
-            basis, solver._dense_basis = solver._dense_basis, None  # forces the numpy path
+            basis, solver.grid.dense_basis = solver.grid.dense_basis, None  # forces the numpy path
             try:
                 ref = solver.offending_frequencies(theta, level)
             finally:
-                solver._dense_basis = basis
+                solver.grid.dense_basis = basis
             np.testing.assert_array_equal(fast, ref)
 
 
@@ -333,8 +341,8 @@ def test_early_stop_keeps_the_front(coarse):
     changes C by less than the CCP tolerance of test_not_worse_than_grid and
     saves subproblems."""
     levels = np.linspace(0.92, 0.35, 100)
-    fast = epsilon_front(coarse, SID, levels=levels)
-    full = epsilon_front(coarse, SID, levels=levels, early_stop=False)
+    fast = epsilon_front(coarse, SID, levels=levels).to_frame()
+    full = epsilon_front(coarse, SID, levels=levels, early_stop=False).to_frame()
     c_f, c_s = fast["transparency_cost"].to_numpy(), full["transparency_cost"].to_numpy()
     np.testing.assert_allclose(c_f, c_s, rtol=0, atol=2e-4 * max(1.0, np.abs(c_s).max()))
     assert fast["iterations"].sum() < full["iterations"].sum()
@@ -360,7 +368,7 @@ def test_branch_switch_is_carried_to_the_levels_above(paper):
     the reference: the ε-front must not be above it (tolerance as in
     test_not_worse_than_grid)."""
     levels = [0.04738999, 0.03811013, 0.02883026]
-    front = epsilon_front(paper, "foac-0.7", levels=levels)
+    front = epsilon_front(paper, "foac-0.7", levels=levels).to_frame()
     grid_best = evaluate(paper, "foac-0.7", {"m_F": 22.1, "b_F": 2.0})
     assert grid_best.stable and grid_best.vector_margin >= levels[1]
     row = front.iloc[1]
@@ -375,7 +383,7 @@ def test_level_does_not_slide_below_epsilon(coarse):
     (ε sliding to 0.2999991) and ended `short` after repeating identical
     attempts; the level is now held at ε."""
     levels = np.linspace(0.92, 0.3, 100)
-    front = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1)
+    front = epsilon_front(coarse, SID, levels=levels, predict=False, restart_window=np.inf, restart_every=1).to_frame()
     assert set(front["status"]) <= {"optimal", "refined"}, front["status"].value_counts()
     assert np.all(front["vector_margin"] >= front["epsilon"] - 1e-6)
 
@@ -388,15 +396,15 @@ def test_fast_solve_falls_back_to_refined_solve(coarse, monkeypatch):
     solver = EpsilonSolver(coarse, SID)
     theta0, _, _ = most_robust_design(solver.ev, solver.bounds)
     solver.init_constraint_grid(theta0)
-    prob = solver.build(theta0, 0.7, solver.bounds[:, 0], solver.bounds[:, 1])
-    x_fast = eps_mod._solve(prob)
-    assert eps_mod._residual_ok(prob, x_fast)
+    prob = solver.build(theta0, 0.7, solver.bounds[:, 0], solver.bounds[:, 1]).conic()
+    x_fast = ClarabelBackend().solve(prob)
+    assert backends.residual_ok(prob, x_fast)
     bad = x_fast.copy()
     bad[: solver.n_p] += 10.0  # far outside the box rows 0 ≤ ξ ≤ 1
-    assert not eps_mod._residual_ok(prob, bad)
+    assert not backends.residual_ok(prob, bad)
     calls = []
-    monkeypatch.setattr(eps_mod, "_residual_ok", lambda p, x: calls.append(1) and False)
-    x_refined = eps_mod._solve(prob)
+    monkeypatch.setattr(backends, "residual_ok", lambda p, x: calls.append(1) and False)
+    x_refined = ClarabelBackend().solve(prob)
     assert calls
     np.testing.assert_allclose(x_refined[: solver.n_p], x_fast[: solver.n_p], atol=1e-5)
 
@@ -406,7 +414,7 @@ def test_low_end_levels_never_fail(paper):
     stable region between constraint samples; the level returns the lowest-C verified design on its path
     (status path_best) instead of failing (was: 3 of the 100 levels of --rho-min 0.002 'unstable')."""
     levels = [0.05, 0.03, 0.02, 0.011, 0.002]
-    front = epsilon_front(paper, "ioac", levels=levels)
+    front = epsilon_front(paper, "ioac", levels=levels).to_frame()
     assert front["status"].isin(eps_mod.OK_STATUSES).all(), front["status"].tolist()
     assert front["status"].eq("path_best").any()  # the case this guards is still exercised
     check = paper.evaluator("ioac").evaluate(front[["m_F", "b_F"]].to_numpy())
@@ -422,7 +430,7 @@ def test_front_with_a_baseline_covers_it_and_is_never_above_it(coarse, sid):
     """epsilon_front(baseline=grid front), as run/compare call it: the default levels reach the grid front's
     smallest ρ, and at every level C is at most the grid's best C with ρ ≥ ε (issue 13 item 6)."""
     gf = grid_front(scan(coarse, sid))
-    front = epsilon_front(coarse, sid, n_levels=30, baseline=gf)
+    front = epsilon_front(coarse, sid, n_levels=30, baseline=gf).to_frame()
     assert front["status"].isin(eps_mod.OK_STATUSES).all(), front["status"].value_counts().to_dict()
     np.testing.assert_allclose(front["epsilon"].min(), gf["vector_margin"].min(), rtol=0, atol=0)
     assert front["transparency_cost"].min() <= gf["transparency_cost"].min() + 1e-12  # the low end reached

@@ -35,25 +35,25 @@ def coarse():
 @pytest.mark.parametrize("mode", ["raise", "nan", "infeasible"])
 def test_solver_failure_at_one_level_is_recorded_and_the_trace_goes_on(coarse, monkeypatch, mode):
     levels = [0.62, 0.6, 0.58, 0.56]
-    real_solve, real_level = eps_mod._solve, EpsilonSolver.solve_level
+    real_solve, real_level = eps_mod.ClarabelBackend.solve, EpsilonSolver.solve_level
     current = {"eps": None}
 
     def solve_level(self, epsilon, theta0, **kw):
         current["eps"] = float(epsilon)
         return real_level(self, epsilon, theta0, **kw)
 
-    def solve(problem):
+    def solve(self, problem):
         if current["eps"] == levels[1]:  # every subproblem of the 2nd level fails
             if mode == "raise":
                 raise RuntimeError("injected solver crash")
             if mode == "infeasible":
                 raise eps_mod.SubproblemError("infeasible")
             return np.full(problem.q.size, np.nan)
-        return real_solve(problem)
+        return real_solve(self, problem)
 
     monkeypatch.setattr(EpsilonSolver, "solve_level", solve_level)
-    monkeypatch.setattr(eps_mod, "_solve", solve)
-    front = epsilon_front(coarse, "ioac", levels=levels)
+    monkeypatch.setattr(eps_mod.ClarabelBackend, "solve", solve)
+    front = epsilon_front(coarse, "ioac", levels=levels).to_frame()
     FAULTS["injected"] += 1
     assert list(front["epsilon"]) == levels
     st = list(front["status"])
@@ -70,15 +70,15 @@ def test_solver_failure_at_one_level_is_recorded_and_the_trace_goes_on(coarse, m
 
 def test_front_cli_lists_the_failed_level_and_exits_1(monkeypatch, tmp_path, capsys):
     calls = {"n": 0}
-    real_solve = eps_mod._solve
+    real_solve = eps_mod.ClarabelBackend.solve
 
-    def solve(problem):
+    def solve(self, problem):
         calls["n"] += 1
         if calls["n"] == 2:
             raise RuntimeError("injected")
-        return real_solve(problem)
+        return real_solve(self, problem)
 
-    monkeypatch.setattr(eps_mod, "_solve", solve)
+    monkeypatch.setattr(eps_mod.ClarabelBackend, "solve", solve)
     out = tmp_path / "front.csv"
     code = main(["front", str(PAPER), "--structure", "ioac", "--levels", "0.6,0.58,0.56", "--out", str(out), "--quiet"])
     FAULTS["injected"] += 1

@@ -209,7 +209,7 @@ def test_epsilon_fronts_agree(pair, sid):
     """
     tf, frd = pair
     levels = [0.6, 0.55, 0.45, 0.35]
-    a, b = epsilon_front(tf, sid, levels=levels), epsilon_front(frd, sid, levels=levels)
+    a, b = epsilon_front(tf, sid, levels=levels).to_frame(), epsilon_front(frd, sid, levels=levels).to_frame()
     ok = {"optimal", "refined"}
     assert set(a["status"]) <= ok and set(b["status"]) <= ok and a["stable"].all() and b["stable"].all()
     np.testing.assert_allclose(b["vector_margin"], a["vector_margin"], rtol=0, atol=1e-4)

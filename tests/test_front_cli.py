@@ -48,7 +48,7 @@ def test_level_above_the_largest_rho_and_front_select_tolerance(tmp_path, capsys
 def test_default_front_covers_the_low_end():
     """Item 6: by default the levels go down to the lowest-C stable design of the 41 x 41 candidate grid
     (IOAC of the paper: 0.044; the old default stopped at 0.364, the 15 x 15 start grid's)."""
-    fr = epsilon_front(load_problem(PAPER), "ioac", n_levels=3, restarts=False)
+    fr = epsilon_front(load_problem(PAPER), "ioac", n_levels=3, restarts=False).to_frame()
     assert fr["epsilon"].iloc[-1] < 0.05
     np.testing.assert_allclose(fr["epsilon"].iloc[-1], 0.0443909572, rtol=1e-6)
     assert set(fr["status"]) <= {"optimal", "refined"}

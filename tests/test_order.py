@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
 
 import numpy as np
 import pytest
 
-from robust_phri.methods.epsilon import EpsilonSolver, epsilon_front
+from robust_phri.methods.epsilon import ClarabelBackend, EpsilonFront, EpsilonSolver, epsilon_front
+from robust_phri.methods.epsilon.descent import Work
 from robust_phri.methods.metrics import DesignEvaluator
 from robust_phri.methods.studies.order import (FREE_ID, _foac_at, _free_problem, _problem_with, free_alpha_front, grid_order,
                                optimal_order, order_study)
@@ -32,14 +32,15 @@ def study(paper):
 def test_optimal_order_is_the_envelope_of_the_fixed_order_fronts(paper):
     alphas = [0.1, 0.2, 0.3, 0.4, 0.7, 1.0]
     levels = [0.45, 0.55, 0.65]
-    table = optimal_order(paper, "foac-0.4", alphas, levels)
-    cost = table.attrs["cost"]  # (alphas, levels as the table's rows)
+    sweep = optimal_order(paper, "foac-0.4", alphas, levels)
+    table = sweep.table
+    cost = sweep.cost  # (alphas, levels as the table's rows)
     envelope = np.nanmin(cost, axis=0)
     np.testing.assert_allclose(table["cost_opt"], envelope, rtol=0, atol=0)
     # the reference order is one of the swept orders, so the optimum is never worse
     assert (table["gain"] >= 0).all()
     # the paper's comparison: α = 0.4 beats α = 0.7 and 1 at these levels (grid fronts, test_paper.py)
-    a = list(table.attrs["alphas"])
+    a = list(sweep.alphas)
     assert (cost[a.index(0.4)] < cost[a.index(0.7)]).all() and (cost[a.index(0.7)] < cost[a.index(1.0)]).all()
     assert table["alpha_opt"].between(0.1, 1.0).all()
 
@@ -76,7 +77,7 @@ def test_free_alpha_evaluator_is_the_fixed_alpha_evaluator(paper, alpha):
 
 
 def test_free_alpha_front_beats_the_sweep_and_is_verified(paper, study):
-    free, sweep = study.free, study.sweep
+    free, sweep = study.free, study.sweep.table
     assert free["status"].isin(["optimal", "refined"]).all()
     # SCP starts from the sweep's best design and accepts only steps that lower the true C
     tol = 1e-9 * np.maximum(1.0, np.abs(sweep["cost_opt"]))
@@ -97,7 +98,7 @@ def test_free_alpha_optimum_is_optimal_in_alpha(paper, study):
     a = float(row["alpha"])
     base = paper.structure("foac-0.4")
     pb = _problem_with(paper, {f"a{i}": _foac_at(base, x, f"a{i}") for i, x in enumerate((a - 0.01, a, a + 0.01))})
-    c = [float(epsilon_front(pb, f"a{i}", levels=[0.55])["transparency_cost"][0]) for i in range(3)]
+    c = [epsilon_front(pb, f"a{i}", levels=[0.55]).levels[0].transparency_cost for i in range(3)]
     # both stop at a relative C change of 1e-6 per step: 1e-4 absolute on C ≈ 8.5
     np.testing.assert_allclose(c[1], row["transparency_cost"], rtol=0, atol=1e-4)
     assert c[0] > row["transparency_cost"] + 1e-3 and c[2] > row["transparency_cost"] + 1e-3
@@ -109,17 +110,17 @@ def test_grid_check_agrees_with_the_sweep_within_the_grid_step(paper, study):
     front's design: from the optimum, the grid corner of its cell on the side where ρ grows is feasible
     to first order (the factor 2 allows one more cell for the curvature of ρ)."""
     sweep, grid = study.sweep, study.grid
-    dm, db = grid.attrs["steps"]
+    dm, db = grid.steps
     args = (paper.plant, paper.robustness_corners(), paper.stability_corners(), paper.robustness.grid,
             paper.transparency)
-    for i, a in enumerate(sweep.attrs["alphas"]):
-        j = int(np.flatnonzero(np.isclose(grid.attrs["alphas"], a))[0])
-        th = sweep.attrs["params"][i]
+    for i, a in enumerate(sweep.alphas):
+        j = int(np.flatnonzero(np.isclose(grid.alphas, a))[0])
+        th = sweep.params[i]
         ev = DesignEvaluator(FOAC(a), *args)
         h = 1e-4
         dc_m = (ev.transparency_cost(th + [h, 0]) - ev.transparency_cost(th - [h, 0])) / (2 * h)
         dc_b = (ev.transparency_cost(th + [0, h]) - ev.transparency_cost(th - [0, h])) / (2 * h)
-        excess = grid.attrs["cost"][j] - sweep.attrs["cost"][i]
+        excess = grid.cost[j] - sweep.cost[i]
         assert (excess >= -1e-6).all(), (a, excess)
         assert (excess <= 2 * (np.abs(dc_m) * dm + np.abs(dc_b) * db)).all(), (a, excess)
 
@@ -143,23 +144,30 @@ def test_order_study_claims(study):
     assert (fr["cost_free"] <= fr["cost_envelope"] + 1e-9).all()
 
 
-def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper, monkeypatch):
+class Recording(ClarabelBackend):
+    """Clarabel, recording the role of every problem solved (``"descent"`` or ``"correction"``)."""
+
+    def __init__(self) -> None:
+        self.roles = []
+
+    def solve(self, problem):
+        self.roles.append(problem.role)
+        return super().solve(problem)
+
+
+def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(paper):
     """At ρ = 0.75 the sweep's best design (α = 0.2) is far from the free-α optimum (m_F on its upper
     bound, α ≈ 0.16).  The SCP step ends on the linearised constraint, which the curvature in α makes
     the true one miss: without the second-order correction steps were rejected, the trust region
     collapsed and the level ended short or stalled with C ≈ 21.4."""
-    import robust_phri.methods.epsilon as E
-
     free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
-    solver = EpsilonSolver(free, FREE_ID, method="scp")
+    rec = Recording()
+    solver = EpsilonSolver(free, FREE_ID, method="scp", backend=rec)
     theta0 = np.array([70.6838, 49.8306, 0.2])
     c0 = float(solver.ev.evaluate(theta0[None, :])["transparency_cost"][0])
-    calls = []
-    solve = E._solve
-    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(sys._getframe(1).f_code.co_name) or solve(problem))
     res = solver.solve_level(0.75, theta0)
     # every convex solve is a subproblem, the correction's too (the module docstring's 44 = 16 + 28)
-    assert "_correct" in calls and res.iterations == len(calls)
+    assert "correction" in rec.roles and res.iterations == len(rec.roles)
     assert res.status in ("optimal", "refined")
     assert res.stable and res.vector_margin >= 0.75 - 1e-6
     assert np.all(np.diff(res.cost_history) <= 0)
@@ -170,7 +178,7 @@ def test_scp_reaches_the_free_alpha_optimum_where_m_F_b_F_and_alpha_all_move(pap
 def test_free_alpha_front_without_a_sweep_start_reports_the_level(paper):
     """A level the sweep did not reach (NaN row) and no previous optimum: the row says so, nothing is invented."""
     sweep = optimal_order(paper, "foac-0.4", [0.4], [0.55])
-    sweep.loc[:, ["alpha_opt", "cost_opt", "m_F", "b_F"]] = np.nan
+    sweep.table.loc[:, ["alpha_opt", "cost_opt", "m_F", "b_F"]] = np.nan
     out = free_alpha_front(paper, "foac-0.4", sweep)
     assert out["status"].tolist() == ["no_start"] and out["transparency_cost"].isna().all()
 
@@ -186,9 +194,9 @@ def test_order_study_of_a_foac_with_the_default_ranges():
     free = _free_problem(p, "foac-0.4", (0.2, 0.6)).structure(FREE_ID)
     np.testing.assert_array_equal(free.bounds(), [*([q.lower, q.upper] for q in FOAC.parameters), [0.2, 0.6]])
     grid = grid_order(p, "foac-0.4", [0.4], [0.5], n_m=6, n_b=6)
-    assert np.isfinite(grid["cost_opt"]).all()
+    assert np.isfinite(grid.table["cost_opt"]).all()
     sweep = optimal_order(p, "foac-0.4", [0.4], [0.5])
-    assert np.isfinite(sweep["cost_opt"]).all()
+    assert np.isfinite(sweep.table["cost_opt"]).all()
 
 
 def test_order_study_keeps_a_plant_changed_in_python(paper):
@@ -219,9 +227,9 @@ def test_grid_order_with_a_fixed_parameter(paper, fixed):
     p = parse_problem(d, source="fixed")
     n_m, n_b = (1 if fixed == "m_F" else 6), (1 if fixed == "b_F" else 6)
     grid = grid_order(p, "foac-0.4", [0.3, 0.4], [0.3, 0.5], n_m=n_m, n_b=n_b)
-    assert np.isfinite(grid["cost_opt"]).all()
-    np.testing.assert_array_equal(grid[fixed], value)
-    assert grid.attrs["n"] == (n_m, n_b) and grid.attrs["steps"][["m_F", "b_F"].index(fixed)] == 0.0
+    assert np.isfinite(grid.table["cost_opt"]).all()
+    np.testing.assert_array_equal(grid.table[fixed], value)
+    assert grid.n == (n_m, n_b) and grid.steps[["m_F", "b_F"].index(fixed)] == 0.0
     with pytest.raises(ValueError, match="n_m must be at least 2"):
         grid_order(paper, "foac-0.4", [0.4], [0.5], n_m=1, n_b=6)
     if fixed == "b_F":
@@ -236,24 +244,16 @@ def test_grid_order_with_a_fixed_parameter(paper, fixed):
 EDGE = np.array([[15.17, 12.500975, 0.2], [2.695, 37.500925, 0.2]])
 
 
-def test_free_alpha_sections_follow_the_evaluators_dense_factors(paper, monkeypatch):
-    """epsilon_front evaluates its restart candidates with ``dense_factors = ()`` and then restores them;
-    the per-α section evaluators cached meanwhile must use the restored ones (were left at (), so designs
-    near the stability edge came out marginal for good)."""
-    import robust_phri.methods.epsilon as E
-
+def test_free_alpha_sections_follow_the_evaluators_dense_factors(paper):
+    """The front evaluates its restart candidates with ``dense_factors = ()`` (``candidate_dense_factors``) on an
+    evaluator of their own that shares the solver's section cache; the per-α section evaluators cached meanwhile
+    must use the solver's ones afterwards (were left at (), so designs near the stability edge came out marginal
+    for good)."""
     # α = 0.2 the top of the range: the last α of the candidate grid, still cached after the front
     fp = _free_problem(paper, "foac-0.4", (0.05, 0.2))
-    seen = []
-    spy = E.most_robust_design
-
-    def most_robust_design(ev, *args, **kwargs):
-        seen.append(ev)
-        return spy(ev, *args, **kwargs)
-
-    monkeypatch.setattr(E, "most_robust_design", most_robust_design)
-    epsilon_front(fp, FREE_ID, levels=[0.6, 0.55], start={"m_F": 15.4, "b_F": 49.0, "alpha": 0.2})
-    ev = seen[0]
+    front = EpsilonFront(fp, FREE_ID, levels=[0.6, 0.55], start={"m_F": 15.4, "b_F": 49.0, "alpha": 0.2})
+    front.run()
+    ev = front.solver.ev
     assert ev.dense_factors == (16, 256) and 0.2 in ev._sections  # the candidate grid's α = 0.2 section
     got, want = ev.evaluate(EDGE), fp.evaluator(FREE_ID).evaluate(EDGE)
     for key, v in want.items():
@@ -276,39 +276,42 @@ SCP_START = {"m_F": 70.6838, "b_F": 49.8306, "alpha": 0.2}
 
 
 @pytest.mark.parametrize("steps", [1, 3])
-def test_scp_correction_solves_once_per_checked_step(paper, monkeypatch, steps):
+def test_scp_correction_solves_once_per_checked_step(paper, steps):
     """``_correct(steps=k)`` checks k + 1 points, the last one the k-th solve's result: k solves (was k + 1,
     the last result never looked at).  Here each solve is made to move nothing, so the target is never met."""
-    import robust_phri.methods.epsilon as E
+    calls = []
 
-    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.05, 1.0)), FREE_ID, method="scp")
+    class Still:
+        def solve(self, problem):
+            calls.append(1)
+            return np.zeros(problem.q.size)
+
+    solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.05, 1.0)), FREE_ID, method="scp", backend=Still())
     theta = np.array(list(SCP_START.values()))
     solver.init_constraint_grid(theta)
     target = float(solver.ratio(theta).min()) + 0.1
-    solver._solve_time, solver._iters = 0.0, 0  # as a level solve starts
-    calls = []
-    monkeypatch.setattr(E, "_solve", lambda problem: calls.append(1) or np.zeros(problem.q.size))
-    assert solver._correct(theta, target, steps=steps) is None
-    assert len(calls) == steps and solver._iters == steps
+    work = Work()  # as a level solve starts
+    assert solver._correct(theta, target, work, steps=steps) is None
+    assert len(calls) == steps and work.iterations == steps
 
 
-def test_scp_correction_crash_is_a_level_status(paper, monkeypatch):
+def test_scp_correction_crash_is_a_level_status(paper):
     """A solver crash inside the second-order correction is recorded as the level's ``solver_error`` status,
     as in the main subproblem, and the front goes on to the next levels (was: the exception escaped)."""
-    import robust_phri.methods.epsilon as E
-
-    solve = E._solve
     crashes = []
 
-    def crash_once_in_correct(problem):
-        if sys._getframe(1).f_code.co_name == "_correct" and not crashes:
-            crashes.append(1)
-            raise RuntimeError("boom")
-        return solve(problem)
+    class CrashOnceInCorrection(ClarabelBackend):
+        def solve(self, problem):
+            if problem.role == "correction" and not crashes:
+                crashes.append(1)
+                raise RuntimeError("boom")
+            return super().solve(problem)
 
-    monkeypatch.setattr(E, "_solve", crash_once_in_correct)
     free = _free_problem(paper, "foac-0.4", (0.05, 1.0))
-    fr = epsilon_front(free, FREE_ID, levels=[0.75, 0.7], start=SCP_START, restarts=False)
+    result = epsilon_front(free, FREE_ID, levels=[0.75, 0.7], start=SCP_START, restarts=False,
+                           backend=CrashOnceInCorrection())
+    assert result.levels[0].message == "RuntimeError: boom"
+    fr = result.to_frame()
     assert crashes and fr["status"].tolist() == ["solver_error: RuntimeError: boom", "refined"]
     assert fr["iterations"].iloc[0] > 0 and np.isnan(fr["transparency_cost"].iloc[0])
     assert fr["stable"].iloc[1] and fr["vector_margin"].iloc[1] >= 0.7 - 1e-6
@@ -320,7 +323,7 @@ def test_scp_with_a_fixed_parameter_is_not_trust_region_limited(paper):
     reaches FOAC(0.4)'s exact front point."""
     solver = EpsilonSolver(_free_problem(paper, "foac-0.4", (0.4, 0.4)), FREE_ID, method="scp")
     res = solver.solve_level(0.55, np.array([15.4, 49.0, 0.4]))
-    ccp = epsilon_front(paper, "foac-0.4", levels=[0.55])
+    ccp = epsilon_front(paper, "foac-0.4", levels=[0.55]).to_frame()
     assert res.status in ("optimal", "refined") and res.theta[2] == 0.4
     assert res.iterations <= 3 * int(ccp["iterations"][0])
     # both stop at a relative C change of 1e-6 per step

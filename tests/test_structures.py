@@ -379,7 +379,7 @@ def test_plugin_end_to_end_epsilon_front(plugin_env):
     """The ε-constraint front runs on a plugin structure (generic SCP path, no affine form)."""
     epsilon = pytest.importorskip("robust_phri.methods.epsilon")
     pr = _plugin_problem({"plug": {"type": "example-ioac"}})
-    front = epsilon.epsilon_front(pr, "plug", n_levels=3)
+    front = epsilon.epsilon_front(pr, "plug", n_levels=3).to_frame()
     assert len(front) == 3 and list(front["epsilon"]) == sorted(front["epsilon"], reverse=True)
     assert {"m_F", "b_F", "transparency_cost", "vector_margin", "stable", "status"} <= set(front.columns)
     ok = front[front["stable"]]

@@ -6,8 +6,10 @@ Prints
 
 * the subproblem backends compared on the same SOCPs: built once in cvxpy
   with ``cp.Parameter`` (DPP) and re-solved with ``solver=cp.CLARABEL``, vs
-  the direct Clarabel call of :func:`robust_phri.methods.epsilon._solve` (median
-  setup + solve time per subproblem);
+  the direct Clarabel call of :class:`robust_phri.methods.epsilon.ClarabelBackend`
+  (median setup + solve time per subproblem), and the readable cvxpy backend
+  (:class:`robust_phri.methods.epsilon.CvxpyBackend`, canonicalised anew each
+  time);
 * the total time of the ε-front (every point verified by the evaluator)
   for the default ``constraint="disc"`` and for ``"soc"``, the solver time
   per convex subproblem and the subproblems (CCP iterations) per level
@@ -32,9 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-import robust_phri.methods.epsilon as eps_mod
 from robust_phri import load_problem, scan
-from robust_phri.methods.epsilon import epsilon_front
+from robust_phri.methods.epsilon import ClarabelBackend, CvxpyBackend, epsilon_front
 from robust_phri.methods.fronts.pareto import grid_front, min_cost_at_margin
 
 PAPER = Path(__file__).resolve().parents[2] / "problems" / "aydin2020.toml"
@@ -47,37 +48,30 @@ def _load() -> str:
     return f"load {os.getloadavg()[0]:.2f}"
 
 
-class _Recorder:
-    """Wraps ``eps_mod._solve``: keeps each subproblem and its solve time."""
+class _Recorder(ClarabelBackend):
+    """The direct Clarabel backend, keeping each subproblem (its conic form) and its solve time."""
 
     def __init__(self, keep: bool = False) -> None:
-        self.real = eps_mod._solve
         self.keep = keep
         self.problems: list = []
         self.times: list = []
 
-    def __call__(self, problem):
+    def solve(self, problem):
         t = time.perf_counter()
         try:
-            return self.real(problem)
+            return super().solve(problem)
         finally:
             self.times.append(time.perf_counter() - t)
-            if self.keep:
+            if self.keep and problem.role == "descent":
                 self.problems.append(problem)
-
-    def __enter__(self):
-        eps_mod._solve = self
-        return self
-
-    def __exit__(self, *exc):
-        eps_mod._solve = self.real
 
 
 def compare_backends(problems, n_max: int = 300) -> None:
     """Same SOCPs, cvxpy (Parameters, DPP, built once) vs direct Clarabel."""
     import cvxpy as cp
 
-    probs = problems[:: max(1, len(problems) // n_max)]
+    subs = problems[:: max(1, len(problems) // n_max)]
+    probs = [p.conic() for p in subs]
     # the cone layout is [nonnegative(n_lin), SOC(3) × n_soc]; n_soc (cost cones)
     # is fixed, n_lin (box + active constraint rows) varies: a fixed-size DPP
     # problem must be padded.  In favour of cvxpy, pad only to the 90th
@@ -85,6 +79,7 @@ def compare_backends(problems, n_max: int = 300) -> None:
     n = probs[0].q.size
     n_soc = len(probs[0].cones) - 1
     M = int(np.percentile([p.cones[0].dim for p in probs], 90))
+    subs = [s for s, p in zip(subs, probs) if p.cones[0].dim <= M]
     probs = [p for p in probs if p.cones[0].dim <= M]
     x = cp.Variable(n)
     q = cp.Parameter(n)
@@ -96,8 +91,9 @@ def compare_backends(problems, n_max: int = 300) -> None:
     assert prob.is_dcp(dpp=True)
     opts = dict(solver=cp.CLARABEL, tol_gap_abs=1e-7, tol_gap_rel=1e-7)
 
-    t_cvx, t_dir, dx = [], [], []
-    for k, p in enumerate(probs):
+    t_cvx, t_dir, t_read, dx = [], [], [], []
+    direct, readable = ClarabelBackend(), CvxpyBackend()
+    for k, (p, sub) in enumerate(zip(probs, subs)):
         A = p.A.toarray()
         nl = p.cones[0].dim
         a = np.zeros((M, n))
@@ -110,15 +106,19 @@ def compare_backends(problems, n_max: int = 300) -> None:
             b_soc[r].value = p.b[nl + r :: 3]
         prob.solve(**opts)
         t1 = time.perf_counter()
-        x_dir = eps_mod._solve(p)
+        x_dir = direct.solve(p)
         t2 = time.perf_counter()
+        readable.solve(sub)
+        t3 = time.perf_counter()
         if k:  # the first cvxpy solve canonicalises: not a re-solve
             t_cvx.append(t1 - t0)
             t_dir.append(t2 - t1)
+            t_read.append(t3 - t2)
         dx.append(np.max(np.abs(x.value[: n - n_soc] - x_dir[: n - n_soc])))
     print(f"backends on {len(t_cvx)} subproblems (n = {n}, ≤ {M} linear rows + {n_soc} SOC(3)), {_load()}:")
     print(f"  cvxpy Parameters + CLARABEL: median {np.median(t_cvx) * 1e3:.2f} ms, max {np.max(t_cvx) * 1e3:.2f} ms")
     print(f"  direct Clarabel:             median {np.median(t_dir) * 1e3:.2f} ms, max {np.max(t_dir) * 1e3:.2f} ms")
+    print(f"  readable cvxpy backend:      median {np.median(t_read) * 1e3:.2f} ms, max {np.max(t_read) * 1e3:.2f} ms")
     print(f"  ratio cvxpy / direct (medians): {np.median(t_cvx) / np.median(t_dir):.1f}; "
           f"max |Δξ| between the two {max(dx):.1e}")
 
@@ -132,11 +132,11 @@ def main(structure: str = "foac-0.4", n_levels: int = 100) -> None:
         walls, cpus = [], []
         for rep in range(REPEATS):
             # the same front each time (deterministic): repeats only time it
-            with _Recorder(keep=constraint == "disc" and rep == 0) as rec:
-                t0, c0 = time.perf_counter(), time.process_time()
-                front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint)
-                walls.append(time.perf_counter() - t0)
-                cpus.append(time.process_time() - c0)
+            rec = _Recorder(keep=constraint == "disc" and rep == 0)
+            t0, c0 = time.perf_counter(), time.process_time()
+            front = epsilon_front(problem, structure, n_levels=n_levels, constraint=constraint, backend=rec).to_frame()
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             if rep == 0:
                 first = rec
         rec = first
