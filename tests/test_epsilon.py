@@ -439,3 +439,44 @@ def test_front_with_a_baseline_covers_it_and_is_never_above_it(coarse, sid):
         if (g_rho >= e).any():
             assert c <= g_cost[g_rho >= e].min() + 1e-12, (e, c)
     assert "the smallest rho of the baseline front" in front.attrs["coverage"]
+
+
+def test_front_result_levels_frame_and_plot(coarse):
+    """epsilon_front returns an EpsilonFrontResult: LevelResults (scipy-style success/status/message), the
+    table from them, and a plot of the verified levels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = epsilon_front(coarse, "ioac", levels=[0.95, 0.8, 0.7], kind="front")
+    assert [r.epsilon for r in result.levels] == [0.95, 0.8, 0.7]
+    first = result.levels[0]  # above the most robust design
+    assert first.status == LevelStatus.UNREACHABLE and not first.success and first.label == "unreachable"
+    assert all(r.success and r.status in (LevelStatus.OPTIMAL, LevelStatus.REFINED) for r in result.levels[1:])
+    df = result.to_frame()
+    assert list(df.columns) == [*COLUMNS, "kind"] and list(df["status"]) == [r.label for r in result.levels]
+    assert df.attrs["rho_max"] == result.rho_max and "covers rho" in df.attrs["coverage"]
+    fig, ax = plt.subplots()
+    assert result.plot(ax) is ax and len(ax.lines[0].get_xdata()) == 2
+    plt.close(fig)
+
+
+def test_a_constraint_whose_check_fails_makes_the_level_short(coarse):
+    """A further constraint's check decides on the verified design: failed, the level is ``short`` and says why."""
+    from robust_phri.methods.epsilon import EpsilonConstraint, LinearBlock
+
+    class Nothing(LinearBlock):
+        A, b = np.zeros((0, 2)), np.zeros(0)
+
+    class Never(EpsilonConstraint):
+        name = "never"
+
+        def block(self, anchor):
+            return Nothing()
+
+        def check(self, theta):
+            return False
+
+    res = solve_level(coarse, "ioac", 0.7, constraints=[Never()])
+    assert res.status == LevelStatus.SHORT and res.message == "fails never" and not res.success
