@@ -9,6 +9,20 @@ scenario, e.g. contact) it holds g = P Z_eq; in box mode the centre and the
 generators of the value set of P Z_eq over the box.  The stability rows are
 written κ|1 + L| ≥ ε with κ = max(1, ε/margin) (:meth:`set_level`), so
 every comparison with ε holds for them unchanged.
+
+Stability scenarios other than the robustness one (e.g. contact, k_eq up to
+3000 N/m in problems/franka_contact.toml) add constraint rows after the ρ
+rows: at each of their corners that is not a robustness corner,
+|1 + L| ≥ min(``STABILITY_MARGIN``, ε) on the constraint grid, linearised at
+the anchor exactly like the ρ rows (so the segment from a stable anchor stays
+off −1 on the samples), screened, and tracked at their local minima.  An
+anchor with less contact margin than that lowers only their requirement
+(:meth:`ConstraintGrid.fit_stability_rows`), never ε of the ρ rows.  A
+problem whose stability scenarios are the robustness scenario (the paper's:
+S1) has no such rows: its fronts are bitwise those without them.  Only the
+constraint points with |1 + L| < ``screen`` · ε at the anchor enter a
+subproblem; the rest are checked at its solution
+(:meth:`~robust_phri.methods.epsilon.descent.DescentMixin._screened_step`).
 """
 
 from __future__ import annotations
