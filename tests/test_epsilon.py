@@ -152,7 +152,7 @@ def test_ccp_cost_decreases_monotonically(coarse):
     theta0, rho0, _ = most_robust_design(solver.ev, solver.bounds)
     res = solver.solve_level(0.6, theta0)
     h = np.asarray(res.cost_history)
-    assert h.size >= 3 and res.ok
+    assert h.size >= 3 and res.success
     assert np.all(np.diff(h) <= 0.0)
     assert h[-1] == pytest.approx(res.transparency_cost, rel=1e-12)
 
@@ -164,7 +164,7 @@ PUBLISHED = [("ioac", 3.2, 90.0, 16.77, 0.3), ("foac-0.7", 5.8, 71.0, 13.95, 0.3
 @pytest.mark.parametrize("sid,m_F,b_F,cost,dm", PUBLISHED)
 def test_paper_designs(paper, sid, m_F, b_F, cost, dm):
     res = solve_level(paper, sid, 0.553)
-    assert res.ok and res.stable
+    assert res.success and res.stable
     assert res.vector_margin >= 0.553 - 1e-6
     e = evaluate(paper, sid, {"m_F": res.theta[0], "b_F": res.theta[1]})
     assert e.transparency_cost == pytest.approx(res.transparency_cost, rel=1e-9)
@@ -315,7 +315,7 @@ def test_soc_constraint_option(coarse):
     assert b.constraint == "disc"
     theta0, _, _ = most_robust_design(a.ev, a.bounds)
     ra, rb = a.solve_level(0.7, theta0), b.solve_level(0.7, theta0)
-    assert ra.ok and rb.ok
+    assert ra.success and rb.success
     assert ra.transparency_cost == pytest.approx(rb.transparency_cost, rel=1e-4)
 
 
@@ -355,7 +355,7 @@ def test_unstable_descent_is_repaired(paper):
     the level adds the fine samples where the path first lost stability and
     returns a verified stable design with ρ ≥ ε."""
     res = solve_level(paper, "foac-0.7", 0.00099, start={"m_F": 21.16006283, "b_F": 0.51787022})
-    assert res.ok and res.stable, res.status
+    assert res.success and res.stable, res.status
     assert res.vector_margin >= 0.00099 - 1e-6
     assert res.status == "refined"
 

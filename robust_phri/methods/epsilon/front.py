@@ -390,7 +390,7 @@ class EpsilonFront:
         smooth = warm.status == LevelStatus.OPTIMAL and warm_iterations <= 5
         if self.restarts and (not smooth or len(self.pending) + 1 >= self.restart_every or i == self.levels.size - 1):
             res = self.restart(eps, res)
-            if res is not warm and res.ok and (not warm.ok or (
+            if res is not warm and res.success and (not warm.success or (
                     warm.transparency_cost - res.transparency_cost > STOP_NOISE * max(1.0, abs(warm.transparency_cost)))):
                 # another branch won by more than the CCP's stopping noise (or
                 # where the warm start failed): it may have been lower at the
@@ -405,7 +405,7 @@ class EpsilonFront:
             res = self.beat_baseline(eps, res)
         res = self.carry_down(eps, res)
         self.results.append(res)
-        if res.ok:
+        if res.success:
             self.anchor = res.theta
         if (res is warm and res.status in (LevelStatus.OPTIMAL, LevelStatus.REFINED)
                 and warm_iterations <= 5 * (1 + res.refinements)):
@@ -424,17 +424,17 @@ class EpsilonFront:
         t2 = self.c_theta[k2]
         # a candidate whose descent already lost at a higher level leads
         # into the warm-started branch (or a worse one): not again
-        near = (res.ok and np.allclose(t2, res.theta, rtol=0.05, atol=0.0)) or k2 in self.lost
+        near = (res.success and np.allclose(t2, res.theta, rtol=0.05, atol=0.0)) or k2 in self.lost
         # a candidate much worse than the warm-started result is not
         # near a competitive local minimum: skip it (saves half the time)
         close = c_cost[feas].min() <= res.transparency_cost + self.restart_window * max(1.0, abs(res.transparency_cost))
-        if near or (res.ok and not close):
+        if near or (res.success and not close):
             return res
         # C has several local minima along ρ = ε (the front switches
         # branches); also descend from the best candidate, keep the better;
         # abandoned early when it cannot beat the warm-started result
-        kept = _keep_better(res, self.solver.solve_level(eps, t2, beat=res if res.ok else None))
-        if kept is res and res.ok:
+        kept = _keep_better(res, self.solver.solve_level(eps, t2, beat=res if res.success else None))
+        if kept is res and res.success:
             self.lost.add(k2)
         return kept
 
@@ -444,7 +444,7 @@ class EpsilonFront:
         if not feas.size:
             return res
         k = int(feas[np.argmin(self.b_cost[feas])])
-        if res.ok and self.b_cost[k] >= res.transparency_cost:
+        if res.success and self.b_cost[k] >= res.transparency_cost:
             return res
         return _keep_better(res, self.solver.solve_level(eps, self.b_theta[k]))
 
@@ -456,13 +456,13 @@ class EpsilonFront:
         ``STOP_NOISE`` · max(1, |C|)) is replaced by that level's design
         (status ``path_best``).
         """
-        prev = next((r for r in reversed(self.results) if r.ok), None)
+        prev = next((r for r in reversed(self.results) if r.success), None)
         # (a rise within the CCP's stopping noise is no worse minimum; a failed
         # subproblem, infeasible or a solver error, stays a stated failure)
-        if prev is None or (res.ok and res.transparency_cost - prev.transparency_cost
+        if prev is None or (res.success and res.transparency_cost - prev.transparency_cost
                             <= STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
             return res
-        if not res.ok and res.status not in (LevelStatus.UNSTABLE, LevelStatus.SHORT):
+        if not res.success and res.status not in (LevelStatus.UNSTABLE, LevelStatus.SHORT):
             return res
         return LevelResult(eps, prev.theta.copy(), status=LevelStatus.PATH_BEST, iterations=res.iterations,
                            solve_time_s=res.solve_time_s, transparency_cost=prev.transparency_cost,
@@ -490,10 +490,10 @@ class EpsilonFront:
                     break
             if start is None:
                 return
-            alt = solver.solve_level(e, start, beat=old if old.ok else None)
+            alt = solver.solve_level(e, start, beat=old if old.success else None)
             alt.iterations += old.iterations
             alt.solve_time_s += old.solve_time_s
-            if not (alt.ok and (not old.ok or old.transparency_cost - alt.transparency_cost
+            if not (alt.success and (not old.success or old.transparency_cost - alt.transparency_cost
                                 > STOP_NOISE * max(1.0, abs(old.transparency_cost)))):
                 old.iterations, old.solve_time_s = alt.iterations, alt.solve_time_s
                 return
@@ -558,7 +558,7 @@ def _keep_better(res: LevelResult, alt: LevelResult) -> LevelResult:
     """The cheaper verified one of ``res`` and ``alt`` (a second descent at the same level), with the work of both."""
     alt.iterations += res.iterations
     alt.solve_time_s += res.solve_time_s
-    if alt.ok and (not res.ok or alt.transparency_cost < res.transparency_cost):
+    if alt.success and (not res.success or alt.transparency_cost < res.transparency_cost):
         return alt
     res.iterations, res.solve_time_s = alt.iterations, alt.solve_time_s
     return res

@@ -85,8 +85,6 @@ class LevelResult:
         """A verified design with ρ ≥ ε − rho_tol (status in ``OK_STATUSES``)."""
         return self.status in OK_STATUSES
 
-    ok = success
-
     @property
     def label(self) -> str:
         """The status as a front table writes it: ``"solver_error: <detail>"`` keeps its detail."""
@@ -196,11 +194,11 @@ class LevelMixin:
                 if back is None:
                     break
                 theta0 = back[0]
-        if beat is None and (not res.ok and res.status in (LevelStatus.UNSTABLE, LevelStatus.SHORT)
-                             or res.ok and res.transparency_cost > self.cost(anchor)):
+        if beat is None and (not res.success and res.status in (LevelStatus.UNSTABLE, LevelStatus.SHORT)
+                             or res.success and res.transparency_cost > self.cost(anchor)):
             # (a raised ε moves the anchor up the front: the result can then cost more than the anchor)
             self._path_best(res, epsilon, anchor, descent.path)
-        if res.ok and self.constraints and not self.meets_constraints(res.theta):
+        if res.success and self.constraints and not self.meets_constraints(res.theta):
             failed = [c.name for c in self.constraints if not c.check(res.theta)]
             res.status, res.message = LevelStatus.SHORT, f"fails {', '.join(failed)}"
         res.iterations, res.solve_time_s = work.iterations, work.solve_time_s
@@ -235,7 +233,7 @@ class LevelMixin:
                         best, c_best, rho_best = mid, float(rm["transparency_cost"][0]), float(rm["vector_margin"][0])
                 else:
                     hi = mid
-        if res.ok and not c_best < res.transparency_cost:
+        if res.success and not c_best < res.transparency_cost:
             return
         res.theta, res.stable = best, True
         res.transparency_cost, res.vector_margin = c_best, rho_best
