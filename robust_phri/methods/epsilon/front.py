@@ -178,7 +178,6 @@ class EpsilonFront:
 
     Parameters
     ----------
-    ----------
     problem : Problem
     structure_id : str
     levels : sequence of float, optional
