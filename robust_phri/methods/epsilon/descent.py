@@ -327,9 +327,8 @@ class DescentMixin:
     def descend(self, theta0, epsilon, work: Work, beat=None, beat_theta=None, rate_hint=None) -> Descent:
         """CCP (or SCP) from ``theta0`` at level ``epsilon``: the :class:`Descent` (θ, C history, path, ...).
 
-        (One loop of about 120 lines: the CCP and SCP steps share the
-        bookkeeping of the iterate, the grid tracking and the stopping rules,
-        which split apart would pass a dozen locals back and forth.)
+        (About 90 lines: one loop whose bookkeeping of the iterate, grid
+        tracking and stopping rules the CCP and SCP steps share.)
 
         ``rate_hint`` (r, d): the contraction of ΔC per CCP step measured at
         the neighbouring levels and the previous level's first decrease of C
@@ -366,28 +365,12 @@ class DescentMixin:
                 if not c_new <= c_old:  # the majoriser guarantees descent; a rise is solver noise
                     return out.end(theta)
             else:
-                box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)
-                new, r_new = self._screened_step(theta, eps_it, box_lo, box_up, r_theta, work)
-                if float(r_new.min(initial=np.inf)) < eps_it:
-                    # the step ends on the linearised constraint, which the
-                    # curvature of Z_c(θ) (s^α in α) makes the true one miss
-                    back = self._correct(new, eps_it, work)
-                    if back is not None:
-                        new, r_new = back
-                c_new = self.cost(new)
-                # no FEAS_TOL here: accepting such shortfalls step after step
-                # would ratchet eps_it (and the level) down
-                feasible = float(r_new.min(initial=np.inf)) >= eps_it
-                if not (c_new <= c_old and feasible):
-                    radius = radius * 0.25
-                    if np.all(radius <= 1e-10 * (up - lo)):
-                        return out.end(theta)
+                verdict, new, r_new, c_new, radius = self._scp_step(theta, eps_it, r_theta, c_old, radius, work)
+                if verdict == "stalled":
+                    return out.end(theta)
+                if verdict == "rejected":
                     continue
-                # a fixed parameter (lower == upper) has radius 0, which |Δ| = 0 always meets
-                free = radius > 0
-                if np.any(np.isclose(np.abs(new - theta)[free], radius[free], rtol=1e-3)):
-                    # the step was limited by the trust region: not converged, enlarge
-                    radius = radius * 2.0
+                if verdict == "limited":  # by the trust region: not converged, go on from there
                     theta, r_theta, c_old = new, r_new, c_new
                     out.path.append(theta)
                     hist.append(c_new)
@@ -395,21 +378,7 @@ class DescentMixin:
             converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
             if (not converged and len(hist) == 1 and beat is None and rate_hint is not None
                     and self.method == "ccp"):
-                # CCP contracts ΔC by about rate_hint per step here (measured at
-                # the neighbouring levels): the decrease still to come after
-                # this first step, ΔC·r/(1 − r), with a safety factor of 10, is
-                # below the tolerance, so the confirming subproblem is skipped
-                # (only for a small first decrease, ≤ 30 tol, in line with the
-                # previous level's: the neighbours' rate describes the local
-                # convergence; a larger step may change the active constraints,
-                # e.g. where the front switches branch — seen on a 16-level
-                # foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C; and at
-                # ε = 0.443 of the 100-level front a decrease of 2.6e-5 · C
-                # was followed by 9e-5 · C more)
-                r, d_prev = rate_hint
-                scale = self.tol * max(1.0, abs(c_old))
-                converged = (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
-                             and c_old - c_new <= min(2.0 * d_prev, EARLY_STOP_CAP * scale))
+                converged = self._early_stop(c_old, c_new, rate_hint)
             if self.method == "ccp" and self.extrapolate and not converged:
                 # only a step that still makes progress is extended: otherwise
                 # solver round-off, amplified and moved back onto ρ = ε by
@@ -449,6 +418,55 @@ class DescentMixin:
             if done:
                 return out.end(theta)
         return out.end(theta, maxed=True)
+
+    def _scp_step(self, theta, eps_it, r_theta, c_old, radius, work: Work):
+        """One SCP step in the trust region ``radius``: (verdict, θ, ratio, C, new radius).
+
+        Verdict ``"accepted"`` (C fell and the true constraint holds on the
+        grid), ``"limited"`` (accepted, but the step reached the trust region,
+        which is doubled), ``"rejected"`` (the region is quartered) or
+        ``"stalled"`` (the region has shrunk to nothing).
+        """
+        lo, up = self.bounds[:, 0], self.bounds[:, 1]
+        box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)
+        new, r_new = self._screened_step(theta, eps_it, box_lo, box_up, r_theta, work)
+        if float(r_new.min(initial=np.inf)) < eps_it:
+            # the step ends on the linearised constraint, which the
+            # curvature of Z_c(θ) (s^α in α) makes the true one miss
+            back = self._correct(new, eps_it, work)
+            if back is not None:
+                new, r_new = back
+        c_new = self.cost(new)
+        # no FEAS_TOL here: accepting such shortfalls step after step
+        # would ratchet eps_it (and the level) down
+        feasible = float(r_new.min(initial=np.inf)) >= eps_it
+        if not (c_new <= c_old and feasible):
+            radius = radius * 0.25
+            return ("stalled" if np.all(radius <= 1e-10 * (up - lo)) else "rejected"), new, r_new, c_new, radius
+        # a fixed parameter (lower == upper) has radius 0, which |Δ| = 0 always meets
+        free = radius > 0
+        if np.any(np.isclose(np.abs(new - theta)[free], radius[free], rtol=1e-3)):
+            return "limited", new, r_new, c_new, radius * 2.0
+        return "accepted", new, r_new, c_new, radius
+
+    def _early_stop(self, c_old: float, c_new: float, rate_hint) -> bool:
+        """Whether a level may stop after its first CCP step, from the neighbours' contraction ``rate_hint``.
+
+        CCP contracts ΔC by about r per step here (measured at the
+        neighbouring levels): the decrease still to come after this first
+        step, ΔC·r/(1 − r), with a safety factor of 10, must be below the
+        tolerance, and the first decrease small (≤ ``EARLY_STOP_CAP`` · tol)
+        and at most twice the previous level's: the neighbours' rate
+        describes the local convergence; a larger step may change the active
+        constraints, e.g. where the front switches branch (seen on a 16-level
+        foac-0.4 front at ε = 0.467, first decrease 1.5e-3 · C; and at
+        ε = 0.443 of the 100-level front a decrease of 2.6e-5 · C was
+        followed by 9e-5 · C more).
+        """
+        r, d_prev = rate_hint
+        scale = self.tol * max(1.0, abs(c_old))
+        return (10.0 * r / (1.0 - r) * (c_old - c_new) <= scale
+                and c_old - c_new <= min(2.0 * d_prev, EARLY_STOP_CAP * scale))
 
     def predict(self, trace, epsilon: float, fallback) -> np.ndarray:
         """Anchor for level ``epsilon`` extrapolated along the front, or ``fallback``.
