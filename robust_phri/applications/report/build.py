@@ -1,0 +1,183 @@
+"""The report's driver: compute (unless given), draw the figures, render the sections, write the files."""
+
+from __future__ import annotations
+
+import shlex
+import time
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import pandas as pd
+
+from ... import __version__
+from ...methods.problem import Problem
+from ...methods.problem.report import ReportSettings, check_n_levels, validate_report_settings
+from ..files import write_csv, write_figure
+from ..study import output_path
+from .comparison import Comparison, ProgressFactory, compare, one_line
+from .compute import ReportData, compute_report
+from .document import Document, write_document
+from .figure_data import FigureData
+from .sections import Context, Section, render_sections
+
+__all__ = ["build_report", "write_report", "outcome_messages", "draw_figures"]
+
+
+def write_report(problem: Problem, out_dir: str | Path, **options) -> Path:
+    """Compute (unless given) and write the comparison report under ``out_dir``; its path.
+
+    ``options`` are those of :func:`build_report`.
+    """
+    return build_report(problem, out_dir, **options).report_path
+
+
+def outcome_messages(comp: Comparison, scans: bool = True) -> list[str]:
+    """One line per failed part (scans too unless ``scans`` is False) and per empty front of a written report."""
+    lines = [f"{what} failed: {msg}" for what, msg in comp.failures.items() if scans or not what.startswith("scan ")]
+    lines += [f"structure {sid}: {msg}; everything else is written to {comp.report_path.parent}" for sid, msg in comp.empty.items()]
+    return lines
+
+
+def build_report(
+    problem: Problem,
+    out_dir: str | Path,
+    *,
+    comparison: Comparison | None = None,
+    baselines: Mapping | None = None,
+    n_levels: int | None = None,
+    progress_factory: ProgressFactory | None = None,
+    command: str | None = None,
+    write_baselines: bool | None = None,
+    scan_failures: Mapping[str, str] | None = None,
+    settings: ReportSettings | None = None,
+    sections: Sequence[Section] | None = None,
+) -> Comparison:
+    """Compute (unless given) and write the comparison report under ``out_dir``; the comparison.
+
+    Every result is on disk before the report's text is made: each
+    structure's scan files as soon as its scan ends, each ε-front as soon as
+    it is computed.  A section that fails is named in the report (with its
+    one-line error, and under "Failures") and the other sections are still
+    written.
+
+    Parameters
+    ----------
+    problem : Problem
+    out_dir : path
+    comparison : Comparison, optional
+        A finished :func:`~.comparison.compare` result.
+    baselines : mapping, optional
+        Grid baselines already computed (and written) by the study runner.
+    n_levels : int, optional
+        ε levels per structure.
+    command : str, optional
+        The command that regenerates the report (shown at its top).
+    write_baselines : bool, optional
+        Write ``<structure>/grid.parquet`` etc. of given baselines again; by
+        default only the baselines this call computes are written (at once).
+    scan_failures : mapping structure → one-line error, optional
+        Structures whose scan already failed (not scanned again).
+    settings : ReportSettings, optional
+        Already validated ``[report]`` settings.
+    sections : sequence of Section, optional
+        The sections to render (default :data:`~.sections.SECTIONS`).
+
+    Returns
+    -------
+    Comparison
+        With ``report_path`` = ``out_dir / "report.md"``, ``failures`` (the
+        failed parts and sections) and ``empty`` (structures without a
+        stable grid design).
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
+    comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
+                       scan_failures, settings)
+    t_compute = sum(comp.timings.values())
+    data = compute_report(comp)
+    body = Document()
+    render_sections(Context(data, body, draw_figures(data, out)), sections)
+    tail = _tail(comp)
+    total = given_scan_s + (time.perf_counter() - t_start)  # scans done before this call (by the study runner) count too
+    doc = _head(problem, comp, out, command, total, t_compute)
+    doc.extend(body)
+    doc.extend(tail)
+    comp.report_path = write_document(doc, out, f"Comparison report: {problem.title}")
+    return comp
+
+
+def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_factory, write_baselines,
+                scan_failures, settings) -> Comparison:
+    """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends."""
+    from ..study import run_study, write_baseline
+
+    if comparison is not None:
+        settings = comparison.settings
+    settings = settings or validate_report_settings(problem)
+    check_n_levels(problem, n_levels)  # before the scans below
+    if comparison is None and baselines is None:
+        # scans first, each written as soon as it ends (run_study), so no report work can lose one
+        study = run_study(problem, out, progress_factory)
+        baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
+    elif write_baselines:
+        for b in (comparison.baselines if comparison is not None else baselines).values():
+            write_baseline(b, output_path(out, b.structure))
+
+    def save_epsilon(sid, front):
+        write_csv(front, output_path(out, sid, "front_epsilon.csv"))
+
+    if comparison is not None:
+        for sid, e in comparison.epsilon.items():
+            save_epsilon(sid, e)
+        return comparison
+    return compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
+                   on_epsilon=save_epsilon, settings=settings)
+
+
+def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
+    """Draw every figure of ``data`` as ``out/figures/<name>.png`` and write its data as ``out/data/<csv>.csv``.
+
+    Returns the figures drawn; one that fails is recorded in
+    ``comp.failures`` (``figure <name>``) and left out.
+    """
+    drawn = {}
+    for name, fd in data.all_figures().items():
+        try:
+            fig = fd.draw(*fd.args)
+        except Exception as exc:  # one broken figure must not lose the others
+            data.comp.failures[f"figure {name}"] = one_line(exc)
+            continue
+        write_figure(fig, output_path(out, "figures", f"{name}.png"))
+        for dn, df in fd.data.items():
+            write_csv(df, output_path(out, "data", f"{dn}.csv"))
+        drawn[name] = fd
+    return drawn
+
+
+def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, total: float, t_compute: float) -> Document:
+    """Title, the command that regenerates the report, version and source, wall time, empty fronts."""
+    doc = Document()
+    doc.h(1, f"Comparison report: {problem.title}")
+    cmd = command or shlex.join(["robust-phri", "compare", str(problem.path or "<problem file>"), "--out", str(out)])
+    doc.p("Regenerate with:")
+    doc.code(cmd)
+    doc.p(f"robust_phri {__version__}. Source: {problem.source or 'not stated'}.")
+    doc.p(f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
+          f"scans, ε-fronts and boundaries; see Timings).")
+    if comp.empty:
+        doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)
+              + ": its fronts are empty (a result of the problem, not a failure); the sections below show the others.")
+    return doc
+
+
+def _tail(comp: Comparison) -> Document:
+    """The failures (if any) and the timings."""
+    doc = Document()
+    if comp.failures:
+        doc.h(2, "Failures")
+        doc.items(f"{k}: {v}" for k, v in comp.failures.items())
+    tt = pd.DataFrame([{"step": k, "time_s": round(v, 2)} for k, v in comp.timings.items()])
+    doc.h(2, "Timings")
+    doc.table(tt, "data/timings.csv")
+    return doc

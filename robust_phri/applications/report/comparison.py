@@ -1,0 +1,245 @@
+"""The expensive part of the report: grid baselines, ε-fronts and stability boundaries of every structure.
+
+:func:`compare` computes them (no I/O; a callback may save each ε-front as
+soon as it exists) into a :class:`Comparison`; a part that fails is recorded
+with its one-line reason and the others are still computed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
+from ...methods.problem import Problem
+from ...methods.problem.report import ReportSettings, check_n_levels, validate_report_settings
+from ...methods.studies.baseline import EMPTY_FRONT
+from .selection import rule_rho_min, select
+
+__all__ = ["Comparison", "compare", "label", "one_line"]
+
+ProgressFactory = Callable[[str], Callable[[int, int], None] | None]
+
+
+def one_line(exc: Exception) -> str:
+    """``"<class>: <message>"`` of ``exc``, its first line: how the report names a failed part."""
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+def label(problem: Problem, sid: str) -> str:
+    """Legend label of structure ``sid``, e.g. ``"FOAC α=0.4"``."""
+    spec = problem.structures[sid]
+    st = spec.structure.settings
+    if "alpha" in st:
+        return f"{spec.type.upper()} α={st['alpha']:g}"
+    if spec.type == "ioac":
+        return "IOAC α=1"
+    return sid
+
+
+def _front_table(result) -> pd.DataFrame:
+    """The DataFrame of an :func:`~robust_phri.methods.epsilon.epsilon_front` result (a result object or a frame)."""
+    return result.to_frame() if hasattr(result, "to_frame") else result
+
+
+def _epsilon(problem: Problem, sid: str, **options) -> pd.DataFrame:
+    """The ε-front table of structure ``sid``: the report's only call of the ε-solver."""
+    from ...methods.epsilon import epsilon_front
+
+    return _front_table(epsilon_front(problem, sid, **options))
+
+
+@dataclass
+class Comparison:
+    """The fronts the report compares, computed by :func:`compare`.
+
+    Attributes
+    ----------
+    problem : Problem
+    settings : ReportSettings
+    baselines : dict structure → :class:`robust_phri.methods.studies.baseline.Baseline`
+    epsilon : dict structure → ε-front DataFrame (all levels, incl. failed)
+    boundaries : dict (structure, scenario) → stability-boundary DataFrame at the scenario's upper k_eq
+    failures : dict "what" → one-line error (a failed part is reported, the rest still shown)
+    timings : dict "what" → wall time [s]
+    empty : dict structure → statement, for structures without a stable grid design (a result)
+    notes : dict figure name → why it is not shown
+    report_path : Path or None
+        ``report.md`` once written.
+    """
+
+    problem: Problem
+    settings: ReportSettings
+    baselines: dict = field(default_factory=dict)
+    epsilon: dict = field(default_factory=dict)
+    boundaries: dict = field(default_factory=dict)
+    failures: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    empty: dict = field(default_factory=dict)
+    notes: dict = field(default_factory=dict)
+    report_path: Path | None = None
+
+    def fronts(self, kind: str) -> dict[str, pd.DataFrame]:
+        """Usable front of each structure: ``kind`` "grid", "weighted_sum" or "epsilon"."""
+        out = {}
+        for sid in self.problem.structures:
+            if kind == "epsilon":
+                e = self.epsilon.get(sid)
+                if e is None:
+                    continue
+                ok = e["status"].isin(OK_STATUSES) & e[STABLE].astype(bool) & np.isfinite(e[TRANSPARENCY_COST])
+                out[sid] = e[ok].sort_values(VECTOR_MARGIN).reset_index(drop=True)
+            elif sid in self.baselines:
+                b = self.baselines[sid]
+                out[sid] = b.front_grid if kind == "grid" else b.front_weighted_sum
+        return out
+
+    def labels(self) -> dict[str, str]:
+        return {sid: label(self.problem, sid) for sid in self.problem.structures}
+
+
+def compare(
+    problem: Problem,
+    baselines: Mapping | None = None,
+    n_levels: int | None = None,
+    progress_factory: ProgressFactory | None = None,
+    *,
+    scan_failures: Mapping[str, str] | None = None,
+    on_epsilon: Callable[[str, pd.DataFrame], None] | None = None,
+    settings: ReportSettings | None = None,
+) -> Comparison:
+    """Compute the grid baselines (unless given), ε-fronts and stability boundaries.
+
+    Parameters
+    ----------
+    problem : Problem
+    baselines : mapping structure → Baseline, optional
+        Already computed baselines (e.g. from :func:`robust_phri.methods.studies.baseline.run_study`).
+    n_levels : int, optional
+        ε levels per structure (default: the ``[report]`` setting).
+    progress_factory : callable, optional
+        ``progress_factory(label)`` → progress callback or None.
+    scan_failures : mapping structure → one-line error, optional
+        Structures whose scan already failed: recorded, not scanned again.
+    on_epsilon : callable, optional
+        ``on_epsilon(structure, front)`` as soon as a structure's ε-front is
+        computed (the writer saves it before the next one starts).
+    settings : ReportSettings, optional
+        Already validated ``[report]`` settings.
+    """
+    settings = settings or validate_report_settings(problem)
+    comp = Comparison(problem, settings, dict(baselines or {}))
+    check_n_levels(problem, n_levels)
+    n_levels = n_levels or settings.epsilon_levels
+    pf = progress_factory or (lambda label: None)
+    for sid, msg in (scan_failures or {}).items():
+        comp.failures[f"scan {sid}"] = msg
+    for sid in problem.structures:
+        if sid in (scan_failures or {}):
+            continue
+        _scan(comp, sid, pf)
+        if sid in comp.baselines and comp.baselines[sid].empty_front:
+            comp.empty[sid] = EMPTY_FRONT  # a result: no ε-front can start without a stable design
+            continue
+        _epsilon_front(comp, sid, n_levels, pf, on_epsilon)
+        _boundaries(comp, sid)
+    try:
+        _refine_epsilon_for_rules(comp, n_extra=8)
+    except Exception as exc:  # the fronts computed so far are kept
+        comp.failures["epsilon refinement for the selection rules"] = one_line(exc)
+    if on_epsilon is not None:
+        for sid, e in comp.epsilon.items():
+            on_epsilon(sid, e)
+    return comp
+
+
+def _scan(comp: Comparison, sid: str, pf: ProgressFactory) -> None:
+    """The grid baseline of ``sid``, unless given."""
+    from ...methods.studies.baseline import baseline
+
+    if sid in comp.baselines:
+        comp.timings[f"scan {sid}"] = comp.baselines[sid].scan_time_s
+        return
+    t0 = time.perf_counter()
+    try:
+        comp.baselines[sid] = baseline(comp.problem, sid, pf(f"scan {sid}"))
+    except Exception as exc:  # one broken structure must not lose the others
+        comp.failures[f"scan {sid}"] = one_line(exc)
+    comp.timings[f"scan {sid}"] = time.perf_counter() - t0
+
+
+def _epsilon_front(comp: Comparison, sid: str, n_levels: int, pf: ProgressFactory, on_epsilon) -> None:
+    t0 = time.perf_counter()
+    try:
+        # down to the grid front's low end, and never above it at any level
+        grid = comp.baselines[sid].front_grid if sid in comp.baselines else None
+        comp.epsilon[sid] = _epsilon(comp.problem, sid, n_levels=n_levels, progress=pf(f"epsilon {sid}"), baseline=grid)
+        if on_epsilon is not None:
+            on_epsilon(sid, comp.epsilon[sid])
+    except Exception as exc:
+        comp.failures[f"epsilon {sid}"] = one_line(exc)
+    comp.timings[f"epsilon {sid}"] = time.perf_counter() - t0
+
+
+def _boundaries(comp: Comparison, sid: str) -> None:
+    """Stability boundaries of a 2-parameter affine structure at each boundary scenario's upper k_eq."""
+    from ...methods.scan import stability_boundary
+
+    problem = comp.problem
+    spec = problem.structures[sid]
+    if not (len(spec.parameters) == 2 and spec.structure.is_affine):
+        return
+    t0 = time.perf_counter()
+    for sc in comp.settings.boundary_scenarios:
+        try:
+            comp.boundaries[(sid, sc)] = stability_boundary(problem, sid, problem.scenarios[sc].k_eq[1])
+        except Exception as exc:
+            comp.failures[f"boundary {sid} {sc}"] = one_line(exc)
+    comp.timings[f"boundaries {sid}"] = time.perf_counter() - t0
+
+
+def _refine_epsilon_for_rules(comp: Comparison, n_extra: int = 8) -> None:
+    """Add ε levels where the rules decide, so that the ε-front selection is not limited by level spacing.
+
+    For each rule and structure: the rule's own ρ_min, and ``n_extra``
+    levels between the selected level and the next higher one (where a
+    cut-off or cost bound stops the selection).
+    """
+    for _ in range(2):  # second pass: ρ_min taken from another rule's refined selection
+        for rule in comp.settings.rules:
+            for sid in list(comp.epsilon):
+                front = comp.fronts("epsilon").get(sid)
+                if front is None or front.empty:
+                    continue
+                levels = _rule_levels(comp, rule, sid, front, n_extra)
+                if not levels:
+                    continue
+                try:
+                    extra = _epsilon(comp.problem, sid, levels=levels)
+                except Exception as exc:
+                    comp.failures[f"epsilon {sid} (rule {rule.name})"] = one_line(exc)
+                    continue
+                comp.epsilon[sid] = (pd.concat([comp.epsilon[sid], extra], ignore_index=True)
+                                     .sort_values("epsilon", ascending=False, kind="stable").reset_index(drop=True))
+
+
+def _rule_levels(comp: Comparison, rule, sid: str, front: pd.DataFrame, n_extra: int) -> list[float]:
+    """The ε levels :func:`_refine_epsilon_for_rules` adds for ``rule`` on the ε-front ``front`` of ``sid``."""
+    rho_min = rule_rho_min(comp, rule, "epsilon")
+    levels = []
+    if rho_min is not None and not np.isclose(front["epsilon"], rho_min, rtol=0, atol=1e-9).any():
+        levels.append(rho_min)
+    sel = select(comp, rule, sid, front, rho_min)
+    if sel.ok and (rule.cutoff_min_hz is not None or rule.cost_max is not None) and rule.objective == "maximize_margin":
+        r0 = float(sel.design[VECTOR_MARGIN])
+        above = front.loc[front[VECTOR_MARGIN] > r0 + 1e-9, VECTOR_MARGIN]
+        if len(above):
+            r1 = float(above.min())
+            if r1 - r0 > 1e-4:
+                levels += list(np.linspace(r0, r1, n_extra + 2)[1:-1])
+    return levels

@@ -1,0 +1,147 @@
+"""Every table and array the report shows, computed from a :class:`~.comparison.Comparison` before anything is rendered.
+
+:func:`compute_report` fills a :class:`ReportData`; a part that fails keeps
+its exception, re-raised by :meth:`ReportData.get` when its section is
+rendered (so that the section is named as failed with its one-line reason,
+and the others are still shown).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import pandas as pd
+
+from .box import box_comparison
+from .comparison import Comparison, one_line
+from .experiment import Experiment, experiment
+from .fair_comparison import comparison_tables
+from .figure_data import FigureData, figure_data
+from .maps import boundary_summary
+from .order import OrderResult, optimal_order
+from .problem_tables import problem_tables, settings_table
+from .reproduction import reproduction_table
+from .selection import selection_table
+
+__all__ = ["ReportData", "compute_report", "FRONT_KINDS"]
+
+#: The fronts the comparison and selection tables are made of, in the report's order.
+FRONT_KINDS = ("epsilon", "grid")
+
+
+@dataclass
+class ReportData:
+    """What the report shows, computed (see :func:`compute_report`).
+
+    Attributes
+    ----------
+    comp : Comparison
+        The fronts, boundaries, failures, timings and notes.
+    selections : dict rule → {"grid" | "epsilon" → selection table}
+        Rules whose table failed are left out (named in ``comp.failures``).
+    problem_tables : dict
+        :func:`~.problem_tables.problem_tables`.
+    settings_table : DataFrame
+    comparison : dict front kind → :func:`~.fair_comparison.comparison_tables`, None where no structure has such a front
+    boundary_summary : DataFrame
+    figures : dict name → FigureData
+        The figures of :data:`~.figure_data.FIGURES` (those of the order and
+        the experiment are in ``order`` and ``experiment``).
+    box : DataFrame
+        :func:`~.box.box_comparison` (empty when not applicable).
+    order : OrderResult or None
+        Without ``[report.optimal_order]``: None.
+    experiment : Experiment or None
+        Without ``[simulation]``: None.
+    reproduction : DataFrame or None
+        Without a published file: None.
+    errors : dict part → exception
+        The parts that failed.
+    """
+
+    comp: Comparison
+    selections: dict = field(default_factory=dict)
+    problem_tables: dict | None = None
+    settings_table: pd.DataFrame | None = None
+    comparison: dict | None = None
+    boundary_summary: pd.DataFrame | None = None
+    figures: dict = field(default_factory=dict)
+    box: pd.DataFrame | None = None
+    order: OrderResult | None = None
+    experiment: Experiment | None = None
+    reproduction: pd.DataFrame | None = None
+    errors: dict = field(default_factory=dict)
+
+    def get(self, part: str):
+        """Attribute ``part``; the exception it failed with, raised again."""
+        if part in self.errors:
+            raise self.errors[part]
+        return getattr(self, part)
+
+    def all_figures(self) -> dict[str, FigureData]:
+        """Every figure to draw, in the report's order: name → FigureData."""
+        out = dict(self.figures)
+        if self.order is not None:
+            out["optimal_order"] = self.order.figure
+        if self.experiment is not None:
+            out.update(self.experiment.figures)
+        return out
+
+    def grid_selections(self) -> dict[str, pd.DataFrame]:
+        """rule → grid-front selection table."""
+        return {r: s["grid"] for r, s in self.selections.items()}
+
+
+def _selections(comp: Comparison) -> dict:
+    """rule → {front kind → selection table}; a rule that fails is recorded and left out."""
+    out = {}
+    for r in comp.settings.rules:
+        try:
+            out[r.name] = {k: selection_table(comp, r, k, comp.settings.published_data) for k in ("grid", "epsilon")}
+        except Exception as exc:
+            comp.failures[f"selection {r.name}"] = one_line(exc)
+    return out
+
+
+def _comparison(comp: Comparison) -> dict:
+    return {kind: comparison_tables(comp, kind) if any(len(f) for f in comp.fronts(kind).values()) else None
+            for kind in FRONT_KINDS}
+
+
+def compute_report(comp: Comparison) -> ReportData:
+    """Compute every part of the report from ``comp``, in the order of the sections.
+
+    The box comparison, the optimal order and the virtual experiment, when
+    they apply, add their wall time to ``comp.timings``.
+    """
+    problem, settings = comp.problem, comp.settings
+    data = ReportData(comp, _selections(comp))
+    grid_sel = data.grid_selections()
+
+    def part(name, fn, *args, timing: str | None = None):
+        t0 = time.perf_counter()
+        try:
+            setattr(data, name, fn(*args))
+        except Exception as exc:  # a failing part never loses the others
+            data.errors[name] = exc
+        if timing is not None:
+            comp.timings[timing] = time.perf_counter() - t0
+
+    part("problem_tables", problem_tables, problem, settings)
+    part("settings_table", settings_table, problem, settings)
+    data.figures = figure_data(comp, data.selections)  # records its own failures, per figure
+    part("comparison", _comparison, comp)
+    part("boundary_summary", boundary_summary, comp)
+    t0 = time.perf_counter()
+    part("box", box_comparison, problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
+    if "box" in data.errors or not data.box.empty:  # timed only when shown
+        comp.timings["box vs corners"] = time.perf_counter() - t0
+    if settings.optimal_order is not None:
+        part("order", optimal_order, comp, timing="optimal order")
+    if problem.simulation is not None:
+        # designs of [simulation].designs, else the last rule's grid selection
+        part("experiment", experiment, problem, grid_sel, timing="virtual experiment")
+    if settings.published_data is not None:
+        part("reproduction", reproduction_table, comp, settings.published_data, grid_sel)
+    return data
