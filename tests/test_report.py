@@ -11,7 +11,7 @@ import pytest
 
 import robust_phri as rp
 from robust_phri.applications.cli import main
-from robust_phri.applications.report import report_settings, write_report
+from robust_phri.applications.report import validate_report_settings, write_report
 
 from conftest import ROOT, paper_dict
 
@@ -157,8 +157,8 @@ def test_report_virtual_experiment_section(report):
 def test_report_settings_errors(tmp_path, key, value, needle):
     d = copy.deepcopy(paper_dict())
     d["report"][key] = value
-    with pytest.raises(rp.ProblemError, match=re.escape(needle)):  # at load (files, names) or by report_settings
-        report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))
+    with pytest.raises(rp.ProblemError, match=re.escape(needle)):  # at load (files, names) or by validate_report_settings
+        validate_report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))
 
 
 def test_unknown_report_key_rejected_at_load():
@@ -172,7 +172,7 @@ def test_problem_without_report_table(tmp_path):
     d = copy.deepcopy(paper_dict())
     del d["report"]
     pb = rp.parse_problem(d)
-    s = report_settings(pb)
+    s = validate_report_settings(pb)
     assert s.published is None and s.rules == () and s.cutoff_stiffness == (pb.selection_stiffness,)
     assert s.boundary_scenarios == ("S2", "S3")
 
@@ -224,7 +224,7 @@ def test_report_counts_refused_up_front(key, value, needle):
     d["report"][key] = value
     pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
     with pytest.raises(rp.ProblemError) as info:
-        report_settings(pb)
+        validate_report_settings(pb)
     msg = str(info.value)
     assert needle in msg and len(msg) < 300, msg
 
@@ -237,6 +237,107 @@ def test_optimal_order_grid_check_memory_refused_up_front():
     pb = rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml"))
     with pytest.raises(rp.ProblemError, match=r"report\.optimal_order\.(grid_alphas|n_levels): needs about [0-9.e+]+ GiB "
                                               r"\(grid check: .*\), more than the memory budget of 4 GiB \(limits\.memory_gib\)"):
-        report_settings(pb)
+        validate_report_settings(pb)
     d["report"]["optimal_order"] = {"grid_alphas": [0.2, 0.5], "n_levels": 10_000}
-    report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))  # within the budget
+    validate_report_settings(rp.parse_problem(d, source=str(ROOT / "problems" / "aydin2020.toml")))  # within the budget
+
+
+# ------------------------------------------------------------------ the section registry
+TINY = """
+[problem]
+name = "tiny"
+title = "A tiny IOAC problem"
+
+[plant.G]
+num = [5684.89]
+den = [1.0, 120.637, 5684.89]
+delay = 0.003
+
+[plant.H]
+num = [63165.5]
+den = [1.0, 355.431, 63165.5]
+
+[scenarios.free]
+m_eq = [0.0, 3.0]
+b_eq = [0.0, 30.0]
+k_eq = [0.0, 400.0]
+
+[robustness]
+scenario = "free"
+k_eq = 400.0
+points_per_decade = 10
+
+[transparency]
+n_points = 11
+z_ref = 10.0
+
+[structures.ioac]
+type = "ioac"
+m_F = { lower = 0.2, upper = 30.0, step = 3.0 }
+b_F = { lower = 0.001, upper = 200.0, step = 20.0 }
+
+[report]
+epsilon_levels = 2
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny_comparison(tmp_path_factory):
+    from robust_phri.applications.report import compare
+
+    path = tmp_path_factory.mktemp("tiny") / "tiny.toml"
+    path.write_text(TINY)
+    return compare(rp.load_problem(path))
+
+
+def _front_sizes(ctx):
+    rows = [{"structure": sid, "front": kind, "designs": len(front)}
+            for kind in ("grid", "epsilon") for sid, front in ctx.comp.fronts(kind).items()]
+    ctx.doc.h(2, "Front sizes")
+    ctx.doc.p("Designs on each **front**.")
+    ctx.table(pd.DataFrame(rows), "front_sizes")
+
+
+def test_a_section_added_to_the_registry_is_rendered(tmp_path, tiny_comparison, monkeypatch):
+    """Issue 15: a new report section is one function plus one line in SECTIONS."""
+    from robust_phri.applications.report import build_report, sections
+
+    monkeypatch.setattr(sections, "SECTIONS", [*sections.SECTIONS, sections.Section("Front sizes", _front_sizes)])
+    comp = build_report(tiny_comparison.problem, tmp_path, comparison=tiny_comparison)
+    text = (tmp_path / "report.md").read_text()
+    sec = text.split("## Front sizes\n\n", 1)[1].split("\n## ", 1)[0]
+    assert sec.startswith("Designs on each **front**.\n\n| structure | front | designs |")
+    assert "| ioac | grid |" in sec and "<sub>data: [data/front_sizes.csv](data/front_sizes.csv)</sub>" in sec
+    assert text.index("## Front sizes") > text.index("## Corners vs the exact worst case") and "Failures" not in text
+    html = (tmp_path / "report.html").read_text()
+    assert "<h2>Front sizes</h2>" in html and "<b>front</b>" in html
+    sizes = pd.read_csv(tmp_path / "data" / "front_sizes.csv")
+    assert list(sizes["front"]) == ["grid", "epsilon"]
+    assert sizes["designs"].tolist() == [len(tiny_comparison.fronts(k)["ioac"]) for k in ("grid", "epsilon")]
+    assert comp.failures == {}
+
+
+def test_a_failing_added_section_is_named_and_the_rest_written(tmp_path, tiny_comparison):
+    from robust_phri.applications.report import SECTIONS, Section, build_report, outcome_messages
+
+    def broken(ctx):
+        ctx.doc.h(2, "Broken")
+        ctx.table(pd.DataFrame({"x": [1]}), "broken")
+        raise KeyError("no such column")
+
+    comp = build_report(tiny_comparison.problem, tmp_path / "o", comparison=tiny_comparison,
+                        sections=[SECTIONS[0], Section("Broken", broken), *SECTIONS[1:]])
+    text = (tmp_path / "o" / "report.md").read_text()
+    assert "## Broken\n\n**This section failed**: KeyError: 'no such column'\n" in text
+    assert not (tmp_path / "o" / "data" / "broken.csv").exists()  # only what the report shows is written
+    assert "## Problem" in text and "## Fair comparison" in text
+    assert outcome_messages(comp) == ["section Broken failed: KeyError: 'no such column'"]
+
+
+def test_report_figures_need_no_global_backend():
+    """The report draws on figures with their own canvas: no ``matplotlib.use``, no pyplot."""
+    import robust_phri.applications.report as R
+
+    for path in Path(R.__file__).parent.glob("*.py"):
+        src = path.read_text()
+        assert "matplotlib.use(" not in src and "import matplotlib.pyplot" not in src and "plt." not in src, path.name

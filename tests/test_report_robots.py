@@ -19,6 +19,7 @@ import pytest
 
 import robust_phri as rp
 from robust_phri.applications import report as R
+from robust_phri.applications.report import compute, figure_data
 from robust_phri.applications.cli import main
 from robust_phri.methods.fronts.pareto import grid_front
 from robust_phri.methods.studies.baseline import Baseline
@@ -175,8 +176,8 @@ def test_failing_section_is_named_and_the_rest_written(tmp_path, ioac_problem, m
     def broken_maps(*_a, **_k):
         raise ValueError("maps broken")
 
-    monkeypatch.setattr(R, "comparison_tables", boom)
-    monkeypatch.setitem(R.FIGURE_BUILDERS, "maps", broken_maps)
+    monkeypatch.setattr(compute, "comparison_tables", boom)
+    monkeypatch.setitem(figure_data.FIGURES, "maps", broken_maps)
     out = tmp_path / "rep"
     comp = R.build_report(ioac_problem, out)
     text = (out / "report.md").read_text()
@@ -196,7 +197,7 @@ def test_failing_section_is_named_and_the_rest_written(tmp_path, ioac_problem, m
 
 
 def test_compare_exit_1_names_the_failed_section(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(R, "box_comparison", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("no box")))
+    monkeypatch.setattr(compute, "box_comparison", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("no box")))
     path = _problem_file(tmp_path, IOAC)
     assert main(["compare", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
