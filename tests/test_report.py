@@ -243,51 +243,13 @@ def test_optimal_order_grid_check_memory_refused_up_front():
 
 
 # ------------------------------------------------------------------ the section registry
-TINY = """
-[problem]
-name = "tiny"
-title = "A tiny IOAC problem"
-
-[plant.G]
-num = [5684.89]
-den = [1.0, 120.637, 5684.89]
-delay = 0.003
-
-[plant.H]
-num = [63165.5]
-den = [1.0, 355.431, 63165.5]
-
-[scenarios.free]
-m_eq = [0.0, 3.0]
-b_eq = [0.0, 30.0]
-k_eq = [0.0, 400.0]
-
-[robustness]
-scenario = "free"
-k_eq = 400.0
-points_per_decade = 10
-
-[transparency]
-n_points = 11
-z_ref = 10.0
-
-[structures.ioac]
-type = "ioac"
-m_F = { lower = 0.2, upper = 30.0, step = 3.0 }
-b_F = { lower = 0.001, upper = 200.0, step = 20.0 }
-
-[report]
-epsilon_levels = 2
-"""
-
-
 @pytest.fixture(scope="module")
 def tiny_comparison(tmp_path_factory):
+    """The comparison of a one-structure IOAC problem on a coarse grid with two ε levels (a few seconds)."""
     from robust_phri.applications.report import compare
+    from test_report_robots import IOAC, _problem_file
 
-    path = tmp_path_factory.mktemp("tiny") / "tiny.toml"
-    path.write_text(TINY)
-    return compare(rp.load_problem(path))
+    return compare(rp.load_problem(_problem_file(tmp_path_factory.mktemp("tiny"), IOAC)))
 
 
 def _front_sizes(ctx):

@@ -9,7 +9,7 @@ design (:func:`robust_phri.methods.fronts.selection.weight_of_design`).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 import pandas as pd
@@ -80,48 +80,57 @@ def selection_table(comp: "Comparison", rule: SelectionRule, kind: str = "grid",
         elif front is None or front.empty:
             row["note"] = "no front"
         else:
-            sel = select(comp, rule, sid, front, rho_min)
-            if not sel.ok:
-                row["note"] = sel.message()
-            else:
-                d = sel.design
-                for n in problem.structures[sid].param_names:
-                    row[n] = float(d[n])
-                row[VECTOR_MARGIN] = float(d[VECTOR_MARGIN])
-                row[TRANSPARENCY_COST] = float(d[TRANSPARENCY_COST])
-                k = rule.stiffness if rule.cutoff_min_hz is not None else problem.selection_stiffness
-                th = np.array([[float(d[n]) for n in problem.structures[sid].param_names]])
-                row.update(scenario_verdicts(problem, sid, th))
-                hz, why = cutoff_with_reason(problem, sid, th, k)
-                row["cutoff_hz"] = hz
-                if why:
-                    row["note"] = why
-                if kind == "grid" and sid in comp.baselines:  # the scan's weights refer to grid designs
-                    w = weight_of_design(comp.baselines[sid].front_weighted_sum, row[TRANSPARENCY_COST], row[VECTOR_MARGIN])
-                    row["w_min"], row["w_max"] = w["w_min"], w["w_max"]
-                    if not w["exact"]:
-                        row["note"] = "; ".join(x for x in (row["note"], "not a weighted-sum minimiser; w of the nearest "
-                                                            f"(distance {w['distance']:.3g})") if x)
+            _selected_row(row, comp, rule, kind, sid, select(comp, rule, sid, front, rho_min))
         if pub:
-            p = pub.get(sid, {})
-            ok = True
-            for key in [*pnames, VECTOR_MARGIN, TRANSPARENCY_COST, "w"]:
-                if key not in p:
-                    continue
-                ours = row["w_min"] if key == "w" else row[key]
-                row[f"paper_{key}"] = float(p[key])
-                row[f"d_{key}"] = ours - float(p[key]) if key != "w" else np.nan
-                if key == "w":
-                    continue
-                if key in tol and not (abs(ours - float(p[key])) <= float(tol[key])):
-                    ok = False
-            # pass/fail on the keys the published file gives a tolerance for
-            row["pass"] = bool(ok) if p and any(k in tol for k in p) else np.nan
+            _published_columns(row, pub.get(sid, {}), tol, pnames)
         rows.append(row)
     out = pd.DataFrame(rows)
     if pub:
         out = out.drop(columns=[c for c in out if c.startswith("d_w")], errors="ignore")
     return out
+
+
+def _selected_row(row: dict, comp: "Comparison", rule: SelectionRule, kind: str, sid: str, sel) -> None:
+    """Fill ``row`` of :func:`selection_table` with the design of selection ``sel`` (or why there is none)."""
+    problem = comp.problem
+    if not sel.ok:
+        row["note"] = sel.message()
+        return
+    d = sel.design
+    for n in problem.structures[sid].param_names:
+        row[n] = float(d[n])
+    row[VECTOR_MARGIN] = float(d[VECTOR_MARGIN])
+    row[TRANSPARENCY_COST] = float(d[TRANSPARENCY_COST])
+    k = rule.stiffness if rule.cutoff_min_hz is not None else problem.selection_stiffness
+    th = np.array([[float(d[n]) for n in problem.structures[sid].param_names]])
+    row.update(scenario_verdicts(problem, sid, th))
+    hz, why = cutoff_with_reason(problem, sid, th, k)
+    row["cutoff_hz"] = hz
+    if why:
+        row["note"] = why
+    if kind == "grid" and sid in comp.baselines:  # the scan's weights refer to grid designs
+        w = weight_of_design(comp.baselines[sid].front_weighted_sum, row[TRANSPARENCY_COST], row[VECTOR_MARGIN])
+        row["w_min"], row["w_max"] = w["w_min"], w["w_max"]
+        if not w["exact"]:
+            row["note"] = "; ".join(x for x in (row["note"], "not a weighted-sum minimiser; w of the nearest "
+                                                f"(distance {w['distance']:.3g})") if x)
+
+
+def _published_columns(row: dict, p: Mapping, tol: Mapping, pnames: list[str]) -> None:
+    """Add the published values ``p`` of one structure (``paper_*``), the differences (``d_*``) and ``pass`` to ``row``."""
+    ok = True
+    for key in [*pnames, VECTOR_MARGIN, TRANSPARENCY_COST, "w"]:
+        if key not in p:
+            continue
+        ours = row["w_min"] if key == "w" else row[key]
+        row[f"paper_{key}"] = float(p[key])
+        row[f"d_{key}"] = ours - float(p[key]) if key != "w" else np.nan
+        if key == "w":
+            continue
+        if key in tol and not (abs(ours - float(p[key])) <= float(tol[key])):
+            ok = False
+    # pass/fail on the keys the published file gives a tolerance for
+    row["pass"] = bool(ok) if p and any(k in tol for k in p) else np.nan
 
 
 def scenario_verdicts(problem: Problem, sid: str, theta: np.ndarray) -> dict[str, bool]:
