@@ -73,6 +73,7 @@ class Section:
 
 
 def render_problem(ctx: Context) -> None:
+    """The problem as tables: plant, impedance bounds, grids and metric settings, structures, every setting."""
     problem, doc = ctx.problem, ctx.doc
     pt, st = ctx.data.get("problem_tables"), ctx.data.get("settings_table")
     doc.h(2, "Problem")
@@ -92,6 +93,7 @@ def render_problem(ctx: Context) -> None:
 
 
 def render_comparison(ctx: Context) -> None:
+    """The Pareto figure and, per front kind, the verdicts, dominance, gaps and hypervolumes."""
     comp, doc, problem = ctx.comp, ctx.doc, ctx.problem
     doc.h(2, "Fair comparison")
     doc.p("Every structure is evaluated with the same plant, the same impedance bounds, the same frequency grids "
@@ -123,6 +125,7 @@ def render_comparison(ctx: Context) -> None:
 
 
 def render_maps(ctx: Context) -> None:
+    """The transparency and robustness maps and the most robust design on each stability boundary."""
     comp, doc = ctx.comp, ctx.doc
     doc.h(2, "Transparency and robustness maps")
     for line in comp.notes.get("maps", []):
@@ -137,6 +140,7 @@ def render_maps(ctx: Context) -> None:
 
 
 def render_selection(ctx: Context) -> None:
+    """Each rule's design on the grid front and on the ε-front, and the figures of the selected designs."""
     comp, doc, settings = ctx.comp, ctx.doc, ctx.settings
     doc.h(2, "Design selection")
     if not settings.rules:
@@ -168,6 +172,7 @@ def render_selection(ctx: Context) -> None:
 
 
 def render_box(ctx: Context) -> None:
+    """Corners vs the exact box (nothing when the problem already uses the box, or has no front)."""
     box = ctx.data.get("box")
     if box.empty:
         return
@@ -277,6 +282,7 @@ def render_experiment(ctx: Context) -> None:
 
 
 def render_reproduction(ctx: Context) -> None:
+    """Every published number beside ours (nothing without ``[report] published``)."""
     settings, doc = ctx.settings, ctx.doc
     published = settings.published_data
     if published is None:
