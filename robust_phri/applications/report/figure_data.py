@@ -23,7 +23,7 @@ from .comparison import Comparison, one_line
 from .maps import map_tables
 from .selection import grid_selection, selected_designs
 
-__all__ = ["FigureData", "FIGURES", "figure_data"]
+__all__ = ["FigureData", "FIGURES", "figure_data", "cite"]
 
 
 @dataclass
@@ -46,7 +46,7 @@ class FigureData:
     data: dict = field(default_factory=dict)
 
 
-def _cite(comp: Comparison, where: str) -> str:
+def cite(comp: Comparison, where: str) -> str:
     """``" (paper <where>)"`` when the problem asks for the paper's references (``[report] paper``), else ""."""
     return f" (paper {where})" if comp.settings.paper else ""
 
@@ -61,7 +61,7 @@ def _pareto(comp, selections) -> dict[str, FigureData]:
     rmin = next((r.rho_min for r in st.rules if r.rho_min is not None), None)
     cap = ("Pareto fronts of every structure: ε-constraint fronts (lines), non-dominated grid points (dots), "
            "weighted-sum minimisers (open markers)" + (f"; filled: designs selected by rule {first.name}" if first else "")
-           + _cite(comp, "Figs. 5–6") + ".")
+           + cite(comp, "Figs. 5–6") + ".")
     return {"pareto_fronts": FigureData(cap, F.pareto_figure, (fr, comp.labels(), sel_grid, cmax, rmin))}
 
 
@@ -82,11 +82,11 @@ def _maps(comp, selections) -> dict[str, FigureData]:
     bdata = {f"boundary_{sid}_{sc}": b for (sid, sc), b in comp.boundaries.items()}
     sl = ("; " + "; ".join(slices.values())) if slices else ""
     drawn = [sc for sc in st.boundary_scenarios if any((sid, sc) in comp.boundaries for sid in tables)]
-    c_cap = f"Transparency maps: C over the parameter grid{_cite(comp, 'Fig. 2')}{sl}; data: <structure>/grid.parquet."
+    c_cap = f"Transparency maps: C over the parameter grid{cite(comp, 'Fig. 2')}{sl}; data: <structure>/grid.parquet."
     r_cap = (f"Conservative robustness maps: ρ at k_eq = {problem.robustness.k_eq:g} N/m, blank where unstable in "
              f"{', '.join(problem.stability_scenarios)}"
              + (f"; dots: stability boundaries at the upper k_eq of {', '.join(drawn)}" if drawn else "")
-             + f"{_cite(comp, 'Fig. 4')}{sl}; data: <structure>/grid.parquet"
+             + f"{cite(comp, 'Fig. 4')}{sl}; data: <structure>/grid.parquet"
              + (" and the boundary CSVs." if bdata else "."))
     return {
         "transparency_maps": FigureData(c_cap, F.map_figure, (tables, names, units, labels, TRANSPARENCY_COST)),

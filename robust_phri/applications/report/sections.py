@@ -22,7 +22,7 @@ from ...methods.problem.report import ReportSettings
 from .comparison import Comparison, one_line
 from .compute import FRONT_KINDS, ReportData
 from .document import Document
-from .figure_data import FigureData, _cite
+from .figure_data import FigureData, cite
 from .experiment import virtual_experiment_verdicts
 from .reproduction import RESULTS
 
@@ -135,7 +135,7 @@ def render_maps(ctx: Context) -> None:
     bs = ctx.data.get("boundary_summary")
     if len(bs):
         doc.p("Most robust design on each stability boundary (ρ at the robustness corners): a design with a larger ρ "
-              f"is stable at that k_eq for IOAC{_cite(comp, 'Sec. III-E')}.")
+              f"is stable at that k_eq for IOAC{cite(comp, 'Sec. III-E')}.")
         ctx.table(bs, "boundary_summary")
 
 
