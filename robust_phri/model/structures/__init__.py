@@ -1,6 +1,6 @@
 """Controller structures: the interface, the built-ins and plugin discovery.
 
-Structures are found through the entry-point group ``robust_phri.model.structures``
+Structures are found through the entry-point group ``robust_phri.structures``
 (the built-ins are registered the same way in robust_phri's own pyproject),
 or named directly as ``"package.module:ClassName"``.
 """

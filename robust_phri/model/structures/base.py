@@ -5,7 +5,16 @@ with a few real design parameters θ.  Everything in robust_phri (evaluation,
 grid scans, ε-constraint fronts, reports) talks to a structure only through
 this interface, so a third-party package can add one without touching the
 core: subclass :class:`Structure`, implement :meth:`Structure._impedance`
-and declare it under the entry-point group ``robust_phri.model.structures``.
+and declare it under the entry-point group ``robust_phri.structures``.
+
+Capabilities
+------------
+What a structure offers beyond Z_c is declared by class attributes, not
+inferred from its methods: :attr:`Structure.is_affine` (``_affine_basis``),
+``has_impedance_terms``, ``has_impedance_zeros``, ``has_time_domain_form``
+and ``has_affine_sections``.  A class that declares a capability without
+its method, or overrides the method without declaring it, is refused when
+the class is created (:class:`TypeError`), so the two cannot disagree.
 
 Shape conventions
 -----------------
@@ -96,8 +105,8 @@ class Structure:
 
     Subclasses set the class attributes and implement :meth:`_impedance`;
     they may also implement :meth:`_affine_basis` (exact convex-concave
-    ε-constraint formulation), :meth:`_jacobian` and
-    :meth:`rhp_impedance_zeros` (open-loop RHP poles of Y).
+    ε-constraint formulation; declare ``is_affine = True``), :meth:`_jacobian`
+    and :meth:`rhp_impedance_zeros` (open-loop RHP poles of Y).
 
     Attributes
     ----------
@@ -105,11 +114,38 @@ class Structure:
         Registry name (``"ioac"``, ``"foac"``).
     parameters : tuple of Parameter
         Design parameters with their default search ranges.
+    is_affine : bool
+        Z_c = φ0 + Σ θ_i φ_i is given by :meth:`_affine_basis` (compiled scan
+        kernel, exact ε-constraint formulation).
+    has_impedance_terms, has_impedance_zeros : bool
+        :meth:`impedance_terms` / :meth:`impedance_zeros` give Z_c as a sum of
+        powers of s / its zeros (exact low-frequency stability verdicts).
+    has_time_domain_form : bool
+        :meth:`time_domain_form` gives the simulator's form of Z_c.
+    has_affine_sections : bool
+        The structure has ``affine_sections(theta)`` (affine within groups of
+        designs, e.g. fixed α).
     """
 
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     parameters: tuple[Parameter, ...] = ()
+    is_affine: ClassVar[bool] = False
+    has_impedance_terms: ClassVar[bool] = False
+    has_impedance_zeros: ClassVar[bool] = False
+    has_time_domain_form: ClassVar[bool] = False
+    has_affine_sections: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        for flag, method in _CAPABILITIES.items():
+            given = getattr(cls, method, None) is not getattr(Structure, method, None)
+            if bool(getattr(cls, flag)) != given:
+                raise TypeError(
+                    f"structure class {cls.__name__}: {flag} = {getattr(cls, flag)!r} but it "
+                    f"{'overrides' if given else 'does not define'} {method}; declare the capability "
+                    "together with its method"
+                )
 
     def __init__(self, **settings: float) -> None:
         if settings:
@@ -122,15 +158,11 @@ class Structure:
         """Names of the design parameters, in column order."""
         return tuple(p.name for p in self.parameters)
 
-    @property
-    def is_affine(self) -> bool:
-        """True when the structure declares the affine form of Z_c."""
-        return type(self)._affine_basis is not Structure._affine_basis
-
     def time_domain_form(self, params: Mapping[str, float]) -> tuple[float, float, float, float]:
         """(α, m_F, b_F, k_F) of Z_c = m_F s^α + b_F + k_F/s, the form the time-domain simulator runs.
 
-        Structures with a time-domain model override it; the base raises.
+        Structures with a time-domain model override it and declare
+        ``has_time_domain_form = True``; the base raises.
 
         Raises
         ------
@@ -360,6 +392,15 @@ class Structure:
         args = ", ".join(f"{k}={v!r}" for k, v in self.settings.items())
         return f"{type(self).__name__}({args})"
 
+
+#: Capability flag -> the method it declares (checked at class creation).
+_CAPABILITIES = {
+    "is_affine": "_affine_basis",
+    "has_impedance_terms": "impedance_terms",
+    "has_impedance_zeros": "impedance_zeros",
+    "has_time_domain_form": "time_domain_form",
+    "has_affine_sections": "affine_sections",
+}
 
 #: Radii (r_min, r_max) [rad/s] of the half-annuli of the numerical zero count, growing.
 _RADII = ((1e-9, 1e10), (1e-12, 1e13))

@@ -78,6 +78,9 @@ class FOAC(Structure):
 
     name = "foac"
     description = "fractional-order admittance 1/(m_F s^alpha + b_F), alpha fixed"
+    is_affine = True
+    has_impedance_terms = True
+    has_time_domain_form = True
     parameters = (
         Parameter("m_F", "kg s^(alpha-1)", 0.2, 100.0, 0.1),
         Parameter("b_F", "N s/m", 0.001, 500.0, 1.0),

@@ -51,6 +51,9 @@ class FOACFreeAlpha(Structure):
 
     name = "foac-free-alpha"
     description = "fractional-order admittance 1/(m_F s^alpha + b_F), alpha a design variable"
+    has_impedance_terms = True
+    has_time_domain_form = True
+    has_affine_sections = True
     parameters = (
         Parameter("m_F", "kg s^(alpha-1)", 0.2, 100.0, 1.0),
         Parameter("b_F", "N s/m", 0.001, 500.0, 5.0),

@@ -22,6 +22,9 @@ class IOAC(Structure):
 
     name = "ioac"
     description = "integer-order admittance 1/(m_F s + b_F)"
+    is_affine = True
+    has_impedance_terms = True
+    has_time_domain_form = True
     parameters = (
         Parameter("m_F", "kg", 0.2, 100.0, 0.1),
         Parameter("b_F", "N s/m", 0.001, 500.0, 1.0),

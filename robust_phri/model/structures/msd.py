@@ -56,6 +56,10 @@ class MassSpringDamper(Structure):
 
     name = "msd"
     description = "mass-spring-damper admittance 1/(m_F s + b_F + k_F/s)"
+    is_affine = True
+    has_impedance_terms = True
+    has_impedance_zeros = True
+    has_time_domain_form = True
     # coarser than the paper's IOAC grid: the third axis multiplies the size
     # (100 × 100 × 21 ≈ 2·10⁵ points by default)
     parameters = (
