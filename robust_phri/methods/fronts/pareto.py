@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..metrics.names import STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
+
 __all__ = [
     "nondominated_mask",
     "grid_front",
@@ -45,9 +47,9 @@ def nondominated_mask(cost, margin) -> np.ndarray:
 
 def grid_front(table: pd.DataFrame) -> pd.DataFrame:
     """The non-dominated stable rows of a scan, sorted by increasing ρ (and C)."""
-    stable = table[table["stable"]]
-    mask = nondominated_mask(stable["transparency_cost"].to_numpy(), stable["vector_margin"].to_numpy())
-    return stable[mask].sort_values("vector_margin", kind="stable").reset_index(drop=True)
+    stable = table[table[STABLE]]
+    mask = nondominated_mask(stable[TRANSPARENCY_COST].to_numpy(), stable[VECTOR_MARGIN].to_numpy())
+    return stable[mask].sort_values(VECTOR_MARGIN, kind="stable").reset_index(drop=True)
 
 
 def weighted_sum_front(table: pd.DataFrame, param_names, w_step: float = 0.001) -> pd.DataFrame:
@@ -64,14 +66,14 @@ def weighted_sum_front(table: pd.DataFrame, param_names, w_step: float = 0.001) 
         One row per weight: ``w``, the parameters, ``transparency_cost``,
         ``vector_margin``, ``cost_normalised``, ``margin_normalised``.
     """
-    stable = table[table["stable"]]
+    stable = table[table[STABLE]]
     if stable.empty:
         raise ValueError("weighted sum: the scan has no stable parameter set")
-    c_max = float(stable["transparency_cost"].max())
-    r_max = float(stable["vector_margin"].max())
-    front = grid_front(table).sort_values(["transparency_cost", "vector_margin"], ascending=[True, False], kind="stable")
-    cn = front["transparency_cost"].to_numpy() / c_max
-    rn = front["vector_margin"].to_numpy() / r_max
+    c_max = float(stable[TRANSPARENCY_COST].max())
+    r_max = float(stable[VECTOR_MARGIN].max())
+    front = grid_front(table).sort_values([TRANSPARENCY_COST, VECTOR_MARGIN], ascending=[True, False], kind="stable")
+    cn = front[TRANSPARENCY_COST].to_numpy() / c_max
+    rn = front[VECTOR_MARGIN].to_numpy() / r_max
     n_w = int(round(1.0 / w_step)) + 1
     w = np.round(np.linspace(0.0, 1.0, n_w), 12)
     j = w[:, None] * cn[None, :] - (1.0 - w[:, None]) * rn[None, :]
@@ -80,8 +82,8 @@ def weighted_sum_front(table: pd.DataFrame, param_names, w_step: float = 0.001) 
     out = pd.DataFrame({"w": w})
     for name in param_names:
         out[name] = rows[name].to_numpy()
-    out["transparency_cost"] = rows["transparency_cost"].to_numpy()
-    out["vector_margin"] = rows["vector_margin"].to_numpy()
+    out[TRANSPARENCY_COST] = rows[TRANSPARENCY_COST].to_numpy()
+    out[VECTOR_MARGIN] = rows[VECTOR_MARGIN].to_numpy()
     out["cost_normalised"] = cn[pick]
     out["margin_normalised"] = rn[pick]
     return out
@@ -111,7 +113,7 @@ def hypervolume(cost, margin, reference: tuple[float, float]) -> float:
 def min_cost_at_margin(front: pd.DataFrame, rho) -> np.ndarray:
     """Smallest C among rows with ρ ≥ each level in ``rho`` (inf where none)."""
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
-    c = front["transparency_cost"].to_numpy()
-    r = front["vector_margin"].to_numpy()
+    c = front[TRANSPARENCY_COST].to_numpy()
+    r = front[VECTOR_MARGIN].to_numpy()
     ok = r[None, :] >= rho[:, None]
     return np.where(ok, c[None, :], np.inf).min(axis=1, initial=np.inf)

@@ -36,6 +36,8 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from ..metrics.names import STABLE, STABLE_PREFIX, TRANSPARENCY_COST, VECTOR_MARGIN, stable_column
+
 from .pareto import hypervolume, nondominated_mask
 
 __all__ = [
@@ -55,9 +57,8 @@ __all__ = [
 ]
 
 #: Order in which :func:`select_design` applies the constraints.
-CONSTRAINT_ORDER = ("stable", "cost_max", "rho_min", "cutoff_min_hz")
+CONSTRAINT_ORDER = (STABLE, "cost_max", "rho_min", "cutoff_min_hz")
 
-COST, RHO = "transparency_cost", "vector_margin"
 
 #: Tolerance on ρ shared by ``front`` and ``select`` [-]: an ε level is met when
 #: the verified ρ ≥ ε − MARGIN_TOLERANCE (the ε-solver's default ``rho_tol``),
@@ -72,7 +73,7 @@ def add_stability(front: pd.DataFrame, problem, structure: str) -> pd.DataFrame:
     """
     spec = problem.structure(structure)
     out = front.copy()
-    names = [n for n in problem.stability_scenarios if f"stable_{n}" not in out]
+    names = [n for n in problem.stability_scenarios if stable_column(n) not in out]
     if not names:
         return out
     theta = out[list(spec.param_names)].to_numpy(dtype=float)
@@ -82,10 +83,10 @@ def add_stability(front: pd.DataFrame, problem, structure: str) -> pd.DataFrame:
         r = problem.evaluator(structure).evaluate(theta[ok])
         for n in names:
             # the evaluator's own per-scenario verdict (I1), else one evaluator per scenario
-            key = f"stable_{n}"
-            cols[n][ok] = r[key] if key in r else problem.evaluator(structure, (n,)).evaluate(theta[ok])["stable"]
+            key = stable_column(n)
+            cols[n][ok] = r[key] if key in r else problem.evaluator(structure, (n,)).evaluate(theta[ok])[STABLE]
     for n in names:
-        out[f"stable_{n}"] = cols[n]
+        out[stable_column(n)] = cols[n]
     return out
 
 
@@ -162,7 +163,7 @@ class Selection:
     def message(self) -> str:
         """One line: the selected design or why there is none."""
         if self.ok:
-            return f"{self.rule}: selected C = {self.design[COST]:.4g}, rho = {self.design[RHO]:.4g}"
+            return f"{self.rule}: selected C = {self.design[TRANSPARENCY_COST]:.4g}, rho = {self.design[VECTOR_MARGIN]:.4g}"
         steps = ", ".join(f"{c}: {n}" for c, n in self.remaining)
         if self.emptied_by and self.emptied_by.startswith("closed loop stable"):
             # ω_c is defined only for a stable T_disp loop: say so, not "cutoff_hz"
@@ -213,11 +214,11 @@ def select_design(
         raise ValueError(f"objective must be 'maximize_margin' or 'minimize_cost', got {objective!r}")
     if cutoff_min_hz is not None and cutoff_column not in front:
         raise ValueError(f"a cut-off bound needs the column {cutoff_column!r} (compute it with add_cutoff)")
-    rows = front[np.isfinite(front[COST].to_numpy(float)) & np.isfinite(front[RHO].to_numpy(float))]
+    rows = front[np.isfinite(front[TRANSPARENCY_COST].to_numpy(float)) & np.isfinite(front[VECTOR_MARGIN].to_numpy(float))]
     remaining: list = []
     emptied = None
     # each scenario's verdict first (it names the scenario that empties the front), then the overall one
-    names = [c for c in rows.columns if str(c).startswith("stable_")] + (["stable"] if "stable" in rows else [])
+    names = [c for c in rows.columns if str(c).startswith(STABLE_PREFIX)] + ([STABLE] if STABLE in rows else [])
     for name in names:
         rows = rows[_bool_column(rows, name)]
         remaining.append((name, len(rows)))
@@ -225,8 +226,8 @@ def select_design(
             emptied = name
     stable_col = _stable_column(cutoff_column)
     checks = [
-        (cost_max, lambda r: r[COST].to_numpy(float) <= cost_max, f"C <= {cost_max:g}" if cost_max is not None else ""),
-        (rho_min, lambda r: r[RHO].to_numpy(float) >= rho_min - MARGIN_TOLERANCE,
+        (cost_max, lambda r: r[TRANSPARENCY_COST].to_numpy(float) <= cost_max, f"C <= {cost_max:g}" if cost_max is not None else ""),
+        (rho_min, lambda r: r[VECTOR_MARGIN].to_numpy(float) >= rho_min - MARGIN_TOLERANCE,
          f"rho >= {rho_min:g}" if rho_min is not None else ""),
     ]
     if cutoff_min_hz is not None and stable_col in rows:
@@ -244,10 +245,10 @@ def select_design(
             emptied = text
     if objective == "maximize_margin":
         rule = "maximise rho (ties: lower C)"
-        order = rows.sort_values([RHO, COST], ascending=[False, True], kind="stable")
+        order = rows.sort_values([VECTOR_MARGIN, TRANSPARENCY_COST], ascending=[False, True], kind="stable")
     else:
         rule = "minimise C (ties: higher rho)"
-        order = rows.sort_values([COST, RHO], ascending=[True, False], kind="stable")
+        order = rows.sort_values([TRANSPARENCY_COST, VECTOR_MARGIN], ascending=[True, False], kind="stable")
     cons = [t for b, _, t in checks if b is not None and not t.startswith("closed loop")]
     rule = (" and ".join(cons) + ", " if cons else "") + rule
     design = order.iloc[0] if len(order) else None
@@ -292,8 +293,8 @@ def weight_of_design(weighted_sum: pd.DataFrame, cost: float, margin: float, rto
         distance to the matched scan row [-]).
     """
     ws = weighted_sum
-    c = ws[COST].to_numpy(float)
-    r = ws[RHO].to_numpy(float)
+    c = ws[TRANSPARENCY_COST].to_numpy(float)
+    r = ws[VECTOR_MARGIN].to_numpy(float)
     c_max = float(np.nanmedian(c / ws["cost_normalised"].to_numpy(float)))
     r_max = float(np.nanmedian(r / ws["margin_normalised"].to_numpy(float)))
     same = np.isclose(c, cost, rtol=rtol, atol=0) & np.isclose(r, margin, rtol=rtol, atol=0)
@@ -322,8 +323,8 @@ def envelope(front: pd.DataFrame, rho) -> np.ndarray:
     rho : array_like
         Margins [-].
     """
-    c = front[COST].to_numpy(float)
-    r = front[RHO].to_numpy(float)
+    c = front[TRANSPARENCY_COST].to_numpy(float)
+    r = front[VECTOR_MARGIN].to_numpy(float)
     keep = nondominated_mask(c, r)
     c, r = c[keep], r[keep]
     o = np.argsort(r)
@@ -338,8 +339,8 @@ def envelope(front: pd.DataFrame, rho) -> np.ndarray:
 
 
 def _common_grid(fronts, n: int) -> np.ndarray:
-    lo = max(float(np.nanmin(f[RHO])) for f in fronts)
-    hi = min(float(np.nanmax(f[RHO])) for f in fronts)
+    lo = max(float(np.nanmin(f[VECTOR_MARGIN])) for f in fronts)
+    hi = min(float(np.nanmax(f[VECTOR_MARGIN])) for f in fronts)
     if not hi > lo:
         return np.array([], dtype=float)
     return np.linspace(lo, hi, n)
@@ -466,13 +467,13 @@ def hypervolumes(fronts: Mapping[str, pd.DataFrame], reference: tuple[float, flo
         Columns ``front``, ``hypervolume`` [-], ``points``.
     """
     if reference is None:
-        c_ref = max(float(np.nanmax(f[COST])) for f in fronts.values())
-        r_ref = min(float(np.nanmin(f[RHO])) for f in fronts.values())
+        c_ref = max(float(np.nanmax(f[TRANSPARENCY_COST])) for f in fronts.values())
+        r_ref = min(float(np.nanmin(f[VECTOR_MARGIN])) for f in fronts.values())
         reference = (c_ref, r_ref)
     rows = []
     for k, f in fronts.items():
-        ok = np.isfinite(f[COST].to_numpy(float)) & np.isfinite(f[RHO].to_numpy(float))
-        rows.append((k, hypervolume(f[COST].to_numpy(float)[ok], f[RHO].to_numpy(float)[ok], reference), int(ok.sum())))
+        ok = np.isfinite(f[TRANSPARENCY_COST].to_numpy(float)) & np.isfinite(f[VECTOR_MARGIN].to_numpy(float))
+        rows.append((k, hypervolume(f[TRANSPARENCY_COST].to_numpy(float)[ok], f[VECTOR_MARGIN].to_numpy(float)[ok], reference), int(ok.sum())))
     return pd.DataFrame(rows, columns=["front", "hypervolume", "points"]), reference
 
 

@@ -15,6 +15,7 @@ from typing import Callable
 import pandas as pd
 
 from ..fronts.pareto import grid_front, weighted_sum_front
+from ..metrics.names import STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 from ..problem import Problem
 from ..scan import scan
 
@@ -65,7 +66,7 @@ def baseline(problem: Problem, structure: str, progress: Callable[[int, int], No
     names = problem.structure(structure).param_names
     front = grid_front(table)
     if front.empty:  # no stable design: the weight scan has nothing to normalise by
-        ws = pd.DataFrame(columns=["w", *names, "transparency_cost", "vector_margin", "cost_normalised", "margin_normalised"])
+        ws = pd.DataFrame(columns=["w", *names, TRANSPARENCY_COST, VECTOR_MARGIN, "cost_normalised", "margin_normalised"])
     else:
         ws = weighted_sum_front(table, names, problem.w_step)
     return Baseline(structure, table, front, ws, dt)
@@ -107,10 +108,10 @@ class StudySummary:
                 row.update(status="empty front" if b.empty_front else "ok", error=EMPTY_FRONT if b.empty_front else "")
             row.update(
                 grid_points=len(b.grid),
-                stable_fraction=float(b.grid["stable"].mean()) if len(b.grid) else float("nan"),
+                stable_fraction=float(b.grid[STABLE].mean()) if len(b.grid) else float("nan"),
                 front_points=len(fr),
-                rho_max=float(fr["vector_margin"].max()) if len(fr) else float("nan"),
-                cost_at_rho_max=float(fr["transparency_cost"].iloc[-1]) if len(fr) else float("nan"),
+                rho_max=float(fr[VECTOR_MARGIN].max()) if len(fr) else float("nan"),
+                cost_at_rho_max=float(fr[TRANSPARENCY_COST].iloc[-1]) if len(fr) else float("nan"),
             )
             if timing:
                 row["scan_time_s"] = round(b.scan_time_s, 2)
