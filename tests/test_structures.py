@@ -112,6 +112,50 @@ def test_shape_conventions(name):
         struct.impedance(s, np.ones((2, p + 1)))
 
 
+#: the capabilities each built-in declares (class attributes, not inferred from its methods)
+CAPABILITIES = {
+    "ioac": {"is_affine", "has_impedance_terms", "has_time_domain_form"},
+    "foac": {"is_affine", "has_impedance_terms", "has_time_domain_form"},
+    "foac-free-alpha": {"has_impedance_terms", "has_time_domain_form", "has_affine_sections"},
+    "msd": {"is_affine", "has_impedance_terms", "has_impedance_zeros", "has_time_domain_form"},
+}
+FLAGS = ("is_affine", "has_impedance_terms", "has_impedance_zeros", "has_time_domain_form", "has_affine_sections")
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_builtins_declare_their_capabilities(name):
+    struct = make_structure(name, **BUILTINS[name])
+    assert {f for f in FLAGS if getattr(type(struct), f)} == CAPABILITIES[name]
+    s = _s_points()
+    theta = _random_theta(struct, 3, np.random.default_rng(4))
+    assert (struct.affine_basis(s) is not None) == struct.is_affine
+    if struct.has_impedance_terms:
+        coef, expo = struct.impedance_terms(theta)
+        np.testing.assert_allclose((coef[:, None, :] * s[None, :, None] ** expo[:, None, :]).sum(-1),
+                                   struct.impedance(s, theta), rtol=1e-12)
+    if struct.has_time_domain_form:
+        alpha, m_F, b_F, k_F = struct.time_domain_form(dict(zip(struct.param_names, theta[0])))
+        np.testing.assert_allclose(m_F * s**alpha + b_F + k_F / s, struct.impedance(s, theta[0]), rtol=1e-12)
+
+
+def test_a_plain_structure_declares_nothing_and_has_no_time_domain_model(plugin_env):
+    ExampleIOAC = importlib.import_module("robust_phri_example_plugin").ExampleIOAC
+    assert not any(getattr(ExampleIOAC, f) for f in FLAGS)
+    with pytest.raises(ValueError, match="has no time-domain model"):
+        ExampleIOAC().time_domain_form({"m_F": 1.0, "b_F": 1.0})
+
+
+def test_a_capability_must_come_with_its_method():
+    params = (rp.Parameter("m_F", "kg", 1.0, 2.0, 1.0), rp.Parameter("b_F", "N s/m", 1.0, 2.0, 1.0))
+    with pytest.raises(TypeError, match="is_affine = True but it does not define _affine_basis"):
+        type("Declared", (rp.Structure,), {"name": "declared", "parameters": params, "is_affine": True})
+    with pytest.raises(TypeError, match="has_time_domain_form = False but it overrides time_domain_form"):
+        type("Undeclared", (rp.Structure,), {"name": "undeclared", "parameters": params,
+                                              "time_domain_form": lambda self, p: (1.0, 1.0, 1.0, 0.0)})
+    # a subclass of a built-in inherits both the declaration and the method
+    assert type("Sub", (IOAC,), {}).is_affine
+
+
 @pytest.mark.parametrize("name", sorted(BUILTINS))
 def test_affine_form_and_impedance_match_direct_formula(name):
     settings = BUILTINS[name]

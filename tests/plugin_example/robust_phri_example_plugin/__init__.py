@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robust_phri.model.structures import Parameter, Structure
+from robust_phri import Parameter, Structure
 
 __all__ = ["ExampleIOAC"]
 
