@@ -9,6 +9,7 @@ followed by a ``# <output>`` line must print that output.
 
 from __future__ import annotations
 
+import importlib
 import re
 import subprocess
 import sys
@@ -87,3 +88,65 @@ def test_every_page_is_linked_from_the_readme():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     for page in PAGES[1:]:
         assert f"docs/{page.name}" in readme, f"README.md does not link docs/{page.name}"
+
+
+#: Dotted names in the docs that are not Python objects: the structures' entry-point group.
+NOT_OBJECTS = {"robust_phri.structures"}
+
+
+def _resolve(dotted: str):
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ModuleNotFoundError:
+            continue
+        for name in parts[i:]:
+            obj = getattr(obj, name)
+        return obj
+    raise ModuleNotFoundError(dotted)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=IDS)
+def test_module_paths_in_the_text_exist(page):
+    """Every ``robust_phri.x.y`` and ``robust_phri/x/y.py`` the prose names is there (code blocks run above)."""
+    text = _BLOCK.sub("", page.read_text(encoding="utf-8"))
+    for dotted in set(re.findall(r"\brobust_phri(?:\.\w+)+", text)) - NOT_OBJECTS:
+        try:
+            _resolve(dotted)
+        except (ImportError, AttributeError) as exc:
+            pytest.fail(f"{page.name}: {dotted} does not exist ({exc})")
+    for path in set(re.findall(r"\brobust_phri/[\w/]+\.py", text)):
+        assert (ROOT / path).is_file(), f"{page.name}: {path} does not exist"
+
+
+_JSON_CLAIM = re.compile(r'"(\w+)": (true|false|null|-?\d[\d.e+-]*?(?:\.\.\.)?)(?=,|:|$|\s)')
+
+
+def _json_commands(page):
+    out = []
+    for body in blocks(page, "bash"):
+        lines = body.splitlines()
+        for line, nxt in zip(lines, lines[1:] + [""]):
+            if line.startswith("robust-phri ") and line.rstrip().endswith("--json") and nxt.startswith("# "):
+                out.append((line.split()[1:], dict(_JSON_CLAIM.findall(nxt))))
+    return out
+
+
+JSON_COMMANDS = [(p, argv, claims) for p in PAGES for argv, claims in _json_commands(p)]
+
+
+@pytest.mark.parametrize("page, argv, claims", JSON_COMMANDS,
+                         ids=[f"{p.relative_to(ROOT)}:{i}" for i, (p, _, _) in enumerate(JSON_COMMANDS)])
+def test_json_commands_print_what_the_page_says(page, argv, claims):
+    import json
+
+    run = subprocess.run([sys.executable, "-m", "robust_phri", *argv], cwd=ROOT, capture_output=True, text=True)
+    got = json.loads(run.stdout)
+    assert claims
+    for key, said in claims.items():
+        value = json.dumps(got[key])
+        if said.endswith("..."):
+            assert value.startswith(said[:-3]), (key, value, said)
+        else:
+            assert value == said, (key, value, said)
