@@ -17,10 +17,18 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "problems" / "aydin2020.toml"
 
 
-def paper_dict() -> dict:
-    """The paper problem as the dict its TOML parses to (a fresh copy)."""
+def paper_dict(structures: dict | None = None) -> dict:
+    """The paper problem as the dict its TOML parses to (a fresh copy).
+
+    With ``structures``, these structure tables replace the paper's, and the
+    ``[simulation]`` designs keep only those naming one of them.
+    """
     with open(PAPER, "rb") as fh:
-        return tomllib.load(fh)
+        d = tomllib.load(fh)
+    if structures is not None:
+        d["structures"] = structures
+        d["simulation"]["designs"] = [x for x in d["simulation"]["designs"] if x["structure"] in structures]
+    return d
 
 
 def coarse_problem(m_step: float = 1.0, b_step: float = 10.0, **robustness) -> "Problem":  # noqa: F821

@@ -220,7 +220,7 @@ def test_select_rho_min_negative_is_exit_2(front_csv, capsys):
     assert "--rho-min" in capsys.readouterr().err
 
 
-def test_select_unstable_tdisp_loop_is_infeasible_with_the_reason(tmp_path, capsys):
+def test_select_unstable_tdisp_loop_is_infeasible_with_the_reason(tmp_path, capsys, paper):
     """Item 4: IOAC (3.2, 90) of the paper is stable in S1, but T_disp at k_e = 3000 N/m is unstable
     (the old cut-off read 4.39 Hz off the magnitude); select names the reason."""
     p = tmp_path / "f.csv"
@@ -233,7 +233,7 @@ def test_select_unstable_tdisp_loop_is_infeasible_with_the_reason(tmp_path, caps
     assert main([*argv, "--stiffness", "610", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)["selected"][0]
     assert d["cutoff_stable"] is True and abs(d["cutoff_hz"] - 2.297) < 0.005
-    fr = add_cutoff(pd.read_csv(p), __import__("robust_phri").load_problem(PAPER), "ioac", 3000.0)
+    fr = add_cutoff(pd.read_csv(p), paper, "ioac", 3000.0)
     assert np.isnan(fr["cutoff_hz"].iloc[0]) and not fr["cutoff_stable"].iloc[0]
 
 

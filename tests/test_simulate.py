@@ -31,11 +31,6 @@ from conftest import PAPER, paper_dict
 DESIGNS = {"ioac": (3.2, 90.0), "foac-0.7": (5.8, 71.0), "foac-0.4": (15.4, 49.0)}
 
 
-@pytest.fixture(scope="module")
-def pb():
-    return rp.load_problem(PAPER)
-
-
 # ------------------------------------------------------------ GL operator
 @pytest.mark.parametrize("alpha", [0.4, 0.7, 1.0])
 def test_gl_frequency_response_matches_exact_over_band(alpha):
@@ -83,13 +78,13 @@ def test_gl_weights_recurrence():
 
 
 # ------------------------------------------------------------ the task
-def test_metrics_keys_units_and_series(pb):
-    r = simulate(pb, "foac-0.4", {"m_F": 15.4, "b_F": 49.0})
+def test_metrics_keys_units_and_series(paper):
+    r = simulate(paper, "foac-0.4", {"m_F": 15.4, "b_F": 49.0})
     assert tuple(r.metrics) == METRIC_KEYS == tuple(METRIC_UNITS)
     assert not r.diverged and all(np.isfinite(v) for v in r.metrics.values())
     d = r.data
     assert list(d.columns[:7]) == ["t", "x", "v", "F_int", "F_h", "F_e", "E_int"]
-    s = pb.simulation
+    s = paper.simulation
     assert len(d) == s.n_steps() and d.t.iloc[-1] == pytest.approx(s.ramp_s + s.hold_s)
     # SI units: 55 mm target in metres, hold force = k1 x + k2 (x - 45 mm) = 37.55 N
     assert d.x.iloc[-1] == pytest.approx(0.055, abs=2e-4)
@@ -115,23 +110,23 @@ def test_hold_peak_amplitude_of_a_sinusoid():
     assert hold_peak_amplitude(3.0 + 0.25 * np.sin(2 * np.pi * 4.0 * t), dt) == pytest.approx(0.25, rel=1e-9)
 
 
-def test_reference_profile():
-    s = rp.load_problem(PAPER).simulation
+def test_reference_profile(paper):
+    s = paper.simulation
     x, v = reference_profile(s, np.array([0.0, 1.0, 2.75, 3.0, 7.0]))
     assert np.allclose(x, [0, 0.02, 0.055, 0.055, 0.055]) and np.allclose(v, [0.02, 0.02, 0.0, 0.0, 0.0])
 
 
-def test_paper_ordering_of_interaction_force_and_energy(pb):
+def test_paper_ordering_of_interaction_force_and_energy(paper):
     """FOAC 0.4 needs the least interaction force and energy, IOAC the most (paper Sec. IV-D)."""
-    m = {sid: simulate(pb, sid, {"m_F": a, "b_F": b}).metrics for sid, (a, b) in DESIGNS.items()}
+    m = {sid: simulate(paper, sid, {"m_F": a, "b_F": b}).metrics for sid, (a, b) in DESIGNS.items()}
     for key in ("F_int_ramp_mean", "E_int_total"):
         assert m["foac-0.4"][key] < m["foac-0.7"][key] < m["ioac"][key], key
 
 
-def _stable_at(pb, sid, theta, k_eq):
-    s = pb.simulation
+def _stable_at(paper, sid, theta, k_eq):
+    s = paper.simulation
     c = np.array([[s.m_h, s.b_h, k_eq]])
-    ev = DesignEvaluator(pb.structure(sid).structure, pb.plant, c, c, pb.robustness.grid, pb.transparency)
+    ev = DesignEvaluator(paper.structure(sid).structure, paper.plant, c, c, paper.robustness.grid, paper.transparency)
     return bool(ev.evaluate(np.atleast_2d(theta))["stable"][0])
 
 
@@ -140,17 +135,17 @@ def _oscillation(d, t0, t1):
     return float(w.max() - w.min())
 
 
-def test_frequency_domain_instability_is_a_growing_oscillation(pb):
+def test_frequency_domain_instability_is_a_growing_oscillation(paper):
     """IOAC (3.4, 37): stable in free motion (S1) and with spring 1 (k_eq = k_h + 610), unstable once spring 2
     engages (k_eq = k_h + 1010, inside S3).  The simulation oscillates with a growing amplitude in the hold
     phase; the paper's IOAC design (3.2, 90), stable at both, settles."""
-    s = pb.simulation
+    s = paper.simulation
     bad, good = np.array([3.4, 37.0]), np.array(DESIGNS["ioac"])
-    assert bool(pb.evaluator("ioac").evaluate(bad[None])["stable"][0])
-    assert _stable_at(pb, "ioac", bad, s.k_h + 610) and not _stable_at(pb, "ioac", bad, s.k_h + 1010)
-    assert _stable_at(pb, "ioac", good, s.k_h + 1010)
-    r_bad = simulate(pb, "ioac", dict(zip(("m_F", "b_F"), bad)))
-    r_good = simulate(pb, "ioac", dict(zip(("m_F", "b_F"), good)))
+    assert bool(paper.evaluator("ioac").evaluate(bad[None])["stable"][0])
+    assert _stable_at(paper, "ioac", bad, s.k_h + 610) and not _stable_at(paper, "ioac", bad, s.k_h + 1010)
+    assert _stable_at(paper, "ioac", good, s.k_h + 1010)
+    r_bad = simulate(paper, "ioac", dict(zip(("m_F", "b_F"), bad)))
+    r_good = simulate(paper, "ioac", dict(zip(("m_F", "b_F"), good)))
     hold0 = s.ramp_s
     # growing: peak-to-peak F_int in the last second of the hold is > 1.5x that of the first second after settling
     early, late = _oscillation(r_bad.data, hold0 + 1, hold0 + 2), _oscillation(r_bad.data, hold0 + 4, hold0 + 5)
@@ -160,10 +155,10 @@ def test_frequency_domain_instability_is_a_growing_oscillation(pb):
     assert r_bad.metrics["A_F_int"] > 10 * r_good.metrics["A_F_int"]
 
 
-def test_divergence_stops_the_run(pb):
-    r = simulate(pb, "ioac", {"m_F": 0.5, "b_F": 5.0})
+def test_divergence_stops_the_run(paper):
+    r = simulate(paper, "ioac", {"m_F": 0.5, "b_F": 5.0})
     assert r.diverged and all(np.isnan(v) for v in r.metrics.values())
-    assert r.data.x.isna().any() and np.nanmax(np.abs(r.data.x)) <= pb.simulation.diverge_m
+    assert r.data.x.isna().any() and np.nanmax(np.abs(r.data.x)) <= paper.simulation.diverge_m
 
 
 # ------------------------------------------------------------ α = 1 against a direct ODE integration
@@ -214,14 +209,14 @@ def _ode_reference(problem, m_F, b_F, s):
     return at
 
 
-def test_alpha_one_gl_matches_direct_ode_integration(pb):
+def test_alpha_one_gl_matches_direct_ode_integration(paper):
     """IOAC (α = 1, GL = backward Euler) against RK45 on the same delayed loop; first-order convergence in dt."""
-    s = dataclasses.replace(pb.simulation, hold_s=1.0)
+    s = dataclasses.replace(paper.simulation, hold_s=1.0)
     m_F, b_F = DESIGNS["ioac"]
-    at = _ode_reference(pb, m_F, b_F, s)
+    at = _ode_reference(paper, m_F, b_F, s)
     errs = []
     for dt in (0.0004, 0.0001):
-        d = simulate(pb, "ioac", {"m_F": m_F, "b_F": b_F}, dataclasses.replace(s, dt=dt)).data
+        d = simulate(paper, "ioac", {"m_F": m_F, "b_F": b_F}, dataclasses.replace(s, dt=dt)).data
         d = d.iloc[:: int(round(0.01 / dt))]
         x_ode, f_ode = at(d.t.to_numpy())
         errs.append((np.abs(x_ode - d.x).max(), np.abs(f_ode - d.F_int).max()))
@@ -247,10 +242,10 @@ def test_simulation_table_validation():
         rp.parse_problem(d)
     d = paper_dict()
     del d["simulation"]
-    pb = rp.parse_problem(d)
-    assert pb.simulation is None
+    paper = rp.parse_problem(d)
+    assert paper.simulation is None
     with pytest.raises(rp.ProblemError, match="no \\[simulation\\] table"):
-        simulate(pb, "ioac", {"m_F": 3.2, "b_F": 90})
+        simulate(paper, "ioac", {"m_F": 3.2, "b_F": 90})
 
 
 def test_cli_simulate_json_and_out(tmp_path, capsys):
@@ -268,12 +263,12 @@ def test_cli_simulate_json_and_out(tmp_path, capsys):
     assert "diverged" in cap.err and all(v is None for v in json.loads(cap.out).values())
 
 
-def test_other_structures_time_domain_models(pb):
+def test_other_structures_time_domain_models(paper):
     """msd with k_F = 0 and foac-free-alpha at α = 0.4 reproduce ioac and foac-0.4; a virtual spring holds k_F x."""
-    ref_i = simulate(pb, "ioac", {"m_F": 3.2, "b_F": 90.0}).data
-    ref_f = simulate(pb, "foac-0.4", {"m_F": 15.4, "b_F": 49.0}).data
-    assert np.allclose(simulate(pb, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 0.0}).data.F_int, ref_i.F_int, atol=1e-12)
-    free = simulate(pb, "foac-free-alpha", {"m_F": 15.4, "b_F": 49.0, "alpha": 0.4}).data
+    ref_i = simulate(paper, "ioac", {"m_F": 3.2, "b_F": 90.0}).data
+    ref_f = simulate(paper, "foac-0.4", {"m_F": 15.4, "b_F": 49.0}).data
+    assert np.allclose(simulate(paper, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 0.0}).data.F_int, ref_i.F_int, atol=1e-12)
+    free = simulate(paper, "foac-free-alpha", {"m_F": 15.4, "b_F": 49.0, "alpha": 0.4}).data
     assert np.allclose(free.F_int, ref_f.F_int, atol=1e-12)
-    d = simulate(pb, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0}).data
+    d = simulate(paper, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0}).data
     assert d.F_int.iloc[-1] == pytest.approx(50.0 * d.x.iloc[-1], rel=1e-3)  # v_ref = 0 at rest: F = k_F ∫v

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import sys
-import tomllib
 import warnings
 from pathlib import Path
 
@@ -24,7 +23,8 @@ from robust_phri.model.structures import (
     make_structure,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import paper_dict
+
 PLUGIN_DIR = Path(__file__).resolve().parent / "plugin_example"
 
 #: every built-in with the settings it needs
@@ -59,14 +59,6 @@ def _random_theta(struct, n: int, rng) -> np.ndarray:
 def _s_points() -> np.ndarray:
     # the contour's shape: an arc near 0 (incl. the real point) and the imaginary axis
     return np.concatenate([[1e-2, 1e-2 * np.exp(0.5j)], 1j * np.logspace(-2, 3, 7), [2.0 + 3.0j]])
-
-
-def _problem_dict(structures: dict) -> dict:
-    data = tomllib.loads((ROOT / "problems" / "aydin2020.toml").read_text(encoding="utf-8"))
-    data["structures"] = structures
-    # [simulation].designs must name structures of the problem
-    data["simulation"]["designs"] = [d for d in data["simulation"]["designs"] if d["structure"] in structures]
-    return data
 
 
 # ---------------------------------------------------------------- built-ins
@@ -216,7 +208,7 @@ def test_msd_rhp_impedance_zeros_routh():
 @pytest.fixture(scope="module")
 def paper_problem():
     return parse_problem(
-        _problem_dict(
+        paper_dict(
             {
                 "ioac": {"type": "ioac"},
                 "msd": {"type": "msd"},
@@ -343,7 +335,7 @@ def plugin_env(tmp_path, monkeypatch):
 
 
 def _plugin_problem(structures: dict):
-    data = _problem_dict(structures)
+    data = paper_dict(structures)
     # a coarse ρ / argument-principle grid keeps the end-to-end runs fast
     data["robustness"]["points_per_decade"] = 40
     return parse_problem(data, source="plugin-test", trusted=True)  # module:Class entries need the opt-in
