@@ -37,11 +37,12 @@ def anchors(path) -> set[str]:
     return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in heads}
 
 
-@pytest.mark.parametrize("page", PAGES, ids=IDS)
+PY_PAGES = [p for p in PAGES if blocks(p, "python")]
+
+
+@pytest.mark.parametrize("page", PY_PAGES, ids=[str(p.relative_to(ROOT)) for p in PY_PAGES])
 def test_python_examples_run(page, monkeypatch, tmp_path, capsys):
     code = blocks(page, "python")
-    if not code:
-        pytest.skip("no Python example")
     monkeypatch.chdir(ROOT)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     ns: dict = {"__name__": f"doc_{page.stem}"}
