@@ -7,6 +7,7 @@ import pandas as pd
 
 from ...model.loop import equivalent_impedance
 from ...model.stability import d_decomposition
+from ..metrics import DesignEvaluator, FrequencyGrid
 from ..problem import Problem, ProblemError
 
 __all__ = ["stability_boundary"]

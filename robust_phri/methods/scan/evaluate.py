@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from ..problem import Problem
+from .grid import scan_columns
 
 __all__ = ["Evaluation", "evaluate", "evaluate_table"]
 
