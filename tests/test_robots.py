@@ -288,40 +288,11 @@ def test_reference_sees_the_issue_13_rhp_zero_case():
     assert math.isfinite(v["S1"][2])
 
 
-# ------------------------------------------------------------------ README
-def _readme_section() -> str:
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    start = text.index("## Your own robot: writing a problem")
-    return text[start:text.index("\n## ", start + 5)]
-
-
-def test_readme_python_commands_print_what_the_readme_says():
-    """Each `python -c "..."` line of the README section prints the `# ...` line below it."""
-    import subprocess
-    import sys
-
-    lines = _readme_section().splitlines()
-    cmds = [(i, ln) for i, ln in enumerate(lines) if ln.startswith('python -c "')]
-    assert len(cmds) == 2
-    for i, ln in cmds:
-        code = ln[len('python -c "'):-1]
-        out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-        assert out.strip() == lines[i + 1].lstrip("# ").strip()
-
-
-def test_readme_numbers(capsys):
-    """The evaluate results, the toml snippets and the grid size the README section states."""
-    import json
-
-    sec = _readme_section()
-    assert main(["evaluate", str(PROBLEMS / "cobot_resonance.toml"), "--structure", "ioac",
-                 "--param", "m_F=1.4", "--param", "b_F=150", "--json"]) == 0
-    e = json.loads(capsys.readouterr().out)
-    assert e["stable"] and str(e["vector_margin"]).startswith("0.6426") and str(e["transparency_cost"]).startswith("0.6063")
-    assert str(e["cutoff_hz"]).startswith("3.336")
-    main(["evaluate", str(PROBLEMS / "cobot_resonance.toml"), "--structure", "ioac",
-          "--param", "m_F=1.4", "--param", "b_F=100", "--json"])
-    assert json.loads(capsys.readouterr().out)["stable"] is False
+# ------------------------------------------------------- docs/problem-files.md
+# its `python -c` lines and `evaluate --json` claims are run by tests/test_docs.py
+def test_problem_files_page_numbers():
+    """The grid size, the toml snippets and the settings the problem-files page states."""
+    sec = (ROOT / "docs" / "problem-files.md").read_text(encoding="utf-8")
     pb = rp.load_problem(PROBLEMS / "rehab_msd.toml")
     assert math.prod(len(a) for a in pb.structures["msd"].grid_axes()) == 2016 and "2016 `msd` designs" in sec
     # every toml snippet of the section is verbatim in the worked example's file
