@@ -26,7 +26,6 @@ __version__ = "0.1.0"
 _LAZY = {
     "epsilon_front": "robust_phri.methods.epsilon",
     "solve_level": "robust_phri.methods.epsilon",
-    "LevelResult": "robust_phri.methods.epsilon",
     "simulate": "robust_phri.methods.simulation",
     "compare": "robust_phri.applications.report",
     "write_report": "robust_phri.applications.report",
@@ -51,7 +50,6 @@ __all__ = [
     # fronts and selection
     "epsilon_front",
     "solve_level",
-    "LevelResult",
     "grid_front",
     "weighted_sum_front",
     "hypervolume",

@@ -151,3 +151,14 @@ def test_json_commands_print_what_the_page_says(page, argv, claims):
             assert value.startswith(said[:-3]), (key, value, said)
         else:
             assert value == said, (key, value, said)
+
+
+def test_public_api_resolves_and_import_stays_light():
+    """Every name of ``robust_phri.__all__`` exists; ``import robust_phri`` loads neither matplotlib nor the conic solver."""
+    import robust_phri as rp
+
+    for name in rp.__all__:
+        assert getattr(rp, name) is not None, name
+    code = "import sys, robust_phri; print(sorted(m for m in ('matplotlib', 'clarabel') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
