@@ -11,7 +11,7 @@ on first use, so that ``import robust_phri`` loads neither the conic solver
 nor matplotlib.
 """
 
-from importlib import import_module
+from importlib import import_module as _import_module
 
 from .methods.fronts.pareto import grid_front, hypervolume, nondominated_mask, weighted_sum_front
 from .methods.fronts.selection import MARGIN_TOLERANCE, Selection, select_design
@@ -76,7 +76,7 @@ def __getattr__(name: str):
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'robust_phri' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
+    value = getattr(_import_module(module), name)
     globals()[name] = value
     return value
 

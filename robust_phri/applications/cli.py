@@ -24,7 +24,7 @@ from .files import OutputPathError, check_output_dir
 from ..methods.problem import MAX_MAGNITUDE, MIN_MAGNITUDE, ProblemError, load_problem
 from ..methods.problem.parse import probe_points
 from ..methods.metrics import names
-from ..model.structures import Structure, StructureLoadError, available_structures
+from ..model.structures import StructureLoadError, available_structures
 
 __all__ = ["main", "console_main"]
 
@@ -183,7 +183,7 @@ def cmd_structures(args) -> int:
                 "name": name,
                 "description": cls.description,
                 "parameters": [{"name": p.name, "unit": p.unit, "lower": p.lower, "upper": p.upper, "step": p.step} for p in cls.parameters],
-                "affine": cls._affine_basis is not Structure._affine_basis,
+                "affine": cls.is_affine,
             }
         )
     if args.json:
@@ -234,8 +234,7 @@ def _evaluate_details(problem, result) -> dict:
     out["cutoff_stiffness"] = k_e  # k_e of cutoff_hz [N/m], so the JSON reads on its own
     note = None
     if not math.isfinite(result.cutoff_hz):
-        stable, undecided = (ev.stable_at(theta, [[0.0, 0.0, k_e]], marginal=True) if hasattr(ev, "stable_at")
-                             else (np.ones(1, bool), np.zeros(1, bool)))
+        stable, undecided = ev.stable_at(theta, [[0.0, 0.0, k_e]], marginal=True)
         if undecided[0]:
             # not proved unstable: on or next to the stability boundary, or not decidable
             note = f"closed loop undecided (marginal) at k_e = {k_e:g} N/m"

@@ -150,17 +150,9 @@ def scenario_verdicts(problem: Problem, sid: str, theta: np.ndarray) -> dict[str
 
 def cutoff_with_reason(problem: Problem, sid: str, theta: np.ndarray, k_e: float) -> tuple[float, str]:
     """ω_c [Hz] of T_disp at ``k_e`` [N/m] of one design, NaN with the reason where that loop is unstable (I2)."""
-    from ...methods.metrics import DesignEvaluator
-
     ev = problem.evaluator(sid)
     corner = np.array([[0.0, 0.0, float(k_e)]])
-    if hasattr(ev, "stable_at"):
-        stable = bool(np.asarray(ev.stable_at(theta, corner))[0])
-    else:  # before I2: the loop with Z_eq = k_e / s alone as the stability corner
-        spec = problem.structure(sid)
-        one = DesignEvaluator(spec.structure, problem.plant, problem.robustness_corners(), corner,
-                              problem.robustness.grid, problem.transparency)
-        stable = bool(one.evaluate(theta)[STABLE][0])
+    stable = bool(np.asarray(ev.stable_at(theta, corner))[0])
     if not stable:
         return float("nan"), f"omega_c: none, the closed loop is unstable at k_e = {k_e:g} N/m"
     hz = float(ev.cutoff_hz(theta, k_e)[0])

@@ -17,7 +17,6 @@ import numpy as np
 from ...model.loop import equivalent_impedance
 from ...model.lowfreq import EPS_FLOOR, indentation_radii, low_frequency_plant
 from ...model.stability import TRUST_RATIO, contour_path, winding_from_samples
-from ...model.structures.base import Structure
 from .kernels import affine_contour_metrics
 
 __all__ = ["ContourWindings"]
@@ -39,7 +38,7 @@ class ContourWindings:
         every contour keeps the grid's indentation ε.
         """
         if self._low is None:
-            has_terms = type(self.structure).impedance_terms is not Structure.impedance_terms
+            has_terms = self.structure.has_impedance_terms
             lf = low_frequency_plant(self.plant, float(self.omega[0])) if has_terms else None
             self._low = lf if lf is not None else False
         return self._low or None

@@ -131,7 +131,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         # non-affine structures that are affine once some parameters are fixed
         # (foac-free-alpha at fixed α): one compiled evaluator per group
         self._sections = {} if (use_kernel and not structure.is_affine
-                                and hasattr(structure, "affine_sections")) else None
+                                and structure.has_affine_sections) else None
         self._dense: dict[int, tuple] = {}
         self._low = None  # LowFrequencyPlant, or False where the indentation stays ε (built on first use)
         self._ext_cache: dict = {}  # (decades, factor) -> contour with a deeper indentation, P on it

@@ -10,8 +10,6 @@ It is never pip-installed: ``tests/test_structures.py`` puts this folder on
 
 from __future__ import annotations
 
-import numpy as np
-
 from robust_phri import Parameter, Structure
 
 __all__ = ["ExampleIOAC"]
