@@ -64,7 +64,8 @@ from __future__ import annotations
 from ...methods.problem.report import check_n_levels, validate_report_settings
 from .box import box_comparison
 from .build import build_report, outcome_messages, write_report
-from .comparison import Comparison, compare
+from .comparison import compare
+from .results import Comparison
 from .compute import ReportData, compute_report
 from .experiment import virtual_experiment, virtual_experiment_verdicts
 from .fair_comparison import comparison_tables

@@ -14,7 +14,8 @@ from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings, check_n_levels, validate_report_settings
 from ..files import write_csv, write_figure
 from ..study import output_path
-from .comparison import Comparison, ProgressFactory, compare, one_line
+from .comparison import ProgressFactory, compare
+from .results import Comparison, one_line
 from .compute import ReportData, compute_report
 from .document import Document, write_document
 from .figure_data import FigureData

@@ -1,45 +1,28 @@
 """The expensive part of the report: grid baselines, ε-fronts and stability boundaries of every structure.
 
 :func:`compare` computes them (no I/O; a callback may save each ε-front as
-soon as it exists) into a :class:`Comparison`; a part that fails is recorded
+soon as it exists) into a :class:`~.results.Comparison`; a part that fails is recorded
 with its one-line reason and the others are still computed.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
 import pandas as pd
 
-from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
+from ...methods.metrics.names import VECTOR_MARGIN
 from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings, check_n_levels, validate_report_settings
 from ...methods.studies.baseline import EMPTY_FRONT
+from .results import Comparison, one_line
 from .selection import rule_rho_min, select
 
-__all__ = ["Comparison", "compare", "label", "one_line"]
+__all__ = ["compare"]
 
 ProgressFactory = Callable[[str], Callable[[int, int], None] | None]
-
-
-def one_line(exc: Exception) -> str:
-    """``"<class>: <message>"`` of ``exc``, its first line: how the report names a failed part."""
-    return f"{type(exc).__name__}: {exc}".splitlines()[0]
-
-
-def label(problem: Problem, sid: str) -> str:
-    """Legend label of structure ``sid``, e.g. ``"FOAC α=0.4"``."""
-    spec = problem.structures[sid]
-    st = spec.structure.settings
-    if "alpha" in st:
-        return f"{spec.type.upper()} α={st['alpha']:g}"
-    if spec.type == "ioac":
-        return "IOAC α=1"
-    return sid
 
 
 def _epsilon(problem: Problem, sid: str, **options) -> pd.DataFrame:
@@ -47,55 +30,6 @@ def _epsilon(problem: Problem, sid: str, **options) -> pd.DataFrame:
     from ...methods.epsilon import epsilon_front
 
     return epsilon_front(problem, sid, **options).to_frame()
-
-
-@dataclass
-class Comparison:
-    """The fronts the report compares, computed by :func:`compare`.
-
-    Attributes
-    ----------
-    problem : Problem
-    settings : ReportSettings
-    baselines : dict structure → :class:`robust_phri.methods.studies.baseline.Baseline`
-    epsilon : dict structure → ε-front DataFrame (all levels, incl. failed)
-    boundaries : dict (structure, scenario) → stability-boundary DataFrame at the scenario's upper k_eq
-    failures : dict "what" → one-line error (a failed part is reported, the rest still shown)
-    timings : dict "what" → wall time [s]
-    empty : dict structure → statement, for structures without a stable grid design (a result)
-    notes : dict figure name → why it is not shown
-    report_path : Path or None
-        ``report.md`` once written.
-    """
-
-    problem: Problem
-    settings: ReportSettings
-    baselines: dict = field(default_factory=dict)
-    epsilon: dict = field(default_factory=dict)
-    boundaries: dict = field(default_factory=dict)
-    failures: dict = field(default_factory=dict)
-    timings: dict = field(default_factory=dict)
-    empty: dict = field(default_factory=dict)
-    notes: dict = field(default_factory=dict)
-    report_path: Path | None = None
-
-    def fronts(self, kind: str) -> dict[str, pd.DataFrame]:
-        """Usable front of each structure: ``kind`` "grid", "weighted_sum" or "epsilon"."""
-        out = {}
-        for sid in self.problem.structures:
-            if kind == "epsilon":
-                e = self.epsilon.get(sid)
-                if e is None:
-                    continue
-                ok = e["status"].isin(OK_STATUSES) & e[STABLE].astype(bool) & np.isfinite(e[TRANSPARENCY_COST])
-                out[sid] = e[ok].sort_values(VECTOR_MARGIN).reset_index(drop=True)
-            elif sid in self.baselines:
-                b = self.baselines[sid]
-                out[sid] = b.front_grid if kind == "grid" else b.front_weighted_sum
-        return out
-
-    def labels(self) -> dict[str, str]:
-        return {sid: label(self.problem, sid) for sid in self.problem.structures}
 
 
 def compare(

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from .box import box_comparison
-from .comparison import Comparison, one_line
+from .results import Comparison, one_line
 from .experiment import Experiment, experiment
 from .fair_comparison import comparison_tables
 from .figure_data import FigureData, figure_data

@@ -12,7 +12,7 @@ import pandas as pd
 from ...methods.metrics.names import TRANSPARENCY_COST, VECTOR_MARGIN
 from ...methods.problem import Problem
 from . import figures as F
-from .comparison import label as _label
+from .results import label as _label
 from .figure_data import FigureData
 
 __all__ = ["Experiment", "experiment", "virtual_experiment", "virtual_experiment_verdicts"]

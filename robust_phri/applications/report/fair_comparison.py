@@ -9,7 +9,7 @@ import pandas as pd
 from ...methods.fronts.selection import best_intervals, dominance_intervals, hypervolumes, largest_gap
 
 if TYPE_CHECKING:
-    from .comparison import Comparison
+    from .results import Comparison
 
 __all__ = ["comparison_tables"]
 

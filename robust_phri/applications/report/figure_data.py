@@ -19,7 +19,7 @@ from ...model.loop import equivalent_impedance
 from ...methods.fronts.selection import add_cutoff
 from ...methods.metrics.names import TRANSPARENCY_COST, VECTOR_MARGIN
 from . import figures as F
-from .comparison import Comparison, one_line
+from .results import Comparison, one_line
 from .maps import map_tables
 from .selection import grid_selection, selected_designs
 

@@ -11,7 +11,7 @@ from ...methods.metrics.names import VECTOR_MARGIN
 from .selection import grid_selection
 
 if TYPE_CHECKING:
-    from .comparison import Comparison
+    from .results import Comparison
 
 __all__ = ["map_tables", "boundary_summary"]
 

@@ -10,7 +10,7 @@ import numpy as np
 from ...methods.metrics.names import VECTOR_MARGIN
 from ...methods.problem.report import OrderSettings
 from . import figures as F
-from .comparison import Comparison
+from .results import Comparison
 from .figure_data import FigureData
 
 if TYPE_CHECKING:

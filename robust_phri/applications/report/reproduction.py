@@ -11,7 +11,7 @@ from ...methods.fronts.pareto import min_cost_at_margin
 from ...methods.metrics.names import STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 
 if TYPE_CHECKING:
-    from .comparison import Comparison
+    from .results import Comparison
 
 __all__ = ["reproduction_table", "RESULTS"]
 

@@ -19,7 +19,7 @@ from ...model.loop import Plant
 from ...methods.fronts.selection import verdicts
 from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings
-from .comparison import Comparison, one_line
+from .results import Comparison, one_line
 from .compute import FRONT_KINDS, ReportData
 from .document import Document
 from .figure_data import FigureData, cite

@@ -20,7 +20,7 @@ from ...methods.problem import Problem
 from ...methods.problem.report import SelectionRule
 
 if TYPE_CHECKING:  # the comparison imports this module
-    from .comparison import Comparison
+    from .results import Comparison
 
 __all__ = ["rule_rho_min", "select", "selection_table", "scenario_verdicts", "cutoff_with_reason",
            "grid_selection", "selected_designs"]

@@ -28,7 +28,7 @@ one module each:
 
 The derivation (the disc and tangent convexifications, the box's zonotope,
 the stability rows of other scenarios) is in the docstrings of those
-modules; ``docs/extending-epsilon.md`` adds a constraint.  Everything here is
+modules; ``docs/extending.md`` ("A new ε-constraint") adds a constraint.  Everything here is
 numerical: no printing, no I/O.
 """
 

@@ -14,7 +14,7 @@ by ``tests/test_epsilon_backends.py``.
 A new ε constraint is one :class:`LinearBlock` or :class:`SocBlock`
 subclass (or a :class:`NormBound`) returned by an
 :class:`EpsilonConstraint`, plus its check of a verified design
-(``docs/extending-epsilon.md``).
+(``docs/extending.md``, "A new ε-constraint").
 """
 
 from __future__ import annotations
