@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import re
 
-import control
 import numpy as np
 import pandas as pd
 import pytest
@@ -84,6 +83,7 @@ def test_tf_and_frd_agree_on_random_designs(pair):
 
 
 def test_python_control_systems(pair):
+    control = pytest.importorskip("control")  # the robust_phri[control] extra
     tf, _ = pair
     g = control.tf([916.2729], [1.0, 40.404396, 916.2729]) * control.tf([207.0], [1.0, 207.0])
     s = 1j * 2 * np.pi * np.logspace(-2, 3, 50)

@@ -226,7 +226,7 @@ def _pade_max_real_pole(m, b, k, corners, plant, order):
     1 + P Z_eq / Z_c = 0 with Z_c = (m s² + b s + k)/s, Z_eq = (m_e s² + b_e s + k_e)/s
     ⇔ (m s² + b s + k) den_P + num_P (m_e s² + b_e s + k_e) = 0.
     """
-    import control
+    control = pytest.importorskip("control")  # the robust_phri[control] extra
 
     num = np.polymul(plant.G.num, plant.H.num)
     den = np.polymul(plant.G.den, plant.H.den)

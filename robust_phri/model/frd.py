@@ -254,9 +254,13 @@ def plant_from_control(sys, delay: float = 0.0, rhp_poles: int | None = None):
 
     ``TransferFunction`` and ``StateSpace`` give a :class:`Plant` (P = G,
     H = 1; RHP poles counted from the model); ``FrequencyResponseData``
-    gives a :class:`MeasuredPlant` (``rhp_poles`` required).
+    gives a :class:`MeasuredPlant` (``rhp_poles`` required).  Needs the
+    ``robust_phri[control]`` extra.
     """
-    import control
+    try:
+        import control
+    except ImportError:  # pragma: no cover - depends on the optional extra
+        raise ImportError("plant_from_control needs python-control: pip install 'robust_phri[control]'") from None
 
     if delay < 0:
         raise ValueError(f"delay must be >= 0 s, got {delay!r}")
