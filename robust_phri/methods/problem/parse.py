@@ -36,12 +36,13 @@ from .limits import (FREQ_LIMITS_HZ, MAX_COEFFICIENT, MAX_COST_POINTS, MAX_DELAY
                      MAX_MAGNITUDE, MAX_PROBLEM_BYTES, MAX_SIM_STEPS, MIN_MAGNITUDE, MIN_W_STEP, default_memory_gib,
                      memory_estimates, memory_message)
 from .published import read_published
+from .implementation import parse_implementation
 from .simulation import SimulationDesign, SimulationSettings
 from .value import Problem, ProblemError, RobustnessSettings, StructureSpec, structure_settings
 
 __all__ = ["load_problem", "parse_problem", "probe_points"]
 
-_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation", "limits"}
+_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation", "limits", "implementation"}
 
 
 class _Ctx:
@@ -256,6 +257,7 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
         read_published(cx.data_files["report.published"], cx.source, structures, scenarios)
     simulation = (_simulation(cx, data["simulation"], scenarios, structures, plant, probe_s)
                   if "simulation" in data else None)
+    implementation = (parse_implementation(data["implementation"], cx.fail) if "implementation" in data else None)
     lim_t = cx.table(data.get("limits", {}), "limits", set(), {"memory_gib"})
     budget = cx.opt(lim_t, "memory_gib", default_memory_gib(), "limits.memory_gib",
                     lambda v, p: cx.number(v, p, lo=0.0, lo_open=True, max_abs=1e6, min_abs=None))
@@ -277,6 +279,7 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
         path=cx.source,
         raw=dict(data),
         simulation=simulation,
+        implementation=implementation,
         settings=tuple(cx.settings),
         trusted=cx.trusted,
         data_files=dict(cx.data_files),

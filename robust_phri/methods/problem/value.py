@@ -138,6 +138,8 @@ class Problem:
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     #: [simulation] table (robust_phri.methods.problem.simulation.SimulationSettings), None when absent
     simulation: Any = field(default=None, repr=False, compare=False)
+    #: [implementation] table (robust_phri.methods.problem.implementation.ImplementationSettings), None when absent
+    implementation: Any = field(default=None, repr=False, compare=False)
     #: every setting that changes a number: (field_path, value, defaulted) rows, in file order
     settings: tuple = field(default=(), repr=False, compare=False)
     #: True when loaded with the opt-in for module:Class structures and data files outside the folder

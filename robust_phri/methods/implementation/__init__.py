@@ -1,0 +1,14 @@
+"""From a chosen design to the robot: discrete filters and the loop they implement.
+
+One module per concept: :mod:`.filters` (the filter value), :mod:`.integer`
+(ZOH, Tustin, Euler), :mod:`.oustaloup`, :mod:`.grunwald`, :mod:`.cfe`,
+:mod:`.realise` (method dispatch), :mod:`.controller` (the sampled-data
+loop), :mod:`.verify` (ρ, C, stability vs the ideal), :mod:`.auto` and
+:mod:`.implement` (the public entry point).
+"""
+
+from .filters import DiscreteFilter
+from .realise import realise
+from .verify import Verification, verify
+
+__all__ = ["DiscreteFilter", "Verification", "realise", "verify"]

@@ -1,0 +1,190 @@
+"""Discrete implementation of a design (issue 17): filters, responses, verification of the loop."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from robust_phri.methods.implementation import realise, verify
+from robust_phri.methods.implementation.cfe import cfe_filter
+from robust_phri.methods.implementation.controller import ImplementedController, hold_response
+from robust_phri.methods.implementation.filters import unstable_pole_count
+from robust_phri.methods.implementation.grunwald import gl_weights, grunwald_filter
+from robust_phri.methods.implementation.integer import integer_filter
+from robust_phri.methods.implementation.oustaloup import oustaloup_zpk
+from robust_phri.methods.problem.parse import load_problem
+from robust_phri.model.structures.foac import FOAC
+from robust_phri.model.structures.ioac import IOAC
+
+T = 1 / 125
+TABLE2 = [("ioac", {"m_F": 3.2, "b_F": 90.0}), ("foac-0.7", {"m_F": 5.8, "b_F": 71.0}),
+          ("foac-0.4", {"m_F": 15.4, "b_F": 49.0})]
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem("problems/aydin2020.toml")
+
+
+@pytest.mark.parametrize("method,scipy_name", [("zoh", "zoh"), ("tustin", "bilinear"),
+                                               ("backward_euler", "backward_diff")])
+@pytest.mark.parametrize("k_F", [0.0, 50.0])
+def test_integer_coefficients_equal_cont2discrete(method, scipy_name, k_F):
+    num, den = ([1.0], [3.2, 90.0]) if k_F == 0 else ([1.0, 0.0], [3.2, 90.0, k_F])
+    bd, ad, _ = signal.cont2discrete((num, den), T, method=scipy_name)
+    f = integer_filter(method, T, 3.2, 90.0, k_F)
+    bd, ad = np.squeeze(bd), np.squeeze(ad)
+    np.testing.assert_allclose(f.num, bd / ad[0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(f.den, ad / ad[0], rtol=1e-12, atol=1e-15)
+
+
+def test_euler_is_the_robot_update():
+    m, b = 3.2, 90.0
+    f = integer_filter("euler", T, m, b)
+    rng = np.random.default_rng(1)
+    force = rng.normal(size=50)
+    v, out = 0.0, []
+    for F in force:
+        v = v + T / m * (F - b * v)
+        out.append(v)
+    np.testing.assert_allclose(signal.lfilter(f.num, f.den, force), out, rtol=1e-12)
+
+
+def test_sos_and_state_space_give_the_filter_response():
+    f = integer_filter("zoh", T, 3.2, 90.0, 50.0)
+    w = np.linspace(0.1, np.pi / T * 0.99, 40)
+    ref = f.response(1j * w)
+    _, h = signal.sosfreqz(f.sos(), worN=w * T)
+    np.testing.assert_allclose(h, ref, rtol=1e-10)
+    a, b, c, d = f.state_space()
+    z = np.exp(1j * w * T)
+    h_ss = np.array([(c @ np.linalg.solve(zz * np.eye(a.shape[0]) - a, b) + d)[0, 0] for zz in z])
+    np.testing.assert_allclose(h_ss, ref, rtol=1e-10)
+
+
+def test_hold_is_unity_at_dc_and_half_period_delay_below_nyquist():
+    w = np.array([1e-6, 1.0, 10.0])
+    h = hold_response(1j * w, T)
+    np.testing.assert_allclose(np.abs(h[0]), 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.angle(h), -w * T / 2, rtol=1e-9)
+
+
+def test_oustaloup_within_stated_error_over_band():
+    # order 4 on 4 decades, a decade inside the band edges: |gain error| < 0.3 dB, phase error < 4.5 degrees
+    # (the phase error there comes from the band's truncation and does not fall with N; < 1.5 deg mid-band)
+    band = (2 * np.pi * 0.01, 2 * np.pi * 100.0)
+    for alpha in (0.4, 0.7):
+        zs, ps, k = oustaloup_zpk(alpha, 4, band)
+        w = np.geomspace(band[0] * 10, band[1] / 10, 200)
+        s = 1j * w
+        approx = k * np.prod([(s - q) / (s - p) for q, p in zip(zs, ps)], axis=0)
+        ratio = approx / s**alpha
+        assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 0.3
+        phase = np.abs(np.degrees(np.angle(ratio)))
+        assert np.max(phase) < 4.5 and np.max(phase[80:120]) < 1.5
+
+
+def test_grunwald_response_equals_closed_form():
+    alpha, m, b, L = 0.7, 5.8, 71.0, 300
+    f = grunwald_filter(T, alpha, m, b, L)
+    w = np.geomspace(0.01, np.pi / T, 30)
+    jw = np.arange(L + 1)
+    closed = 1.0 / (m / T**alpha * (gl_weights(alpha, L)[None, :] * np.exp(-1j * np.outer(w, jw) * T)).sum(1) + b)
+    np.testing.assert_allclose(f.response(1j * w), closed, rtol=1e-10)
+    w_bin = [(-1) ** j * __import__("scipy").special.binom(alpha, j) for j in range(6)]
+    np.testing.assert_allclose(gl_weights(alpha, 5), w_bin, rtol=1e-12)
+
+
+def test_cfe_tends_to_tustin_power_law():
+    # the CFE of ((1 - x)/(1 + x))^alpha: exact Tustin s^alpha near Nyquist as the order grows
+    w = np.array([0.3, 0.6, 0.9]) * np.pi / T
+    z = np.exp(1j * w * T)
+    exact = 1.0 / (5.8 * ((2 / T) * (1 - 1 / z) / (1 + 1 / z)) ** 0.7 + 71.0)
+    errs = [np.max(np.abs(cfe_filter(T, 0.7, 5.8, 71.0, n).response(1j * w) / exact - 1)) for n in (2, 4, 6)]
+    assert errs[2] < errs[1] < errs[0] and errs[2] < 5e-3
+
+
+def test_unstable_pole_count_long_filter_by_winding():
+    f = grunwald_filter(T, 0.4, 15.4, 49.0, 150)
+    assert unstable_pole_count(f) == (0, True)
+    # reversed coefficients: every zero mirrored outside the unit circle
+    g = type(f).from_polynomials("x", 150, T, [1.0], f.den[::-1][np.flatnonzero(f.den[::-1])[0]:])
+    n, ok = unstable_pole_count(g)
+    roots = np.roots(g.den)
+    assert ok and n == int(np.sum(np.abs(roots) > 1))
+
+
+def test_implemented_controller_alias_count():
+    f = integer_filter("euler", 0.1, 1.0, 30.0)  # pole at 1 - 3 = -2: unstable
+    c = ImplementedController(f)
+    n = c.rhp_impedance_zeros(np.zeros((1, 0)), radii=(0.0, 100.0))
+    # s = (ln 2 + j(π + 2πk))/0.1, |s| < 100: k = -2..1
+    assert n[0] == 4
+
+
+def test_verification_ideal_and_tustin_close(problem):
+    st = problem.structure("ioac").structure
+    f = realise(st, TABLE2[0][1], "tustin", T)
+    v = verify(problem, "ioac", TABLE2[0][1], f, hold="in_plant")
+    assert v.ideal["stable"] and v.stable
+    assert abs(v.delta_rho) < 0.005 and abs(v.delta_cost) < 0.01
+    assert set(v.implemented) >= {"stable_S1", "stable_S2", "stable_S3"}
+
+
+def test_crude_implementation_reported_unstable(problem):
+    # explicit Euler at 10 Hz: filter pole at 1 - b T/m = -1.8, the loop diverges
+    st = problem.structure("ioac").structure
+    f = realise(st, TABLE2[0][1], "euler", 0.1)
+    assert unstable_pole_count(f)[0] == 1
+    v = verify(problem, "ioac", TABLE2[0][1], f)
+    assert not v.stable and np.isnan(v.delta_rho)
+
+
+@pytest.mark.parametrize("name,params", TABLE2[1:])
+def test_fractional_convergence_on_table2(problem, name, params):
+    # Oustaloup: order, rate and band (a decade lower per step) grow together; GL: the rate at 10 s memory
+    st = problem.structure(name).structure
+    ideal, gaps = None, []
+    for order, rate, f_low in ((3, 125, 1e-3), (5, 250, 1e-4), (8, 1000, 1e-5)):
+        f = realise(st, params, "oustaloup", 1 / rate, order, (2 * np.pi * f_low, 2 * np.pi * 0.4 * rate))
+        v = verify(problem, name, params, f, hold="in_plant", ideal=ideal)
+        ideal = v.ideal
+        assert v.stable
+        gaps.append((abs(v.delta_rho), abs(v.delta_cost)))
+    assert gaps[2][0] < gaps[1][0] < gaps[0][0] and gaps[2][1] < gaps[1][1] < gaps[0][1]
+    assert gaps[2][0] < 0.001 and gaps[2][1] < 0.01
+    gl = [verify(problem, name, params, realise(st, params, "grunwald", 1 / rate, 10 * rate),
+                 hold="in_plant", ideal=ideal) for rate in (125, 500)]
+    assert abs(gl[1].delta_rho) < abs(gl[0].delta_rho) / 2 and abs(gl[1].delta_cost) < 0.03
+
+
+@pytest.mark.parametrize("kw,field", [({"sample_time": -1.0}, "rate_hz"), ({"sample_time": float("nan")}, "rate_hz"),
+                                      ({"order": 0}, "order"), ({"method": "magic"}, "method")])
+def test_bad_input_one_line(kw, field):
+    args = {"sample_time": T, "order": None, "method": "tustin"} | kw
+    with pytest.raises(ValueError, match=field):
+        realise(IOAC(), {"m_F": 3.2, "b_F": 90.0}, args["method"], args["sample_time"], args["order"])
+    with pytest.raises(ValueError, match="method"):
+        realise(FOAC(0.5), {"m_F": 3.2, "b_F": 90.0}, "tustin", T)
+
+
+def test_problem_file_implementation_table(problem):
+    imp = problem.implementation
+    assert imp.rate_hz == 125.0 and imp.hold == "in_plant" and imp.delay_samples == 0
+    assert imp.sample_time == pytest.approx(0.008) and imp.band_hz == (0.0001, 50.0)
+
+
+@pytest.mark.parametrize("key,value", [("rate_hz", 0.0), ("rate_hz", float("nan")), ("order", 0),
+                                       ("method", "magic"), ("hold", "foh"), ("band_hz", [5.0, 1.0]), ("nope", 1)])
+def test_implementation_table_bad_input(key, value):
+    import tomllib
+
+    from robust_phri.methods.problem.parse import parse_problem
+    from robust_phri.methods.problem.value import ProblemError
+
+    with open("problems/aydin2020.toml", "rb") as fh:
+        data = tomllib.load(fh)
+    data.pop("report")
+    data["implementation"][key] = value
+    with pytest.raises(ProblemError, match=f"implementation.{key}") as exc:
+        parse_problem(data, "p.toml")
+    assert "\n" not in str(exc.value)
