@@ -6,7 +6,7 @@ loop, their Pareto fronts per controller structure (weighted-sum grid
 baseline and ε-constraint), and design selection.
 
 The public API is this module's ``__all__``.  ``epsilon_front``,
-``solve_level``, ``simulate``, ``compare`` and ``write_report`` are imported
+``solve_level``, ``simulate``, ``implement``, ``compare`` and ``write_report`` are imported
 on first use, so that ``import robust_phri`` loads neither the conic solver
 nor matplotlib.
 """
@@ -27,6 +27,7 @@ _LAZY = {
     "epsilon_front": "robust_phri.methods.epsilon",
     "solve_level": "robust_phri.methods.epsilon",
     "simulate": "robust_phri.methods.simulation",
+    "implement": "robust_phri.methods.implementation",
     "compare": "robust_phri.applications.report",
     "write_report": "robust_phri.applications.report",
 }
@@ -59,6 +60,7 @@ __all__ = [
     "MARGIN_TOLERANCE",
     # simulation and report
     "simulate",
+    "implement",
     "compare",
     "write_report",
     # structures

@@ -622,6 +622,44 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_implement(args) -> int:
+    from .codegen import finite_json, write_implementation
+    from ..methods.implementation.implement import implement, implementation_settings
+
+    problem = load_problem(args.problem, trusted=args.trusted)
+    params = _design_params(problem, args.structure, args.param)
+    try:  # the settings and the structure's time-domain form, before any computation
+        implementation_settings(problem, args.rate_hz, args.method, args.order)
+        if not problem.structure(args.structure).structure.has_time_domain_form:
+            raise ValueError(f"structure {args.structure!r} has no time-domain form (Z_c = m_F s^alpha + b_F + k_F/s)")
+    except ValueError as exc:
+        field, _, rest = str(exc).partition(": ")
+        flag = f"--{field.replace('_', '-')}" if field in ("rate_hz", "method", "order") else field
+        raise UsageError(f"implement: {flag}: {rest}") from None
+    res = implement(problem, args.structure, params, rate_hz=args.rate_hz, method=args.method, order=args.order)
+    if args.out is not None:
+        write_implementation(res, args.out, problem.transparency.f_min_hz)
+    v = res.verification
+    if args.json:
+        _print_json(finite_json(res.to_dict()))
+    else:
+        print(f"method {res.filter.method}, order {res.filter.order}, {res.filter.n_states} states "
+              f"at {res.settings.rate_hz:g} Hz (hold {res.settings.hold}, delay {res.settings.delay_samples})")
+        for label, d in (("ideal", v.ideal), ("implemented", v.implemented)):
+            stab = " ".join(f"{k[len('stable_'):]}={'yes' if d[k] else 'NO'}" for k in d if k.startswith("stable_"))
+            print(f"{label:<12} rho {_fmt(d[names.VECTOR_MARGIN])}  C {_fmt(d[names.TRANSPARENCY_COST])}  "
+                  f"stable {'yes' if d[names.STABLE] else 'NO'} ({stab})")
+        print(f"delta        rho {_fmt(v.delta_rho)}  C {_fmt(v.delta_cost)}  (tolerances "
+              f"{res.settings.rho_tolerance:g}, {res.settings.cost_tolerance:g})")
+    if not res.within:
+        why = "unstable" if not v.stable else "outside the tolerances"
+        print(f"robust-phri: implement: the implemented loop is {why} "
+              f"({'best of the candidates shown' if res.tried else 'try another --method/--order/--rate-hz'})",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_front(args) -> int:
     from .files import write_csv
     from ..methods.problem import MAX_LEVELS
@@ -781,11 +819,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="folder for the time series (simulation.csv)")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("implement", help="discrete controller at the robot's rate, verified in the loop")
+    _design_arguments(s)
+    s.add_argument("--rate-hz", type=float, help="control rate [Hz] (default: the problem's [implementation])")
+    s.add_argument("--method", help="auto, zoh, tustin, backward_euler, euler, oustaloup, grunwald or cfe")
+    s.add_argument("--order", type=int, help="order: Oustaloup N, Grünwald-Letnikov memory taps, CFE n")
+    s.add_argument("--out", help="folder for controller.json, frequency_response.csv, bode.png, controller.py/.h")
+    s.add_argument("--json", action="store_true", help="print controller.json's content")
+    s.set_defaults(func=cmd_implement)
     return p
 
 
 #: Subcommands whose --out is a folder, and those whose --out is a file.
-_OUT_FOLDER = {"run", "compare", "simulate"}
+_OUT_FOLDER = {"run", "compare", "simulate", "implement"}
 _OUT_FILE = {"front"}
 
 

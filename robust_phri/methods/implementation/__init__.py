@@ -8,7 +8,8 @@ loop), :mod:`.verify` (ρ, C, stability vs the ideal), :mod:`.auto` and
 """
 
 from .filters import DiscreteFilter
+from .implement import ImplementationResult, implement
 from .realise import realise
 from .verify import Verification, verify
 
-__all__ = ["DiscreteFilter", "Verification", "realise", "verify"]
+__all__ = ["DiscreteFilter", "ImplementationResult", "Verification", "implement", "realise", "verify"]

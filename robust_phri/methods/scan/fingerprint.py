@@ -23,7 +23,7 @@ __all__ = ["fingerprint_parts", "problem_fingerprint", "digest_parts", "hexdiges
 #: (``data_files`` holds paths: the data themselves are digested where they are used, e.g. in the plant.)
 _NOT_IN_CHUNKS = frozenset({"name", "title", "source", "path", "raw", "scenario_descriptions", "simulation",
                             "structures", "selection_stiffness", "w_step", "settings", "defaulted", "trusted",
-                            "data_files", "default_rules"})
+                            "data_files", "default_rules", "implementation"})
 
 #: Attributes of data-holding objects that only say where the data came from.
 _LABELS = frozenset({"source", "path"})
