@@ -107,12 +107,23 @@ class DiscreteFilter:
         return sos
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, C, D) of x[k+1] = A x[k] + B F[k], v_ref[k] = C x[k] + D F[k]."""
+        """(A, B, C, D) of x[k+1] = A x[k] + B F[k], v_ref[k] = C x[k] + D F[k].
+
+        The cascade of the second-order sections' realisations (better
+        conditioned than one realisation of b/a when poles cluster near z = 1).
+        """
         from scipy import signal
 
-        # num and den are also descending powers of z: leading zeros of b are leading zeros of b(z)
-        b = np.trim_zeros(np.asarray(self.num), "f")
-        return signal.tf2ss(b if b.size else [0.0], self.den)
+        a_m, b_m, c_m, d_m = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+        for row in self.sos():
+            b = np.trim_zeros(row[:3], "f")
+            ai, bi, ci, di = signal.tf2ss(b if b.size else [0.0], row[3:])
+            n1, n2 = a_m.shape[0], ai.shape[0]
+            a_m = np.block([[a_m, np.zeros((n1, n2))], [bi @ c_m, ai]])
+            b_m = np.vstack([b_m, bi @ d_m])
+            c_m = np.hstack([di @ c_m, ci])
+            d_m = di @ d_m
+        return a_m, b_m, c_m, d_m
 
     def to_dict(self) -> dict:
         """JSON-ready description: b/a, SOS and state space where the size allows."""
