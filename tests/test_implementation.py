@@ -188,3 +188,39 @@ def test_implementation_table_bad_input(key, value):
     with pytest.raises(ProblemError, match=f"implementation.{key}") as exc:
         parse_problem(data, "p.toml")
     assert "\n" not in str(exc.value)
+
+
+def _corner_stable(problem, filt, corner, hold="zoh"):
+    from robust_phri.methods.metrics.evaluator import DesignEvaluator
+
+    c = np.array([corner], dtype=float)
+    ev = DesignEvaluator(ImplementedController(filt, 0, hold), problem.plant, c, c, problem.robustness.grid,
+                         problem.transparency, use_kernel=False)
+    return bool(ev.evaluate(np.zeros((1, 0)))["stable"][0])
+
+
+def test_destabilising_rate_confirmed_in_time_domain(problem):
+    # IOAC 3.2/90 by Tustin at 15 Hz with the hold: unstable on the stiff contact (0, 0, 1210) though the
+    # ideal design is stable there, stable on (0, 0, 610); the time-domain loop agrees on both
+    from robust_phri.methods.implementation.timecheck import simulate_loop
+
+    f = realise(problem.structure("ioac").structure, TABLE2[0][1], "tustin", 1 / 15)
+    ideal = problem.evaluator("ioac").stable_at(np.array([[3.2, 90.0]]), [[0.0, 0.0, 1210.0]])
+    assert ideal[0]
+    assert not _corner_stable(problem, f, (0.0, 0.0, 1210.0))
+    assert simulate_loop(problem, f, (0.0, 0.0, 1210.0), duration_s=3.0).diverged
+    assert _corner_stable(problem, f, (0.0, 0.0, 610.0))
+    assert not simulate_loop(problem, f, (0.0, 0.0, 610.0), duration_s=3.0).diverged
+
+
+def test_sine_through_filter_matches_its_response():
+    f = realise(FOAC(0.7), {"m_F": 5.8, "b_F": 71.0}, "oustaloup", T, 4,
+                (2 * np.pi * 1e-2, 2 * np.pi * 50))
+    for f_hz in (1.0, 10.0, 40.0):
+        k = np.arange(int(40 / (f_hz * T)) + 2000)
+        y = signal.sosfilt(f.sos(), np.sin(2 * np.pi * f_hz * k * T))
+        h = f.response(np.array([2j * np.pi * f_hz]))[0]
+        tail = k[-1000:]
+        ref = np.abs(h) * np.sin(2 * np.pi * f_hz * tail * T + np.angle(h))
+        # the transient of the slowest pole (band edge 0.01 Hz, time constant ~16 s) is left at ~1e-5
+        np.testing.assert_allclose(y[-1000:], ref, atol=1e-4 * np.abs(h))
