@@ -10,18 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..simulation.operator import gl_weights as operator_weights
 from .filters import DiscreteFilter
 
 __all__ = ["gl_weights", "grunwald_filter"]
 
 
 def gl_weights(alpha: float, memory: int) -> np.ndarray:
-    """w_0..w_L of (1 − z⁻¹)^α, shape (L + 1,)."""
-    w = np.empty(memory + 1)
-    w[0] = 1.0
-    for j in range(1, memory + 1):
-        w[j] = w[j - 1] * (1.0 - (alpha + 1.0) / j)
-    return w
+    """w_0..w_L of (1 − z⁻¹)^α, shape (L + 1,) (the simulator's weights, :mod:`robust_phri.methods.simulation.operator`)."""
+    return operator_weights(alpha, memory + 1)
 
 
 def grunwald_filter(sample_time: float, alpha: float, m_F: float, b_F: float, memory: int) -> DiscreteFilter:
