@@ -224,3 +224,23 @@ def test_sine_through_filter_matches_its_response():
         ref = np.abs(h) * np.sin(2 * np.pi * f_hz * tail * T + np.angle(h))
         # the transient of the slowest pole (band edge 0.01 Hz, time constant ~16 s) is left at ~1e-5
         np.testing.assert_allclose(y[-1000:], ref, atol=1e-4 * np.abs(h))
+
+
+def test_euler_with_spring_is_the_robot_update():
+    m, b, k = 3.2, 90.0, 50.0
+    f = integer_filter("euler", T, m, b, k)
+    force = np.random.default_rng(2).normal(size=60)
+    v = x = 0.0
+    out = []
+    for F in force:
+        v = v + T / m * (F - b * v - k * x)
+        x = x + T * v
+        out.append(v)
+    np.testing.assert_allclose(signal.lfilter(f.num, f.den, force), out, rtol=1e-10, atol=1e-14)
+
+
+def test_msd_auto_skips_euler_outside_cost_tolerance(problem):
+    from robust_phri.methods.implementation import implement
+
+    r = implement(problem, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0})
+    assert [t[0] for t in r.tried] == ["euler", "tustin"] and r.filter.method == "tustin" and r.within

@@ -132,3 +132,17 @@ def test_api_bad_input(problem):
         implement(problem, "ioac", {"m_F": 3.2, "b_F": 90.0}, rate_hz=0.0)
     with pytest.raises(ValueError, match="params"):
         implement(problem, "ioac", {"m_F": 3.2})
+
+
+@pytest.mark.parametrize("path,params", [("problems/aydin2020_frd.toml", {"m_F": 3.2, "b_F": 90.0}),
+                                         ("problems/exo_unstable.toml", {"m_F": 6.2, "b_F": 305.0})])
+def test_frd_and_unstable_plants_tend_to_the_ideal(path, params):
+    # a frequency-response plant and one with an open-loop RHP pole: the default hold = "zoh" adds T/2,
+    # and Δρ, ΔC fall with the rate
+    p = load_problem(path)
+    gaps = []
+    for rate in (125.0, 2000.0):
+        r = implement(p, "ioac", params, rate_hz=rate, method="tustin")
+        assert r.verification.ideal["stable"] and r.verification.stable
+        gaps.append(abs(r.verification.delta_rho))
+    assert gaps[1] < gaps[0] / 8 and gaps[1] < 0.003
