@@ -116,6 +116,10 @@ def test_cli_implement_json_and_unstable_exit(capsys):
     assert main(["implement", PROBLEM, "--structure", "ioac", "--param", "m_F=3.2", "--param", "b_F=90",
                  "--method", "euler", "--rate-hz", "10"]) == 1
     assert "unstable" in capsys.readouterr().err
+    # explicit Euler at 125 Hz: stable, |ΔC| = 0.149 > 0.1: said on stderr, exit 0 (the user's choice)
+    assert main(["implement", PROBLEM, "--structure", "ioac", "--param", "m_F=3.2", "--param", "b_F=90",
+                 "--method", "euler"]) == 0
+    assert "outside the tolerances" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args,flag", [(["--rate-hz", "-1"], "--rate-hz"), (["--rate-hz", "nan"], "--rate-hz"),

@@ -653,11 +653,10 @@ def cmd_implement(args) -> int:
               f"{res.settings.rho_tolerance:g}, {res.settings.cost_tolerance:g})")
     if not res.within:
         why = "unstable" if not v.stable else "outside the tolerances"
-        print(f"robust-phri: implement: the implemented loop is {why} "
-              f"({'best of the candidates shown' if res.tried else 'try another --method/--order/--rate-hz'})",
-              file=sys.stderr)
-        return 1
-    return 0
+        hint = "the best of the candidates is shown" if res.tried else "try another --method/--order/--rate-hz"
+        print(f"robust-phri: implement: the implemented loop is {why} ({hint})", file=sys.stderr)
+    # an explicit method outside the tolerances is the user's choice; an unstable loop or a failed auto is not
+    return 1 if not v.stable or (res.tried and not res.within) else 0
 
 
 def cmd_front(args) -> int:
