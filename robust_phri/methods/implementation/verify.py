@@ -72,7 +72,7 @@ def _evaluate(problem, structure, theta) -> dict:
         structure, problem.plant, problem.robustness_corners(), problem.stability_corners(scen),
         problem.robustness.grid, problem.transparency, worst_case=problem.robustness.worst_case,
         robustness_box=problem.robustness_box(), stability_boxes=[problem.scenarios[s] for s in scen],
-        stability_groups={s: problem.scenarios[s].corners() for s in scen}, use_kernel=False,
+        stability_groups={s: problem.scenarios[s].corners() for s in scen},
     )
     out = ev.evaluate(theta)
     res = {names.VECTOR_MARGIN: float(out["min_return_difference"][0]),
