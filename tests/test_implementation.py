@@ -128,6 +128,8 @@ def test_verification_ideal_and_tustin_close(problem):
     assert v.ideal["stable"] and v.stable
     assert abs(v.delta_rho) < 0.005 and abs(v.delta_cost) < 0.01
     assert set(v.implemented) >= {"stable_S1", "stable_S2", "stable_S3"}
+    ref = problem.evaluator("ioac").evaluate(np.array([[3.2, 90.0]]))
+    assert v.ideal["vector_margin"] == ref["vector_margin"][0]  # the ideal is robust-phri evaluate's design
 
 
 def test_crude_implementation_reported_unstable(problem):
