@@ -246,3 +246,14 @@ def test_msd_auto_skips_euler_outside_cost_tolerance(problem):
 
     r = implement(problem, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0})
     assert [t[0] for t in r.tried] == ["euler", "tustin"] and r.filter.method == "tustin" and r.within
+
+
+@pytest.mark.parametrize("method", ["backward_euler", "euler", "zoh"])
+def test_ioac_table2_converges_with_rate(problem, method):
+    st, params = problem.structure("ioac").structure, TABLE2[0][1]
+    ideal, gaps = None, []
+    for rate in (125, 1000):
+        v = verify(problem, "ioac", params, realise(st, params, method, 1 / rate), hold="in_plant", ideal=ideal)
+        ideal = v.ideal
+        gaps.append((abs(v.delta_rho), abs(v.delta_cost)))
+    assert gaps[1][0] < gaps[0][0] / 5 and gaps[1][1] < gaps[0][1] / 5 + 1e-3
