@@ -95,6 +95,8 @@ def test_implement_writes_outputs(problem, tmp_path):
                                        "controller.py", "controller.h"}
     data = json.loads((tmp_path / "controller.json").read_text())
     assert data["rate_hz"] == 125.0 and data["filter"]["sos"] and data["verification"]["delta_rho"] is not None
+    gl = implement(problem, "foac-0.7", {"m_F": 5.8, "b_F": 71.0}, method="grunwald", order=50).filter.to_dict()
+    assert len(gl["gl_weights"]) == 51 and gl["gl_weights"][0] == 1.0 and "sos" in gl
     fr = np.loadtxt(tmp_path / "frequency_response.csv", delimiter=",", skiprows=1)
     assert fr[0, 1] == pytest.approx(fr[0, 3], rel=1e-3)  # ideal = implemented at low frequency
 

@@ -34,4 +34,5 @@ def cfe_filter(sample_time: float, alpha: float, m_F: float, b_F: float, order: 
     """Y_d = Q/(m_F (2/T)^α P + b_F Q) [m/(N s)]."""
     T = float(sample_time)
     p, q = tustin_cfe(alpha, order)
-    return DiscreteFilter.from_polynomials("cfe", order, T, q, m_F * (2.0 / T) ** alpha * p + b_F * q)
+    info = (("alpha", float(alpha)), ("generating_function", "tustin"))
+    return DiscreteFilter.from_polynomials("cfe", order, T, q, m_F * (2.0 / T) ** alpha * p + b_F * q, info=info)

@@ -34,6 +34,8 @@ class DiscreteFilter:
         b and a in ascending powers of z⁻¹ (equal length), den[0] ≠ 0.
     zpk : tuple or None
         (zeros, poles, gain) in z when known.
+    info : tuple of (str, value)
+        Method settings for controller.json (band, prewarping frequency, GL weights, ...).
     """
 
     method: str
@@ -42,9 +44,10 @@ class DiscreteFilter:
     num: tuple
     den: tuple
     zpk: tuple | None = field(default=None, repr=False)
+    info: tuple = field(default=(), repr=False)
 
     @classmethod
-    def from_polynomials(cls, method, order, sample_time, num, den, zpk=None) -> "DiscreteFilter":
+    def from_polynomials(cls, method, order, sample_time, num, den, zpk=None, info=()) -> "DiscreteFilter":
         """Normalise (a[0] = 1) and pad b, a to equal length."""
         num = np.atleast_1d(np.asarray(num, dtype=float)).copy()
         # round-off of an exact zero (the ZOH equivalent of a strictly proper Y has b_0 = 0)
@@ -55,7 +58,7 @@ class DiscreteFilter:
         b, a = np.zeros(n), np.zeros(n)
         b[: num.size], a[: den.size] = num, den
         b, a = b / a[0], a / a[0]
-        return cls(method, int(order), float(sample_time), tuple(b.tolist()), tuple(a.tolist()), zpk)
+        return cls(method, int(order), float(sample_time), tuple(b.tolist()), tuple(a.tolist()), zpk, tuple(info))
 
     @property
     def n_states(self) -> int:
@@ -128,7 +131,7 @@ class DiscreteFilter:
     def to_dict(self) -> dict:
         """JSON-ready description: b/a, SOS and state space where the size allows."""
         out = {"method": self.method, "order": self.order, "sample_time_s": self.sample_time,
-               "num": list(self.num), "den": list(self.den)}
+               "num": list(self.num), "den": list(self.den), **dict(self.info)}
         if self.n_states <= ROOTS_MAX_TAPS:
             out["sos"] = self.sos().tolist()
             a, b, c, d = self.state_space()

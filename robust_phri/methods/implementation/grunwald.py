@@ -24,6 +24,9 @@ def gl_weights(alpha: float, memory: int) -> np.ndarray:
 def grunwald_filter(sample_time: float, alpha: float, m_F: float, b_F: float, memory: int) -> DiscreteFilter:
     """Y_d = 1/(m_F T^{−α} Σ w_j z^{−j} + b_F), memory L = ``memory`` taps."""
     T = float(sample_time)
-    a = (m_F / T**alpha) * gl_weights(alpha, memory)
+    w = gl_weights(alpha, memory)
+    a = (m_F / T**alpha) * w
     a[0] += b_F
-    return DiscreteFilter.from_polynomials("grunwald", memory, T, [1.0], a)
+    info = (("alpha", float(alpha)), ("gl_weights", w.tolist()),
+            ("update", "v[k] = (F[k] - (m_F/T^alpha) sum_{j=1..L} w_j v[k-j]) / (m_F w_0/T^alpha + b_F)"))
+    return DiscreteFilter.from_polynomials("grunwald", memory, T, [1.0], a, info=info)

@@ -48,4 +48,6 @@ def oustaloup_filter(sample_time: float, alpha: float, m_F: float, b_F: float, o
     fs = wp / (2.0 * np.tan(wp * T / 2.0))
     zd, pd, kd = signal.bilinear_zpk(ps, y_poles, y_gain, fs)
     b, a = signal.zpk2tf(zd, pd, kd)
-    return DiscreteFilter.from_polynomials("oustaloup", order, T, np.real(b), np.real(a), (tuple(zd), tuple(pd), float(np.real(kd))))
+    info = (("alpha", float(alpha)), ("band_rad_s", [float(band[0]), float(band[1])]), ("prewarp_rad_s", float(wp)))
+    return DiscreteFilter.from_polynomials("oustaloup", order, T, np.real(b), np.real(a),
+                                           (tuple(zd), tuple(pd), float(np.real(kd))), info)
