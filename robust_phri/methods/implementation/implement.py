@@ -38,6 +38,9 @@ class ImplementationResult:
         Stable and within the tolerances.
     tried : tuple
         ``auto``: (method, order, states, Δρ, ΔC, stable) of every candidate.
+    problem_name : str
+    design : Structure
+        The design's structure (for the ideal frequency response).
     """
 
     structure: str
