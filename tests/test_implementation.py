@@ -257,3 +257,28 @@ def test_ioac_table2_converges_with_rate(problem, method):
         ideal = v.ideal
         gaps.append((abs(v.delta_rho), abs(v.delta_cost)))
     assert gaps[1][0] < gaps[0][0] / 5 and gaps[1][1] < gaps[0][1] / 5 + 1e-3
+
+
+def test_refined_oustaloup_within_stated_error_up_to_band_edges():
+    # order 4 on 4 decades, over the whole band: |gain error| < 0.6 dB, phase error < 3.5 degrees
+    # (the plain filter: 2 dB and 31 degrees at the edges); mid band < 0.05 dB
+    from robust_phri.methods.implementation.oustaloup import refined_oustaloup_zpk
+
+    band = (2 * np.pi * 0.01, 2 * np.pi * 100.0)
+    for alpha in (0.4, 0.7):
+        zs, ps, k = refined_oustaloup_zpk(alpha, 4, band)
+        w = np.geomspace(*band, 201)
+        s = 1j * w
+        ratio = k * np.prod([(s - q) / (s - p) for q, p in zip(zs, ps)], axis=0) / s**alpha
+        gain_db = np.abs(20 * np.log10(np.abs(ratio)))
+        assert np.max(gain_db) < 0.6 and np.max(gain_db[80:120]) < 0.05
+        assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 3.5
+
+
+@pytest.mark.parametrize("name,params", TABLE2[1:])
+def test_refined_oustaloup_at_125_hz_on_table2(problem, name, params):
+    # the problem's own rate and band (1e-4 to 50 Hz): order 4 keeps rho and C of the Table II design
+    from robust_phri.methods.implementation import implement
+
+    r = implement(problem, name, params, method="oustaloup_refined", order=4)
+    assert r.verification.stable and abs(r.verification.delta_rho) < 0.001 and abs(r.verification.delta_cost) < 0.005

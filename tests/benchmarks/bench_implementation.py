@@ -22,7 +22,8 @@ def main() -> None:
     for name, params in DESIGNS:
         rows = ([("euler", None), ("backward_euler", None), ("zoh", None), ("tustin", None), ("auto", None)]
                 if name == "ioac" else
-                [("oustaloup", 2), ("oustaloup", 4), ("cfe", 5), ("grunwald", 1250), ("auto", None)])
+                [("oustaloup", 2), ("oustaloup", 4), ("cfe", 5), ("grunwald", 1250), ("oustaloup_refined", 4),
+                 ("auto", None)])
         for rate in (125, 250, 500, 1000):
             for method, order in rows if rate == 125 else rows[1:2] + rows[3:4]:
                 band = (1e-4, 0.4 * rate)

@@ -16,7 +16,7 @@ from .verify import verify
 
 __all__ = ["candidates", "choose"]
 
-#: Orders tried: Oustaloup N (2N + 1 states), CFE n, GL memory in seconds.
+#: Orders tried: Oustaloup N (2N + 1 states; refined 2N + 3), CFE n, GL memory in seconds.
 OUSTALOUP_ORDERS = (1, 2, 3, 4, 5, 6, 8)
 CFE_ORDERS = (1, 2, 3, 4, 6, 8)
 GL_MEMORY_S = (1.0, 5.0, 10.0)
@@ -28,6 +28,8 @@ def candidates(alpha: float, rate_hz: float) -> list[tuple[int, str, int]]:
         out = [(1, m, 1) for m in ("euler", "tustin", "zoh", "backward_euler")]
     else:
         out = [(2 * n + 1, "oustaloup", n) for n in OUSTALOUP_ORDERS]
+        if 0.0 < alpha < 1.0:
+            out += [(2 * n + 3, "oustaloup_refined", n) for n in OUSTALOUP_ORDERS]
         out += [(n, "cfe", n) for n in CFE_ORDERS]
         out += [(int(round(s * rate_hz)), "grunwald", int(round(s * rate_hz))) for s in GL_MEMORY_S]
     return sorted(out, key=lambda c: c[0])

@@ -14,9 +14,9 @@ from .oustaloup import oustaloup_filter
 
 __all__ = ["FRACTIONAL_METHODS", "DEFAULT_ORDERS", "realise"]
 
-FRACTIONAL_METHODS = ("oustaloup", "grunwald", "cfe")
+FRACTIONAL_METHODS = ("oustaloup", "oustaloup_refined", "grunwald", "cfe")
 #: Order when none is given: Oustaloup N, GL memory L [taps], CFE n.
-DEFAULT_ORDERS = {"oustaloup": 4, "grunwald": 1250, "cfe": 5}
+DEFAULT_ORDERS = {"oustaloup": 4, "oustaloup_refined": 4, "grunwald": 1250, "cfe": 5}
 
 
 def realise(structure, params, method: str, sample_time: float, order: int | None = None,
@@ -31,11 +31,11 @@ def realise(structure, params, method: str, sample_time: float, order: int | Non
     method : str
         Integer order (α = 1): ``zoh``, ``tustin``, ``backward_euler``,
         ``euler``; any α: ``oustaloup``, ``grunwald`` (α = 1 with L = 1 is
-        backward Euler), ``cfe``.
+        backward Euler); 0 < α < 1: ``oustaloup_refined``, ``cfe``.
     sample_time : float
         T [s].
     order : int, optional
-        Oustaloup N, GL memory L, CFE n (default :data:`DEFAULT_ORDERS`).
+        (Refined) Oustaloup N, GL memory L, CFE n (default :data:`DEFAULT_ORDERS`).
     band_rad_s : (float, float), optional
         Band of Oustaloup [rad/s] (required for it).
 
@@ -68,4 +68,6 @@ def realise(structure, params, method: str, sample_time: float, order: int | Non
         return cfe_filter(sample_time, alpha, m_F, b_F, n)
     if band_rad_s is None:
         raise ValueError("band_hz: Oustaloup needs a band")
-    return oustaloup_filter(sample_time, alpha, m_F, b_F, n, band_rad_s)
+    if method == "oustaloup_refined" and not 0.0 < alpha < 1.0:
+        raise ValueError(f"method: 'oustaloup_refined' needs 0 < alpha < 1 (got alpha = {alpha:g})")
+    return oustaloup_filter(sample_time, alpha, m_F, b_F, n, band_rad_s, refined=method == "oustaloup_refined")

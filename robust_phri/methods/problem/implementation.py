@@ -12,7 +12,7 @@ from typing import Any, Callable, Mapping
 __all__ = ["ImplementationSettings", "parse_implementation"]
 
 #: Methods the table (and the CLI) accept.
-METHODS = ("auto", "zoh", "tustin", "backward_euler", "euler", "oustaloup", "grunwald", "cfe")
+METHODS = ("auto", "zoh", "tustin", "backward_euler", "euler", "oustaloup", "oustaloup_refined", "grunwald", "cfe")
 
 
 @dataclass(frozen=True)
