@@ -15,6 +15,7 @@ Everything is vectorised over parameter sets and frequencies; there is no I/O.
 from __future__ import annotations
 
 import copy
+import functools
 import inspect
 
 import numpy as np
@@ -28,7 +29,7 @@ from . import names
 from .contour import ContourWindings
 from .cutoff import cutoff_hz
 from .grids import FrequencyGrid
-from .kernels import affine_contour_metrics, affine_refine_minima
+from .kernels import affine_contour_metrics, affine_refine_minima, threads_for
 from .transparency import TransparencySettings, cost_from_terms, cost_terms
 from .worst_case import WORST_CASES, BoxWorstCase, bounding_box
 
@@ -137,6 +138,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         self._ext_cache: dict = {}  # (decades, factor) -> contour with a deeper indentation, P on it
         self._fine = None
         self._fine_g = None  # (s, P Z_eq) on the refinement grid, shared by the section evaluators
+        self._section_low: dict = {}  # has_impedance_terms -> the sections' ``_low``
         self.refine_factor = 64
 
         self.s_cost = 1j * transparency.omega()
@@ -216,6 +218,12 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             ``stability_groups`` one ``stable_<name>`` (bool) per group.
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        # a batch too small for numba's threads runs on the calling thread (see ``kernels``)
+        with threads_for(theta.shape[0]):
+            return self._evaluate(theta)
+
+    def _evaluate(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` of a 2-D float array."""
         if self._sections is not None:
             return self._evaluate_sections(theta)
         rob, stab = self._corner_masks()
@@ -332,11 +340,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         """
         count = self.structure.rhp_impedance_zeros
         total = np.asarray(count(theta), dtype=int)
-        try:
-            takes_radii = "radii" in inspect.signature(count).parameters
-        except (TypeError, ValueError):
-            takes_radii = False
-        if not takes_radii:
+        if not _takes_radii(getattr(count, "__func__", count)):
             return self.p_rhp + total, self.p_rhp + total
         lo, hi = self.VISIBLE_RADII
         # with a per-design indentation (:meth:`_indentation`) every RHP zero of Z_c
@@ -424,12 +428,12 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         if not keys.size:
             # no design: a section's empty result has the keys and dtypes of the other paths
             mid = np.array([[0.5 * (p.lower + p.upper) for p in self.structure.parameters]])
-            return self._section(self.structure.affine_sections(mid)[0][0]).evaluate(reduced)
+            return self._section(self.structure.affine_sections(mid)[0][0])._evaluate(reduced)
         out: dict[str, np.ndarray] = {}
         # a loop over distinct groups (α values), each evaluated vectorised
         for k, key in enumerate(keys):
             rows = np.flatnonzero(inverse == k)
-            r = self._section(key).evaluate(reduced[rows])
+            r = self._section(key)._evaluate(reduced[rows])
             for name, v in r.items():
                 if name not in out:
                     out[name] = np.empty(theta.shape[0], dtype=v.dtype)
@@ -441,14 +445,22 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         sub = self._sections.pop(key, None)
         if sub is None:
             st = self.structure.section_structure(key)
+            if self._fine_g is None:
+                s_fine = 1j * self.robustness_grid.denser(self.refine_factor).omega()
+                self._fine_g = (s_fine, self._g(s_fine))
             sub = copy.copy(self)
             sub.structure, sub._sections, sub._dense = st, None, {}
             sub._basis = st.affine_basis(self.path)
             sub._cost_basis = st.affine_basis(self.s_cost)
-            if self._fine_g is None:
-                s_fine = 1j * self.robustness_grid.denser(self.refine_factor).omega()
-                self._fine_g = (s_fine, self._g(s_fine))
-            sub._fine = (st.affine_basis(self._fine_g[0]), self._fine_g[1])
+            # Z_c on the fine grid: built on first use, or only where a small batch looks
+            # (:meth:`_refine_margin_fine`); the plant's low-frequency model once for all sections
+            sub._fine = None
+            has_terms = st.has_impedance_terms
+            if has_terms not in self._section_low:
+                sub._low = None
+                sub._low_frequency()
+                self._section_low[has_terms] = sub._low
+            sub._low = self._section_low[has_terms]
             while len(self._sections) >= self.SECTION_CACHE:
                 self._sections.pop(next(iter(self._sections)))
         self._sections[key] = sub  # most recently used last
@@ -484,16 +496,32 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         so a dip narrower than the coarse step is still found when it lies
         next to the corner's best sample.
         """
+        r = self.refine_factor
+        center = jmin * r
+        if self._fine is None and self._fine_g is not None and theta.shape[0] <= self.WINDOW_DESIGNS and rob.any():
+            # an affine section (one α of foac-free-alpha) meeting a few designs: Z_c only on
+            # the fine samples the search can reach, plus one on each side so that the
+            # kernel's test for the grid's ends is the full grid's; the same values
+            s_f, g_f = self._fine_g
+            c = center[:, rob]
+            lo, hi = max(int(c.min()) - r - 1, 0), min(int(c.max()) + r + 1, s_f.size - 1)
+            basis = self.structure.affine_basis(s_f[lo : hi + 1])
+            g = np.ascontiguousarray(g_f[:, lo : hi + 1])
+            return affine_refine_minima(theta, basis.phi0, basis.phi, g, center - lo, rob, r)
         basis, g = self._fine_terms()
-        center = jmin * self.refine_factor
-        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, self.refine_factor)
+        return affine_refine_minima(theta, basis.phi0, basis.phi, g, center, rob, r)
+
+    #: Largest batch for which an affine section computes Z_c on fine windows, not the whole fine grid.
+    WINDOW_DESIGNS = 16
 
     def _fine_terms(self):
         """Affine basis of Z_c and P Z_eq per corner on the axis grid ``refine_factor`` times denser (cached)."""
         if self._fine is None:
-            omega = self.robustness_grid.denser(self.refine_factor).omega()
-            s = 1j * omega
-            self._fine = (self.structure.affine_basis(s), self._g(s))
+            if self._fine_g is None:  # (the section evaluators share their parent's)
+                s = 1j * self.robustness_grid.denser(self.refine_factor).omega()
+                self._fine_g = (s, self._g(s))
+            s, g = self._fine_g
+            self._fine = (self.structure.affine_basis(s), g)
         return self._fine
 
     def _refine_margin(self, theta, ymin, jmin, rob, candidate_ratio: float = 1.25, n_golden: int = 24):
@@ -562,6 +590,15 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
     def cutoff_hz(self, theta, k_e: float, grid: FrequencyGrid | None = None) -> np.ndarray:
         """Cut-off frequency of T_disp at environment stiffness ``k_e`` [Hz] (:func:`~.cutoff.cutoff_hz`)."""
         return cutoff_hz(self, theta, k_e, grid)
+
+
+@functools.lru_cache(maxsize=64)
+def _takes_radii(count) -> bool:
+    """``count`` (a structure's ``rhp_impedance_zeros``) takes ``radii`` (once per function: inspect is slow)."""
+    try:
+        return "radii" in inspect.signature(count).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def _add_counts(p_plant: int, zeros: np.ndarray) -> np.ndarray:

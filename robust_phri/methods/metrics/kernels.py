@@ -14,17 +14,82 @@ arithmetic is the numpy path's up to the order of operations, and
 numba is used because this loop, about 2×10⁹ complex operations for the
 paper's grid, is an order of magnitude faster compiled and fused than as
 numpy temporaries.
+
+Each ``prange`` kernel is compiled twice, parallel and serial, and
+:func:`by_batch` picks one per call (:data:`PARALLEL_MIN_DESIGNS`): a
+parallel launch costs far more than the work of a small batch, above all
+when other processes keep the cores busy.  Every design is an independent
+iteration whose reductions run sequentially inside it, so both give the
+same bits (``tests/test_kernel_threads.py``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import types
+
+import numba
 import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability"]
+           "affine_box_stability", "PARALLEL_MIN_DESIGNS", "by_batch", "threads_for"]
+
+#: Smallest batch (designs) for which the kernels run on numba's threads.
+#: Below it the calling thread does the work: with two other CPU-bound
+#: processes on 2 cores a parallel launch waited about 10 ms for a busy core
+#: (one design: 12.6 ms against 0.6 ms serial), while a batch of this size
+#: takes about 10–40 ms on one thread (``tests/benchmarks/bench_evaluator.py``).
+PARALLEL_MIN_DESIGNS = 2048
 
 
+def by_batch(parallel_kernel):
+    """The compiled ``parallel_kernel`` and its serial twin behind one call, chosen by batch size.
+
+    The first argument of the kernel is θ, shape (n, p); the parallel form
+    runs when n ≥ :data:`PARALLEL_MIN_DESIGNS` and numba has more than one
+    thread (``numba.set_num_threads(1)`` and
+    :func:`robust_phri.methods.epsilon.threads.one_thread` select the serial
+    form for every batch).  ``.parallel`` and ``.serial`` are both kernels.
+    """
+    f = parallel_kernel.py_func
+    # a copy under its own name: numba's on-disk cache is keyed by the qualified
+    # name and the bytecode, not by ``parallel``, so the twins would share entries
+    twin = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_serial", f.__defaults__, f.__closure__)
+    twin.__qualname__ = f.__qualname__ + "_serial"
+    serial = njit(cache=True, fastmath=False)(twin)
+
+    @functools.wraps(parallel_kernel.py_func)
+    def run(theta, *args):
+        if theta.shape[0] >= PARALLEL_MIN_DESIGNS and numba.get_num_threads() > 1:
+            return parallel_kernel(theta, *args)
+        return serial(theta, *args)
+
+    run.parallel, run.serial = parallel_kernel, serial
+    return run
+
+
+@contextlib.contextmanager
+def threads_for(n_designs: int):
+    """numba's thread count for a batch of ``n_designs``: 1 below :data:`PARALLEL_MIN_DESIGNS`, else unchanged.
+
+    For the parallel kernels outside this module (the indentation radii of
+    :mod:`robust_phri.model.lowfreq`); the count is per Python thread and
+    restored on exit.
+    """
+    n = numba.get_num_threads()
+    if n_designs >= PARALLEL_MIN_DESIGNS or n == 1:
+        yield
+        return
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(n)
+
+
+@by_batch
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_contour_metrics(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio):  # pragma: no cover - compiled
     """Contour metrics of an affine structure.
@@ -176,6 +241,7 @@ def _mag2_at(theta, i, phi0, phi, g, c, j):  # pragma: no cover - compiled
     return f.real * f.real + f.imag * f.imag
 
 
+@by_batch
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_refine_minima(theta, phi0, phi, g, center, rob, half):  # pragma: no cover - compiled
     """Smallest |1 + L|² on a fine axis grid within ±``half`` samples of each coarse minimum.
@@ -401,6 +467,7 @@ def _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, bound):  # pr
     return _zonotope_distance_at(c.real, c.imag, gr, gi, n_gen)
 
 
+@by_batch
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # pragma: no cover - compiled
     """Exact min over ω and over the robustness box of |1 + L(jω)| for an affine structure.
@@ -487,6 +554,7 @@ def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma:
             proved[j] = True
 
 
+@by_batch
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # pragma: no cover - compiled
     """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
