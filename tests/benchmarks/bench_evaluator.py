@@ -1,0 +1,119 @@
+"""Evaluator-call benchmark (issue 16): cost per design of ``DesignEvaluator.evaluate`` by batch size, idle and under load.
+
+Run:  python tests/benchmarks/bench_evaluator.py [--repeats 200] [--skip-load]
+
+Prints, for foac-0.4 (affine, compiled kernels) and foac-free-alpha (each
+design its own α: one affine section per design), the median wall time per
+design of one-design calls and of batches of 100, twice: on the machine as it
+is, and with two busy-loop processes this script starts (and stops) itself,
+as when a user runs other optimisers beside it.  Each figure is printed with
+numba's thread choice by batch size (the default) and with numba's threads
+forced for every batch (the behaviour before issue 16), and the targets:
+one design ≤ 0.1 ms, batches of 100 ≤ 0.02 ms per design.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import robust_phri as rp  # noqa: E402
+from robust_phri.methods.metrics import kernels  # noqa: E402
+
+PAPER = ROOT / "problems" / "aydin2020.toml"
+TARGETS = {1: 0.1, 100: 0.02}  # ms per design
+
+
+def _busy(stop) -> None:  # pragma: no cover - child process
+    x = 0
+    while not stop.is_set():
+        for _ in range(100_000):
+            x += 1
+
+
+def designs(ev, n: int, rng) -> np.ndarray:
+    """n stable designs of the evaluator's structure (rejection sampling in its bounds)."""
+    params = ev.structure.parameters
+    lo = np.array([p.lower for p in params])
+    up = np.array([p.upper for p in params])
+    th = lo + (up - lo) * rng.random((20 * n, len(params)))
+    ok = ev.evaluate(th)["stable"]
+    return th[ok][:n]
+
+
+def per_design_ms(ev, theta: np.ndarray, batch: int, repeats: int) -> float:
+    """Median wall time per design [ms] of ``evaluate`` on consecutive batches of ``batch`` designs."""
+    n_calls = max(1, repeats // batch) if batch > 1 else repeats
+    times = []
+    for k in range(n_calls):
+        i = (k * batch) % max(1, theta.shape[0] - batch + 1)
+        t0 = time.perf_counter()
+        ev.evaluate(theta[i : i + batch])
+        times.append((time.perf_counter() - t0) / batch)
+    return 1e3 * float(np.median(times))
+
+
+def measure(evs, thetas, repeats: int) -> dict:
+    out = {}
+    for sid, ev in evs.items():
+        for batch in (1, 100):
+            for mode, threshold in (("by batch", kernels.PARALLEL_MIN_DESIGNS), ("always parallel", 0)):
+                saved = kernels.PARALLEL_MIN_DESIGNS
+                kernels.PARALLEL_MIN_DESIGNS = threshold
+                try:
+                    ev.evaluate(thetas[sid][:batch])  # warm (compilation, caches)
+                    out[sid, batch, mode] = per_design_ms(ev, thetas[sid], batch, repeats if batch == 1 else 10 * repeats)
+                finally:
+                    kernels.PARALLEL_MIN_DESIGNS = saved
+    return out
+
+
+def report(title: str, res: dict) -> None:
+    print(f"\n{title} (load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    print(f"{'structure':<18}{'batch':>6}{'by batch [ms/design]':>22}{'always parallel':>17}{'target':>8}  ok")
+    for sid, batch in sorted({(k[0], k[1]) for k in res}):
+        a, b = res[sid, batch, "by batch"], res[sid, batch, "always parallel"]
+        t = TARGETS[batch]
+        print(f"{sid:<18}{batch:>6}{a:>22.4f}{b:>17.4f}{t:>8.3f}  {'yes' if a <= t else 'NO'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--skip-load", action="store_true")
+    args = ap.parse_args()
+    pb = rp.load_problem(PAPER)
+    rng = np.random.default_rng(0)
+    evs = {sid: pb.evaluator(sid) for sid in ("foac-0.4", "foac-free-alpha")}
+    thetas = {sid: designs(ev, 400, rng) for sid, ev in evs.items()}
+    import numba
+    print(f"numba {numba.__version__}, {numba.get_num_threads()} threads, "
+          f"parallel kernels from {kernels.PARALLEL_MIN_DESIGNS} designs")
+    report("as the machine is", measure(evs, thetas, args.repeats))
+    if args.skip_load:
+        return
+    stop = mp.Event()
+    procs = [mp.Process(target=_busy, args=(stop,), daemon=True) for _ in range(2)]
+    for p in procs:
+        p.start()
+    try:
+        time.sleep(1.0)
+        res = measure(evs, thetas, args.repeats)
+    finally:
+        stop.set()
+        for p in procs:
+            p.join(5)
+    report("with two busy-loop processes", res)
+
+
+if __name__ == "__main__":
+    main()
