@@ -498,7 +498,8 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         """
         r = self.refine_factor
         center = jmin * r
-        if self._fine is None and self._fine_g is not None and theta.shape[0] <= self.WINDOW_DESIGNS and rob.any():
+        small = 0 < theta.shape[0] <= self.WINDOW_DESIGNS
+        if self._fine is None and self._fine_g is not None and small and rob.any():
             # an affine section (one α of foac-free-alpha) meeting a few designs: Z_c only on
             # the fine samples the search can reach, plus one on each side so that the
             # kernel's test for the grid's ends is the full grid's; the same values
