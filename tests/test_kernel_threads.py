@@ -47,8 +47,10 @@ def test_parallel_and_serial_kernels_give_the_same_bits(paper, monkeypatch, wors
     if sid == "foac-free-alpha":
         theta[: n // 2, 2] = 0.5  # a group of designs sharing α, and designs with their own
     monkeypatch.setattr(kernels, "PARALLEL_MIN_DESIGNS", 1)
+    monkeypatch.setattr(kernels, "PARALLEL_MIN_BOX_DESIGNS", 1)
     par = ev.evaluate(theta)
     monkeypatch.setattr(kernels, "PARALLEL_MIN_DESIGNS", 10**9)
+    monkeypatch.setattr(kernels, "PARALLEL_MIN_BOX_DESIGNS", 10**9)
     ser = ev.evaluate(theta)
     _assert_same(par, ser)
 
@@ -78,3 +80,32 @@ def test_section_window_matches_whole_fine_grid(paper, monkeypatch):
     fresh = paper.evaluator("foac-free-alpha")
     for t, a in zip(theta, one_by_one):
         _assert_same(a, fresh.evaluate(t[None]))
+
+
+@pytest.mark.parametrize("n_gen", [0, 1, 2, 3])
+def test_compiled_zonotope_distance_gives_numpy_bits(n_gen):
+    # the ε-solver's box rows use the compiled form: its fronts stay those of the numpy form
+    from robust_phri.methods.metrics import zonotope_distance, zonotope_distance_compiled
+
+    rng = np.random.default_rng(n_gen)
+    c = rng.normal(size=(20, 300)) + 1j * rng.normal(size=(20, 300))
+    scale = rng.choice([0.0, 0.1, 1.0, 3.0], size=(n_gen, 20, 300))
+    g = (rng.normal(size=(n_gen, 20, 300)) + 1j * rng.normal(size=(n_gen, 20, 300))) * scale
+    g[:, 0, :2] = np.conj(g[:, 0, :2])[::-1] if n_gen else g[:, 0, :2]  # antiparallel / repeated directions
+    np.testing.assert_array_equal(zonotope_distance_compiled(c, g), zonotope_distance(c, g))
+    z = c[0]
+    np.testing.assert_array_equal(zonotope_distance_compiled(1.0 + c[1] / z, g[:, 2] / z[None]),
+                                  zonotope_distance(1.0 + c[1] / z, g[:, 2] / z[None]))
+
+
+@pytest.mark.parametrize("n_gen", [0, 1, 2, 3])
+def test_compiled_zonotope_nearest_gives_numpy_bits(n_gen):
+    from robust_phri.methods.metrics import zonotope_nearest
+    from robust_phri.methods.metrics.worst_case import _zonotope_support
+
+    rng = np.random.default_rng(10 + n_gen)
+    c = rng.normal(size=(10, 300)) + 1j * rng.normal(size=(10, 300))
+    g = (rng.normal(size=(n_gen, 10, 300)) + 1j * rng.normal(size=(n_gen, 10, 300))) * rng.choice(
+        [0.0, 0.1, 1.0, 3.0], size=(n_gen, 10, 300))
+    d, ur, ui = _zonotope_support(c, g, True)
+    np.testing.assert_array_equal(zonotope_nearest(c, g), d * (ur + 1j * ui))

@@ -66,14 +66,15 @@ def measure(evs, thetas, repeats: int) -> dict:
     out = {}
     for sid, ev in evs.items():
         for batch in (1, 100):
-            for mode, threshold in (("by batch", kernels.PARALLEL_MIN_DESIGNS), ("always parallel", 0)):
-                saved = kernels.PARALLEL_MIN_DESIGNS
-                kernels.PARALLEL_MIN_DESIGNS = threshold
+            for mode in ("by batch", "always parallel"):
+                saved = kernels.PARALLEL_MIN_DESIGNS, kernels.PARALLEL_MIN_BOX_DESIGNS
+                if mode == "always parallel":
+                    kernels.PARALLEL_MIN_DESIGNS = kernels.PARALLEL_MIN_BOX_DESIGNS = 0
                 try:
                     ev.evaluate(thetas[sid][:batch])  # warm (compilation, caches)
                     out[sid, batch, mode] = per_design_ms(ev, thetas[sid], batch, repeats if batch == 1 else 10 * repeats)
                 finally:
-                    kernels.PARALLEL_MIN_DESIGNS = saved
+                    kernels.PARALLEL_MIN_DESIGNS, kernels.PARALLEL_MIN_BOX_DESIGNS = saved
     return out
 
 

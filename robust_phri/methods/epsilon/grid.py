@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...model.loop import equivalent_impedance
-from ..metrics import box_terms, zonotope_distance, zonotope_nearest
+from ..metrics import box_terms, zonotope_distance_compiled, zonotope_nearest
 from ..metrics.kernels import affine_offending
 
 __all__ = ["ConstraintGrid", "local_minima"]
@@ -229,7 +229,9 @@ class ConstraintGrid:
         ``g`` holds the centre and the generators of P Z_eq over the box
         (rows of :meth:`_g`), broadcast against ``z`` along the last axes.
         """
-        return zonotope_distance(1.0 + g[0] / z, g[1:] / z[None])
+        # compiled: the same bits as ``zonotope_distance``, without its temporaries (the
+        # box front spent a fifth of its time there)
+        return zonotope_distance_compiled(1.0 + g[0] / z, g[1:] / z[None])
 
     def anchor_g(self, z0: np.ndarray) -> np.ndarray:
         """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0`` (constraint grid).

@@ -11,7 +11,7 @@ One concept per module: :mod:`.grids` (frequency grids), :mod:`.transparency`
 from .evaluator import DesignEvaluator
 from .grids import FrequencyGrid
 from .transparency import TransparencySettings, butterworth_weight, transparency_cost
-from .worst_case import WORST_CASES, box_terms, zonotope_distance, zonotope_nearest
+from .worst_case import WORST_CASES, box_terms, zonotope_distance, zonotope_distance_compiled, zonotope_nearest
 
 __all__ = [
     "FrequencyGrid",
@@ -20,6 +20,7 @@ __all__ = [
     "butterworth_weight",
     "transparency_cost",
     "zonotope_distance",
+    "zonotope_distance_compiled",
     "zonotope_nearest",
     "box_terms",
     "WORST_CASES",

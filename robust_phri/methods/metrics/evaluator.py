@@ -219,7 +219,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         # a batch too small for numba's threads runs on the calling thread (see ``kernels``)
-        with threads_for(theta.shape[0]):
+        with threads_for(theta.shape[0], box=self.worst_case == "box"):
             return self._evaluate(theta)
 
     def _evaluate(self, theta: np.ndarray) -> dict[str, np.ndarray]:

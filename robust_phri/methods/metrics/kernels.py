@@ -34,25 +34,32 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability", "PARALLEL_MIN_DESIGNS", "by_batch", "threads_for"]
+           "affine_box_stability", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
+           "min_designs", "threads_for", "zonotope_distances",
+           "zonotope_support"]
 
-#: Smallest batch (designs) for which the kernels run on numba's threads.
+#: Smallest batch (designs) for which the contour kernels run on numba's threads.
 #: Below it the calling thread does the work: with two other CPU-bound
 #: processes on 2 cores a parallel launch waited about 10 ms for a busy core
 #: (one design: 12.6 ms against 0.6 ms serial), while a batch of this size
-#: takes about 10–40 ms on one thread (``tests/benchmarks/bench_evaluator.py``).
-PARALLEL_MIN_DESIGNS = 2048
+#: takes about 15 ms on one thread (``tests/benchmarks/bench_evaluator.py``).
+PARALLEL_MIN_DESIGNS = 1024
+#: The same for the box kernels, each design some 30 times the work of the contour pass.
+PARALLEL_MIN_BOX_DESIGNS = 32
 
 
-def by_batch(parallel_kernel):
+def by_batch(parallel_kernel=None, *, box: bool = False):
     """The compiled ``parallel_kernel`` and its serial twin behind one call, chosen by batch size.
 
     The first argument of the kernel is θ, shape (n, p); the parallel form
-    runs when n ≥ :data:`PARALLEL_MIN_DESIGNS` and numba has more than one
-    thread (``numba.set_num_threads(1)`` and
+    runs when n reaches :data:`PARALLEL_MIN_DESIGNS` (``box``:
+    :data:`PARALLEL_MIN_BOX_DESIGNS`) and numba has more than one thread
+    (``numba.set_num_threads(1)`` and
     :func:`robust_phri.methods.epsilon.threads.one_thread` select the serial
     form for every batch).  ``.parallel`` and ``.serial`` are both kernels.
     """
+    if parallel_kernel is None:
+        return functools.partial(by_batch, box=box)
     f = parallel_kernel.py_func
     # a copy under its own name: numba's on-disk cache is keyed by the qualified
     # name and the bytecode, not by ``parallel``, so the twins would share entries
@@ -60,9 +67,9 @@ def by_batch(parallel_kernel):
     twin.__qualname__ = f.__qualname__ + "_serial"
     serial = njit(cache=True, fastmath=False)(twin)
 
-    @functools.wraps(parallel_kernel.py_func)
+    @functools.wraps(f)
     def run(theta, *args):
-        if theta.shape[0] >= PARALLEL_MIN_DESIGNS and numba.get_num_threads() > 1:
+        if theta.shape[0] >= min_designs(box) and numba.get_num_threads() > 1:
             return parallel_kernel(theta, *args)
         return serial(theta, *args)
 
@@ -70,16 +77,21 @@ def by_batch(parallel_kernel):
     return run
 
 
+def min_designs(box: bool = False) -> int:
+    """The batch size from which the (box) kernels run parallel (the module's values at call time)."""
+    return PARALLEL_MIN_BOX_DESIGNS if box else PARALLEL_MIN_DESIGNS
+
+
 @contextlib.contextmanager
-def threads_for(n_designs: int):
-    """numba's thread count for a batch of ``n_designs``: 1 below :data:`PARALLEL_MIN_DESIGNS`, else unchanged.
+def threads_for(n_designs: int, box: bool = False):
+    """numba's thread count for a batch of ``n_designs``: 1 below :func:`min_designs`, else unchanged.
 
     For the parallel kernels outside this module (the indentation radii of
     :mod:`robust_phri.model.lowfreq`); the count is per Python thread and
     restored on exit.
     """
     n = numba.get_num_threads()
-    if n_designs >= PARALLEL_MIN_DESIGNS or n == 1:
+    if n_designs >= min_designs(box) or n == 1:
         yield
         return
     numba.set_num_threads(1)
@@ -467,7 +479,7 @@ def _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, bound):  # pr
     return _zonotope_distance_at(c.real, c.imag, gr, gi, n_gen)
 
 
-@by_batch
+@by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # pragma: no cover - compiled
     """Exact min over ω and over the robustness box of |1 + L(jω)| for an affine structure.
@@ -554,7 +566,7 @@ def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma:
             proved[j] = True
 
 
-@by_batch
+@by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
 def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # pragma: no cover - compiled
     """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
@@ -656,3 +668,85 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # p
         hit[i] = h_all
         ok[i] = ok_all and not h_all
     return hit, ok
+
+
+@njit(cache=True, fastmath=False)
+def zonotope_distances(cr, ci, gr, gi):  # pragma: no cover - compiled
+    """The distances of :func:`zonotope_support` alone."""
+    return zonotope_support(cr, ci, gr, gi)[0]
+
+
+@njit(cache=True, fastmath=False)
+def zonotope_support(cr, ci, gr, gi):  # pragma: no cover - compiled
+    """:func:`robust_phri.methods.metrics.zonotope_distance` of many sets, in numpy's order of operations.
+
+    The candidates of :func:`~robust_phri.methods.metrics.worst_case.zonotope_distance`
+    (the generators' normals, then the 2^n sign patterns with the first
+    generator's sign slowest, as ``itertools.product``) with the same
+    arithmetic: each vertex is c + (0 + s_1 g_1 + … + s_n g_n), summed from
+    the left as Python's ``sum`` does; the maximum of the candidates does not
+    depend on their order.  Hence the same bits as the numpy form
+    (``tests/test_kernel_threads.py``), without its temporaries.
+
+    Parameters
+    ----------
+    cr, ci : float64 (N,)
+        Real and imaginary parts of the centres [-].
+    gr, gi : float64 (n_gen, N)
+        Of the generators [-].
+
+    Returns
+    -------
+    d, ur, ui : float64 (N,)
+        The distance and its maximising unit direction (0 where d = 0), as
+        ``_zonotope_support`` with ``direction``.
+    """
+    n_gen, n = gr.shape
+    out = np.empty(n)
+    out_r = np.zeros(n)
+    out_i = np.zeros(n)
+    for i in range(n):
+        best = 0.0
+        br = 0.0
+        bi = 0.0
+        for k in range(n_gen):
+            norm = np.hypot(gr[k, i], gi[k, i])
+            if not norm > 0:
+                continue
+            nr = -gi[k, i] / norm
+            ni = gr[k, i] / norm
+            dot = nr * cr[i] + ni * ci[i]
+            v = abs(dot)
+            for m in range(n_gen):
+                v = v - abs(nr * gr[m, i] + ni * gi[m, i])
+            if v > best:
+                best = v
+                sgn = -1.0 if dot < 0 else 1.0
+                br = sgn * nr
+                bi = sgn * ni
+        for mask in range(1 << n_gen):
+            tr = 0.0
+            ti = 0.0
+            for k in range(n_gen):
+                # bit (n_gen − 1 − k) set: sign −1 for generator k (product order)
+                sgn = -1.0 if (mask >> (n_gen - 1 - k)) & 1 else 1.0
+                tr = tr + sgn * gr[k, i]
+                ti = ti + sgn * gi[k, i]
+            vr = cr[i] + tr
+            vi = ci[i] + ti
+            norm = np.hypot(vr, vi)
+            if not norm > 0:
+                continue
+            ur = vr / norm
+            ui = vi / norm
+            v = ur * cr[i] + ui * ci[i]
+            for k in range(n_gen):
+                v = v - abs(ur * gr[k, i] + ui * gi[k, i])
+            if v > best:
+                best = v
+                br = ur
+                bi = ui
+        out[i] = best
+        out_r[i] = br
+        out_i[i] = bi
+    return out, out_r, out_i

@@ -19,9 +19,9 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability
+from .kernels import affine_box_margin, affine_box_stability, zonotope_distances, zonotope_support
 
-__all__ = ["WORST_CASES", "zonotope_distance", "zonotope_nearest", "box_terms", "zero_exclusion", "bounding_box",
+__all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms", "zero_exclusion", "bounding_box",
            "BoxWorstCase"]
 
 #: Values of ``worst_case``: ``"corners"`` (the paper's conservative ρ at the
@@ -59,6 +59,27 @@ def zonotope_distance(center, generators) -> np.ndarray:
     return _zonotope_support(center, generators, False)[0]
 
 
+def zonotope_distance_compiled(center, generators) -> np.ndarray:
+    """:func:`zonotope_distance` by a compiled loop: the same bits, without numpy's temporaries.
+
+    Parameters and result as :func:`zonotope_distance` (``generators``
+    broadcast against ``center`` along the last axes).
+    """
+    return _support_compiled(center, generators)[0]
+
+
+def _support_compiled(center, generators):
+    """(d, u_r, u_i) of ``_zonotope_support(..., direction=True)`` from the compiled loop, shaped as the sets."""
+    c = np.asarray(center, dtype=complex)
+    g = np.asarray(generators, dtype=complex)
+    shape = np.broadcast_shapes(c.shape, g.shape[1:])
+    c = np.broadcast_to(c, shape).ravel()
+    g = np.broadcast_to(g, (g.shape[0], *shape)).reshape(g.shape[0], c.size)
+    out = zonotope_support(np.ascontiguousarray(c.real), np.ascontiguousarray(c.imag),
+                           np.ascontiguousarray(g.real), np.ascontiguousarray(g.imag))
+    return tuple(x.reshape(shape) for x in out)
+
+
 def zonotope_nearest(center, generators) -> np.ndarray:
     """The point of the zonotope {c + Σ_k t_k g_k : t_k ∈ [−1, 1]} nearest 0.
 
@@ -71,7 +92,8 @@ def zonotope_nearest(center, generators) -> np.ndarray:
     ndarray of complex, shape (...)
         The nearest point z* (|z*| = d).
     """
-    d, ur, ui = _zonotope_support(center, generators, True)
+    # compiled (the ε-solver's box rows call it at every step); the bits of the numpy form
+    d, ur, ui = _support_compiled(center, generators)
     return d * (ur + 1j * ui)
 
 
