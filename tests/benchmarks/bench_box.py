@@ -1,0 +1,67 @@
+"""Box-mode benchmark (issue 16): the exact box worst case against the corners, as ratios measured in one run.
+
+Run:  python tests/benchmarks/bench_box.py [--structure foac-0.4] [--levels 61] [--skip-scan]
+
+Prints the time of the ε-front (levels 0.30…0.90) with ``worst_case = "box"``
+and with the corners, and their ratio (target ≤ 1.5), then the same for the
+paper-resolution grid scan (target ≤ 2).  Each is timed after a warm-up run
+(compilation and caches outside the timing); only the ratios mean anything
+on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import robust_phri as rp  # noqa: E402
+
+PAPER = ROOT / "problems" / "aydin2020.toml"
+
+
+def timed(f, repeats: int = 1) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--structure", default="foac-0.4")
+    ap.add_argument("--levels", type=int, default=61)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--skip-scan", action="store_true")
+    args = ap.parse_args()
+    corners = rp.load_problem(PAPER)
+    box = corners.with_worst_case("box")
+    levels = list(np.linspace(0.30, 0.90, args.levels))
+    sid = args.structure
+    for pb in (corners, box):
+        rp.epsilon_front(pb, sid, levels=levels[:3])  # warm-up
+    t_c = timed(lambda: rp.epsilon_front(corners, sid, levels=levels), args.repeats)
+    t_b = timed(lambda: rp.epsilon_front(box, sid, levels=levels), args.repeats)
+    print(f"{sid}, {args.levels}-level epsilon-front (load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): "
+          f"box {t_b:.2f} s, corners {t_c:.2f} s, ratio {t_b / t_c:.2f} (target <= 1.5)")
+    if args.skip_scan:
+        return
+    for pb in (corners, box):
+        rp.scan(pb, sid, chunk_size=1000)  # warm-up
+    t_c = timed(lambda: rp.scan(corners, sid))
+    t_b = timed(lambda: rp.scan(box, sid))
+    print(f"{sid}, paper-resolution scan (load {os.getloadavg()[0]:.1f}): box {t_b:.2f} s, corners {t_c:.2f} s, "
+          f"ratio {t_b / t_c:.2f} (target <= 2)")
+
+
+if __name__ == "__main__":
+    main()
