@@ -1,4 +1,4 @@
-"""Evaluator-call benchmark (issue 16): cost per design of ``DesignEvaluator.evaluate`` by batch size, idle and under load.
+"""Evaluator-call benchmark (issue 16): cost per design of ``DesignEvaluator.evaluate`` by batch size and load.
 
 Run:  python tests/benchmarks/bench_evaluator.py [--repeats 200] [--skip-load]
 
@@ -72,7 +72,8 @@ def measure(evs, thetas, repeats: int) -> dict:
                     kernels.PARALLEL_MIN_DESIGNS = kernels.PARALLEL_MIN_BOX_DESIGNS = 0
                 try:
                     ev.evaluate(thetas[sid][:batch])  # warm (compilation, caches)
-                    out[sid, batch, mode] = per_design_ms(ev, thetas[sid], batch, repeats if batch == 1 else 10 * repeats)
+                    n = repeats if batch == 1 else 10 * repeats
+                    out[sid, batch, mode] = per_design_ms(ev, thetas[sid], batch, n)
                 finally:
                     kernels.PARALLEL_MIN_DESIGNS, kernels.PARALLEL_MIN_BOX_DESIGNS = saved
     return out
