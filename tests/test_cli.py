@@ -126,7 +126,7 @@ def test_front_epsilon_cli(tmp_path, capsys):
     out = tmp_path / "front.csv"
     assert main(["front", str(PAPER), "--structure", "ioac", "--method", "epsilon", "--levels", "0.6,0.553", "--out", str(out), "--quiet"]) == 0
     fr = pd.read_csv(out)
-    assert list(fr.columns) == ["structure", "epsilon", "m_F", "b_F", "transparency_cost", "vector_margin", "stable", "iterations", "solve_time_s", "status"]
+    assert list(fr.columns) == ["structure", "epsilon", "m_F", "b_F", "transparency_cost", "vector_margin", "stable", "certificate", "optimality_residual", "iterations", "solve_time_s", "status"]
     assert fr["stable"].all() and (fr["vector_margin"] >= fr["epsilon"] - 1e-6).all()
     # at the IOAC table design's robustness the continuous optimum is no worse than the published design
     assert fr.loc[fr["epsilon"] == 0.553, "transparency_cost"].iloc[0] <= 16.77 + 1e-6

@@ -20,7 +20,7 @@ from robust_phri.methods.fronts.pareto import grid_front, hypervolume, min_cost_
 PAPER = Path(__file__).resolve().parents[1] / "problems" / "aydin2020.toml"
 SID = "foac-0.4"
 COLUMNS = ["structure", "epsilon", "m_F", "b_F", "transparency_cost", "vector_margin", "stable",
-           "iterations", "solve_time_s", "status"]
+           "certificate", "optimality_residual", "iterations", "solve_time_s", "status"]
 
 
 def _paper_dict() -> dict:

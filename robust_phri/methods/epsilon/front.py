@@ -33,6 +33,7 @@ from ..metrics.names import OK_STATUSES, LevelStatus
 from ..problem import Problem, StructureSpec
 from .descent import STOP_NOISE
 from .level import LevelResult
+from .polish import polish_level
 from .solver import EpsilonSolver
 from .threads import outer_thread_count, single_threaded
 
@@ -41,7 +42,7 @@ __all__ = ["EPSILON_COLUMNS", "EpsilonFront", "EpsilonFrontResult", "epsilon_fro
 
 #: Columns of :meth:`EpsilonFrontResult.to_frame`, parameters inserted after ``epsilon``.
 EPSILON_COLUMNS = ("structure", "epsilon", "transparency_cost", "vector_margin", "stable",
-                   "iterations", "solve_time_s", "status")
+                   "certificate", "optimality_residual", "iterations", "solve_time_s", "status")
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -121,7 +122,13 @@ class EpsilonFrontResult:
             ``structure`` (str), ``epsilon`` (ε [-]), each parameter by name
             (structure units; NaN when the level failed), ``transparency_cost``
             (verified C [-]), ``vector_margin`` (verified ρ [-], NaN if
-            unstable), ``stable`` (bool), ``iterations`` (convex subproblems
+            unstable), ``stable`` (bool), ``certificate`` and
+            ``optimality_residual`` (the final polish's check of the design,
+            :func:`~robust_phri.methods.epsilon.polish.certify`: ``"kkt"``, the
+            KKT residual of min C s.t. ρ ≥ ε [-], where ρ is smooth;
+            ``"trust_region"``, the largest relative decrease of C among
+            feasible samples around it [-], at a kink of ρ; ``""`` and NaN
+            when the level failed or was not polished), ``iterations`` (convex subproblems
             solved), ``solve_time_s`` (time in the solver [s]), ``status``
             (see :class:`LevelResult`; ``"unreachable"``: ε above the most
             robust design's ρ + ``MARGIN_TOLERANCE``, not solved).  ``attrs``:
@@ -137,6 +144,8 @@ class EpsilonFrontResult:
         out["transparency_cost"] = [r.transparency_cost for r in res]
         out["vector_margin"] = [r.vector_margin for r in res]
         out["stable"] = np.array([r.stable for r in res], dtype=bool)
+        out["certificate"] = [r.certificate for r in res]
+        out["optimality_residual"] = np.array([r.optimality_residual for r in res], dtype=float)
         out["iterations"] = np.array([r.iterations for r in res], dtype=int)
         out["solve_time_s"] = [r.solve_time_s for r in res]
         out["status"] = [r.label for r in res]
@@ -251,6 +260,13 @@ class EpsilonFront:
         none: the dense re-sampling of undecided designs, next to the
         stability boundary, would take 3/4 of the time, 0.08 vs 0.03 s for
         foac-0.4; they are poor anchors, simply left out: 1 of 1681).
+    polish : bool
+        After the last level, polish every verified level, ε decreasing, to a
+        local optimum of C on ρ = ε of the evaluator itself (SLSQP from the
+        level's design or the polished design of the level above, when
+        cheaper; :func:`~.polish.polish_level`) and state its KKT residual
+        (columns ``certificate``, ``optimality_residual``).  Kept only when verified and cheaper: a
+        polish never makes a level worse.
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``, ``constraints``).
@@ -261,7 +277,9 @@ class EpsilonFront:
                  progress: ProgressCallback | None = None, method: str = "auto", restarts: bool = True,
                  restart_window: float = 0.05, restart_every: int = 4, predict: bool = True,
                  early_stop: bool = True, rate_age: int = 8, kind: str | None = None,
-                 baseline: pd.DataFrame | None = None, candidate_dense_factors: tuple = (), **options) -> None:
+                 baseline: pd.DataFrame | None = None, candidate_dense_factors: tuple = (), polish: bool = True,
+                 **options) -> None:
+        self.polish = polish
         self.problem, self.structure_id = problem, structure_id
         self.levels_given, self.n_levels, self.rho_min, self.start = levels, n_levels, rho_min, start
         self.progress, self.kind, self.baseline = progress, kind, baseline
@@ -358,7 +376,17 @@ class EpsilonFront:
             self.next(i)
             if self.progress:
                 self.progress(i + 1, self.levels.size)
+        if self.polish:
+            self.polish_levels()
         return self.result()
+
+    def polish_levels(self) -> None:
+        """Polish every verified level, ε decreasing, also from the polished design above (:func:`polish_level`)."""
+        above = None
+        for res in self.results:
+            polish_level(self.solver, res, starts=() if above is None else (above,))
+            if res.success:
+                above = res.theta
 
     def next(self, i: int) -> None:
         """Solve level ``i``: warm start, restart (now or deferred), baseline, carry-down; append its result."""
@@ -525,7 +553,7 @@ def epsilon_front(problem: Problem, structure_id: str, levels: Sequence[float] |
 
 @single_threaded
 def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None, *, method: str = "auto",
-                **options) -> LevelResult:
+                polish: bool = True, **options) -> LevelResult:
     """Solve one ε level: min C subject to ρ ≥ ε, from ``start``.
 
     Parameters
@@ -538,6 +566,9 @@ def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None,
         Anchor design with ρ ≥ ε (parameter name → value, or values in
         column order).  Default: :func:`most_robust_design`.
     method : {"auto", "ccp", "scp"}
+    polish : bool
+        Polish the result to a local optimum on ρ = ε and state its
+        ``certificate``, ``optimality_residual`` (see :class:`EpsilonFront`).
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``backend``, ...).
 
@@ -550,7 +581,8 @@ def solve_level(problem: Problem, structure_id: str, epsilon: float, start=None,
         theta0, _, _ = most_robust_design(solver.ev, solver.bounds)
     else:
         theta0 = _start_theta(solver.spec, start)
-    return solver.solve_level(epsilon, theta0)
+    res = solver.solve_level(epsilon, theta0)
+    return polish_level(solver, res) if polish else res
 
 
 def _keep_better(res: LevelResult, alt: LevelResult) -> LevelResult:

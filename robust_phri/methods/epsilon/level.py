@@ -66,6 +66,13 @@ class LevelResult:
         Verified closed-loop stability.
     refinements : int
         Times the constraint grid was refined for this level.
+    certificate : str
+        How ``optimality_residual`` was found after the final polish
+        (:mod:`.polish`): ``"kkt"``, ``"trust_region"``, or ``""`` (not polished).
+    optimality_residual : float
+        ``"kkt"``: the KKT residual of min C s.t. ρ ≥ ε; ``"trust_region"``:
+        the largest relative decrease of C among verified feasible designs
+        sampled around ``theta`` [-]; NaN when not polished.
     """
 
     epsilon: float
@@ -79,6 +86,8 @@ class LevelResult:
     stable: bool = False
     refinements: int = 0
     message: str = ""
+    certificate: str = ""
+    optimality_residual: float = math.nan
 
     @property
     def success(self) -> bool:

@@ -1,0 +1,281 @@
+"""The final polish of a level: a local optimum of C on ρ = ε on the evaluator itself, and its KKT residual.
+
+The descent (:mod:`.descent`) optimises convexified models on a constraint
+grid and stops when a step changes C by less than ``tol``; where C is flat
+along ρ = ε (foac-0.4 of the paper near ε = 0.49) it can stop 8e-4 above
+the local optimum, at a point that depends on the anchor, i.e. on the other
+levels asked for.  The polish starts from the level's verified design and
+runs SLSQP (:func:`scipy.optimize.minimize`) on the true, verified functions
+C(θ) and ρ(θ) of the :class:`~robust_phri.methods.metrics.DesignEvaluator`
+(forward differences, each point and its n_p neighbours in one batch), in
+the scaled variables u with θ = θ_0 + D u, D_j = |θ_0,j| (the parameter's
+range when θ_0,j = 0).  The result is kept only when it is verified stable,
+has ρ ≥ ε − ``rho_tol``, meets the further constraints and is cheaper, so a
+polish never makes a level worse.
+
+The stated certificate (:class:`Certificate`, :func:`certify`) is, where ρ
+is smooth at the design, the KKT residual from central differences in u
+(so [-]: change of C per relative change of the parameters):
+
+    r = ‖P(∇C − λ ∇ρ)‖ / max(1, |C|),   λ = max(0, ∇C·∇ρ / ‖∇ρ‖²),
+
+λ = 0 when ρ − ε > ``ACTIVE_TOL`` (constraint inactive), P zeroing the
+components held by an active bound (≤ 1e-7 at most levels of foac-0.4).
+Where ρ has a kink (two frequencies or corners active at once: the
+one-sided differences disagree; the upper part of the paper's fronts) a
+smooth solver stalls and KKT with one gradient does not apply: the design is
+improved by a sampled trust-region search instead, and the certificate is the
+trust-region check, the largest relative decrease of C among verified
+feasible designs sampled at radii 1e-4 and 1e-3 around it (0: none cheaper).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .level import LevelResult
+
+__all__ = ["ACTIVE_TOL", "POLISH_STEP", "KKT_TOL", "Certificate", "certify", "polish_level"]
+
+#: ρ − ε below which the margin constraint counts as active in the KKT residual [-].
+ACTIVE_TOL = 1e-6
+
+#: Forward-difference step of the polish, in the scaled variables u [-].
+POLISH_STEP = 1e-7
+
+#: KKT residual below which a smooth design needs no SLSQP polish [-].
+KKT_TOL = 1e-6
+
+#: KKT residual after SLSQP above which the trust-region search and check take over [-].
+KKT_FALLBACK = 1e-4
+
+#: Central-difference step of the certificate, in u [-].
+CERT_STEP = 1e-6
+
+#: Radii of the trust-region check at a kink of ρ, in u [-].
+RADII = (1e-4, 1e-3)
+
+
+@dataclass
+class Certificate:
+    """The stated optimality of a level's design.
+
+    Attributes
+    ----------
+    kind : str
+        ``"kkt"`` (ρ smooth at the design) or ``"trust_region"`` (a kink of
+        ρ: the one-sided differences disagree), ``""`` when not computed.
+    residual : float
+        ``"kkt"``: the KKT residual [-]; ``"trust_region"``: the largest
+        decrease of C, / max(1, |C|), over the verified feasible designs
+        sampled at the radii ``RADII`` around it (0: none is cheaper) [-].
+    """
+
+    kind: str = ""
+    residual: float = math.nan
+
+
+class _Functions:
+    """C(θ) and ρ(θ) − ε with forward-difference gradients in u, one evaluator batch per point (cached)."""
+
+    def __init__(self, ev, theta0: np.ndarray, scale: np.ndarray, epsilon: float, h: float) -> None:
+        self.ev, self.theta0, self.scale, self.epsilon, self.h = ev, theta0, scale, epsilon, h
+        self.cache: dict[bytes, tuple] = {}
+        self.n = theta0.size
+
+    def at(self, u: np.ndarray) -> tuple:
+        key = np.asarray(u, dtype=float).tobytes()
+        if key not in self.cache:
+            pts = self.theta0 + self.scale * np.vstack([u, u + self.h * np.eye(self.n)])
+            r = self.ev.evaluate(pts)
+            # an unstable design has no ρ: a clear violation for SLSQP
+            rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
+            c = np.asarray(r["transparency_cost"], dtype=float)
+            self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
+        return self.cache[key]
+
+
+def _scale(theta: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """D_j = |θ_j|, the parameter's range where θ_j = 0."""
+    span = np.maximum(bounds[:, 1] - bounds[:, 0], 1e-12)
+    return np.where(np.abs(theta) > 0, np.abs(theta), span)
+
+
+def _ring(n: int) -> np.ndarray:
+    """Unit directions of the trust-region samples: 32 on the circle for n = 2, else ±e_j and 16 n quasi-random ones."""
+    if n == 1:
+        return np.array([[1.0], [-1.0]])
+    if n == 2:
+        a = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
+        return np.column_stack([np.cos(a), np.sin(a)])
+    d = np.random.default_rng(0).standard_normal((16 * n, n))
+    d = np.vstack([np.eye(n), -np.eye(n), d])
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _feasible(r, epsilon: float, rho_tol: float) -> np.ndarray:
+    return r["stable"] & (np.nan_to_num(r["vector_margin"], nan=-1.0) >= epsilon - rho_tol)
+
+
+def _stencil(ev, theta, scale, bounds, h):
+    """C, ρ at θ and θ ± h D e_j (one batch), and the steps in u actually taken (clipped to the bounds)."""
+    n = theta.size
+    pts = np.clip(theta + np.vstack([np.zeros(n), h * np.eye(n), -h * np.eye(n)]) * scale, bounds[:, 0], bounds[:, 1])
+    r = ev.evaluate(pts)
+    du_p = (pts[1 : n + 1] - theta).diagonal() / scale
+    du_m = (theta - pts[n + 1 :]).diagonal() / scale
+    return r, du_p, du_m
+
+
+def certify(solver, theta, epsilon: float) -> Certificate:
+    """The :class:`Certificate` of design ``theta`` at level ``epsilon`` (one or two evaluator batches)."""
+    theta = np.asarray(theta, dtype=float)
+    bounds = np.asarray(solver.bounds, dtype=float)
+    n = theta.size
+    scale = _scale(theta, bounds)
+    r, du_p, du_m = _stencil(solver.ev, theta, scale, bounds, CERT_STEP)
+    if not np.all(r["stable"]) or np.any(du_p + du_m <= 0):
+        return _trust_region(solver, theta, epsilon, scale, bounds)
+    c, rho = np.asarray(r["transparency_cost"], float), np.asarray(r["vector_margin"], float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gr_p = np.where(du_p > 0, (rho[1 : n + 1] - rho[0]) / du_p, np.nan)
+        gr_m = np.where(du_m > 0, (rho[0] - rho[n + 1 :]) / du_m, np.nan)
+    both = np.isfinite(gr_p) & np.isfinite(gr_m)
+    active = rho[0] - epsilon <= ACTIVE_TOL
+    # a kink of ρ (two frequencies or corners active): the one-sided slopes disagree
+    if active and np.any(np.abs(gr_p - gr_m)[both] > 1e-3 * (np.abs(gr_p[both]) + np.abs(gr_m[both]) + 1e-9)):
+        return _trust_region(solver, theta, epsilon, scale, bounds)
+    du = du_p + du_m
+    g_c = (c[1 : n + 1] - c[n + 1 :]) / du
+    g_r = (rho[1 : n + 1] - rho[n + 1 :]) / du
+    lam = max(0.0, float(g_c @ g_r) / float(g_r @ g_r)) if active and g_r @ g_r > 0 else 0.0
+    res = g_c - lam * g_r
+    # an active bound holds the components that point out of the box
+    tol = 1e-9 * np.maximum(bounds[:, 1] - bounds[:, 0], 1.0)
+    res = np.where(((theta - bounds[:, 0] <= tol) & (res > 0)) | ((bounds[:, 1] - theta <= tol) & (res < 0)), 0.0, res)
+    return Certificate("kkt", float(np.linalg.norm(res)) / max(1.0, abs(float(c[0]))))
+
+
+def _trust_region(solver, theta, epsilon, scale, bounds, radii=RADII) -> Certificate:
+    """The trust-region check: the largest relative decrease of C among feasible samples at ``radii`` (one batch)."""
+    ring = _ring(theta.size)
+    pts = np.vstack([theta] + [np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1]) for rad in radii])
+    r = solver.ev.evaluate(pts)
+    c = np.asarray(r["transparency_cost"], float)
+    ok = _feasible(r, epsilon, 0.0)
+    ok[0] = False
+    gain = float(np.max(c[0] - c[ok], initial=0.0))
+    return Certificate("trust_region", max(gain, 0.0) / max(1.0, abs(float(c[0]))))
+
+
+def _pattern_search(solver, theta, c0, epsilon, bounds, max_iter: int = 20):
+    """Descend at a kink of ρ by sampled trust regions: move to the cheapest feasible sample, else shrink (δ 1e-2 → 1e-6)."""
+    rad, ring = 1e-2, _ring(theta.size)
+    for _ in range(max_iter):
+        if rad < 1e-6:
+            break
+        scale = _scale(theta, bounds)
+        pts = np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1])
+        r = solver.ev.evaluate(pts)
+        ok = _feasible(r, epsilon, 0.0) & (r["transparency_cost"] < c0)
+        if ok.any():
+            k = int(np.flatnonzero(ok)[np.argmin(r["transparency_cost"][ok])])
+            if solver.meets_constraints(pts[k]):
+                theta, c0 = pts[k], float(r["transparency_cost"][k])
+                continue
+        rad /= 4.0
+    return theta
+
+
+def _slsqp(solver, theta0, epsilon, bounds, max_iter):
+    """SLSQP on the evaluator's C and ρ from ``theta0`` (see the module docstring); the end point."""
+    scale = _scale(theta0, bounds)
+    fn = _Functions(solver.ev, theta0, scale, epsilon, POLISH_STEP)
+    box = list(zip((bounds[:, 0] - theta0) / scale, (bounds[:, 1] - theta0) / scale))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out = minimize(lambda u: fn.at(u)[0], np.zeros(theta0.size), jac=lambda u: fn.at(u)[1], method="SLSQP",
+                       bounds=box, constraints=[{"type": "ineq", "fun": lambda u: fn.at(u)[2],
+                                                 "jac": lambda u: fn.at(u)[3]}],
+                       options={"ftol": 1e-12, "maxiter": max_iter})
+    return np.clip(theta0 + scale * out.x, bounds[:, 0], bounds[:, 1])
+
+
+def polish_level(solver, res: LevelResult, starts=(), max_iter: int = 30) -> LevelResult:
+    """``res`` polished to a local optimum of C on ρ = ε, from its design or a cheaper feasible one of ``starts``.
+
+    A smooth design whose KKT residual is above ``KKT_TOL`` is polished by
+    SLSQP, one at a kink of ρ (or where SLSQP leaves a residual above
+    ``KKT_FALLBACK``) by a sampled trust-region search; then its
+    :class:`Certificate` is stated.
+
+    Parameters
+    ----------
+    solver : EpsilonSolver
+        Its evaluator, bounds, ``rho_tol`` and further constraints.
+    res : LevelResult
+        A level's result; returned as is when it failed.
+    starts : sequence of array_like
+        Further designs to start from when verified feasible and cheaper at
+        this level (e.g. the polished design of the level above).
+    max_iter : int
+        SLSQP iterations.
+
+    Returns
+    -------
+    LevelResult
+        ``res`` itself, its design replaced by the polished one when that is
+        verified and cheaper, ``certificate`` and ``optimality_residual``
+        set; ``solve_time_s`` and ``iterations`` are unchanged (the polish
+        solves no convex subproblem).
+    """
+    if not res.success:
+        return res
+    eps = float(res.epsilon)
+    ev, bounds = solver.ev, np.asarray(solver.bounds, dtype=float)
+    starts = [np.asarray(s, dtype=float) for s in starts if s is not None and np.all(np.isfinite(s))]
+    if starts:
+        r = ev.evaluate(np.array(starts))
+        for k in np.flatnonzero(_feasible(r, eps, solver.rho_tol)):
+            if r["transparency_cost"][k] < res.transparency_cost and solver.meets_constraints(starts[k]):
+                _accept(res, starts[k], r, k)
+    cert = certify(solver, res.theta, eps)
+    if cert.kind == "kkt" and cert.residual <= KKT_TOL:
+        res.certificate, res.optimality_residual = cert.kind, cert.residual
+        return res
+    theta0 = np.asarray(res.theta, dtype=float)
+    if cert.kind == "kkt":
+        theta = _slsqp(solver, theta0, eps, bounds, max_iter)
+    else:
+        theta = _pattern_search(solver, theta0, res.transparency_cost, eps, bounds)
+    _try(solver, res, theta)
+    cert = certify(solver, res.theta, eps)
+    if cert.kind == "kkt" and cert.residual > KKT_FALLBACK:
+        # SLSQP stalled: a kink of ρ too close for the stencil to see, or no
+        # stationary point of one smooth ρ; the sampled check then speaks
+        _try(solver, res, _pattern_search(solver, np.asarray(res.theta, dtype=float), res.transparency_cost, eps, bounds))
+        scale = _scale(res.theta, bounds)
+        cert = _trust_region(solver, np.asarray(res.theta, dtype=float), eps, scale, bounds)
+    res.certificate, res.optimality_residual = cert.kind, cert.residual
+    return res
+
+
+def _try(solver, res: LevelResult, theta) -> None:
+    """Take design ``theta`` into ``res`` when it is verified feasible, cheaper, and meets the further constraints."""
+    if theta is None or np.array_equal(theta, res.theta):
+        return
+    r = solver.ev.evaluate(np.asarray(theta, dtype=float)[None, :])
+    if (_feasible(r, float(res.epsilon), solver.rho_tol)[0] and float(r["transparency_cost"][0]) < res.transparency_cost
+            and solver.meets_constraints(theta)):
+        _accept(res, theta, r, 0)
+
+
+def _accept(res: LevelResult, theta, r, k: int) -> None:
+    res.theta = np.array(theta, dtype=float)
+    res.transparency_cost, res.vector_margin = float(r["transparency_cost"][k]), float(r["vector_margin"][k])
+    res.stable = True
