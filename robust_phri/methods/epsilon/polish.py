@@ -173,7 +173,7 @@ def _trust_region(solver, theta, epsilon, scale, bounds, radii=RADII) -> Certifi
     return Certificate("trust_region", max(gain, 0.0) / max(1.0, abs(float(c[0]))))
 
 
-def _pattern_search(solver, theta, c0, epsilon, bounds, max_iter: int = 20):
+def _pattern_search(solver, theta, c0, epsilon, bounds, max_iter: int = 60):
     """Descend at a kink of ρ by sampled trust regions: move to the cheapest feasible sample, else shrink (δ 1e-2 → 1e-6)."""
     rad, ring = 1e-2, _ring(theta.size)
     for _ in range(max_iter):
@@ -245,17 +245,15 @@ def polish_level(solver, res: LevelResult, starts=(), max_iter: int = 30) -> Lev
             if r["transparency_cost"][k] < res.transparency_cost and solver.meets_constraints(starts[k]):
                 _accept(res, starts[k], r, k)
     cert = certify(solver, res.theta, eps)
-    if cert.kind == "kkt" and cert.residual <= KKT_TOL:
+    if cert.residual <= (KKT_TOL if cert.kind == "kkt" else 0.0):
+        # (a trust-region check that finds nothing cheaper needs no search)
         res.certificate, res.optimality_residual = cert.kind, cert.residual
         return res
     theta0 = np.asarray(res.theta, dtype=float)
     if cert.kind == "kkt":
-        theta = _slsqp(solver, theta0, eps, bounds, max_iter)
-    else:
-        theta = _pattern_search(solver, theta0, res.transparency_cost, eps, bounds)
-    _try(solver, res, theta)
-    cert = certify(solver, res.theta, eps)
-    if cert.kind == "kkt" and cert.residual > KKT_FALLBACK:
+        _try(solver, res, _slsqp(solver, theta0, eps, bounds, max_iter))
+        cert = certify(solver, res.theta, eps)
+    if cert.kind == "trust_region" or cert.residual > KKT_FALLBACK:
         # SLSQP stalled: a kink of ρ too close for the stencil to see, or no
         # stationary point of one smooth ρ; the sampled check then speaks
         _try(solver, res, _pattern_search(solver, np.asarray(res.theta, dtype=float), res.transparency_cost, eps, bounds))

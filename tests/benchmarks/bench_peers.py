@@ -1,0 +1,240 @@
+"""Benchmark: the ε-front against general-purpose peers on the same evaluator.
+
+Run::
+
+    PYTHONPATH=. python tests/benchmarks/bench_peers.py [--structures foac-0.4,foac-free-alpha]
+        [--levels 61] [--budget 100] [--problem problems/aydin2020.toml]
+
+(pymoo and moocore: ``pip install robust_phri[bench]``.)  For each structure,
+on the levels ε = 0.90 … 0.30 (those up to the most robust design's ρ):
+
+* ``eps-front`` — :func:`robust_phri.methods.epsilon.epsilon_front` (polished; time T);
+* ``warm-slsqp`` — ``scipy.optimize.minimize(method="SLSQP")`` per level,
+  warm-started from the previous level's result (the first from the
+  ε-front's start design), forward differences on the evaluator (each point
+  and its n neighbours in one batch), constraint ρ(θ) ≥ ε (−1 when unstable);
+* ``ms-slsqp`` — the warm SLSQP plus SLSQP from uniformly random starts,
+  cycling over the levels until ``budget`` · T is spent;
+* ``nsga2`` — pymoo's NSGA-II on (C, −ρ), stability as a constraint,
+  population 100, for ``budget`` · T; per level the cheapest verified
+  design with ρ ≥ ε of everything it evaluated;
+* ``grid`` — a uniform grid over the bounds (log-spaced where positive)
+  whose size takes about T.
+
+Printed per structure and method: the time ratio to T, the per-level gap
+C_method − C_eps-front (median, worst; positive: the ε-front is cheaper),
+levels where the method beats the front by more than 1e-5 · max(1, |C|),
+levels it failed, and the hypervolume of the points (ε_k, C_k) at the
+common levels (moocore; reference: the lowest level, the largest C × 1.01)
+— sampled at the levels because a plain hypervolume rewards denser sets.
+Every design counted is verified by the evaluator (stable, ρ ≥ ε − 1e-6).
+Not collected by pytest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+from robust_phri import load_problem
+from robust_phri.methods.epsilon import epsilon_front
+
+ROOT = Path(__file__).resolve().parents[2]
+RHO_TOL = 1e-6
+
+
+class Functions:
+    """C and ρ − ε with batched forward-difference gradients in θ/D (D: the bounds' span)."""
+
+    def __init__(self, ev, span, h=1e-7):
+        self.ev, self.span, self.h = ev, span, h
+        self.cache, self.epsilon = {}, 0.0
+
+    def at(self, x):
+        key = (x.tobytes(), self.epsilon)
+        if key not in self.cache:
+            n = x.size
+            pts = (np.vstack([x, x + self.h * np.eye(n)])) * self.span
+            r = self.ev.evaluate(pts)
+            rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
+            c = np.nan_to_num(np.asarray(r["transparency_cost"], float), nan=1e6)
+            self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
+            if len(self.cache) > 10000:
+                self.cache.clear()
+        return self.cache[key]
+
+
+def slsqp(fn, x0, eps, bounds_x, maxiter=100):
+    """One SLSQP run at level ``eps`` from ``x0`` (scaled); the end point (scaled)."""
+    fn.epsilon = eps
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out = minimize(lambda x: fn.at(x)[0], x0, jac=lambda x: fn.at(x)[1], method="SLSQP", bounds=bounds_x,
+                       constraints=[{"type": "ineq", "fun": lambda x: fn.at(x)[2], "jac": lambda x: fn.at(x)[3]}],
+                       options={"maxiter": maxiter, "ftol": 1e-10})
+    return np.clip(out.x, bounds_x[:, 0], bounds_x[:, 1])
+
+
+def best_per_level(ev, theta, levels):
+    """The cheapest verified design's C with ρ ≥ ε per level (NaN: none) of designs ``theta``."""
+    r = ev.evaluate(np.atleast_2d(theta))
+    ok = r["stable"]
+    rho, c = np.where(ok, r["vector_margin"], -np.inf), np.where(ok, r["transparency_cost"], np.inf)
+    out = np.array([c[rho >= e - RHO_TOL].min(initial=np.inf) for e in levels])
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def run_eps(problem, sid, levels):
+    t = time.perf_counter()
+    fr = epsilon_front(problem, sid, levels=levels).to_frame()
+    dt = time.perf_counter() - t
+    ok = fr["status"].isin(["optimal", "refined", "max_iterations", "path_best"])
+    c = np.where(ok, fr["transparency_cost"], np.nan)
+    return dt, fr["epsilon"].to_numpy(float), c.astype(float), fr
+
+
+def run_warm_slsqp(problem, sid, levels, theta_start):
+    spec = problem.structure(sid)
+    ev, bounds = problem.evaluator(sid), spec.bounds()
+    span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
+    fn, bx = Functions(ev, span), bounds / span[:, None]
+    t = time.perf_counter()
+    x, designs = theta_start / span, []
+    for e in levels:
+        xe = slsqp(fn, x, e, bx)
+        designs.append(xe * span)
+        r = ev.evaluate((xe * span)[None, :])
+        if r["stable"][0] and r["vector_margin"][0] >= e - RHO_TOL:
+            x = xe
+    dt = time.perf_counter() - t
+    c = np.array([best_per_level(ev, d, [e])[0] for d, e in zip(designs, levels)])
+    return dt, c
+
+
+def run_ms_slsqp(problem, sid, levels, theta_start, c_warm, budget_s, seed=0):
+    spec = problem.structure(sid)
+    ev, bounds = problem.evaluator(sid), spec.bounds()
+    span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
+    fn, bx = Functions(ev, span), bounds / span[:, None]
+    rng = np.random.default_rng(seed)
+    best = c_warm.copy()
+    t, k = time.perf_counter(), 0
+    while time.perf_counter() - t < budget_s:
+        i = k % len(levels)
+        x0 = rng.uniform(bx[:, 0], bx[:, 1])
+        c = best_per_level(ev, slsqp(fn, x0, levels[i], bx) * span, [levels[i]])[0]
+        if np.isfinite(c) and not c >= best[i]:
+            best[i] = c
+        k += 1
+    return time.perf_counter() - t, best, k
+
+
+def run_nsga2(problem, sid, levels, budget_s, seed=0):
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem as PymooProblem
+    from pymoo.optimize import minimize as pymoo_minimize
+    from pymoo.termination import get_termination
+
+    spec = problem.structure(sid)
+    ev, bounds = problem.evaluator(sid), spec.bounds()
+    seen = []
+
+    class Design(PymooProblem):
+        def __init__(self):
+            super().__init__(n_var=bounds.shape[0], n_obj=2, n_ieq_constr=1, xl=bounds[:, 0], xu=bounds[:, 1])
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            r = ev.evaluate(x)
+            seen.append(np.asarray(x, float).copy())
+            stable = r["stable"]
+            out["F"] = np.column_stack([np.where(stable, r["transparency_cost"], 1e3),
+                                        np.where(stable, -np.nan_to_num(r["vector_margin"], nan=0.0), 0.0)])
+            out["G"] = np.where(stable, -1.0, 1.0)[:, None]
+
+    t = time.perf_counter()
+    hms = time.strftime("%H:%M:%S", time.gmtime(max(budget_s, 1.0)))
+    pymoo_minimize(Design(), NSGA2(pop_size=100), get_termination("time", hms), seed=seed, verbose=False)
+    dt = time.perf_counter() - t
+    return dt, best_per_level(ev, np.vstack(seen), levels)
+
+
+def run_grid(problem, sid, levels, budget_s):
+    spec = problem.structure(sid)
+    ev, bounds = problem.evaluator(sid), spec.bounds()
+    n_p, n = bounds.shape[0], 8
+    t = time.perf_counter()
+    while True:  # grow the grid until one pass takes about the budget
+        axes = [np.geomspace(lo, up, n) if lo > 0 else np.linspace(lo, up, n) for lo, up in bounds]
+        theta = np.column_stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")])
+        t0 = time.perf_counter()
+        c = best_per_level(ev, theta, levels)
+        used = time.perf_counter() - t0
+        if time.perf_counter() - t + used * 2 ** n_p > budget_s:
+            return time.perf_counter() - t, c, theta.shape[0]
+        n *= 2
+
+
+def hypervolume(levels, c, ref):
+    """Hypervolume of the points (−ε_k, C_k) (both minimised) w.r.t. ``ref``; failed levels left out."""
+    import moocore
+
+    ok = np.isfinite(c)
+    if not ok.any():
+        return 0.0
+    return float(moocore.hypervolume(np.column_stack([-levels[ok], c[ok]]), ref=ref))
+
+
+def compare(problem, sid, n_levels, budget):
+    levels = np.linspace(0.90, 0.30, n_levels)
+    t_eps, lev, c_eps, fr = run_eps(problem, sid, levels)
+    reach = np.isfinite(c_eps) | (fr["status"].to_numpy() != "unreachable")
+    lev, c_eps = lev[reach], c_eps[reach]
+    start = fr.loc[reach, list(problem.structure(sid).param_names)].to_numpy(float)
+    theta0 = next(s for s in start if np.all(np.isfinite(s)))
+    rows = {"eps-front": (t_eps, c_eps, "")}
+    t, c = run_warm_slsqp(problem, sid, lev, theta0)
+    rows["warm-slsqp"] = (t, c, "")
+    t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, theta0, c, budget * t_eps)
+    rows["ms-slsqp"] = (t + t2, c2, f"{n_runs} random starts")
+    rows["nsga2"] = (*run_nsga2(problem, sid, lev, budget * t_eps), "")
+    t, c, n = run_grid(problem, sid, lev, t_eps)
+    rows["grid"] = (t, c, f"{n} designs")
+    c_all = np.concatenate([v[1][np.isfinite(v[1])] for v in rows.values()])
+    ref = np.array([-lev.min(), 1.01 * c_all.max()])
+    print(f"\n{sid}: {len(lev)} levels {lev.max():.3f}..{lev.min():.3f}, T(eps-front) = {t_eps:.2f} s, "
+          f"budget {budget}x, load {os.getloadavg()[0]:.1f}")
+    print(f"  {'method':<11} {'time/T':>7} {'gap_median':>11} {'gap_worst':>10} {'n_beat':>6} {'failed':>6} "
+          f"{'HV':>10}  note")
+    for name, (t, c, note) in rows.items():
+        gap = c - c_eps
+        both = np.isfinite(gap)
+        beat = int(np.sum(gap[both] < -1e-5 * np.maximum(1.0, np.abs(c_eps[both]))))
+        med = float(np.median(gap[both])) if both.any() else np.nan
+        worst = float(np.max(gap[both])) if both.any() else np.nan
+        print(f"  {name:<11} {t / t_eps:>7.2f} {med:>+11.2e} {worst:>+10.2e} {beat:>6} {int(np.sum(~np.isfinite(c))):>6} "
+              f"{hypervolume(lev, c, ref):>10.5f}  {note}")
+        if name != "eps-front" and beat:
+            k = np.flatnonzero(both & (gap < -1e-5 * np.maximum(1.0, np.abs(c_eps))))
+            print("      beats the front at eps = " + ", ".join(f"{lev[j]:.3f} ({gap[j]:+.1e})" for j in k))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problem", default=str(ROOT / "problems" / "aydin2020.toml"))
+    ap.add_argument("--structures", default="foac-0.4,foac-free-alpha")
+    ap.add_argument("--levels", type=int, default=61)
+    ap.add_argument("--budget", type=float, default=100.0, help="peer budget as a multiple of the eps-front's time")
+    a = ap.parse_args(argv)
+    problem = load_problem(a.problem)
+    for sid in a.structures.split(","):
+        compare(problem, sid, a.levels, a.budget)
+
+
+if __name__ == "__main__":
+    main()
