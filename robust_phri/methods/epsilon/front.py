@@ -356,7 +356,9 @@ class EpsilonFront:
         ev = copy.copy(solver.ev)
         ev.dense_factors = self.candidate_dense_factors
         with outer_thread_count():
-            _, _, cand = most_robust_design(ev, solver.bounds, n=41, zooms=0)
+            # 41 per axis up to three parameters; beyond, as many points as 41³ (16⁴ for four)
+            n = 41 if solver.n_p <= 3 else int(41 ** (3 / solver.n_p))
+            _, _, cand = most_robust_design(ev, solver.bounds, n=n, zooms=0)
         c_ok = cand["stable"]
         self.c_theta, self.c_rho, self.c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
         if low_end is not None and self.baseline is None and c_ok.any():
