@@ -3,7 +3,10 @@
 Run::
 
     PYTHONPATH=. python tests/benchmarks/bench_peers.py [--structures foac-0.4,foac-free-alpha]
-        [--levels 61] [--budget 100] [--problem problems/aydin2020.toml]
+        [--levels 61] [--budget 100] [--problem problems/aydin2020.toml] [--add msd,msd-free-alpha]
+
+(scaling with the number of parameters: ``--add msd,msd-free-alpha --structures
+foac-0.4,msd,msd-free-alpha`` for 2, 3 and 4.)
 
 (pymoo and moocore: ``pip install robust_phri[bench]``.)  For each structure,
 on the levels ε = 0.90 … 0.30 (those up to the most robust design's ρ):
@@ -42,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from robust_phri import load_problem
+from robust_phri import load_problem, parse_problem
 from robust_phri.methods.epsilon import epsilon_front
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -230,8 +233,17 @@ def main(argv=None) -> None:
     ap.add_argument("--structures", default="foac-0.4,foac-free-alpha")
     ap.add_argument("--levels", type=int, default=61)
     ap.add_argument("--budget", type=float, default=100.0, help="peer budget as a multiple of the eps-front's time")
+    ap.add_argument("--add", default="", help="built-in structure types to add to the problem with their default "
+                    "ranges (comma-separated, e.g. msd,msd-free-alpha: 3 and 4 parameters), named by their type")
     a = ap.parse_args(argv)
     problem = load_problem(a.problem)
+    if a.add:
+        import tomllib
+
+        with open(a.problem, "rb") as fh:
+            data = tomllib.load(fh)
+        data["structures"].update({t: {"type": t} for t in a.add.split(",")})
+        problem = parse_problem(data, source=a.problem)
     for sid in a.structures.split(","):
         compare(problem, sid, a.levels, a.budget)
 
