@@ -12,7 +12,7 @@ import pandas as pd
 from ... import __version__
 from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings, check_n_levels, validate_report_settings
-from ..files import write_csv, write_figure
+from ..files import atomic_write, write_csv, write_figure
 from ..study import output_path
 from .comparison import ProgressFactory, compare
 from .results import Comparison, one_line
@@ -21,7 +21,7 @@ from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
 
-__all__ = ["build_report", "write_report", "outcome_messages", "draw_figures"]
+__all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
 
 
 def write_report(problem: Problem, out_dir: str | Path, **options) -> Path:
@@ -137,7 +137,7 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
 
 
 def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
-    """Draw every figure of ``data`` as ``out/figures/<name>.png`` and write its data as ``out/data/<csv>.csv``.
+    """Draw every figure of ``data`` as ``out/figures/<name>.png`` (and ``.pdf``) and write its data as ``out/data/<csv>.csv``.
 
     Returns the figures drawn; one that fails is recorded in
     ``comp.failures`` (``figure <name>``) and left out.
@@ -149,11 +149,26 @@ def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
         except Exception as exc:  # one broken figure must not lose the others
             data.comp.failures[f"figure {name}"] = one_line(exc)
             continue
-        write_figure(fig, output_path(out, "figures", f"{name}.png"))
+        save_figure(fig, output_path(out, "figures", f"{name}.png"))
         for dn, df in fd.data.items():
             write_csv(df, output_path(out, "data", f"{dn}.csv"))
         drawn[name] = fd
     return drawn
+
+
+#: Resolution of the report's PNGs [dots per inch] (the PDFs beside them are vector, maps rasterised at it).
+FIGURE_DPI = 200
+
+
+def save_figure(fig, png: Path) -> Path:
+    """``fig`` as ``png`` (:data:`FIGURE_DPI`) and as the PDF of the same name beside it; the PNG's path.
+
+    The PDF has no creation date, so an unchanged figure gives an unchanged file.
+    """
+    write_figure(fig, png, dpi=FIGURE_DPI)
+    atomic_write(png.with_suffix(".pdf"), lambda p: fig.savefig(p, format="pdf", dpi=FIGURE_DPI,
+                                                                 metadata={"CreationDate": None}))
+    return png
 
 
 def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, total: float, t_compute: float) -> Document:

@@ -12,6 +12,7 @@ import pandas as pd
 from ...methods.metrics.names import TRANSPARENCY_COST, VECTOR_MARGIN
 from ...methods.problem import Problem
 from . import figures as F
+from .styles import style_map
 from .results import label as _label
 from .figure_data import FigureData
 
@@ -99,7 +100,8 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
     from ...methods.simulation import METRIC_KEYS, admittance_form, simulate
 
     designs = _experiment_designs(problem, selections)
-    rows, series = [], {}
+    rows, series, by_label = [], {}, {}
+    styles = style_map(problem.structures)
     for d in designs:
         spec = problem.structure(d.structure)
         label = d.label or f"{_label(problem, d.structure)} {'/'.join(f'{v:g}' for v in d.params.values())}"
@@ -112,6 +114,7 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
                      VECTOR_MARGIN: e.vector_margin, TRANSPARENCY_COST: e.transparency_cost,
                      "diverged": r.diverged, **r.metrics})
         series[label] = r.data
+        by_label[label] = styles.get(d.structure)
     table = pd.DataFrame(rows, columns=None if rows else ["design", "structure", "alpha", *METRIC_KEYS])
     figs: dict[str, FigureData] = {}
     if series:
@@ -124,7 +127,7 @@ def virtual_experiment(problem: Problem, selections: Mapping[str, pd.DataFrame] 
         ramp = problem.simulation.ramp_s
         cap = ("Virtual experiment: interaction force F_int(t) and energy E_int(t) = ∫ F_int v dt of the compared "
                f"designs; the dotted line ends the ramp phase (t = {ramp:g} s).")
-        figs["experiment_time_series"] = FigureData(cap, F.experiment_figure, (subs, ramp),
+        figs["experiment_time_series"] = FigureData(cap, F.experiment_figure, (subs, ramp, by_label),
                                                     {"experiment_time_series": data})
     return table, figs
 

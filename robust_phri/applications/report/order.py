@@ -84,4 +84,4 @@ def optimal_order(comp: Comparison) -> OrderResult:
     ref = st.summary["reference_alpha"]
     cap = (f"Left: C against ρ for fixed α, the α-sweep envelope, the free-α ε-front and the grid envelope. "
            f"Middle: optimal order α*(ρ) by the three methods. Right: gain in C of the free-α optimum over α = {ref:g}.")
-    return OrderResult(o, levels, at, st, FigureData(cap, F.order_figure, (st.fronts, st.free, ref)))
+    return OrderResult(o, levels, at, st, FigureData(cap, F.order_figure, (st.fronts, st.free, ref, comp.alpha_styles())))

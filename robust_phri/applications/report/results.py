@@ -14,6 +14,7 @@ import pandas as pd
 from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings
+from .styles import Style, alpha_styles, style_map
 
 __all__ = ["Comparison", "label", "one_line"]
 
@@ -81,3 +82,13 @@ class Comparison:
 
     def labels(self) -> dict[str, str]:
         return {sid: label(self.problem, sid) for sid in self.problem.structures}
+
+    def styles(self) -> dict[str, Style]:
+        """structure → its colour and marker, the same in every figure (:func:`~.styles.style_map`)."""
+        return style_map(self.problem.structures)
+
+    def alpha_styles(self) -> dict[float, Style]:
+        """fixed order α → the style of the structure with that α (for curves drawn per α)."""
+        alphas = {sid: s.structure.settings.get("alpha", 1.0 if s.type == "ioac" else None)
+                  for sid, s in self.problem.structures.items()}
+        return alpha_styles(alphas, self.styles())

@@ -180,5 +180,5 @@ def selected_designs(comp: "Comparison", selections) -> list:
             params = {n: float(r[n]) for n in problem.structures[sid].param_names}
             key = (sid, tuple(params.values()))
             picked.setdefault(key, [sid, params, [], float(r[VECTOR_MARGIN])])[2].append(rule.name)
-    return [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{v:.4g}' for v in params.values())})", rho)
+    return [(sid, params, f"{', '.join(rules)}: {labels[sid]} ({', '.join(f'{n} = {v:.4g}' for n, v in params.items())})", rho)
             for sid, params, rules, rho in picked.values()]
