@@ -19,7 +19,10 @@ __all__ = ["reproduction_table", "RESULTS"]
 RESULTS = ("pass", "FAIL", "known gap")
 
 
-COLUMNS = ["item", "paper", "ours", "difference", "tolerance", "result"]
+#: ``paper``: what the paper states, as it states it ("0.553", "≥ 2.3", "all stable"; "—" where it states nothing);
+#: ``reference``: the number ours is compared with, ``reference_from``: "paper" or what of ours it is.
+COLUMNS = ["item", "paper", "reference", "reference_from", "ours", "difference", "tolerance", "result"]
+NOT_STATED = "—"
 
 
 class _Rows:
@@ -28,21 +31,36 @@ class _Rows:
     def __init__(self) -> None:
         self.rows: list[dict] = []
 
-    def add(self, item, paper, ours, tol, known_gap=False, diff=None) -> None:
-        """``tol`` a float: |ours − paper| (or ``diff``) within it passes; a bool: the verdict itself."""
+    def add(self, item, paper, ours, tol, known_gap=False, diff=None, reference=None, reference_from="paper") -> None:
+        """One row.
+
+        ``paper`` a float (a value the paper states, also the reference) or a
+        str (a statement, or :data:`NOT_STATED`; then ``reference`` is ours,
+        named by ``reference_from``).  ``tol`` a float: |ours − reference|
+        (or ``diff``) within it passes; a bool: the verdict itself.
+        """
+        if reference is None and isinstance(paper, float):
+            reference = paper
+        ref = float(reference) if reference is not None else np.nan
         if diff is None:
-            diff = ours - paper if isinstance(ours, float) and isinstance(paper, float) else np.nan
+            diff = ours - ref if isinstance(ours, float) and np.isfinite(ref) else np.nan
         if isinstance(tol, float):
             ok = bool(np.isfinite(diff) and abs(diff) <= tol + 1e-12)
         else:
             ok = bool(tol)
         res = RESULTS[0] if ok else (RESULTS[2] if known_gap else RESULTS[1])
-        self.rows.append({"item": item, "paper": paper, "ours": ours, "difference": diff,
+        self.rows.append({"item": item, "paper": f"{paper:g}" if isinstance(paper, float) else paper,
+                          "reference": ref, "reference_from": reference_from, "ours": ours, "difference": diff,
                           "tolerance": tol if isinstance(tol, float) else np.nan, "result": res})
 
 
 def reproduction_table(comp: "Comparison", published: dict, selections: Mapping[str, pd.DataFrame] | None = None) -> pd.DataFrame:
-    """Every published number beside ours: ``item``, ``paper``, ``ours``, ``difference``, ``tolerance``, ``result``.
+    """Every published number beside ours: the columns of :data:`COLUMNS`.
+
+    ``paper`` holds only what the paper states (a bound as a bound, checked
+    as the inequality); a value the paper does not state (an independent
+    ω_c, a count of designs) is in ``reference`` with ``reference_from``
+    saying whose it is.
 
     ``result`` is ``pass``, ``FAIL`` or ``known gap`` (a documented
     discrepancy of the reference model, not counted as a failure).
@@ -87,8 +105,13 @@ def _cutoffs(rows: _Rows, comp, published: dict) -> None:
         if c["structure"] not in comp.problem.structures:  # published for a structure this problem lacks
             continue
         e = evaluate(comp.problem, c["structure"], c["params"])
-        rows.add(f"omega_c [Hz] at {_where(c)} vs independent value (paper: >= {c['bound_hz']:g})",
-                 float(c["expected_hz"]), e.cutoff_hz, ctol)
+        bound = float(c["bound_hz"])
+        # the paper states a bound: checked as the inequality it is (2.27 fails ≥ 2.3) ...
+        rows.add(f"omega_c [Hz] at {_where(c)} meets the published bound", f"≥ {bound:g}", e.cutoff_hz,
+                 bool(np.isfinite(e.cutoff_hz) and e.cutoff_hz >= bound), reference=bound, reference_from="paper (bound)")
+        # ... and the value is compared with an independent implementation of T_disp (not the paper's)
+        rows.add(f"omega_c [Hz] at {_where(c)} vs an independent T_disp", NOT_STATED, e.cutoff_hz, ctol,
+                 reference=float(c["expected_hz"]), reference_from="ours: independent T_disp")
 
 
 def _boundaries(rows: _Rows, comp, published: dict) -> None:
@@ -116,7 +139,8 @@ def _contact_stability(rows: _Rows, comp, published: dict, grid: Mapping[str, pd
             th = fr.loc[fr[VECTOR_MARGIN] >= cs["rho_min"], list(problem.structures[sid].param_names)].to_numpy()
             st = problem.evaluator(sid, stability_scenarios=(cs["scenario"],)).evaluate(th)[STABLE] if len(th) else np.array([])
             rows.add(f"{sid}: grid-front designs with rho >= {cs['rho_min']:g} stable in {cs['scenario']} (count stable/all)",
-                     float(len(th)), float(st.sum()), bool(len(th) and st.all()), diff=float(st.sum() - len(th)))
+                     "all stable", float(st.sum()), bool(len(th) and st.all()), diff=float(st.sum() - len(th)),
+                     reference=float(len(th)), reference_from="ours: designs counted")
 
 
 def _on_front(rows: _Rows, comp, published: dict, grid: Mapping[str, pd.DataFrame]) -> None:
@@ -131,8 +155,8 @@ def _on_front(rows: _Rows, comp, published: dict, grid: Mapping[str, pd.DataFram
             continue
         e = evaluate(comp.problem, p["structure"], p["params"])
         best = float(min_cost_at_margin(fr, e.vector_margin)[0])
-        rows.add(f"{_where(p)} on the grid front: its C vs front min C at its rho", e.transparency_cost, best,
-                 float(of["tolerance"]))
+        rows.add(f"{_where(p)} on the grid front: front min C at its rho vs its C", "on the front", best,
+                 float(of["tolerance"]), reference=e.transparency_cost, reference_from="ours: C of the published design")
 
 
 def _front_at_cost(rows: _Rows, published: dict, grid: Mapping[str, pd.DataFrame]) -> None:
@@ -154,7 +178,8 @@ def _dominance(rows: _Rows, published: dict, grid: Mapping[str, pd.DataFrame]) -
             ca, cb = min_cost_at_margin(grid[a], levels), min_cost_at_margin(grid[b], levels)
             n_ok = int(np.sum(ca < cb))
             rows.add(f"grid front C({a}) < C({b}) at rho = {levels[0]:g} … {levels[-1]:g} (count of levels)",
-                     float(levels.size), float(n_ok), n_ok == levels.size, diff=float(n_ok - levels.size))
+                     f"C({a}) < C({b})", float(n_ok), n_ok == levels.size, diff=float(n_ok - levels.size),
+                     reference=float(levels.size), reference_from="ours: levels counted")
 
 
 def _selections(rows: _Rows, published: dict, selections: Mapping[str, pd.DataFrame]) -> None:

@@ -290,7 +290,10 @@ def render_reproduction(ctx: Context) -> None:
     rep = ctx.data.get("reproduction")
     doc.h(2, "Reproduction of the published numbers")
     doc.p(f"Published values from `{settings.published.name}` ({published.get('source', {}).get('citation', '')}) "
-          "beside ours. `known gap`: a documented discrepancy of the reference model, not counted as a failure.")
+          "beside ours. `paper`: what the paper states, as stated (a bound as a bound, checked as the inequality; "
+          "— where it states no number); `reference`: the number ours is compared with, `reference_from`: the paper's, "
+          "or which of ours (e.g. an independent T_disp, a count of designs). "
+          "`known gap`: a documented discrepancy of the reference model, not counted as a failure.")
     n = {res: int((rep["result"] == res).sum()) for res in RESULTS}
     doc.p(f"**{n['pass']} pass, {n['FAIL']} fail, {n['known gap']} known gap.**")
     ctx.table(rep, "reproduction")
