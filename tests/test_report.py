@@ -189,6 +189,47 @@ def test_compare_cli(tmp_path, capsys):
     assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
     assert (out / "report.md").exists() and (out / "report.html").exists()
     assert f"robust-phri compare {pb} --out {out} --n-levels 3" in (out / "report.md").read_text()
+    first = (out / "report.md").read_text()
+    grid_mtime = (out / "ioac" / "grid.parquet").stat().st_mtime_ns
+
+    # issue 19: a second compare of the same problem computes no scan and no ε-front, and gives the same report
+    import robust_phri.applications.report.comparison as C
+    import robust_phri.applications.study as S
+    import robust_phri.methods.studies.baseline as B
+
+    def computed(*a, **k):
+        raise AssertionError("computed again")
+
+    with pytest.MonkeyPatch.context() as mp:
+        for mod, name in ((C, "_epsilon"), (S, "baseline"), (B, "baseline")):
+            mp.setattr(mod, name, computed)
+        capsys.readouterr()
+        assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "ioac: scan and ε-front reused from the output folder (same problem fingerprint)" in err
+    assert (out / "ioac" / "grid.parquet").stat().st_mtime_ns == grid_mtime  # not rewritten
+    second = (out / "report.md").read_text()
+
+    def body(t):  # the wall time and the timings differ; the reuse is stated
+        t = re.sub(r"Generating this report took .*\n", "", t)
+        t = re.sub(r"Reused from the output folder.*?\n\n(- .*\n)+\n", "", t, flags=re.S)
+        return t.split("## Timings")[0]
+
+    assert body(second) == body(first)
+    # another number of levels: the ε-fronts are computed again, the scans reused
+    assert main(["compare", str(pb), "--out", str(out), "--n-levels", "4", "--quiet"]) == 0
+    assert "ioac: scan reused from the output folder (same problem fingerprint); ε-front computed" in capsys.readouterr().err
+    # --recompute: everything again, nothing reused
+    assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet", "--recompute"]) == 0
+    assert "reused" not in capsys.readouterr().err
+
+    # issue 19: `plot` draws front CSVs into a vector figure
+    fig = tmp_path / "fronts.pdf"
+    assert main(["plot", str(out / "ioac" / "front_epsilon.csv"), str(out / "ioac" / "front_grid.csv"),
+                 "--label", "ioac ε", "--label", "ioac grid", "--out", str(fig)]) == 0
+    assert fig.read_bytes()[:5] == b"%PDF-"
+    assert main(["plot", str(out / "ioac" / "front_grid.csv"), "--out", str(tmp_path / "f.jpg")]) == 2
+    assert "--out" in capsys.readouterr().err
 
 
 from pathlib import Path  # noqa: E402
@@ -272,7 +313,8 @@ def test_a_section_added_to_the_registry_is_rendered(tmp_path, tiny_comparison, 
     assert "| ioac | grid |" in sec and "<sub>data: [data/front_sizes.csv](data/front_sizes.csv)</sub>" in sec
     assert text.index("## Front sizes") > text.index("## Corners vs the exact worst case") and "Failures" not in text
     html = (tmp_path / "report.html").read_text()
-    assert "<h2>Front sizes</h2>" in html and "<b>front</b>" in html
+    assert "<h2 id='front-sizes'>Front sizes</h2>" in html and "<a href='#front-sizes'>" in html
+    assert "<b>front</b>" in html
     sizes = pd.read_csv(tmp_path / "data" / "front_sizes.csv")
     assert list(sizes["front"]) == ["grid", "epsilon"]
     assert sizes["designs"].tolist() == [len(tiny_comparison.fronts(k)["ioac"]) for k in ("grid", "epsilon")]
@@ -303,3 +345,106 @@ def test_report_figures_need_no_global_backend():
     for path in Path(R.__file__).parent.glob("*.py"):
         src = path.read_text()
         assert "matplotlib.use(" not in src and "import matplotlib.pyplot" not in src and "plt." not in src, path.name
+
+
+# ------------------------------------------------------------------ issue 19: figures and page a reviewer accepts
+def _png_dpi(path: Path) -> float:
+    """Horizontal resolution of a PNG from its pHYs chunk [dots per inch]."""
+    import struct
+
+    data = path.read_bytes()
+    i = data.index(b"pHYs")
+    ppm_x, _, unit = struct.unpack(">IIB", data[i + 4:i + 13])
+    assert unit == 1  # per metre
+    return ppm_x * 0.0254
+
+
+def test_report_figures_have_a_pdf_and_200_dpi(report):
+    path, _ = report
+    pngs = sorted((path.parent / "figures").glob("*.png"))
+    assert len(pngs) >= 6
+    for png in pngs:
+        assert png.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-", png.name
+        assert _png_dpi(png) >= 199.5, png.name
+    html = (path.parent / "report.html").read_text()
+    assert "href='figures/pareto_fronts.pdf'" in html
+
+
+def test_one_style_per_structure_in_every_figure(tiny_comparison):
+    """The style map is built once from the problem's structures: the same colour in the Pareto and ω_c figures."""
+    from robust_phri.applications.report import figures as F
+    from robust_phri.applications.report.styles import UNSTABLE_COLOR
+
+    comp = tiny_comparison
+    styles = comp.styles()
+    assert styles == comp.styles() and list(styles) == list(comp.problem.structures)
+    fr = {sid: {"epsilon": e, "grid": comp.fronts("grid")[sid]} for sid, e in comp.fronts("epsilon").items()}
+    fig = F.pareto_figure(fr, comp.labels(), [], styles=styles)
+    left, right = fig.axes[:2]
+    eps_line = next(ln for ln in left.lines if ln.get_label() == comp.labels()["ioac"])
+    assert eps_line.get_color() == styles["ioac"].color
+    assert all(len(ln.get_xdata()) <= F.MAX_GRID_POINTS for ln in right.lines)
+    # the maps: unstable designs in their own colour, one colour bar for the panels
+    grid = comp.baselines["ioac"].grid
+    names = comp.problem.structures["ioac"].param_names
+    fig = F.map_figure({"ioac": grid}, {"ioac": names}, {"ioac": ["kg", "N s/m"]}, {"ioac": "IOAC"}, "vector_margin")
+    mesh = fig.axes[0].collections[0]
+    assert np.allclose(mesh.get_cmap().get_bad(), __import__("matplotlib").colors.to_rgba(UNSTABLE_COLOR))
+    assert len(fig.axes) == 2  # one panel and one colour bar
+
+
+def test_report_html_has_contents_and_no_nan(report):
+    path, _ = report
+    html = (path.parent / "report.html").read_text()
+    md = path.read_text()
+    assert "<nav class='toc'>" in html and "<a href='#reproduction-of-the-published-numbers'>" in html
+    assert "id='reproduction-of-the-published-numbers'" in html
+    assert not re.search(r"<td[^>]*>nan</td>", html) and "| nan |" not in md
+    assert "<td class=n>" in html and "<div class='tw'>" in html
+    rep = pd.read_csv(path.parent / "data" / "reproduction.csv")
+    # the paper states a bound for omega_c: kept as a bound, checked as the inequality; ours in reference_from
+    bound = rep[rep["item"].str.contains("meets the published bound")]
+    assert len(bound) and (bound["paper"] == "≥ 2.3").all()
+    assert ((bound["ours"] >= 2.3) == (bound["result"] == "pass")).all()
+    indep = rep[rep["item"].str.contains("independent T_disp")]
+    assert indep["paper"].isna().all() and (indep["reference_from"] == "ours: independent T_disp").all()
+
+
+def _browser():
+    import shutil
+
+    return next((b for b in ("chromium-headless-shell", "chromium", "chromium-browser", "google-chrome")
+                 if shutil.which(b)), None)
+
+
+def test_report_html_fits_800_px_in_a_real_browser(report, tmp_path):
+    """Rendered by headless Chromium at 800 px: no element reaches past the page width (wide tables scroll
+    in their own box) — and a screenshot is taken."""
+    import subprocess
+
+    browser = _browser()
+    if browser is None:
+        pytest.skip("no Chromium on this machine (Debian: apt-get install chromium-headless-shell)")
+    path, _ = report
+    page = (path.parent / "report.html").read_text()
+    probe = ("<script>addEventListener('load',()=>{const w=document.documentElement.clientWidth;const bad=[];"
+             "for(const e of document.body.querySelectorAll('*')){if(e.closest('.tw')&&!e.classList.contains('tw'))"
+             "continue;const r=e.getBoundingClientRect();if(r.right>w+1)bad.push(e.tagName+':'+Math.round(r.right));}"
+             "document.body.setAttribute('data-overflow',bad.slice(0,5).join(' ')||'none');"
+             "document.body.setAttribute('data-scroll',document.documentElement.scrollWidth+'/'+w);});</script>")
+    (path.parent / "probe.html").write_text(page.replace("</body>", probe + "</body>"))
+    try:
+        args = [browser, "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--window-size=800,1000"]
+        dom = subprocess.run([*args, "--virtual-time-budget=5000", "--dump-dom", (path.parent / "probe.html").as_uri()],
+                             capture_output=True, text=True, timeout=120).stdout
+        shot = tmp_path / "report800.png"
+        subprocess.run([*args, f"--screenshot={shot}", (path.parent / "report.html").as_uri()],
+                       capture_output=True, timeout=120)
+    finally:
+        (path.parent / "probe.html").unlink()
+    m = re.search(r'data-overflow="([^"]*)"', dom)
+    assert m, dom[:500]
+    assert m.group(1) == "none", m.group(1)
+    w, client = re.search(r'data-scroll="(\d+)/(\d+)"', dom).groups()
+    assert int(w) <= int(client)
+    assert shot.exists() and shot.stat().st_size > 10_000

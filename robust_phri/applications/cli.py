@@ -406,7 +406,7 @@ def _run_locked(args, problem, settings, out: Path) -> int:
 
     summary = run_study(problem, out, _progress(args))  # scans written to disk before any report work
     _check_interrupted()  # a Ctrl-C that a structure's failure handler recorded ends the run here
-    if not args.quiet and summary.done:
+    if summary.done:  # a result: shown with --quiet too (it hides only the progress)
         print(summary.table().to_string(index=False), file=sys.stderr)
     print(out)
     for sid, msg in summary.failures.items():
@@ -418,7 +418,8 @@ def _run_locked(args, problem, settings, out: Path) -> int:
         words = ["robust-phri", "run", str(args.problem)] + (["--out", str(args.out)] if args.out else []) + (
             ["--worst-case", args.worst_case] if args.worst_case else []) + (["--trusted"] if args.trusted else [])
         comp = build_report(problem, out, baselines=summary.done, scan_failures=summary.failures, n_levels=args.n_levels,
-                            progress_factory=_progress(args), command=shlex.join(words), settings=settings)
+                            progress_factory=_progress(args), command=shlex.join(words), settings=settings,
+                            baselines_on_disk=True)
         _check_interrupted()
         print(comp.report_path)
         messages = outcome_messages(comp, scans=False)  # scan failures: printed above
@@ -440,13 +441,37 @@ def cmd_compare(args) -> int:
         ["--n-levels", str(args.n_levels)] if args.n_levels else []) + (["--trusted"] if args.trusted else [])
     with _out_lock(out, "compare"):
         comp = build_report(problem, out, n_levels=args.n_levels, progress_factory=_progress(args),
-                            command=shlex.join(words), settings=settings)
+                            command=shlex.join(words), settings=settings, reuse=not args.recompute)
     _check_interrupted()
+    for line in comp.reused:
+        print(f"robust-phri: compare: {line}", file=sys.stderr)
     print(comp.report_path)
     messages = outcome_messages(comp)
     for m in messages:
         print(f"robust-phri: compare: {m}", file=sys.stderr)
     return 1 if messages else 0
+
+
+def cmd_plot(args) -> int:
+    """``plot``: C against ρ of front CSVs, one line each, into ``--out`` (format from its suffix)."""
+    from .files import atomic_write
+    from .report.figures import front_file_figure
+
+    out = Path(args.out)
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in ("pdf", "svg", "png"):
+        raise UsageError(f"--out: {args.out!r}: the suffix must be .pdf, .svg or .png")
+    labels = args.label or []
+    if labels and len(labels) != len(args.fronts):
+        raise UsageError(f"--label: {len(labels)} labels for {len(args.fronts)} front files")
+    fronts = {}
+    for i, path in enumerate(args.fronts):
+        fronts[labels[i] if labels else path] = _read_front(path)  # checked as select's FRONT
+    fig = front_file_figure(fronts)
+    atomic_write(out, lambda p: fig.savefig(p, format=fmt, dpi=200, **({"metadata": {"CreationDate": None}}
+                                                                         if fmt == "pdf" else {})))
+    print(out)
+    return 0
 
 
 #: Largest front CSV ``select`` reads [bytes] (as for FRD files: 64 MiB).
@@ -760,7 +785,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output folder (default reports/<problem name>)")
     s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--recompute", action="store_true",
+                   help="compute every scan and epsilon-front again (default: reuse those in --out of the same problem)")
     s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("plot", help="draw one or more front CSVs (rho against C) into a figure")
+    s.add_argument("fronts", nargs="+", help="front CSVs (front_epsilon.csv, front_grid.csv, ...)")
+    s.add_argument("--out", required=True, help="figure file (.pdf, .svg or .png)")
+    s.add_argument("--label", action="append", help="legend label of each CSV, in order (default: its path)")
+    s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("select", help="select a design from a front CSV by constraints and an objective")
     s.add_argument("front", help="front CSV (front_grid.csv, front_epsilon.csv, ...)")

@@ -20,6 +20,7 @@ from .compute import ReportData, compute_report
 from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
+from .stored import Stored, fingerprints, load_stored, write_fingerprints
 
 __all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
 
@@ -52,6 +53,8 @@ def build_report(
     scan_failures: Mapping[str, str] | None = None,
     settings: ReportSettings | None = None,
     sections: Sequence[Section] | None = None,
+    reuse: bool = False,
+    baselines_on_disk: bool = False,
 ) -> Comparison:
     """Compute (unless given) and write the comparison report under ``out_dir``; the comparison.
 
@@ -82,6 +85,14 @@ def build_report(
         Already validated ``[report]`` settings.
     sections : sequence of Section, optional
         The sections to render (default :data:`~.sections.SECTIONS`).
+    reuse : bool
+        Load the scans and ε-fronts already in ``out_dir`` whose problem
+        fingerprint matches (:mod:`.stored`) instead of computing them; the
+        others are computed.  Without ``comparison`` and ``baselines`` only.
+    baselines_on_disk : bool
+        The given ``baselines`` are already written in ``out_dir`` (by
+        :func:`~robust_phri.applications.study.run_study`): their fingerprints
+        are stored for a later ``reuse``.
 
     Returns
     -------
@@ -94,7 +105,7 @@ def build_report(
     out = Path(out_dir)
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
     comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
-                       scan_failures, settings)
+                       scan_failures, settings, reuse, baselines_on_disk)
     t_compute = sum(comp.timings.values())
     data = compute_report(comp)
     body = Document()
@@ -109,18 +120,29 @@ def build_report(
 
 
 def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_factory, write_baselines,
-                scan_failures, settings) -> Comparison:
-    """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends."""
+                scan_failures, settings, reuse=False, baselines_on_disk=False) -> Comparison:
+    """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends.
+
+    Computed ones store their fingerprints (``results.json``) once their files are written.
+    """
     from ..study import run_study, write_baseline
 
     if comparison is not None:
         settings = comparison.settings
     settings = settings or validate_report_settings(problem)
     check_n_levels(problem, n_levels)  # before the scans below
+    stored = Stored()
+    on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
     if comparison is None and baselines is None:
-        # scans first, each written as soon as it ends (run_study), so no report work can lose one
-        study = run_study(problem, out, progress_factory)
-        baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
+        prints = fingerprints(problem, settings, n_levels or settings.epsilon_levels)
+        if reuse:
+            stored = load_stored(out, prints)
+        if stored.baselines:
+            baselines, scan_failures = _scan_missing(problem, out, stored, progress_factory, scan_failures)
+        else:
+            # scans first, each written as soon as it ends (run_study), so no report work can lose one
+            study = run_study(problem, out, progress_factory)
+            baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
     elif write_baselines:
         for b in (comparison.baselines if comparison is not None else baselines).values():
             write_baseline(b, output_path(out, b.structure))
@@ -132,8 +154,33 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
         for sid, e in comparison.epsilon.items():
             save_epsilon(sid, e)
         return comparison
-    return compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
-                   on_epsilon=save_epsilon, settings=settings)
+    comp = compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
+                   on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon)
+    comp.reused = stored.lines() if reuse else []
+    for sid in stored.baselines:
+        comp.timings[f"scan {sid}"] = 0.0
+    if on_disk:
+        write_fingerprints(out, fingerprints(problem, settings, n_levels or settings.epsilon_levels),
+                           comp.baselines, comp.epsilon)
+    return comp
+
+
+def _scan_missing(problem, out: Path, stored: Stored, progress_factory, scan_failures):
+    """Baselines: the stored ones, and those not stored computed (each written as soon as it ends)."""
+    from ...methods.studies.baseline import baseline
+    from ..study import write_baseline
+
+    done, failures = dict(stored.baselines), dict(scan_failures or {})
+    for sid in problem.structures:
+        if sid in done or sid in failures:
+            continue
+        try:
+            progress = progress_factory(f"scan {sid}") if progress_factory else None
+            done[sid] = baseline(problem, sid, progress)
+            write_baseline(done[sid], output_path(out, sid))
+        except Exception as exc:  # one broken structure must not lose the others
+            failures[sid] = one_line(exc)
+    return done, failures
 
 
 def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
@@ -181,6 +228,10 @@ def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, to
     doc.p(f"robust_phri {__version__}. Source: {problem.source or 'not stated'}.")
     doc.p(f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
           f"scans, ε-fronts and boundaries; see Timings).")
+    if comp.reused:
+        doc.p("Reused from the output folder (same problem fingerprint, `results.json`; "
+              "`compare --recompute` computes everything again):")
+        doc.items(comp.reused)
     if comp.empty:
         doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)
               + ": its fronts are empty (a result of the problem, not a failure); the sections below show the others.")

@@ -41,6 +41,7 @@ def compare(
     scan_failures: Mapping[str, str] | None = None,
     on_epsilon: Callable[[str, pd.DataFrame], None] | None = None,
     settings: ReportSettings | None = None,
+    epsilon: Mapping[str, pd.DataFrame] | None = None,
 ) -> Comparison:
     """Compute the grid baselines (unless given), ε-fronts and stability boundaries.
 
@@ -60,9 +61,13 @@ def compare(
         computed (the writer saves it before the next one starts).
     settings : ReportSettings, optional
         Already validated ``[report]`` settings.
+    epsilon : mapping structure → ε-front table, optional
+        Finished ε-fronts (refined for the rules, e.g. stored by an earlier
+        report): neither computed nor refined again, nor passed to ``on_epsilon``.
     """
     settings = settings or validate_report_settings(problem)
-    comp = Comparison(problem, settings, dict(baselines or {}))
+    comp = Comparison(problem, settings, dict(baselines or {}), dict(epsilon or {}))
+    given = set(comp.epsilon)
     check_n_levels(problem, n_levels)
     n_levels = n_levels or settings.epsilon_levels
     pf = progress_factory or (lambda label: None)
@@ -75,15 +80,19 @@ def compare(
         if sid in comp.baselines and comp.baselines[sid].empty_front:
             comp.empty[sid] = EMPTY_FRONT  # a result: no ε-front can start without a stable design
             continue
-        _epsilon_front(comp, sid, n_levels, pf, on_epsilon)
+        if sid in given:
+            comp.timings[f"epsilon {sid}"] = 0.0
+        else:
+            _epsilon_front(comp, sid, n_levels, pf, on_epsilon)
         _boundaries(comp, sid)
     try:
-        _refine_epsilon_for_rules(comp, n_extra=8)
+        _refine_epsilon_for_rules(comp, n_extra=8, skip=given)
     except Exception as exc:  # the fronts computed so far are kept
         comp.failures["epsilon refinement for the selection rules"] = one_line(exc)
     if on_epsilon is not None:
         for sid, e in comp.epsilon.items():
-            on_epsilon(sid, e)
+            if sid not in given:
+                on_epsilon(sid, e)
     return comp
 
 
@@ -132,16 +141,17 @@ def _boundaries(comp: Comparison, sid: str) -> None:
     comp.timings[f"boundaries {sid}"] = time.perf_counter() - t0
 
 
-def _refine_epsilon_for_rules(comp: Comparison, n_extra: int = 8) -> None:
+def _refine_epsilon_for_rules(comp: Comparison, n_extra: int = 8, skip=frozenset()) -> None:
     """Add ε levels where the rules decide, so that the ε-front selection is not limited by level spacing.
 
     For each rule and structure: the rule's own ρ_min, and ``n_extra``
     levels between the selected level and the next higher one (where a
-    cut-off or cost bound stops the selection).
+    cut-off or cost bound stops the selection).  Structures in ``skip`` (fronts
+    refined before) are left as they are.
     """
     for _ in range(2):  # second pass: ρ_min taken from another rule's refined selection
         for rule in comp.settings.rules:
-            for sid in list(comp.epsilon):
+            for sid in [s for s in comp.epsilon if s not in skip]:
                 front = comp.fronts("epsilon").get(sid)
                 if front is None or front.empty:
                     continue

@@ -257,8 +257,8 @@ def _bode(comp, selections) -> dict[str, FigureData]:
     tr = problem.transparency
     cap = ("Parasitic impedance |ΔZ| = |Z_c|/|P| of the selected designs (legend: rules, structure, "
            f"({', '.join(dict.fromkeys(n for sid, *_ in designs for n in problem.structures[sid].param_names))})); "
-           "shaded: the band of the cost C; dash-dotted: the cost's reference Z_ref; the y-axis spans the curves "
-           "inside the band (the CSV holds the whole range).")
+           "shaded: the band of the cost C; dash-dotted: the cost's reference Z_ref; the y-axis spans the curves up to twice "
+           "the weight cut-off, where the designs differ (the CSV holds the whole range).")
     args = (curves, f_hz, (tr.f_min_hz, tr.f_max_hz), tr.weight_cutoff_hz, tr.z_ref)
     return {"parasitic_impedance": FigureData(cap, F.bode_figure, args, {"parasitic_impedance": bode})}
 

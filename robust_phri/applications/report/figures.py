@@ -17,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ...methods.metrics.names import OK_STATUSES, TRANSPARENCY_COST, VECTOR_MARGIN
+from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 from .styles import EXTRA_COLORS, MARKERS, PALETTE, UNSTABLE_COLOR, Style
 
 __all__ = ["pareto_figure", "map_figure", "cutoff_figure", "bode_figure", "nyquist_figure", "order_figure",
@@ -27,7 +27,7 @@ __all__ = ["pareto_figure", "map_figure", "cutoff_figure", "bode_figure", "nyqui
 COLORS = list(PALETTE)
 _MARKERS = list(MARKERS)
 #: Most grid-front points drawn per structure (the rest thinned evenly along ρ: a legible cloud, the CSV keeps all).
-MAX_GRID_POINTS = 250
+MAX_GRID_POINTS = 150
 
 
 def _color(i: int) -> str:
@@ -60,18 +60,26 @@ def _finite_front(e: pd.DataFrame) -> pd.DataFrame:
     """Rows with finite ρ and C (and an accepted status, where the table has one), by increasing ρ."""
     if "status" in e:
         e = e[e["status"].isin(OK_STATUSES)]
+    if STABLE in e:
+        e = e[e[STABLE].astype(bool)]
     return e[np.isfinite(e[TRANSPARENCY_COST]) & np.isfinite(e[VECTOR_MARGIN])].sort_values(VECTOR_MARGIN)
 
 
 def _selection_marks(ax, marks, styles, order, x=VECTOR_MARGIN, y=TRANSPARENCY_COST) -> None:
-    """Filled markers with a word (the rule's name) at every selected design: ``marks`` = (structure, row, word)."""
-    for sid, row, word in marks or ():
+    """Filled markers with a word (the rule's name) at every selected design: ``marks`` = (structure, row, word).
+
+    The words stand in a column right of the markers, highest C on top, each
+    joined to its marker by a thin line: close designs keep legible labels.
+    """
+    pts = [(sid, row, word) for sid, row, word in marks or () if np.isfinite(row[x]) and np.isfinite(row[y])]
+    pts.sort(key=lambda m: -float(m[1][y]))
+    for k, (sid, row, word) in enumerate(pts):
         st = _style(styles, sid, order.get(sid, 0))
-        if not (np.isfinite(row[x]) and np.isfinite(row[y])):
-            continue
         ax.plot([row[x]], [row[y]], st.marker, ms=10, color=st.color, mec="k", mew=1.2, zorder=6)
-        ax.annotate(word, (row[x], row[y]), xytext=(6, -10), textcoords="offset points", fontsize=7,
-                    color=st.color, zorder=7, bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+        ax.annotate(word, (row[x], row[y]), xytext=(0.72, 0.42 - 0.065 * k), textcoords="axes fraction", fontsize=7.5,
+                    color=st.color, zorder=7, va="center",
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec=st.color, lw=0.6, alpha=0.9),
+                    arrowprops=dict(arrowstyle="-", color=st.color, lw=0.6, shrinkB=6))
 
 
 def _constraint_lines(ax, cost_max, rho_min) -> None:
@@ -124,21 +132,21 @@ def pareto_figure(
         has_eps = e is not None and len(e)
         if has_eps:
             e = _finite_front(e)
-            # markers at the ε levels: where a front covers another, its markers still show
-            ax.plot(e[VECTOR_MARGIN], e[TRANSPARENCY_COST], "-", marker=st.marker, ms=3.5, mfc="white", lw=1.6,
-                    color=st.color, label=f"{labels[sid]}")
+            # markers (a few, evenly spaced): where a front covers another, its markers still show
+            ax.plot(e[VECTOR_MARGIN], e[TRANSPARENCY_COST], "-", marker=st.marker, ms=4, mfc="white", lw=1.6,
+                    markevery=max(1, len(e) // 12), color=st.color, label=f"{labels[sid]}")
             ax2.plot(e[VECTOR_MARGIN], e[TRANSPARENCY_COST], "-", lw=0.8, color=st.color, alpha=0.7)
         g = fr.get("grid")
         if g is not None and len(g):
             t = thin(g)
-            ax2.plot(t[VECTOR_MARGIN], t[TRANSPARENCY_COST], ".", ms=3, color=st.color, alpha=0.6,
+            ax2.plot(t[VECTOR_MARGIN], t[TRANSPARENCY_COST], ".", ms=2.5, color=st.color, alpha=0.6,
                      label=f"{labels[sid]}: grid front")
             if not has_eps:  # no ε-front: the grid front is the structure's line on the left panel
                 ax.plot(t[VECTOR_MARGIN], t[TRANSPARENCY_COST], ":", lw=1.2, color=st.color,
                         label=f"{labels[sid]} (grid front)")
         ws = fr.get("weighted_sum")
         if ws is not None and len(ws):
-            u = ws.drop_duplicates([TRANSPARENCY_COST, VECTOR_MARGIN])
+            u = thin(ws.drop_duplicates([TRANSPARENCY_COST, VECTOR_MARGIN]), MAX_GRID_POINTS // 6)
             ax2.plot(u[VECTOR_MARGIN], u[TRANSPARENCY_COST], st.marker, mfc="none", ms=5, color=st.color,
                      label=f"{labels[sid]}: weighted sum")
     _selection_marks(ax, selected, styles, order)
@@ -251,7 +259,7 @@ def map_figure(
     if vmin is None and finite.size:
         # C → −∞ towards m_F, b_F → 0: a scale from the 2nd percentile keeps the contrast where the designs are
         vmin = float(np.percentile(finite, 2)) if value == TRANSPARENCY_COST else float(finite.min())
-    colors = ["white", "cyan", "lime", "yellow"]
+    colors = ["cyan", "lime", "white", "yellow"]  # bright: the boundaries lie in the dark (low-ρ) part
     im = None
     for ax, (sid, grid) in zip(axes, grids.items()):
         p0, p1 = param_names[sid][:2]
@@ -276,11 +284,11 @@ def map_figure(
             where = {1: f"stable: larger {p1}", -1: f"stable: smaller {p1}"}.get(side, "")
             handles.append(Line2D([], [], color=colors[j % len(colors)], lw=1.6,
                                   label=lab + (f" ({where}, ticked side)" if where else "")))
-        for s_id, row, word in selected or ():
-            if s_id == sid:
-                ax.plot([row[p0]], [row[p1]], "*", ms=13, color="white", mec="k", mew=1.0, zorder=6)
-                ax.annotate(word, (row[p0], row[p1]), xytext=(7, 4), textcoords="offset points", fontsize=7,
-                            color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
+        for k, (s_id, row, word) in enumerate(m for m in selected or () if m[0] == sid):
+            ax.plot([row[p0]], [row[p1]], "*", ms=13, color="white", mec="k", mew=1.0, zorder=6)
+            # staggered: two rules' designs a grid cell apart keep legible words
+            ax.annotate(word, (row[p0], row[p1]), xytext=(9, 6 + 11 * k), textcoords="offset points", fontsize=7,
+                        color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
         if selected and any(s_id == sid for s_id, _, _ in selected):
             handles.append(Line2D([], [], ls="none", marker="*", ms=10, color="white", mec="k", label="selected design"))
         if handles:
@@ -360,8 +368,9 @@ def bode_figure(curves: Sequence[tuple], f_hz: np.ndarray, band_hz: tuple[float,
                 weight_cutoff_hz: float, z_ref: float | None = None) -> Figure:
     """|ΔZ(jω)| = |Z_c| / |P| of each design (parasitic impedance felt by the human).
 
-    The y-axis spans the curves inside the cost band (a decade of margin),
-    where the designs differ; outside it they may leave the axes.
+    The y-axis spans the curves inside the cost band up to twice the weight's
+    cut-off (a factor 3 of margin), where the designs differ; above it they
+    leave the axes.
 
     Parameters
     ----------
@@ -382,6 +391,8 @@ def bode_figure(curves: Sequence[tuple], f_hz: np.ndarray, band_hz: tuple[float,
         ax.loglog(f_hz, dz, color=st.color, lw=1.5, ls=ls, label=lab)
     ax.axvspan(lo, hi, color="0.94", zorder=0, label=f"cost band {lo:g}–{hi:g} Hz")
     ax.axvline(weight_cutoff_hz, color="0.5", ls=":", lw=1, label=f"weight cut-off {weight_cutoff_hz:g} Hz")
+    # the y range: the curves up to twice the weight's cut-off (where the cost weighs, the designs differ)
+    in_band &= f_hz <= 2 * weight_cutoff_hz
     band = [np.asarray(c[1])[in_band] for c in curves if np.any(in_band)]
     vals = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in band]) if band else np.array([])
     if z_ref is not None:
@@ -501,7 +512,8 @@ def front_file_figure(fronts: Mapping[str, pd.DataFrame]) -> Figure:
     Parameters
     ----------
     fronts : mapping label → table with columns ``vector_margin`` and ``transparency_cost``
-        (rows with either missing are left out; the ε-front's failed levels too, when it has ``status``).
+        (rows with either missing are left out; so are failed levels and unstable designs, where the table
+        has ``status`` or ``stable``).
     """
     fig = new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.subplots()

@@ -19,10 +19,11 @@ __all__ = ["reproduction_table", "RESULTS"]
 RESULTS = ("pass", "FAIL", "known gap")
 
 
-#: ``paper``: what the paper states, as it states it ("0.553", "≥ 2.3", "all stable"; "—" where it states nothing);
+#: ``paper``: what the paper states, as it states it ("0.553", "≥ 2.3", "all stable"; missing, shown "—", where it
+#: states nothing);
 #: ``reference``: the number ours is compared with, ``reference_from``: "paper" or what of ours it is.
 COLUMNS = ["item", "paper", "reference", "reference_from", "ours", "difference", "tolerance", "result"]
-NOT_STATED = "—"
+NOT_STATED = np.nan  # the paper states no value: empty in the CSV, "—" in the report
 
 
 class _Rows:
@@ -35,11 +36,11 @@ class _Rows:
         """One row.
 
         ``paper`` a float (a value the paper states, also the reference) or a
-        str (a statement, or :data:`NOT_STATED`; then ``reference`` is ours,
+        str (a statement) or :data:`NOT_STATED` (then ``reference`` is ours,
         named by ``reference_from``).  ``tol`` a float: |ours − reference|
         (or ``diff``) within it passes; a bool: the verdict itself.
         """
-        if reference is None and isinstance(paper, float):
+        if reference is None and isinstance(paper, float) and paper is not NOT_STATED:
             reference = paper
         ref = float(reference) if reference is not None else np.nan
         if diff is None:
@@ -49,7 +50,7 @@ class _Rows:
         else:
             ok = bool(tol)
         res = RESULTS[0] if ok else (RESULTS[2] if known_gap else RESULTS[1])
-        self.rows.append({"item": item, "paper": f"{paper:g}" if isinstance(paper, float) else paper,
+        self.rows.append({"item": item, "paper": paper if paper is NOT_STATED else f"{paper:g}" if isinstance(paper, float) else paper,
                           "reference": ref, "reference_from": reference_from, "ours": ours, "difference": diff,
                           "tolerance": tol if isinstance(tol, float) else np.nan, "result": res})
 

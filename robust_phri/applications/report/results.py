@@ -50,6 +50,8 @@ class Comparison:
     timings : dict "what" → wall time [s]
     empty : dict structure → statement, for structures without a stable grid design (a result)
     notes : dict figure name → why it is not shown
+    reused : list of str
+        What was loaded from the output folder instead of computed (one line per structure), see :mod:`.stored`.
     report_path : Path or None
         ``report.md`` once written.
     """
@@ -63,6 +65,7 @@ class Comparison:
     timings: dict = field(default_factory=dict)
     empty: dict = field(default_factory=dict)
     notes: dict = field(default_factory=dict)
+    reused: list = field(default_factory=list)
     report_path: Path | None = None
 
     def fronts(self, kind: str) -> dict[str, pd.DataFrame]:
