@@ -107,7 +107,7 @@ def build_report(
     comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
                        scan_failures, settings, reuse, baselines_on_disk)
     t_compute = sum(comp.timings.values())
-    data = compute_report(comp)
+    data = compute_report(comp, progress_factory)
     body = Document()
     render_sections(Context(data, body, draw_figures(data, out)), sections)
     tail = _tail(comp)
@@ -229,8 +229,8 @@ def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, to
     doc.p(f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
           f"scans, ε-fronts and boundaries; see Timings).")
     if comp.reused:
-        doc.p("Reused from the output folder (same problem fingerprint, `results.json`; "
-              "`compare --recompute` computes everything again):")
+        doc.p("Results already in the output folder (reused where their problem fingerprint in `results.json` "
+              "matches; `compare --recompute` computes everything again):")
         doc.items(comp.reused)
     if comp.empty:
         doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)

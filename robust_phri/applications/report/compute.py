@@ -109,12 +109,27 @@ def _comparison(comp: Comparison) -> dict:
             for kind in FRONT_KINDS}
 
 
-def compute_report(comp: Comparison) -> ReportData:
+def _with_progress(fn, progress):
+    """``fn`` reporting 0/1 when it starts and 1/1 when it ends (a step without progress of its own)."""
+    def run(*args):
+        if progress is not None:
+            progress(0, 1)
+        out = fn(*args)
+        if progress is not None:
+            progress(1, 1)
+        return out
+    return run
+
+
+def compute_report(comp: Comparison, progress_factory=None) -> ReportData:
     """Compute every part of the report from ``comp``, in the order of the sections.
 
     The box comparison, the optimal order and the virtual experiment, when
-    they apply, add their wall time to ``comp.timings``.
+    they apply, add their wall time to ``comp.timings``;
+    ``progress_factory(label)`` (optional, → a ``progress(done, total)`` or
+    None) shows the box comparison and the optimal order as they run.
     """
+    pf = progress_factory or (lambda label: None)
     problem, settings = comp.problem, comp.settings
     data = ReportData(comp, _selections(comp))
     grid_sel = data.grid_selections()
@@ -134,11 +149,11 @@ def compute_report(comp: Comparison) -> ReportData:
     part("comparison", _comparison, comp)
     part("boundary_summary", boundary_summary, comp)
     t0 = time.perf_counter()
-    part("box", box_comparison, problem, {k: comp.fronts(k) for k in ("grid", "epsilon")})
+    part("box", box_comparison, problem, {k: comp.fronts(k) for k in ("grid", "epsilon")}, pf("box vs corners"))
     if "box" in data.errors or not data.box.empty:  # timed only when shown
         comp.timings["box vs corners"] = time.perf_counter() - t0
     if settings.optimal_order is not None:
-        part("order", optimal_order, comp, timing="optimal order")
+        part("order", _with_progress(optimal_order, pf("optimal order")), comp, timing="optimal order")
     if problem.simulation is not None:
         # designs of [simulation].designs, else the last rule's grid selection
         part("experiment", experiment, problem, grid_sel, timing="virtual experiment")

@@ -85,9 +85,10 @@ def _pareto(comp, selections) -> dict[str, FigureData]:
     cmax = next((r.cost_max for r in st.rules if r.cost_max is not None), None)
     rmins = sorted({r.rho_min for r in st.rules if r.rho_min is not None})
     none = _unselected(comp, selections)
-    cap = ("Pareto fronts of every structure. Left: ε-constraint fronts (lines, a marker per ε level) with the "
-           "selection rules' bounds (dashed) and the designs each rule selects on the grid front (filled marker, "
-           "labelled with the rule). Right: the non-dominated grid points (dots, at most "
+    rules = (" with the selection rules' bounds (dashed lines) and the designs each rule selects on the grid front "
+             "(filled marker, labelled with the rule)") if st.rules else ""
+    cap = ("Pareto fronts of every structure. Left: ε-constraint fronts (lines with a few markers)" + rules
+           + ". Right: the non-dominated grid points (dots, at most "
            f"{F.MAX_GRID_POINTS} per structure drawn; the CSVs hold all) and the weighted-sum minimisers (open markers)"
            + cite(comp, "Figs. 5–6") + "." + (" Not selected: " + "; ".join(none) + "." if none else ""))
     args = (fr, comp.labels(), marks, cmax, rmins, comp.styles())
@@ -202,7 +203,7 @@ def _cutoff(comp, selections) -> dict[str, FigureData]:
     cols = ["structure", "front", *dict.fromkeys(n for sid in lines for n in problem.structures[sid].param_names),
             VECTOR_MARGIN, TRANSPARENCY_COST, *[F.cutoff_column(k) for k in ks]]
     styles = ", ".join(_LINE_STYLES[i % 4] for i in range(len(ks)))
-    which = "" if lo is None else f" with ρ ≥ {lo:g}"
+    which = " of all ε-front and all grid-front designs" if lo is None else f" with ρ ≥ {lo:g}"
     grid_only = [sid for sid in lines if sid not in edata]
     cap = (f"Cut-off ω_c of T_disp against ρ{which}, at k_e = {', '.join(f'{k:g}' for k in ks)} N/m "
            f"({styles}{'' if not st.paper else '; paper Fig. 7'}): lines: the ε-front designs; dots: the grid-front "

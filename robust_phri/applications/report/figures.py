@@ -190,6 +190,40 @@ def _boundary_segments(b: pd.DataFrame, p0: str, p1: str):
             yield g[p0].to_numpy(float)[part], g[p1].to_numpy(float)[part]
 
 
+def _boundary_lines(ax, boundaries: Mapping[str, pd.DataFrame], p0: str, p1: str, sides: Mapping[str, int]) -> list:
+    """Draw each boundary as lines, ticked on its stable side (``sides``: label → ±1, 0 unknown); legend handles."""
+    from matplotlib import patheffects
+
+    colors = ["cyan", "lime", "white", "yellow"]  # bright: the boundaries lie in the dark (low-ρ) part
+    handles = []
+    for j, (lab, b) in enumerate(boundaries.items()):
+        if not len(b):
+            continue
+        side = sides.get(lab, 0)
+        # ticks on the walker's left at angle 90 (right at −90): each piece drawn towards larger p0,
+        # whose left is the larger p1
+        effects = [patheffects.withTickedStroke(angle=90 * side, spacing=7, length=0.7)] if side else []
+        for x, y in _boundary_segments(b, p0, p1):
+            if len(x) > 1 and x[-1] < x[0]:
+                x, y = x[::-1], y[::-1]
+            ax.plot(x, y, "-", color=colors[j % len(colors)], lw=1.6, path_effects=effects,
+                    marker="o" if len(x) < 3 else None, ms=3)
+        where = {1: f"stable: larger {p1}", -1: f"stable: smaller {p1}"}.get(side, "")
+        handles.append(Line2D([], [], color=colors[j % len(colors)], lw=1.6,
+                              label=lab + (f" ({where}, ticked side)" if where else "")))
+    return handles
+
+
+def _selected_stars(ax, marks, p0: str, p1: str) -> list:
+    """A star and its rules' names at each selected design of one panel; the legend handle (if any)."""
+    for k, (_, row, word) in enumerate(marks):
+        ax.plot([row[p0]], [row[p1]], "*", ms=13, color="white", mec="k", mew=1.0, zorder=6)
+        # staggered: two rules' designs a grid cell apart keep legible words
+        ax.annotate(word, (row[p0], row[p1]), xytext=(9, 6 + 11 * k), textcoords="offset points", fontsize=7,
+                    color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
+    return [Line2D([], [], ls="none", marker="*", ms=10, color="white", mec="k", label="selected design")] if marks else []
+
+
 def log_axis(values: np.ndarray) -> bool:
     """Whether a map axis with grid ``values`` (increasing) is drawn on a log scale: see :func:`map_figure`."""
     a = np.asarray(values, float)
@@ -236,7 +270,6 @@ def map_figure(
         Lower end of the colour scale (lower values saturate, the colour bar's arrow).
     """
     from matplotlib import colormaps
-    from matplotlib import patheffects
     from matplotlib.patches import Patch
 
     fig, axes = _panel_grid(len(tables))
@@ -259,7 +292,6 @@ def map_figure(
     if vmin is None and finite.size:
         # C → −∞ towards m_F, b_F → 0: a scale from the 2nd percentile keeps the contrast where the designs are
         vmin = float(np.percentile(finite, 2)) if value == TRANSPARENCY_COST else float(finite.min())
-    colors = ["cyan", "lime", "white", "yellow"]  # bright: the boundaries lie in the dark (low-ρ) part
     im = None
     for ax, (sid, grid) in zip(axes, grids.items()):
         p0, p1 = param_names[sid][:2]
@@ -269,28 +301,9 @@ def map_figure(
         z = np.ma.masked_invalid(grid.to_numpy(float))
         im = ax.pcolormesh(a0, a1, z.T, shading="nearest", cmap=cmap, rasterized=True, vmin=vmin, vmax=hi)
         handles = [Patch(fc=UNSTABLE_COLOR, ec="0.5", label="unstable")] if np.ma.count_masked(z) else []
-        for j, (lab, b) in enumerate((boundaries or {}).get(sid, {}).items()):
-            if not len(b):
-                continue
-            side = (stable_side or {}).get((sid, lab), 0)
-            # ticks on the walker's left at angle 90 (right at −90): each piece drawn towards larger p0,
-            # whose left is the larger p1
-            effects = [patheffects.withTickedStroke(angle=90 * side, spacing=7, length=0.7)] if side else []
-            for x, y in _boundary_segments(b, p0, p1):
-                if len(x) > 1 and x[-1] < x[0]:
-                    x, y = x[::-1], y[::-1]
-                ax.plot(x, y, "-", color=colors[j % len(colors)], lw=1.6, path_effects=effects,
-                        marker="o" if len(x) < 3 else None, ms=3)
-            where = {1: f"stable: larger {p1}", -1: f"stable: smaller {p1}"}.get(side, "")
-            handles.append(Line2D([], [], color=colors[j % len(colors)], lw=1.6,
-                                  label=lab + (f" ({where}, ticked side)" if where else "")))
-        for k, (s_id, row, word) in enumerate(m for m in selected or () if m[0] == sid):
-            ax.plot([row[p0]], [row[p1]], "*", ms=13, color="white", mec="k", mew=1.0, zorder=6)
-            # staggered: two rules' designs a grid cell apart keep legible words
-            ax.annotate(word, (row[p0], row[p1]), xytext=(9, 6 + 11 * k), textcoords="offset points", fontsize=7,
-                        color="k", bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.85))
-        if selected and any(s_id == sid for s_id, _, _ in selected):
-            handles.append(Line2D([], [], ls="none", marker="*", ms=10, color="white", mec="k", label="selected design"))
+        handles += _boundary_lines(ax, (boundaries or {}).get(sid, {}), p0, p1,
+                                   {lab: v for (s_id, lab), v in (stable_side or {}).items() if s_id == sid})
+        handles += _selected_stars(ax, [m for m in selected or () if m[0] == sid], p0, p1)
         if handles:
             ax.legend(handles=handles, fontsize=6.5, loc="upper right", framealpha=0.85)
         u0, u1 = param_units[sid][:2]

@@ -12,6 +12,7 @@ computed again.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,20 +23,33 @@ from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings
 from ...methods.scan.fingerprint import digest_parts, fingerprint_parts, hexdigest
 from ...methods.studies.baseline import Baseline
-from ..checkpoint import code_digest
 from ..files import write_text
 from ..study import output_path
 
-__all__ = ["STORE_NAME", "Stored", "fingerprints", "load_stored", "write_fingerprints"]
+__all__ = ["STORE_NAME", "Stored", "fingerprints", "load_stored", "write_fingerprints", "computing_code_digest"]
 
 #: The fingerprint file, in the output folder.
 STORE_NAME = "results.json"
 _FORMAT = 1
 
 
+def computing_code_digest() -> str:
+    """Digest of the source of the floors that compute scans and fronts (``robust_phri/model``, ``methods``).
+
+    The report's own code (figures, tables) is left out: changing how a
+    result is drawn does not make it stale.
+    """
+    root = Path(__file__).resolve().parents[2]  # the robust_phri package
+    h = hashlib.sha256()
+    for floor in ("model", "methods"):
+        for p in sorted((root / floor).rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def fingerprints(problem: Problem, settings: ReportSettings, n_levels: int) -> dict[str, dict[str, str]]:
     """structure → {"scan": digest, "epsilon": digest} of the results the report computes."""
-    code = code_digest()
+    code = computing_code_digest()
     out = {}
     for sid in problem.structures:
         scan = digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
