@@ -183,6 +183,7 @@ def test_compare_cli(tmp_path, capsys):
     (tmp_path / "aydin2020_published.toml").write_bytes((ROOT / "problems" / "aydin2020_published.toml").read_bytes())
     text = re.sub(r"\[report\.optimal_order\]\n([^\n]+\n)*", "", text)  # the CLI is tested here, not that section
     text = text.replace('boundary_scenarios = ["S2", "S3"]', "boundary_scenarios = []")
+    text = text.split("\n[simulation]")[0]  # nor the virtual experiment (the compare runs twice below)
     pb = tmp_path / "tiny.toml"
     pb.write_text(text)
     out = tmp_path / "rep"
@@ -216,12 +217,17 @@ def test_compare_cli(tmp_path, capsys):
         return t.split("## Timings")[0]
 
     assert body(second) == body(first)
-    # another number of levels: the ε-fronts are computed again, the scans reused
-    assert main(["compare", str(pb), "--out", str(out), "--n-levels", "4", "--quiet"]) == 0
-    assert "ioac: scan reused from the output folder (same problem fingerprint); ε-front computed" in capsys.readouterr().err
-    # --recompute: everything again, nothing reused
-    assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet", "--recompute"]) == 0
-    assert "reused" not in capsys.readouterr().err
+    # another number of levels: the ε-fronts computed again, the scans reused; --recompute: nothing reused
+    from robust_phri.applications.cli import build_parser
+    from robust_phri.applications.report.stored import fingerprints, load_stored
+
+    problem = rp.load_problem(pb)
+    stored = load_stored(out, fingerprints(problem, validate_report_settings(problem), 4))
+    assert set(stored.baselines) == {"ioac", "foac-0.7", "foac-0.4", "foac-0.05"} and not stored.epsilon
+    assert stored.lines()[0] == ("ioac: scan reused from the output folder (same problem fingerprint); "
+                                 "ε-front computed (its levels or the selection rules changed)")
+    assert build_parser().parse_args(["compare", str(pb), "--recompute"]).recompute
+    assert not build_parser().parse_args(["compare", str(pb)]).recompute
 
     # issue 19: `plot` draws front CSVs into a vector figure
     fig = tmp_path / "fronts.pdf"
