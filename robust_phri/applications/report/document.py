@@ -34,7 +34,7 @@ CSS = (
     "th{background:#eee;position:sticky;top:0}"
     "td:first-child,th:first-child{position:sticky;left:0;background:#f8f8f8;z-index:1}"
     "td.n{text-align:right;white-space:nowrap;font-variant-numeric:tabular-nums}"
-    "td.t{min-width:14em;max-width:32em;overflow-wrap:normal}"
+    ".tw table{overflow-wrap:normal}th{white-space:nowrap}td.t{min-width:14em;max-width:32em}"
     "img{max-width:100%;height:auto}pre{background:#f4f4f4;padding:0.5em;white-space:pre-wrap;"
     "overflow-wrap:anywhere}figure{margin:1em 0}figcaption{font-style:italic}"
     "nav.toc{background:#f6f6f6;padding:0.3em 1em;border:1px solid #ddd}nav.toc ul{margin:0.2em 0}"
