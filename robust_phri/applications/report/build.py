@@ -156,7 +156,7 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
         return comparison
     comp = compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
                    on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon)
-    comp.reused = stored.lines() if reuse else []
+    comp.reused = stored.lines() if stored.baselines else []  # said only when something was reused
     for sid in stored.baselines:
         comp.timings[f"scan {sid}"] = 0.0
     if on_disk:
