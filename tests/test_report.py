@@ -213,7 +213,7 @@ def test_compare_cli(tmp_path, capsys):
 
     def body(t):  # the wall time and the timings differ; the reuse is stated
         t = re.sub(r"Generating this report took .*\n", "", t)
-        t = re.sub(r"Results already in the output folder.*?\n\n(- .*\n)+\n", "", t, flags=re.S)
+        t = re.sub(r"Results already in the output folder[^\n]*\n\n(?:- [^\n]*\n)+\n", "", t)
         return t.split("## Timings")[0]
 
     assert body(second) == body(first)

@@ -242,7 +242,9 @@ def test_empty_front_is_a_stated_result(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"robust-phri: run: structure ioac: no stable design on the grid (empty front); everything else is written to {out}"]
+    # --quiet hides the progress, not the results: the summary table first (issue 19), then the message
+    assert err[0].split()[:2] == ["structure", "grid_points"] and err[1].split()[:2] == ["ioac", "8"]
+    assert err[2:] == [f"robust-phri: run: structure ioac: no stable design on the grid (empty front); everything else is written to {out}"]
     grid = pd.read_parquet(out / "ioac" / "grid.parquet")
     assert len(grid) == 4 * 2 and not grid["stable"].any()
     assert pd.read_csv(out / "summary.csv")["status"].tolist() == ["empty front"]
