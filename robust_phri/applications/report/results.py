@@ -14,6 +14,7 @@ import pandas as pd
 from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings
+from .styles import Style, alpha_styles, style_map
 
 __all__ = ["Comparison", "label", "one_line"]
 
@@ -49,6 +50,8 @@ class Comparison:
     timings : dict "what" → wall time [s]
     empty : dict structure → statement, for structures without a stable grid design (a result)
     notes : dict figure name → why it is not shown
+    reused : list of str
+        What was loaded from the output folder instead of computed (one line per structure), see :mod:`.stored`.
     report_path : Path or None
         ``report.md`` once written.
     """
@@ -62,6 +65,7 @@ class Comparison:
     timings: dict = field(default_factory=dict)
     empty: dict = field(default_factory=dict)
     notes: dict = field(default_factory=dict)
+    reused: list = field(default_factory=list)
     report_path: Path | None = None
 
     def fronts(self, kind: str) -> dict[str, pd.DataFrame]:
@@ -81,3 +85,13 @@ class Comparison:
 
     def labels(self) -> dict[str, str]:
         return {sid: label(self.problem, sid) for sid in self.problem.structures}
+
+    def styles(self) -> dict[str, Style]:
+        """structure → its colour and marker, the same in every figure (:func:`~.styles.style_map`)."""
+        return style_map(self.problem.structures)
+
+    def alpha_styles(self) -> dict[float, Style]:
+        """fixed order α → the style of the structure with that α (for curves drawn per α)."""
+        alphas = {sid: s.structure.settings.get("alpha", 1.0 if s.type == "ioac" else None)
+                  for sid, s in self.problem.structures.items()}
+        return alpha_styles(alphas, self.styles())

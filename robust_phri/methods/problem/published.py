@@ -136,10 +136,12 @@ class _Published:
                 self.number(t[k], f"{p}.{k}")
         for i, t in enumerate(self.items(data.get("cutoff", []), "cutoff")):
             p = f"cutoff[{i}]"
-            t = self.table(t, p, {"structure", "params", "bound_hz", "expected_hz"})
+            t = self.table(t, p, {"structure", "params", "bound_hz", "expected_hz"}, {"known_gap"})
             self.design(t, p)
             for k in ("bound_hz", "expected_hz"):
                 self.number(t[k], f"{p}.{k}", lo=0.0)
+            if not isinstance(t.get("known_gap", False), bool):
+                self.fail(f"{p}.known_gap", "must be true or false", t["known_gap"])
         for i, t in enumerate(self.items(data.get("boundary", []), "boundary")):
             p = f"boundary[{i}]"
             t = self.table(t, p, {"structure", "k_eq", names.VECTOR_MARGIN})
