@@ -66,14 +66,17 @@ stiffness = 300.0
 w_step = 0.01
 """
 
-def _structure(sid, kind, third="", m_step=2.7, b_step=18.0):
-    """A structure table over m_F [0.2, 30], b_F [0.001, 200] (and a third parameter line)."""
+def _structure(sid, kind, third="", m_step=2.7, b_step=18.0, b_lower=0.001):
+    """A structure table over m_F [0.2, 30], b_F [b_lower, 200] (and a third parameter line)."""
     return (f'\n[structures.{sid}]\ntype = "{kind}"\nm_F = {{ lower = 0.2, upper = 30.0, step = {m_step} }}\n'
-            f"b_F = {{ lower = 0.001, upper = 200.0, step = {b_step} }}\n{third}")
+            f"b_F = {{ lower = {b_lower}, upper = 200.0, step = {b_step} }}\n{third}")
 
 
 REPORT = "\n[report]\nepsilon_levels = 2\n"
-MSD = _structure("msd", "msd", "k_F = { lower = 0.0, upper = 400.0, step = 100.0 }\n")
+# b_F from 2: with b_F near 0 and k_F > 0 Z_c has zeros next to the imaginary axis at most of the epsilon-front's
+# start designs, whose clustered contour samples make the run minutes long (issue 16 note); the 3-parameter
+# pipeline this file tests is the same
+MSD = _structure("msd", "msd", "k_F = { lower = 0.0, upper = 400.0, step = 100.0 }\n", b_lower=2.0)
 # 12 x 12 x 5 grids
 THREE = PLANT + MSD + _structure("ffa", "foac-free-alpha", "alpha = { lower = 0.2, upper = 1.0, step = 0.2 }\n") + REPORT
 IOAC = PLANT + _structure("ioac", "ioac", m_step=3.0, b_step=20.0) + REPORT

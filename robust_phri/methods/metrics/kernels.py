@@ -65,7 +65,8 @@ def by_batch(parallel_kernel=None, *, box: bool = False):
     # name and the bytecode, not by ``parallel``, so the twins would share entries
     twin = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_serial", f.__defaults__, f.__closure__)
     twin.__qualname__ = f.__qualname__ + "_serial"
-    serial = njit(cache=True, fastmath=False)(twin)
+    # parallel=True implies numba's numpy error model (x/0 is inf or NaN, as in the numpy path): the twin keeps it
+    serial = njit(cache=True, fastmath=False, error_model="numpy")(twin)
 
     @functools.wraps(f)
     def run(theta, *args):
