@@ -71,13 +71,23 @@ class ResumeError(ValueError):
     """``resume`` cannot use the chunk folder (another scan's chunks, an unreadable ``scan.json``)."""
 
 
+def source_digest(floors: tuple[str, ...] = (".",), salt: str = "") -> str:
+    """Digest of robust_phri's source files under ``floors`` (folders of the package; "." is all of it).
+
+    Results computed by other code are not reused: the chunk files and the
+    report's stored results are keyed by it.
+    """
+    h = hashlib.sha256(salt.encode())
+    root = Path(__file__).resolve().parents[1]  # the robust_phri package
+    for floor in floors:
+        for p in sorted((root / floor).rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def code_digest() -> str:
     """Digest of robust_phri's own source files and the chunk layout (chunks of other code are not reused)."""
-    h = hashlib.sha256(f"chunk format {CHUNK_FORMAT}\0".encode())
-    root = Path(__file__).resolve().parents[1]  # the robust_phri package
-    for p in sorted(root.rglob("*.py")):
-        h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
+    return source_digest(salt=f"chunk format {CHUNK_FORMAT}\0")
 
 
 class ChunkFiles:

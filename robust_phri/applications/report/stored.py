@@ -12,7 +12,6 @@ computed again.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from ...methods.problem import Problem
 from ...methods.problem.report import ReportSettings
 from ...methods.scan.fingerprint import digest_parts, fingerprint_parts, hexdigest
 from ...methods.studies.baseline import Baseline
+from ..checkpoint import source_digest
 from ..files import write_text
 from ..study import output_path
 
@@ -39,12 +39,7 @@ def computing_code_digest() -> str:
     The report's own code (figures, tables) is left out: changing how a
     result is drawn does not make it stale.
     """
-    root = Path(__file__).resolve().parents[2]  # the robust_phri package
-    h = hashlib.sha256()
-    for floor in ("model", "methods"):
-        for p in sorted((root / floor).rglob("*.py")):
-            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
+    return source_digest(("model", "methods"))
 
 
 def fingerprints(problem: Problem, settings: ReportSettings, n_levels: int) -> dict[str, dict[str, str]]:
