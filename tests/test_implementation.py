@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from robust_phri.methods.implementation import realise, verify
+from robust_phri.methods.implementation import implement, realise, verify
 from robust_phri.methods.implementation.cfe import cfe_filter
 from robust_phri.methods.implementation.controller import ImplementedController, hold_response
 from robust_phri.methods.implementation.filters import unstable_pole_count
@@ -202,17 +202,20 @@ def _corner_stable(problem, filt, corner, hold="zoh"):
 
 
 def test_destabilising_rate_confirmed_in_time_domain(problem):
-    # IOAC 3.2/90 by Tustin at 15 Hz with the hold: unstable on the stiff contact (0, 0, 1210) though the
-    # ideal design is stable there, stable on (0, 0, 610); the time-domain loop agrees on both
-    from robust_phri.methods.implementation.timecheck import simulate_loop
+    # IOAC 3.2/90 by Tustin at 12.5 Hz with the hold: unstable on the stiff contact (0, 0, 1210) though the
+    # ideal design is stable there, stable on (0, 0, 1010); the simulation's time loop (a 10 N, 0.1 s pulse
+    # at that corner) agrees on both
+    from robust_phri.methods.simulation import corner_response
 
-    f = realise(problem.structure("ioac").structure, TABLE2[0][1], "tustin", 1 / 15)
+    r = implement(problem, "ioac", TABLE2[0][1], method="tustin", rate_hz=12.5, hold="zoh")
     ideal = problem.evaluator("ioac").stable_at(np.array([[3.2, 90.0]]), [[0.0, 0.0, 1210.0]])
     assert ideal[0]
-    assert not _corner_stable(problem, f, (0.0, 0.0, 1210.0))
-    assert simulate_loop(problem, f, (0.0, 0.0, 1210.0), duration_s=3.0).diverged
-    assert _corner_stable(problem, f, (0.0, 0.0, 610.0))
-    assert not simulate_loop(problem, f, (0.0, 0.0, 610.0), duration_s=3.0).diverged
+    dt = 0.0004
+    pulse = np.where(np.arange(int(3.0 / dt)) * dt < 0.1, 10.0, 0.0)
+    assert not _corner_stable(problem, r.filter, (0.0, 0.0, 1210.0))
+    assert corner_response(problem, r, pulse, dt, (0.0, 0.0, 1210.0)).diverged
+    assert _corner_stable(problem, r.filter, (0.0, 0.0, 1010.0))
+    assert not corner_response(problem, r, pulse, dt, (0.0, 0.0, 1010.0)).diverged
 
 
 def test_sine_through_filter_matches_its_response():
@@ -242,8 +245,6 @@ def test_euler_with_spring_is_the_robot_update():
 
 
 def test_msd_auto_skips_euler_outside_cost_tolerance(problem):
-    from robust_phri.methods.implementation import implement
-
     r = implement(problem, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0})
     assert [t[0] for t in r.tried] == ["euler", "tustin"] and r.filter.method == "tustin" and r.within
 
@@ -278,7 +279,5 @@ def test_refined_oustaloup_within_stated_error_up_to_band_edges():
 @pytest.mark.parametrize("name,params", TABLE2[1:])
 def test_refined_oustaloup_at_125_hz_on_table2(problem, name, params):
     # the problem's own rate and band (1e-4 to 50 Hz): order 4 keeps rho and C of the Table II design
-    from robust_phri.methods.implementation import implement
-
     r = implement(problem, name, params, method="oustaloup_refined", order=4)
     assert r.verification.stable and abs(r.verification.delta_rho) < 0.001 and abs(r.verification.delta_cost) < 0.005

@@ -631,13 +631,34 @@ def cmd_simulate(args) -> int:
     from ..methods.simulation import METRIC_UNITS, simulate
 
     problem = load_problem(args.problem, trusted=args.trusted)
-    res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
+    controller = None
+    if args.implementation is not None:
+        from .codegen import read_controller
+
+        try:
+            controller = read_controller(args.implementation, problem)
+        except ValueError as exc:
+            raise UsageError(f"--implementation {exc}") from None
+        if args.structure is not None and args.structure != controller.structure:
+            raise UsageError(f"--structure {args.structure}: {args.implementation} is of structure "
+                             f"{controller.structure!r}")
+        if args.param:
+            raise UsageError(f"--param: the design is {args.implementation}'s (give no --param with --implementation)")
+        res = simulate(problem, None, None, implementation=controller)
+    else:
+        if args.structure is None:
+            raise UsageError("--structure: required (or --implementation controller.json)")
+        res = simulate(problem, args.structure, _design_params(problem, args.structure, args.param))
     if args.out is not None:
         write_csv(res.data, Path(args.out) / "simulation.csv")
     m = {k: (None if not math.isfinite(v) else float(v)) for k, v in res.metrics.items()}
     if args.json:
-        _print_json(m)
+        _print_json(m if controller is None else {**m, "implementation": res.implementation})
     else:
+        if controller is not None:
+            i = res.implementation
+            print(f"implemented {res.structure} {res.params}: {i['method']} order {i['order']} at "
+                  f"{i['rate_hz']:g} Hz (hold {i['hold']}, delay {i['delay_samples']})")
         for k, v in res.metrics.items():
             print(f"{k:<18} {_fmt(v)}   [{METRIC_UNITS[k]}]")
     if res.diverged:
@@ -847,7 +868,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_select)
 
     s = sub.add_parser("simulate", help="virtual experiment: the two-stage spring task in the time domain")
-    _design_arguments(s)
+    s.add_argument("problem")
+    s.add_argument("--structure", help="structure id (not needed with --implementation)")
+    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="a parameter value (repeat)")
+    s.add_argument("--implementation", metavar="CONTROLLER_JSON",
+                   help="run robust-phri implement's discrete controller at its rate instead of the continuous design")
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.add_argument("--out", help="folder for the time series (simulation.csv)")
     s.set_defaults(func=cmd_simulate)

@@ -16,16 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["bode_figure", "c_header", "finite_json", "python_class", "sections", "write_implementation"]
+__all__ = ["bode_figure", "c_header", "finite_json", "python_class", "read_controller", "sections",
+           "write_implementation"]
 
 
 def sections(filt) -> list[tuple[list[float], list[float]]]:
     """(b, a) of each DF2T section, a[0] = 1: the SOS, or the whole filter when it has too many taps."""
-    try:
-        sos = filt.sos()
-    except ValueError:
-        return [(list(filt.num), list(filt.den))]
-    return [(list(map(float, r[:3])), list(map(float, r[3:]))) for r in sos]
+    return filt.sections()
 
 
 def python_class(filt, name: str = "AdmittanceController", doc: str = "") -> str:
@@ -169,6 +166,30 @@ def write_implementation(result, out: str | Path, f_min_hz: float = 0.01) -> lis
     paths["py"].write_text(python_class(result.filter, doc=doc))
     paths["h"].write_text(c_header(result.filter, doc=doc))
     return list(paths.values())
+
+
+def read_controller(path: str | Path, problem):
+    """The controller of a controller.json file for ``problem`` (a :class:`~robust_phri.methods.implementation.stored.StoredController`).
+
+    Raises
+    ------
+    ValueError
+        One line starting with the file's name: unreadable, not JSON, or a
+        field :func:`~robust_phri.methods.implementation.stored.controller_from_dict` rejects.
+    """
+    from ..methods.implementation.stored import controller_from_dict
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a JSON file ({str(exc).splitlines()[0]})") from None
+    try:
+        return controller_from_dict(data, problem)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 def finite_json(obj):

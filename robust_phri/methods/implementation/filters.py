@@ -109,6 +109,12 @@ class DiscreteFilter:
                 sos = np.vstack([sos, [0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])
         return sos
 
+    def sections(self) -> list[tuple[list[float], list[float]]]:
+        """(b, a) of each direct-form II transposed section, a[0] = 1: the SOS, or the whole filter when too long."""
+        if self.zpk is None and len(self.den) > ROOTS_MAX_TAPS + 1:
+            return [(list(self.num), list(self.den))]
+        return [(list(map(float, r[:3])), list(map(float, r[3:]))) for r in self.sos()]
+
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) of x[k+1] = A x[k] + B F[k], v_ref[k] = C x[k] + D F[k].
 

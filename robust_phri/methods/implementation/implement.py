@@ -53,6 +53,16 @@ class ImplementationResult:
     problem_name: str = ""
     design: Structure | None = field(default=None, repr=False, compare=False)
 
+    @property
+    def hold(self) -> str:
+        """The settings' hold (what :func:`robust_phri.methods.simulation.simulate` reads)."""
+        return self.settings.hold
+
+    @property
+    def delay_samples(self) -> int:
+        """The settings' computation delay [periods]."""
+        return self.settings.delay_samples
+
     def frequency_response(self, f_hz) -> dict:
         """Ideal Y(jω) and implemented Y_eq(jω) [m/(N s)] (hold and delay included) at ``f_hz`` [Hz]."""
         s = 2j * np.pi * np.asarray(f_hz, dtype=float)

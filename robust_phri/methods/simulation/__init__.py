@@ -29,6 +29,11 @@ springs and the robot stops short of the target).
 
 A plant given as frequency-response data has no G, H or dead time to
 discretise: :func:`simulate` refuses it (:func:`no_time_domain_model`).
+
+``simulate(..., implementation=...)`` runs the same trial with the discrete
+controller of ``robust-phri implement`` at its true rate instead of the
+continuous design (:mod:`.sampled`: hold, delays, the force-driven
+:func:`corner_response`).
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from ..problem import Problem, ProblemError
 from ..problem.simulation import SimulationDesign, SimulationSettings
 from .discrete import discretise, time_loop
 from .operator import gl_frequency_response, gl_weights
+from .sampled import LoopRun, controller_arrays, corner_response, loop_delay_steps
 from .trial_metrics import METRIC_KEYS, METRIC_UNITS, hold_peak_amplitude, trial_metrics
 
 
@@ -60,6 +66,8 @@ __all__ = [
     "admittance_form",
     "reference_profile",
     "hold_peak_amplitude",
+    "corner_response",
+    "LoopRun",
 ]
 
 
@@ -80,6 +88,9 @@ class SimulationResult:
     structure : str
     params : dict
     settings : SimulationSettings
+    implementation : dict or None
+        With an implemented controller: its ``method``, ``order``,
+        ``rate_hz``, ``hold`` and ``delay_samples``.
     """
 
     data: pd.DataFrame
@@ -88,6 +99,7 @@ class SimulationResult:
     structure: str
     params: dict
     settings: SimulationSettings
+    implementation: dict | None = None
 
 
 
@@ -142,8 +154,8 @@ def no_time_domain_model(problem: Problem) -> str | None:
     return f"{field_}: plant given as frequency-response data ({what}): no time-domain model"
 
 
-def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
-             settings: SimulationSettings | None = None) -> SimulationResult:
+def simulate(problem: Problem, structure_id: str | None, params: Mapping[str, float] | None,
+             settings: SimulationSettings | None = None, *, implementation=None) -> SimulationResult:
     """Simulate the two-stage spring task for one design.
 
     Parameters
@@ -151,11 +163,15 @@ def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
     problem : Problem
         Plant G, H and (unless ``settings`` is given) the ``[simulation]`` table.
     structure_id : str
-        Structure of the problem (``ioac``, ``foac-0.4``, ...).
+        Structure of the problem (``ioac``, ``foac-0.4``, ...); None: the implementation's.
     params : mapping
-        Design parameters, e.g. ``{"m_F": 15.4, "b_F": 49}`` [kg s^(α−1), N s/m].
+        Design parameters, e.g. ``{"m_F": 15.4, "b_F": 49}`` [kg s^(α−1), N s/m];
+        None: the implementation's.
     settings : SimulationSettings, optional
         Overrides the problem's ``[simulation]`` table.
+    implementation : ImplementationResult or StoredController, optional
+        Run this discrete controller at its rate instead of the continuous
+        design (:mod:`.sampled`); it must be of the same design.
 
     Returns
     -------
@@ -166,8 +182,9 @@ def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
     ProblemError
         When the plant or the structure has no time-domain model (a plant
         given as frequency-response data, :func:`no_time_domain_model`), the
-        problem has no ``[simulation]`` table (and no ``settings``), or a
-        parameter is missing.
+        problem has no ``[simulation]`` table (and no ``settings``), a
+        parameter is missing, the implementation is of another design, or
+        its period or delays are not whole numbers of steps dt.
     """
 
     why = no_time_domain_model(problem)
@@ -176,6 +193,8 @@ def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
     settings = settings or getattr(problem, "simulation", None)
     if settings is None:
         raise ProblemError(f"{problem.path or problem.name}: simulation: the problem has no [simulation] table")
+    if implementation is not None:
+        structure_id, params = _implemented_design(implementation, structure_id, params)
     spec = problem.structure(structure_id)
     theta = spec.theta(params)
     pdict = dict(zip(spec.param_names, theta.tolist()))
@@ -195,10 +214,17 @@ def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
     mem = max(1, min(n, int(round(settings.gl_memory_s / dt))))
     w = gl_weights(alpha, mem + 1)
     mats = discretise(problem, dt)
+    stride, sec_b, sec_a, impl = 0, np.zeros((1, 2)), np.zeros((1, 2)), None
+    if implementation is not None:
+        stride, delay = loop_delay_steps(problem, implementation, dt)
+        sec_b, sec_a = controller_arrays(implementation.filter)
+        f = implementation.filter
+        impl = {"method": f.method, "order": f.order, "rate_hz": 1.0 / f.sample_time,
+                "hold": implementation.hold, "delay_samples": implementation.delay_samples}
     x, v, a, fint, fh, fe, vr, valid = time_loop(
         *mats, delay, w, m_F * dt ** (-alpha), b_F, k_F * dt, x_ref, v_c, f_ff,
         settings.m_h, settings.b_h, settings.k_h, settings.k1, settings.k2, settings.engage_mm * 1e-3,
-        settings.diverge_m,
+        settings.diverge_m, stride, sec_b, sec_a,
     )
     diverged = valid < n
     vr = vr.copy()
@@ -209,4 +235,14 @@ def simulate(problem: Problem, structure_id: str, params: Mapping[str, float],
     data = pd.DataFrame({"t": t, "x": x, "v": v, "F_int": fint, "F_h": fh, "F_e": fe, "E_int": e_int,
                          "x_ref": x_ref, "v_ref": vr})
     metrics = trial_metrics(t, x, v, fint, fh, e_int, settings, not diverged)
-    return SimulationResult(data, metrics, diverged, spec.id, pdict, settings)
+    return SimulationResult(data, metrics, diverged, spec.id, pdict, settings, impl)
+
+
+def _implemented_design(implementation, structure_id, params) -> tuple[str, dict]:
+    """The implementation's (structure, params), checked against the ones given."""
+    sid, p = implementation.structure, dict(implementation.params)
+    if structure_id is not None and structure_id != sid:
+        raise ProblemError(f"simulate: structure {structure_id!r} is not the implementation's ({sid!r})")
+    if params is not None and {k: float(v) for k, v in params.items()} != p:
+        raise ProblemError(f"simulate: params {dict(params)!r} are not the implementation's ({p!r})")
+    return sid, p

@@ -8,6 +8,11 @@ problem validation requires T/dt to be an integer, which makes the delay
 exact.  Each step of :func:`time_loop` solves the GL relation
 (:mod:`.operator`) for the newest v_ref (implicit in v_ref, explicit in the
 loop, as the force at t_n is known from the states at t_n).
+
+An implemented (discrete) controller runs in the same loop (``stride`` > 0):
+every ``stride`` steps (one control period T = stride dt) the measured force
+goes through its direct-form II transposed sections and the output is held
+until the next period (:mod:`.sampled`).
 """
 
 from __future__ import annotations
@@ -55,8 +60,15 @@ def discretise(problem: Problem, dt: float):
 
 @njit(cache=True)
 def time_loop(Phi_g, Gam_g, Cg, Dg, CAg, CBg, Phi_h, Gam_h, Ch, Dh, delay, w, c_frac, b_F, k_F_dt,
-         x_ref, v_c, f_ff, m_h, b_h, k_h, k1, k2, x_eng, diverge):  # pragma: no cover - compiled
-    """The sequential time loop; returns the series and the number of valid samples."""
+              x_ref, v_c, f_ff, m_h, b_h, k_h, k1, k2, x_eng, diverge,
+              stride, sec_b, sec_a):  # pragma: no cover - compiled
+    """The sequential time loop; returns the series and the number of valid samples.
+
+    ``stride`` = 0: the continuous design by the GL relation at every step;
+    ``stride`` > 0: the discrete filter of sections ``sec_b``, ``sec_a``
+    (shape (n_sections, m + 1), zero-padded, a[:, 0] = 1) every ``stride``
+    steps, its output held in between.
+    """
     n = x_ref.shape[0]
     ng = Phi_g.shape[0] - 1
     nh = Phi_h.shape[0]
@@ -74,6 +86,10 @@ def time_loop(Phi_g, Gam_g, Cg, Dg, CAg, CBg, Phi_h, Gam_h, Ch, Dh, delay, w, c_
     fe = np.full(n, np.nan)
     integ = 0.0            # ∫ v_ref dt of a virtual spring k_F (backward Euler)
     denom = c_frac + b_F + k_F_dt
+    n_sec = sec_b.shape[0]
+    m_sec = sec_b.shape[1] - 1
+    zs = np.zeros((n_sec, max(m_sec, 1)))  # DF2T states of the discrete filter's sections
+    held = 0.0
     valid = n
     for i in range(n):
         # robot input: v_ref delayed by `delay` samples (0 before the trial)
@@ -98,14 +114,26 @@ def time_loop(Phi_g, Gam_g, Cg, Dg, CAg, CBg, Phi_h, Gam_h, Ch, Dh, delay, w, c_
         ff = Dh * fi
         for k in range(nh):
             ff += Ch[k] * zh[k]
-        # GL admittance: c (Σ_{j=0}^{L} w_j v_ref[i-j]) + b_F v_ref[i] + k_F ∫v_ref = F_f, solved for v_ref[i]
-        hist = 0.0
-        top = L if L < i else i
-        for m in range(1, top + 1):
-            hist += w[m] * vr[i - m]
-        # integ = k_F ∫_0^{t_(i-1)} v_ref dt; backward Euler adds k_F dt v_ref[i] (in denom)
-        vri = (ff - c_frac * hist - integ) / denom
-        integ += k_F_dt * vri
+        if stride > 0:
+            if i % stride == 0:  # a control period starts: sample, filter, hold
+                xin = ff
+                for q in range(n_sec):
+                    yq = sec_b[q, 0] * xin + zs[q, 0]
+                    for k in range(m_sec - 1):
+                        zs[q, k] = sec_b[q, k + 1] * xin - sec_a[q, k + 1] * yq + zs[q, k + 1]
+                    zs[q, m_sec - 1] = sec_b[q, m_sec] * xin - sec_a[q, m_sec] * yq
+                    xin = yq
+                held = xin
+            vri = held
+        else:
+            # GL admittance: c (Σ_{j=0}^{L} w_j v_ref[i-j]) + b_F v_ref[i] + k_F ∫v_ref = F_f, solved for v_ref[i]
+            hist = 0.0
+            top = L if L < i else i
+            for m in range(1, top + 1):
+                hist += w[m] * vr[i - m]
+            # integ = k_F ∫_0^{t_(i-1)} v_ref dt; backward Euler adds k_F dt v_ref[i] (in denom)
+            vri = (ff - c_frac * hist - integ) / denom
+            integ += k_F_dt * vri
         vr[i] = vri
         x[i] = xi
         v[i] = vi
