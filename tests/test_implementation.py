@@ -103,6 +103,33 @@ def test_cfe_tends_to_tustin_power_law():
     assert errs[2] < errs[1] < errs[0] and errs[2] < 5e-3
 
 
+@pytest.mark.parametrize("alpha,phase_deg", [(0.4, 4.5), (0.7, 8.0)])
+def test_cfe_al_alaoui_within_stated_error_of_power_law(alpha, phase_deg):
+    # order 7 at T = 8 ms over 1-10 Hz: |gain error| < 0.1 dB of (jw)^alpha, phase error < 4.5 deg (alpha 0.4),
+    # 8 deg (alpha 0.7); the phase error is the Al-Alaoui operator's own ((8/7T)(1 - x)/(1 + x/7))^alpha lag
+    # (the convergent is within 3 % of that operator, least close at 1 Hz: its error grows towards the branch
+    # point at 0 Hz), which grows towards Nyquist
+    from robust_phri.methods.implementation.cfe import cfe_coefficients
+
+    f = np.geomspace(1.0, 10.0, 200)
+    w = 2 * np.pi * f
+    x = np.exp(-1j * w * T)
+    p, q = cfe_coefficients(alpha, 7, "al_alaoui")
+    approx = (8 / (7 * T)) ** alpha * np.polyval(p[::-1], x) / np.polyval(q[::-1], x)
+    ratio = approx / (1j * w) ** alpha
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 0.1
+    assert np.max(np.abs(np.degrees(np.angle(ratio)))) < phase_deg
+    operator = ((8 / (7 * T)) * (1 - x) / (1 + x / 7)) ** alpha
+    assert np.max(np.abs(approx / operator - 1)) < 0.03
+    # the filter of the method: Y_d = 1/(m_F s_d^alpha + b_F) with s_d^alpha the convergent
+    filt = realise(FOAC(alpha), {"m_F": 5.8, "b_F": 71.0}, "cfe_al_alaoui", T, 7)
+    assert filt.method == "cfe_al_alaoui" and filt.n_states == 7
+    np.testing.assert_allclose(filt.response(1j * w), 1 / (5.8 * approx + 71.0), rtol=1e-9)
+    # Tustin's CFE (method cfe) is the same code with g = 2/T, r = 1
+    np.testing.assert_allclose(cfe_coefficients(alpha, 5, "tustin")[0],
+                               cfe_filter(T, alpha, 1.0, 0.0, 5).den, rtol=1e-12)  # den = g^alpha P, a[0] = 1
+
+
 def test_unstable_pole_count_long_filter_by_winding():
     f = grunwald_filter(T, 0.4, 15.4, 49.0, 150)
     assert unstable_pole_count(f) == (0, True)

@@ -880,8 +880,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("implement", help="discrete controller at the robot's rate, verified in the loop")
     _design_arguments(s)
     s.add_argument("--rate-hz", type=float, help="control rate [Hz] (default: the problem's [implementation])")
-    s.add_argument("--method", help="auto, zoh, tustin, backward_euler, euler, oustaloup, oustaloup_refined, grunwald "
-                   "or cfe")
+    s.add_argument("--method", help="auto, zoh, tustin, backward_euler, euler, oustaloup, oustaloup_refined, grunwald, "
+                   "cfe (Tustin) or cfe_al_alaoui")
     s.add_argument("--order", type=int, help="order: Oustaloup N, Grünwald-Letnikov memory taps, CFE n")
     s.add_argument("--out", help="folder for controller.json, frequency_response.csv, bode.png, controller.py/.h")
     s.add_argument("--json", action="store_true", help="print controller.json's content")

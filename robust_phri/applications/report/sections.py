@@ -24,6 +24,8 @@ from .compute import FRONT_KINDS, ReportData
 from .document import Document
 from .figure_data import FigureData, cite
 from .experiment import virtual_experiment_verdicts
+from .figure_data import FIGURES
+from .implementation import implementation_figure, render_implementation
 from .reproduction import RESULTS
 
 __all__ = ["Context", "Section", "SECTIONS", "render_sections"]
@@ -308,8 +310,12 @@ SECTIONS: list[Section] = [
     Section("Corners vs the exact worst case over the impedance box", render_box),
     Section("Optimal fractional order", render_order),
     Section("Virtual experiment", render_experiment),
+    Section("Implementation", render_implementation),
     Section("Reproduction of the published numbers", render_reproduction),
 ]
+
+
+FIGURES["implementation_rho"] = implementation_figure  # the section "Implementation"'s figure
 
 
 def render_sections(ctx: Context, sections: Sequence[Section] | None = None) -> None:

@@ -15,7 +15,7 @@ from .filters import DiscreteFilter
 from .realise import realise
 from .verify import Verification, verify
 
-__all__ = ["ImplementationResult", "implement", "implementation_settings"]
+__all__ = ["ImplementationResult", "band_rad_s", "implement", "implementation_settings"]
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ def implementation_settings(problem, rate_hz=None, method=None, order=None, **kw
     return check_settings(s, fail)
 
 
-def _band(problem, s: ImplementationSettings) -> tuple[float, float]:
+def band_rad_s(problem, s: ImplementationSettings) -> tuple[float, float]:
     """Band of Oustaloup [rad/s]: the setting, or (f_min of the cost grid / 100, 0.4 × rate)."""
     if s.band_hz is not None:
         lo, hi = s.band_hz
@@ -130,7 +130,7 @@ def implement(problem, structure: str, params, *, rate_hz: float | None = None, 
         Control rate [Hz].
     method : str, optional
         ``auto`` or one of ``zoh``, ``tustin``, ``backward_euler``,
-        ``euler``, ``oustaloup``, ``grunwald``, ``cfe``.
+        ``euler``, ``oustaloup``, ``oustaloup_refined``, ``grunwald``, ``cfe``, ``cfe_al_alaoui``.
     order : int, optional
         Order of the method (Oustaloup N, GL memory taps L, CFE n).
     **settings
@@ -152,7 +152,7 @@ def implement(problem, structure: str, params, *, rate_hz: float | None = None, 
     params = {p: float(params[p]) for p in spec.param_names}
     if not spec.structure.has_time_domain_form:
         raise ValueError(f"structure: {structure!r} has no time-domain form (Z_c = m_F s^alpha + b_F + k_F/s)")
-    band = _band(problem, s)
+    band = band_rad_s(problem, s)
     if s.method == "auto":
         filt, v, within, tried = choose(problem, structure, params, s, band)
         tried = tuple((m, o, n, _f(t.delta_rho), _f(t.delta_cost), t.stable) for m, o, n, _, t in tried)

@@ -14,9 +14,9 @@ from .oustaloup import oustaloup_filter
 
 __all__ = ["FRACTIONAL_METHODS", "DEFAULT_ORDERS", "realise"]
 
-FRACTIONAL_METHODS = ("oustaloup", "oustaloup_refined", "grunwald", "cfe")
+FRACTIONAL_METHODS = ("oustaloup", "oustaloup_refined", "grunwald", "cfe", "cfe_al_alaoui")
 #: Order when none is given: Oustaloup N, GL memory L [taps], CFE n.
-DEFAULT_ORDERS = {"oustaloup": 4, "oustaloup_refined": 4, "grunwald": 1250, "cfe": 5}
+DEFAULT_ORDERS = {"oustaloup": 4, "oustaloup_refined": 4, "grunwald": 1250, "cfe": 5, "cfe_al_alaoui": 5}
 
 
 def realise(structure, params, method: str, sample_time: float, order: int | None = None,
@@ -31,7 +31,8 @@ def realise(structure, params, method: str, sample_time: float, order: int | Non
     method : str
         Integer order (α = 1): ``zoh``, ``tustin``, ``backward_euler``,
         ``euler``; any α: ``oustaloup``, ``grunwald`` (α = 1 with L = 1 is
-        backward Euler); 0 < α < 1: ``oustaloup_refined``, ``cfe``.
+        backward Euler); 0 < α < 1: ``oustaloup_refined``, ``cfe`` (Tustin),
+        ``cfe_al_alaoui``.
     sample_time : float
         T [s].
     order : int, optional
@@ -62,10 +63,10 @@ def realise(structure, params, method: str, sample_time: float, order: int | Non
     n = int(order if order is not None else DEFAULT_ORDERS[method])
     if method == "grunwald":
         return grunwald_filter(sample_time, alpha, m_F, b_F, n)
-    if method == "cfe":
+    if method in ("cfe", "cfe_al_alaoui"):
         if alpha == 1.0:
-            raise ValueError("method: 'cfe' is for fractional order (alpha = 1 is 'tustin' exactly)")
-        return cfe_filter(sample_time, alpha, m_F, b_F, n)
+            raise ValueError(f"method: {method!r} is for fractional order (alpha = 1 is a first-order filter exactly)")
+        return cfe_filter(sample_time, alpha, m_F, b_F, n, "tustin" if method == "cfe" else "al_alaoui")
     if band_rad_s is None:
         raise ValueError("band_hz: Oustaloup needs a band")
     if method == "oustaloup_refined" and not 0.0 < alpha < 1.0:

@@ -12,7 +12,7 @@ from typing import Any, Callable, Mapping
 __all__ = ["ImplementationSettings", "parse_implementation"]
 
 #: Methods the table (and the CLI) accept.
-METHODS = ("auto", "zoh", "tustin", "backward_euler", "euler", "oustaloup", "oustaloup_refined", "grunwald", "cfe")
+METHODS = ("auto", "zoh", "tustin", "backward_euler", "euler", "oustaloup", "oustaloup_refined", "grunwald", "cfe", "cfe_al_alaoui")
 
 
 @dataclass(frozen=True)
