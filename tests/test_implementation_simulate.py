@@ -1,6 +1,7 @@
 """The implemented controller in the virtual experiment (issue 17): simulate(..., implementation=...) and
 robust-phri simulate --implementation controller.json."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from robust_phri.applications.cli import main
 from robust_phri.applications.codegen import write_implementation
 from robust_phri.methods.implementation import implement
+from robust_phri.methods.problem import ProblemError
 from robust_phri.methods.problem.parse import load_problem
 from robust_phri.methods.simulation import corner_response, simulate
 from robust_phri.methods.simulation.discrete import discretise
@@ -55,8 +57,11 @@ def test_implementation_at_the_problems_rate_keeps_the_trial(problem):
     assert not res.diverged and res.implementation["rate_hz"] == 125.0 and res.implementation["hold"] == "in_plant"
     for k in ("F_int_ramp_mean", "F_h_ramp_mean", "E_int_total", "W_h"):
         assert res.metrics[k] == pytest.approx(ideal.metrics[k], rel=0.01), k
-    with pytest.raises(Exception, match="structure"):
-        simulate(problem, "foac-0.4", None, implementation=implement(problem, "ioac", IOAC, method="tustin"))
+    r = implement(problem, "ioac", IOAC, method="tustin")
+    with pytest.raises(ProblemError, match="structure 'foac-0.4' is not the implementation's"):
+        simulate(problem, "foac-0.4", None, implementation=r)
+    with pytest.raises(ProblemError, match="implementation: made for problem 'other'"):
+        simulate(problem, None, None, implementation=dataclasses.replace(r, problem_name="other"))
 
 
 def test_destabilising_implementation_unstable_and_trial_diverges(problem, tmp_path, capsys):

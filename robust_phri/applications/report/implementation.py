@@ -156,7 +156,7 @@ def draw_implementation(sweeps: pd.DataFrame):
     ax_r.minorticks_off()
     rows = (len(handles) + 1) // 2
     fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.06 * rows, 1, 1))
+    fig.tight_layout(rect=(0, 0.045 * rows, 1, 1))
     return fig
 
 

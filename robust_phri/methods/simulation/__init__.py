@@ -194,7 +194,7 @@ def simulate(problem: Problem, structure_id: str | None, params: Mapping[str, fl
     if settings is None:
         raise ProblemError(f"{problem.path or problem.name}: simulation: the problem has no [simulation] table")
     if implementation is not None:
-        structure_id, params = _implemented_design(implementation, structure_id, params)
+        structure_id, params = _implemented_design(problem, implementation, structure_id, params)
     spec = problem.structure(structure_id)
     theta = spec.theta(params)
     pdict = dict(zip(spec.param_names, theta.tolist()))
@@ -238,9 +238,12 @@ def simulate(problem: Problem, structure_id: str | None, params: Mapping[str, fl
     return SimulationResult(data, metrics, diverged, spec.id, pdict, settings, impl)
 
 
-def _implemented_design(implementation, structure_id, params) -> tuple[str, dict]:
-    """The implementation's (structure, params), checked against the ones given."""
+def _implemented_design(problem, implementation, structure_id, params) -> tuple[str, dict]:
+    """The implementation's (structure, params), checked against the ones given and the problem."""
     sid, p = implementation.structure, dict(implementation.params)
+    made_for = getattr(implementation, "problem_name", "")
+    if made_for and made_for != problem.name:
+        raise ProblemError(f"simulate: implementation: made for problem {made_for!r}, not {problem.name!r}")
     if structure_id is not None and structure_id != sid:
         raise ProblemError(f"simulate: structure {structure_id!r} is not the implementation's ({sid!r})")
     if params is not None and {k: float(v) for k, v in params.items()} != p:
