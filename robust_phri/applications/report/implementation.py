@@ -93,15 +93,16 @@ def implementation_table(comp, selections) -> pd.DataFrame:
             continue
         auto = implement(problem, sid, params, method="auto")
         ideal, shown = auto.verification.ideal, set()
+        word = ("auto" if auto.within else "auto (best, outside the tolerances)" if auto.verification.stable
+                else "auto (none stable)")
         for method, order in methods:
             filt = realise(st, params, method, s.sample_time, order, band)
             v = verify(problem, sid, params, filt, s.delay_samples, s.hold, ideal)
             is_auto = (filt.method, filt.order) == (auto.filter.method, auto.filter.order)
             shown.add((filt.method, filt.order))
-            rows.append(_row(label, sid, method, filt.order, filt, v, "auto" if is_auto else ""))
+            rows.append(_row(label, sid, method, filt.order, filt, v, word if is_auto else ""))
         if (auto.filter.method, auto.filter.order) not in shown:
-            rows.append(_row(label, sid, auto.filter.method, auto.filter.order, auto.filter, auto.verification,
-                             "auto" if auto.within else "auto (best, outside the tolerances)"))
+            rows.append(_row(label, sid, auto.filter.method, auto.filter.order, auto.filter, auto.verification, word))
     return pd.DataFrame(rows)
 
 
@@ -192,6 +193,11 @@ def render_implementation(ctx) -> None:
           "as the ideal design. `chosen`: what `--method auto` picks, the cheapest realisation that is stable with "
           f"|Δρ| ≤ {s.rho_tolerance:g} and |ΔC| ≤ {s.cost_tolerance:g}. `order`: Oustaloup N, CFE n, "
           "Grünwald–Letnikov memory taps; `states`: the filter's states (taps).")
+    f_top = max(ctx.problem.robustness.grid.f_max_hz, ctx.problem.transparency.f_max_hz)
+    if f_top > s.rate_hz / 2:
+        doc.p(f"The frequency grids reach {f_top:g} Hz, above the Nyquist frequency {s.rate_hz / 2:g} Hz: there the "
+              "sampled-data model keeps only the fundamental (aliases ignored), which holds where the loop (G, H) "
+              "rolls off below the Nyquist frequency.")
     table = implementation_table(ctx.comp, ctx.data.selections)
     if table.empty:
         doc.p("No selected design with a time-domain form (Z_c = m_F s^α + b_F + k_F/s): nothing to implement.")
