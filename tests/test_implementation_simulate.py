@@ -65,19 +65,22 @@ def test_implementation_at_the_problems_rate_keeps_the_trial(problem):
 
 
 def test_destabilising_implementation_unstable_and_trial_diverges(problem, tmp_path, capsys):
-    # IOAC 3.2/90 by Tustin at 12.5 Hz with the hold added: with 3 periods of computation delay implement
-    # reports the loop unstable (S1) and the trial diverges, in Python and through controller.json and the CLI;
-    # with none it is stable (S1) and the trial runs to the end
-    ok = implement(problem, "ioac", IOAC, method="tustin", rate_hz=12.5, hold="zoh")
-    bad = implement(problem, "ioac", IOAC, method="tustin", rate_hz=12.5, hold="zoh", delay_samples=3)
-    assert ok.verification.stable and not bad.verification.stable and not bad.within
-    assert not simulate(problem, None, None, implementation=ok).diverged
-    assert simulate(problem, None, None, implementation=bad).diverged
-    write_implementation(bad, tmp_path)
+    # IOAC 3.2/90 by its zero-order-hold equivalent with the hold added: at 10 Hz implement finds the loop stable
+    # (S1) and the trial runs to the end; at 6.25 Hz (T = 160 ms) implement reports it unstable and the trial
+    # diverges, in Python and through controller.json and the CLI (exit status 1); so does 12.5 Hz with
+    # 3 periods of computation delay
+    ok = implement(problem, "ioac", IOAC, method="zoh", rate_hz=10.0, hold="zoh")
+    slow = implement(problem, "ioac", IOAC, method="zoh", rate_hz=6.25, hold="zoh")
+    late = implement(problem, "ioac", IOAC, method="tustin", rate_hz=12.5, hold="zoh", delay_samples=3)
+    assert ok.verification.stable and not simulate(problem, None, None, implementation=ok).diverged
+    for bad in (slow, late):
+        assert not bad.verification.stable and not bad.within
+        assert simulate(problem, None, None, implementation=bad).diverged
+    write_implementation(slow, tmp_path)
     capsys.readouterr()
     assert main(["simulate", PAPER, "--implementation", str(tmp_path / "controller.json"), "--json"]) == 1
     out = capsys.readouterr()
-    assert "diverged" in out.err and json.loads(out.out)["implementation"]["delay_samples"] == 3
+    assert "diverged" in out.err and json.loads(out.out)["implementation"]["rate_hz"] == 6.25
 
 
 @pytest.fixture(scope="module")
@@ -122,3 +125,24 @@ def test_cli_simulate_implementation_matches_python(problem, tmp_path, capsys):
     assert "foac-0.4" in capsys.readouterr().err
     assert main(["simulate", PAPER]) == 2
     assert "--structure" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("structure,params,method", [
+    ("ioac", IOAC, "zoh"), ("ioac", IOAC, "euler"), ("msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0}, "zoh"),
+    ("foac-0.7", FOAC07, "oustaloup_refined"), ("foac-0.7", FOAC07, "cfe_al_alaoui"),
+    ("foac-0.7", FOAC07, "grunwald")])
+def test_controller_json_read_back_is_the_same_filter(problem, structure, params, method):
+    # through JSON text: the response (and the simulated v_ref) of the filter read back equals the original's,
+    # also where a section holds a pure delay (zero-order-hold equivalent: b0 = 0)
+    from robust_phri.applications.codegen import finite_json
+    from robust_phri.methods.implementation.stored import controller_from_dict
+
+    r = implement(problem, structure, params, method=method)
+    c = controller_from_dict(json.loads(json.dumps(finite_json(r.to_dict()))), problem)
+    assert (c.structure, c.params, c.hold, c.delay_samples) == (r.structure, r.params, r.hold, r.delay_samples)
+    w = 2 * np.pi * np.geomspace(0.01, 0.49 / r.filter.sample_time, 50)
+    np.testing.assert_allclose(c.filter.response(1j * w), r.filter.response(1j * w), rtol=1e-9)
+    dt = 0.0004
+    force = np.random.default_rng(3).normal(size=int(2.0 / dt))
+    np.testing.assert_allclose(corner_response(problem, c, force, dt).v_ref,
+                               corner_response(problem, r, force, dt).v_ref, rtol=1e-8, atol=1e-14)

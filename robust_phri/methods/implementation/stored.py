@@ -3,7 +3,8 @@
 The file is :meth:`~.implement.ImplementationResult.to_dict` as written by
 ``robust-phri implement --out``.  The filter is rebuilt from its
 second-order sections where the file has them (their zeros and poles: better
-conditioned than the polynomials of an Oustaloup filter), else from b/a.
+conditioned than the polynomials of an Oustaloup filter) unless a section
+holds a pure delay (b0 = 0, e.g. the zero-order-hold equivalent), else from b/a.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..problem import ProblemError
 from .controller import HOLDS
 from .filters import DiscreteFilter
 
@@ -69,9 +71,17 @@ def controller_from_dict(d: Any, problem) -> StoredController:
             _fail(key, "missing in controller.json", sorted(d)[:8])
     if d["problem"] != problem.name:
         _fail("problem", f"controller.json was made for another problem, not {problem.name!r}", d["problem"])
-    if not isinstance(d["structure"], str) or d["structure"] not in problem.structures:
-        _fail("structure", f"not a structure of problem {problem.name!r}", d["structure"])
-    names = problem.structure(d["structure"]).param_names
+    sid = d["structure"]
+    # a built-in structure by name is accepted as implement accepts it; never a module:Class (would import code)
+    spec = None
+    if isinstance(sid, str) and ":" not in sid:
+        try:
+            spec = problem.structure(sid)
+        except ProblemError:
+            pass
+    if spec is None:
+        _fail("structure", f"not a structure of problem {problem.name!r}", sid)
+    names = spec.param_names
     params = d["params"]
     if not isinstance(params, Mapping) or set(params) != set(names):
         _fail("params", f"structure {d['structure']!r} takes {', '.join(names)}", params)
@@ -108,8 +118,10 @@ def _filter(f: Any, rate_hz: Any) -> DiscreteFilter:
         sos = _numbers(f["sos"], "filter.sos", ndim=2)
         if sos.shape[1] != 6 or np.any(sos[:, 3] == 0):
             _fail("filter.sos", "must be rows (b0, b1, b2, 1, a1, a2)", f["sos"])
-        z, p, k = signal.sos2zpk(sos)
-        zpk = (tuple(z), tuple(p), float(k))
+        # a section with b0 = 0 holds a pure delay, which (zeros, poles, gain) in z cannot: b/a then
+        if np.all(sos[:, 0] != 0):
+            z, p, k = signal.sos2zpk(sos)
+            zpk = (tuple(z), tuple(p), float(k))
     order = f["order"]
     if isinstance(order, bool) or not isinstance(order, int) or order < 0:
         _fail("filter.order", "must be an integer >= 0", order)
