@@ -23,6 +23,7 @@ def main() -> None:
         rows = ([("euler", None), ("backward_euler", None), ("zoh", None), ("tustin", None), ("auto", None)]
                 if name == "ioac" else
                 [("oustaloup", 2), ("oustaloup", 4), ("cfe", 5), ("grunwald", 1250), ("oustaloup_refined", 4),
+                 ("cfe_al_alaoui", 5),
                  ("auto", None)])
         for rate in (125, 250, 500, 1000):
             for method, order in rows if rate == 125 else rows[1:2] + rows[3:4]:
