@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from robust_phri.methods.implementation import realise, verify
+from robust_phri.methods.implementation import implement, realise, verify
 from robust_phri.methods.implementation.cfe import cfe_filter
 from robust_phri.methods.implementation.controller import ImplementedController, hold_response
 from robust_phri.methods.implementation.filters import unstable_pole_count
@@ -101,6 +101,33 @@ def test_cfe_tends_to_tustin_power_law():
     exact = 1.0 / (5.8 * ((2 / T) * (1 - 1 / z) / (1 + 1 / z)) ** 0.7 + 71.0)
     errs = [np.max(np.abs(cfe_filter(T, 0.7, 5.8, 71.0, n).response(1j * w) / exact - 1)) for n in (2, 4, 6)]
     assert errs[2] < errs[1] < errs[0] and errs[2] < 5e-3
+
+
+@pytest.mark.parametrize("alpha,phase_deg", [(0.4, 4.5), (0.7, 8.0)])
+def test_cfe_al_alaoui_within_stated_error_of_power_law(alpha, phase_deg):
+    # order 7 at T = 8 ms over 1-10 Hz: |gain error| < 0.1 dB of (jw)^alpha, phase error < 4.5 deg (alpha 0.4),
+    # 8 deg (alpha 0.7); the phase error is the Al-Alaoui operator's own ((8/7T)(1 - x)/(1 + x/7))^alpha lag
+    # (the convergent is within 3 % of that operator, least close at 1 Hz: its error grows towards the branch
+    # point at 0 Hz), which grows towards Nyquist
+    from robust_phri.methods.implementation.cfe import cfe_coefficients
+
+    f = np.geomspace(1.0, 10.0, 200)
+    w = 2 * np.pi * f
+    x = np.exp(-1j * w * T)
+    p, q = cfe_coefficients(alpha, 7, "al_alaoui")
+    approx = (8 / (7 * T)) ** alpha * np.polyval(p[::-1], x) / np.polyval(q[::-1], x)
+    ratio = approx / (1j * w) ** alpha
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 0.1
+    assert np.max(np.abs(np.degrees(np.angle(ratio)))) < phase_deg
+    operator = ((8 / (7 * T)) * (1 - x) / (1 + x / 7)) ** alpha
+    assert np.max(np.abs(approx / operator - 1)) < 0.03
+    # the filter of the method: Y_d = 1/(m_F s_d^alpha + b_F) with s_d^alpha the convergent
+    filt = realise(FOAC(alpha), {"m_F": 5.8, "b_F": 71.0}, "cfe_al_alaoui", T, 7)
+    assert filt.method == "cfe_al_alaoui" and filt.n_states == 7
+    np.testing.assert_allclose(filt.response(1j * w), 1 / (5.8 * approx + 71.0), rtol=1e-9)
+    # Tustin's CFE (method cfe) is the same code with g = 2/T, r = 1
+    np.testing.assert_allclose(cfe_coefficients(alpha, 5, "tustin")[0],
+                               cfe_filter(T, alpha, 1.0, 0.0, 5).den, rtol=1e-12)  # den = g^alpha P, a[0] = 1
 
 
 def test_unstable_pole_count_long_filter_by_winding():
@@ -202,17 +229,20 @@ def _corner_stable(problem, filt, corner, hold="zoh"):
 
 
 def test_destabilising_rate_confirmed_in_time_domain(problem):
-    # IOAC 3.2/90 by Tustin at 15 Hz with the hold: unstable on the stiff contact (0, 0, 1210) though the
-    # ideal design is stable there, stable on (0, 0, 610); the time-domain loop agrees on both
-    from robust_phri.methods.implementation.timecheck import simulate_loop
+    # IOAC 3.2/90 by Tustin at 12.5 Hz with the hold: unstable on the stiff contact (0, 0, 1210) though the
+    # ideal design is stable there, stable on (0, 0, 1010); the simulation's time loop (a 10 N, 0.1 s pulse
+    # at that corner) agrees on both
+    from robust_phri.methods.simulation import corner_response
 
-    f = realise(problem.structure("ioac").structure, TABLE2[0][1], "tustin", 1 / 15)
+    r = implement(problem, "ioac", TABLE2[0][1], method="tustin", rate_hz=12.5, hold="zoh")
     ideal = problem.evaluator("ioac").stable_at(np.array([[3.2, 90.0]]), [[0.0, 0.0, 1210.0]])
     assert ideal[0]
-    assert not _corner_stable(problem, f, (0.0, 0.0, 1210.0))
-    assert simulate_loop(problem, f, (0.0, 0.0, 1210.0), duration_s=3.0).diverged
-    assert _corner_stable(problem, f, (0.0, 0.0, 610.0))
-    assert not simulate_loop(problem, f, (0.0, 0.0, 610.0), duration_s=3.0).diverged
+    dt = 0.0004
+    pulse = np.where(np.arange(int(3.0 / dt)) * dt < 0.1, 10.0, 0.0)
+    assert not _corner_stable(problem, r.filter, (0.0, 0.0, 1210.0))
+    assert corner_response(problem, r, pulse, dt, (0.0, 0.0, 1210.0)).diverged
+    assert _corner_stable(problem, r.filter, (0.0, 0.0, 1010.0))
+    assert not corner_response(problem, r, pulse, dt, (0.0, 0.0, 1010.0)).diverged
 
 
 def test_sine_through_filter_matches_its_response():
@@ -242,8 +272,6 @@ def test_euler_with_spring_is_the_robot_update():
 
 
 def test_msd_auto_skips_euler_outside_cost_tolerance(problem):
-    from robust_phri.methods.implementation import implement
-
     r = implement(problem, "msd", {"m_F": 3.2, "b_F": 90.0, "k_F": 50.0})
     assert [t[0] for t in r.tried] == ["euler", "tustin"] and r.filter.method == "tustin" and r.within
 
@@ -278,7 +306,5 @@ def test_refined_oustaloup_within_stated_error_up_to_band_edges():
 @pytest.mark.parametrize("name,params", TABLE2[1:])
 def test_refined_oustaloup_at_125_hz_on_table2(problem, name, params):
     # the problem's own rate and band (1e-4 to 50 Hz): order 4 keeps rho and C of the Table II design
-    from robust_phri.methods.implementation import implement
-
     r = implement(problem, name, params, method="oustaloup_refined", order=4)
     assert r.verification.stable and abs(r.verification.delta_rho) < 0.001 and abs(r.verification.delta_cost) < 0.005
