@@ -221,6 +221,13 @@ def cmd_evaluate(args) -> int:
             print(f"{k:<18} {v}")
     print(f"cutoff_hz          {_fmt(result.cutoff_hz)}   omega_c of T_disp at k_e = {problem.selection_stiffness:g} N/m [Hz]"
           + (f"  ({d['cutoff_note']})" if d.get("cutoff_note") else ""))
+    if result.models is not None:
+        print(f"worst_model        {result.worst_model}   (smallest rho; rho, stable and omega_c above are over "
+              f"all {len(result.models)} models)")
+        print(f"{'model':<18} {'stable':<7} {'vector_margin':>13} {'transparency_cost':>17} {'cutoff_hz':>9}")
+        for m, x in result.models.items():
+            print(f"{m:<18} {str(x[names.STABLE]):<7} {_fmt(x[names.VECTOR_MARGIN]):>13} "
+                  f"{_fmt(x[names.TRANSPARENCY_COST]):>17} {_fmt(x[names.CUTOFF_HZ]):>9}")
     return 0
 
 

@@ -19,7 +19,10 @@ off −1 on the samples), screened, and tracked at their local minima.  An
 anchor with less contact margin than that lowers only their requirement
 (:meth:`ConstraintGrid.fit_stability_rows`), never ε of the ρ rows.  A
 problem whose stability scenarios are the robustness scenario (the paper's:
-S1) has no such rows: its fronts are bitwise those without them.  Only the
+S1) has no such rows: its fronts are bitwise those without them.  A plant
+set (several plant models, ``Problem.plant_models``) repeats every row
+for each model: rows are (model, corner) pairs, g = P_m Z_eq, the ρ rows of
+all models first, then their stability rows; in box mode one row per model.  Only the
 constraint points with |1 + L| < ``screen`` · ε at the anchor enter a
 subproblem; the rest are checked at its solution
 (:meth:`~robust_phri.methods.epsilon.descent.DescentMixin._screened_step`).
@@ -81,10 +84,14 @@ class ConstraintGrid:
         stab = problem.stability_corners(others) if others and not self.box else np.empty((0, 3))
         stab = stab[np.any(stab != 0, axis=1)]
         self.stab_rows = stab[~(stab[:, None, :] == self.rob[None, :, :]).all(axis=2).any(axis=1)]
-        self.n_rob = self.rob.shape[0]
+        #: the plant models, nominal first: every row is repeated for each (one model: the rows as always)
+        self.plants = tuple(problem.plant_models.values())
+        self.n_models = len(self.plants)
+        #: ρ rows (model-major): one per model in box mode, else one per (model, robustness corner)
+        self.n_rob = self.n_models * (1 if self.box else self.rob.shape[0])
         self.stability_margin = float(stability_margin)
         #: per constraint row, the factor κ of the scaled ratio κ|1 + L| ≥ ε (1 on the ρ rows)
-        self.kappa = np.ones(self.n_rob + self.stab_rows.shape[0])
+        self.kappa = np.ones(self.n_rob + self.n_models * self.stab_rows.shape[0])
         self._stab_req = self.stability_margin  # |1 + L| required at those rows at the current level
         self.omega_dense = ev.omega
         self._log_omega_dense = np.log(ev.omega)
@@ -117,10 +124,19 @@ class ConstraintGrid:
         shape (1 + n_gen, n_s).
         """
         if self.box:
-            a0, a = box_terms(self.problem.plant(s), s, self.ev.robustness_box)
-            return np.vstack([a0[None, :], a])
-        c = np.vstack([self.rob, self.stab_rows]) if self.stab_rows.size else self.rob
-        return self.problem.plant(s)[None, :] * equivalent_impedance(s, c[:, 0], c[:, 1], c[:, 2])
+            # per model: the centre, then the generators (model-major blocks of 1 + n_gen rows)
+            blocks = []
+            for plant in self.plants:
+                a0, a = box_terms(plant(s), s, self.ev.robustness_box)
+                blocks += [a0[None, :], a]
+            return np.vstack(blocks)
+        z_rob = equivalent_impedance(s, self.rob[:, 0], self.rob[:, 1], self.rob[:, 2])
+        p = [plant(s)[None, :] for plant in self.plants]
+        rows = [pm * z_rob for pm in p]
+        if self.stab_rows.size:
+            z_stab = equivalent_impedance(s, self.stab_rows[:, 0], self.stab_rows[:, 1], self.stab_rows[:, 2])
+            rows += [pm * z_stab for pm in p]
+        return np.vstack(rows) if len(rows) > 1 else rows[0]
 
     def fit_stability_rows(self, r: np.ndarray, epsilon: float) -> np.ndarray:
         """Lower the stability rows' requirement to what the current iterate has, when it has less.
@@ -196,7 +212,7 @@ class ConstraintGrid:
         """
         z = self.z_con(theta)
         if self.box:
-            return self.box_ratio(z, self.g_con)[None, :]
+            return self.box_rows(z, self.g_con)
         r = np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
         if self.stab_rows.size:
             r[self.n_rob :] *= self.kappa[self.n_rob :, None]
@@ -211,14 +227,14 @@ class ConstraintGrid:
         else:
             z = self.structure.impedance(1j * self.omega_dense, theta)
         if self.box:
-            return self.box_ratio(z, self.g_dense)[None, :]
+            return self.box_rows(z, self.g_dense)
         return np.abs(1.0 + self.g_dense / z[None, :])
 
     def ratio_at(self, omega: np.ndarray, theta) -> np.ndarray:
         """|1 + L| (ρ corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
         z = self.structure.impedance(1j * omega, theta)
         if self.box:
-            return self.box_ratio(z, self.g(1j * omega))[None, :]
+            return self.box_rows(z, self.g(1j * omega))
         return np.abs(1.0 + self.g(1j * omega)[: self.n_rob] / z[None, :])
 
     # --------------------------------------------------------- box worst case
@@ -232,6 +248,11 @@ class ConstraintGrid:
         # compiled: the same bits as ``zonotope_distance``, without its temporaries (the
         # box front spent a fifth of its time there)
         return zonotope_distance_compiled(1.0 + g[0] / z, g[1:] / z[None])
+
+    def box_rows(self, z: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """:meth:`box_ratio` of every model's block of ``g``, shape (n_models, *z.shape)."""
+        k = g.shape[0] // self.n_models
+        return np.stack([self.box_ratio(z, g[m * k : (m + 1) * k]) for m in range(self.n_models)])
 
     def anchor_g(self, z0: np.ndarray) -> np.ndarray:
         """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0`` (constraint grid).
@@ -247,7 +268,9 @@ class ConstraintGrid:
         if not self.box:
             return self.g_con
         g = self.g_con
-        return (zonotope_nearest(z0 + g[0], g[1:]) - z0)[None, :]
+        k = g.shape[0] // self.n_models
+        return np.stack([zonotope_nearest(z0 + g[m * k], g[m * k + 1 : (m + 1) * k]) - z0
+                         for m in range(self.n_models)])
 
     def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
         """Dense-grid frequencies near each local minimum of |1 + L| below ``epsilon`` [rad/s].
@@ -346,6 +369,10 @@ class ConstraintGrid:
         else:
             z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
         if self.box:
-            return self.box_ratio(z, g[:, idx]) ** 2
+            r = self.box_rows(z, g[:, idx])
+            if self.n_models == 1:
+                return r[0] ** 2
+            return r[np.broadcast_to(corner, idx.shape), np.arange(idx.shape[0])[:, None],
+                     np.arange(idx.shape[1])[None, :]] ** 2
         f = 1.0 + g[corner, idx] / z
         return f.real**2 + f.imag**2

@@ -25,24 +25,24 @@ from typing import Any, Mapping, NoReturn
 
 import numpy as np
 
-from ...model.frd import read_frd_csv, read_regular_file
+from ...model.frd import read_regular_file
 from ...model.impedance import ImpedanceBounds
-from ...model.loop import PLANT_RESPONSE_LIMITS, DelayedTransferFunction, Plant
-from ...model.stability import contour_path
+from ...model.loop import Plant
 from ...model.structures import Parameter, Structure, StructureLoadError, get_structure_class
 from ..metrics import WORST_CASES, FrequencyGrid, TransparencySettings
 from .fields import SAFE_NAME, TRUSTED_HINT, join_path, short_repr, toml_error
-from .limits import (FREQ_LIMITS_HZ, MAX_COEFFICIENT, MAX_COST_POINTS, MAX_DELAY_S, MAX_FREQ_POINTS, MAX_GRID_POINTS,
+from .limits import (FREQ_LIMITS_HZ, MAX_COST_POINTS, MAX_FREQ_POINTS, MAX_GRID_POINTS,
                      MAX_MAGNITUDE, MAX_PROBLEM_BYTES, MAX_SIM_STEPS, MIN_MAGNITUDE, MIN_W_STEP, default_memory_gib,
                      memory_estimates, memory_message)
+from .plants import parse_plant_models
 from .published import read_published
 from .implementation import parse_implementation
 from .simulation import SimulationDesign, SimulationSettings
-from .value import Problem, ProblemError, RobustnessSettings, StructureSpec, structure_settings
+from .value import COST_OVER, Problem, ProblemError, RobustnessSettings, StructureSpec, structure_settings
 
 __all__ = ["load_problem", "parse_problem", "probe_points"]
 
-_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation", "limits", "implementation"}
+_TOP_KEYS = {"problem", "plant", "scenarios", "robustness", "stability", "transparency", "selection", "weighted_sum", "structures", "report", "simulation", "limits", "implementation", "plants", "plant_set"}
 
 
 class _Ctx:
@@ -236,12 +236,13 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
     required = {"problem", "plant", "scenarios", "robustness", "transparency", "structures"}
     data = cx.table(data, "", required, _TOP_KEYS - required)
     meta, name = _meta(cx, data["problem"])
-    plant = _plant(cx, data["plant"])
     scenarios, descriptions = _scenarios(cx, data["scenarios"])
     robustness = _robustness(cx, data["robustness"], scenarios)
     stab = _stability(cx, data, scenarios, robustness.scenario)
     transparency = _transparency(cx, data["transparency"])
-    _check_plant_response(cx, plant, robustness.grid, transparency)
+    models = parse_plant_models(cx, data, robustness.grid, transparency)
+    plant = models.models[models.nominal]
+    cost_over = _cost_over(cx, data["transparency"], len(models.models))
     stiffness, default_rules = _selection(cx, data.get("selection", {}), scenarios, robustness)
     ws_t = cx.table(data.get("weighted_sum", {}), "weighted_sum", set(), {"w_step"})
     w_step = cx.opt(ws_t, "w_step", 0.001, "weighted_sum.w_step",
@@ -268,6 +269,10 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
         title=str(meta.get("title", name)),
         source=str(meta.get("source", "")),
         plant=plant,
+        plant_variants={k: v for k, v in models.models.items() if k != models.nominal},
+        nominal_model=models.nominal,
+        model_descriptions=models.descriptions,
+        cost_over=cost_over,
         scenarios=scenarios,
         scenario_descriptions=descriptions,
         robustness=robustness,
@@ -295,14 +300,6 @@ def _meta(cx: _Ctx, t: Any) -> tuple[dict, str]:
         if k in meta:
             cx.text(meta[k], f"problem.{k}")
     return meta, name
-
-
-def _plant(cx: _Ctx, t: Any) -> Plant:
-    """[plant]: G and H as transfer functions, or a measured frequency response."""
-    if isinstance(t, Mapping) and "frd" in t:
-        return _measured_plant(cx, t, cx.source)
-    plant_t = cx.table(t, "plant", {"G", "H"})
-    return Plant(_transfer_function(cx, plant_t["G"], "plant.G"), _transfer_function(cx, plant_t["H"], "plant.H"))
 
 
 def _scenarios(cx: _Ctx, scen_t: Any) -> tuple[dict[str, ImpedanceBounds], dict[str, str]]:
@@ -357,7 +354,7 @@ def _stability(cx: _Ctx, data: Mapping, scenarios: Mapping[str, ImpedanceBounds]
 def _transparency(cx: _Ctx, t: Any) -> TransparencySettings:
     """[transparency]: the grid, weighting and reference of C."""
     tr_t = cx.table(t, "transparency", set(),
-                    {"f_min_hz", "f_max_hz", "n_points", "log_base", "z_ref", "weight_order", "weight_cutoff_hz"})
+                    {"f_min_hz", "f_max_hz", "n_points", "log_base", "z_ref", "weight_order", "weight_cutoff_hz", "over"})
     tf_lo = cx.opt(tr_t, "f_min_hz", 0.01, "transparency.f_min_hz", cx.frequency)
     tf_hi = cx.opt(tr_t, "f_max_hz", 30.0, "transparency.f_max_hz", cx.frequency)
     if tf_lo >= tf_hi:
@@ -388,6 +385,16 @@ def _transparency(cx: _Ctx, t: Any) -> TransparencySettings:
                             lambda v, p: cx.number(v, p, lo=1, hi=100, integer=True)),
         weight_cutoff_hz=cx.opt(tr_t, "weight_cutoff_hz", 5.0, "transparency.weight_cutoff_hz", cx.frequency),
     )
+
+
+def _cost_over(cx: _Ctx, t: Mapping, n_models: int) -> str:
+    """transparency.over: C on the nominal plant model, or the worst (largest) C over the models."""
+    over = cx.opt(t, "over", "nominal", "transparency.over", cx.string)
+    if over not in COST_OVER:
+        cx.fail("transparency.over", f"must be one of {', '.join(map(repr, COST_OVER))}", over)
+    if n_models == 1 and "over" not in t:
+        cx.settings.pop()  # one model: the setting changes no number, no settings row (the tables stay as they were)
+    return over
 
 
 def _selection(cx: _Ctx, t: Any, scenarios: Mapping[str, ImpedanceBounds],
@@ -463,78 +470,6 @@ def _grid(cx: _Ctx, t: dict, path: str, lo: float, hi: float, ppd: int) -> Frequ
                 f"the grid would have {total:.3g} points over {math.log10(f_hi / f_lo):.3g} decades "
                 f"(at most {MAX_FREQ_POINTS} allowed)", n)
     return FrequencyGrid(f_lo, f_hi, n)
-
-
-def _coefficients(cx: _Ctx, v: Any, path: str) -> tuple[float, ...]:
-    if not isinstance(v, list) or not v:
-        cx.fail(path, "must be a non-empty list of numbers", v)
-    out = tuple(cx.number(x, f"{path}[{i}]", max_abs=MAX_COEFFICIENT, min_abs=None) for i, x in enumerate(v))
-    if all(x == 0 for x in out):
-        cx.fail(path, "must not be all zero", v)
-    return out
-
-
-def _transfer_function(cx: _Ctx, t: Any, path: str) -> DelayedTransferFunction:
-    t = cx.table(t, path, {"num", "den"}, {"delay"})
-    num = _coefficients(cx, t["num"], f"{path}.num")
-    den = _coefficients(cx, t["den"], f"{path}.den")
-    if den[0] == 0:
-        cx.fail(f"{path}.den[0]", "leading coefficient must be nonzero (drop leading zeros)", t["den"])
-    delay = cx.opt(t, "delay", 0.0, f"{path}.delay", lambda v, p: cx.number(v, p, lo=0.0, hi=MAX_DELAY_S))
-    tf = DelayedTransferFunction(num, den, delay)
-    if tf.relative_degree < 0:
-        cx.fail(f"{path}.num", f"improper transfer function (numerator degree > denominator degree {len(den) - 1})", list(num))
-    poles = tf.poles()
-    if not np.all(np.isfinite(poles)):
-        cx.fail(f"{path}.den", "poles cannot be computed", list(den))
-    on_axis = np.abs(poles.real) <= 1e-9 * np.maximum(np.abs(poles), 1.0)
-    if np.any(on_axis):
-        p = complex(poles[on_axis][0])
-        cx.fail(f"{path}.den", f"has a pole on the imaginary axis at s = {p:.6g}; the stability test supports "
-                "none (the Nyquist contour is indented only at s = 0, for Z_eq and s^alpha)", list(den))
-    return tf
-
-
-def _measured_plant(cx: _Ctx, t: Mapping, source: str):
-    """[plant] frd = "file.csv", rhp_poles = n: a measured plant (robust_phri.model.frd), path relative to the problem file."""
-    t = cx.table(t, "plant", {"frd", "rhp_poles"})
-    name = cx.string(t["frd"], "plant.frd")
-    rhp = cx.record("plant.rhp_poles", cx.number(t["rhp_poles"], "plant.rhp_poles", lo=0, hi=1000, integer=True), False)
-    path = cx.data_file(name, "plant.frd")
-    try:
-        return read_frd_csv(path, rhp)
-    except ValueError as exc:
-        cx.fail("plant.frd", str(exc))
-
-
-def _check_plant_response(cx: _Ctx, plant: Plant, grid: FrequencyGrid, transparency: TransparencySettings) -> None:
-    """P finite and nonzero on the contour and on the cost grid; no RHP pole inside the indentation."""
-    eps = float(grid.omega()[0])
-    if not isinstance(plant, Plant):  # a measured plant: the data must cover every grid
-        for what, s in (("robustness grid", 1j * grid.omega()), ("transparency grid", 1j * transparency.omega())):
-            try:
-                plant(s)
-            except ValueError as exc:
-                cx.fail("plant.frd", f"does not cover the {what}: {exc}")
-        return
-    for name, tf in (("G", plant.G), ("H", plant.H)):
-        poles = tf.poles()
-        inside = (poles.real > 0) & (np.abs(poles) <= eps)
-        if np.any(inside):
-            cx.fail(f"plant.{name}.den", f"has a right-half-plane pole at s = {complex(poles[inside][0]):.6g} inside the "
-                    f"contour's indentation around s = 0 (radius {eps:.6g} rad/s = 2 pi robustness.f_min_hz), where "
-                    "the stability test cannot count it", list(tf.den))
-    checks = (("robustness grid", contour_path(grid.omega())), ("transparency grid", 1j * transparency.omega()))
-    for what, s in checks:
-        with np.errstate(all="ignore"):
-            p = plant(s)
-            mag = np.abs(p)
-        lo, hi = PLANT_RESPONSE_LIMITS
-        bad = ~np.isfinite(p) | ~(mag >= lo) | ~(mag <= hi)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            state = "not finite" if not np.isfinite(p[i]) else f"outside [{lo:g}, {hi:g}] in magnitude"
-            cx.fail("plant", f"P = G H is {state} at s = {complex(s[i]):.6g} rad/s on the {what}", complex(p[i]))
 
 
 def probe_points(grid: FrequencyGrid) -> np.ndarray:

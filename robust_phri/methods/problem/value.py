@@ -21,9 +21,12 @@ import numpy as np
 from ...model.impedance import ImpedanceBounds
 from ...model.loop import Plant
 from ...model.structures import Parameter, Structure, StructureLoadError, get_structure_class
-from ..metrics import WORST_CASES, DesignEvaluator, FrequencyGrid, TransparencySettings
+from ..metrics import WORST_CASES, DesignEvaluator, FrequencyGrid, PlantSetEvaluator, TransparencySettings
 
-__all__ = ["ProblemError", "StructureSpec", "RobustnessSettings", "Problem", "structure_settings"]
+__all__ = ["ProblemError", "StructureSpec", "RobustnessSettings", "Problem", "structure_settings", "COST_OVER"]
+
+#: ``transparency.over``: C on the nominal plant model, or the largest C over the models.
+COST_OVER = ("nominal", "worst")
 
 
 class ProblemError(ValueError):
@@ -134,6 +137,15 @@ class Problem:
     selection_stiffness: float
     w_step: float
     structures: Mapping[str, StructureSpec]
+    #: further plant models of a plant set (name -> Plant or MeasuredPlant), after the nominal ``plant``;
+    #: empty for one model (``plants.*`` of the problem file, families expanded)
+    plant_variants: Mapping[str, Any] = field(default_factory=dict)
+    #: name of the nominal model ``plant``
+    nominal_model: str = "nominal"
+    #: ``transparency.over``: C of the nominal model (``"nominal"``) or the worst over the models (``"worst"``)
+    cost_over: str = "nominal"
+    #: text of each model (its description, or a family member's values), by name
+    model_descriptions: Mapping[str, str] = field(default_factory=dict, repr=False, compare=False)
     path: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     #: [simulation] table (robust_phri.methods.problem.simulation.SimulationSettings), None when absent
@@ -148,6 +160,34 @@ class Problem:
     data_files: Mapping[str, Path] = field(default_factory=dict, repr=False, compare=False)
     #: how a derived default was obtained, by field path (e.g. "selection.stiffness")
     default_rules: Mapping[str, str] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def plant_models(self) -> dict[str, Any]:
+        """Every plant model by name, the nominal first (one entry for a single plant)."""
+        return {self.nominal_model: self.plant, **self.plant_variants}
+
+    @property
+    def is_plant_set(self) -> bool:
+        """More than one plant model."""
+        return bool(self.plant_variants)
+
+    def model_problem(self, name: str) -> "Problem":
+        """This problem with plant model ``name`` as its only plant (the single-model study of that model).
+
+        Raises
+        ------
+        ProblemError
+            ``name`` is not one of :attr:`plant_models`.
+        """
+        models = self.plant_models
+        if name not in models:
+            raise ProblemError(f"{self.path or self.name}: plant model {name!r} is not in the problem "
+                               f"(it has: {', '.join(models)})")
+        if not self.plant_variants:
+            return self
+        return dataclasses.replace(self, plant=models[name], plant_variants={}, nominal_model=name,
+                                   cost_over="nominal",
+                                   model_descriptions={name: self.model_descriptions.get(name, "")})
 
     @property
     def defaulted(self) -> frozenset:
@@ -193,9 +233,14 @@ class Problem:
         """A :class:`DesignEvaluator` of structure ``name`` with this problem's settings.
 
         One stability group per stability scenario, so that ``evaluate``
-        also returns ``stable_<scenario>`` for each.
+        also returns ``stable_<scenario>`` for each.  A plant set gives a
+        :class:`~robust_phri.methods.metrics.PlantSetEvaluator` over its models.
         """
         spec = self.structure(name)
+        if self.plant_variants:
+            # one evaluator per model, combined (ρ the minimum, stable on every model)
+            return PlantSetEvaluator({m: self.model_problem(m).evaluator(name, stability_scenarios)
+                                      for m in self.plant_models}, self.nominal_model, self.cost_over)
         names = tuple(dict.fromkeys(stability_scenarios or self.stability_scenarios))
         return DesignEvaluator(
             spec.structure,

@@ -51,6 +51,8 @@ def stability_boundary(
         One row per boundary sample: the parameters, ``omega`` [rad/s] of the
         imaginary-axis pole, ``m_eq``, ``b_eq`` of the corner that is marginal,
         and ``vector_margin``, the problem's conservative ρ at the stable side.
+        A plant set adds ``model`` (the plant model whose loop is marginal
+        there; ``vector_margin`` stays the set's ρ).
     """
     spec = problem.structure(structure)
     if len(spec.parameters) != 2 or not spec.structure.is_affine:
@@ -59,10 +61,28 @@ def stability_boundary(
     corners = bounds.corners_at_stiffness(k_eq)
     grid = problem.robustness.grid
     omega = FrequencyGrid(grid.f_min_hz, grid.f_max_hz, points_per_decade).omega()
-    s = 1j * omega
-    basis = spec.structure.affine_basis(s)
+    basis = spec.structure.affine_basis(1j * omega)
     lim = spec.bounds()
-    p = problem.plant(s)
+    ev = problem.evaluator(structure)
+    parts = []
+    for name, plant in problem.plant_models.items():  # a few models; each is vectorised over ω and corners
+        part = _model_boundary(problem, spec, plant, corners, omega, basis, lim, relative_step)
+        if problem.is_plant_set:
+            part.insert(3, "model", name)
+        parts.append(part)
+    out = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
+    side = out.pop("_stable_side")
+    if out.empty:
+        return out.assign(vector_margin=np.array([], dtype=float))
+    # ρ of the whole problem (every model) at the stable side of that model's boundary
+    out["vector_margin"] = ev.evaluate(np.vstack(side.tolist()))["min_return_difference"]
+    return out
+
+
+def _model_boundary(problem, spec, plant, corners, omega, basis, lim, relative_step) -> pd.DataFrame:
+    """Boundary samples of one plant model, with the stable side's design in column ``_stable_side``."""
+    s = 1j * omega
+    p = plant(s)
     blocks = []
     for m_eq, b_eq, k in corners:  # a few corners; each block is vectorised over ω
         theta = d_decomposition(omega, basis.phi, p * equivalent_impedance(s, m_eq, b_eq, k) + basis.phi0)
@@ -72,15 +92,14 @@ def stability_boundary(
     cols = ["omega", "m_eq", "b_eq", *spec.param_names]
     cand = pd.DataFrame(np.vstack(blocks), columns=cols)
     if cand.empty:
-        return cand.assign(vector_margin=np.array([], dtype=float))
+        return cand.assign(_stable_side=pd.Series([], dtype=object))
     th = cand[list(spec.param_names)].to_numpy()
     step = np.zeros_like(th)
     step[:, -1] = relative_step * np.maximum(np.abs(th[:, -1]), 1.0)
-    ev = problem.evaluator(structure)
-    ev_k = DesignEvaluator(spec.structure, problem.plant, problem.robustness_corners(), corners, grid, problem.transparency)
+    grid = problem.robustness.grid
+    ev_k = DesignEvaluator(spec.structure, plant, problem.robustness_corners(), corners, grid, problem.transparency)
     up, down = ev_k.evaluate(th + step)["stable"], ev_k.evaluate(th - step)["stable"]
     on = up != down
-    stable_side = np.where(up[:, None], th + step, th - step)[on]
     out = cand[on].reset_index(drop=True)
-    out["vector_margin"] = ev.evaluate(stable_side)["min_return_difference"]
+    out["_stable_side"] = list(np.where(up[:, None], th + step, th - step)[on])
     return out

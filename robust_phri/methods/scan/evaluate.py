@@ -38,6 +38,12 @@ class Evaluation:
     cutoff_hz : float
         ω_c of T_disp at the problem's selection stiffness [Hz].
     marginal : bool
+    models : dict, optional
+        A plant set's per-model breakdown: model name → dict with ``stable``,
+        ``vector_margin``, ``transparency_cost``, ``cutoff_hz``, ``marginal``
+        and ``stable_<scenario>`` of that model alone (None for one plant).
+    worst_model : str, optional
+        The model with the smallest ρ (an unstable one first; None for one plant).
     """
 
     structure: str
@@ -47,6 +53,8 @@ class Evaluation:
     transparency_cost: float
     cutoff_hz: float
     marginal: bool
+    models: dict | None = None
+    worst_model: str | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready dict (NaN → None)."""
@@ -61,11 +69,14 @@ class Evaluation:
             names.TRANSPARENCY_COST: clean(float(self.transparency_cost)),
             names.CUTOFF_HZ: clean(float(self.cutoff_hz)),
             names.MARGINAL: bool(self.marginal),
+            **({"worst_model": self.worst_model,
+                "models": {m: {k: clean(v) for k, v in d.items()} for m, d in self.models.items()}}
+               if self.models is not None else {}),
         }
 
 
 def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> Evaluation:
-    """Stability, ρ, C and ω_c of one design.
+    """Stability, ρ, C and ω_c of one design (for a plant set: over every model, with the per-model breakdown).
 
     Parameters
     ----------
@@ -86,6 +97,16 @@ def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> E
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # undefined metrics are NaN, not warnings
         r = ev.evaluate(theta[None, :])
         wc = ev.cutoff_hz(theta[None, :], problem.selection_stiffness)
+        models = worst = None
+        if problem.is_plant_set:
+            per = ev.evaluate_models(theta[None, :])
+            wc_m = ev.cutoff_by_model(theta[None, :], problem.selection_stiffness)
+            models = {m: {**{k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in x.items()
+                             if k in (names.STABLE, names.VECTOR_MARGIN, names.TRANSPARENCY_COST, names.MARGINAL)
+                             or k.startswith(names.STABLE_PREFIX)},
+                          names.CUTOFF_HZ: float(wc_m[m][0])}
+                      for m, x in per.items()}
+            worst = str(ev.worst_model(r)[0])
     return Evaluation(
         structure=spec.id,
         params=dict(zip(spec.param_names, theta.tolist())),
@@ -94,6 +115,8 @@ def evaluate(problem: Problem, structure: str, params: Mapping[str, float]) -> E
         transparency_cost=float(r[names.TRANSPARENCY_COST][0]),
         cutoff_hz=float(wc[0]),
         marginal=bool(r[names.MARGINAL][0]),
+        models=models,
+        worst_model=worst,
     )
 
 

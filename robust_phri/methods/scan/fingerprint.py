@@ -23,7 +23,8 @@ __all__ = ["fingerprint_parts", "problem_fingerprint", "digest_parts", "hexdiges
 #: (``data_files`` holds paths: the data themselves are digested where they are used, e.g. in the plant.)
 _NOT_IN_CHUNKS = frozenset({"name", "title", "source", "path", "raw", "scenario_descriptions", "simulation",
                             "structures", "selection_stiffness", "w_step", "settings", "defaulted", "trusted",
-                            "data_files", "default_rules", "implementation"})
+                            "data_files", "default_rules", "implementation",
+                            "model_descriptions"})
 
 #: Attributes of data-holding objects that only say where the data came from.
 _LABELS = frozenset({"source", "path"})
@@ -102,8 +103,16 @@ def fingerprint_parts(problem, structure: str, chunk_size: int, n_rows: int) -> 
     """
     parts = {}
     for f in dataclasses.fields(problem):
-        if f.name not in _NOT_IN_CHUNKS:
-            parts[f.name] = hexdigest(getattr(problem, f.name))
+        if f.name in _NOT_IN_CHUNKS:
+            continue
+        value = getattr(problem, f.name)
+        # a field at its default (one plant model, C on it) leaves the digest of the problems
+        # that had no such field: their chunks and stored results stay valid
+        if f.default is not dataclasses.MISSING and value == f.default:
+            continue
+        if f.default_factory is not dataclasses.MISSING and value == f.default_factory():
+            continue
+        parts[f.name] = hexdigest(value)
     parts["structure"] = hexdigest(problem.structure(structure))
     parts["chunking"] = hexdigest((int(chunk_size), int(n_rows)))
     return parts

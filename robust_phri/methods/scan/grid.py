@@ -49,8 +49,10 @@ SCAN_COLUMNS = (names.STABLE, names.VECTOR_MARGIN, names.TRANSPARENCY_COST, name
 
 def scan_columns(result: Mapping[str, np.ndarray]) -> list[str]:
     """Metric columns of a scan table from an evaluator's result: :data:`SCAN_COLUMNS`, then every
-    per-scenario ``stable_<scenario>`` verdict (after them, so the older columns keep their places)."""
-    return [*SCAN_COLUMNS, *(k for k in result if k.startswith(names.STABLE_PREFIX))]
+    per-scenario ``stable_<scenario>`` verdict (after them, so the older columns keep their places), and for a
+    plant set each model's ``vector_margin@<model>`` and ``stable@<model>``."""
+    return [*SCAN_COLUMNS, *(k for k in result if k.startswith(names.STABLE_PREFIX)),
+            *(k for k in result if "@" in k)]
 
 ProgressCallback = Callable[[int, int], None]
 
