@@ -20,6 +20,7 @@ from .fair_comparison import comparison_tables
 from .figure_data import FigureData, figure_data
 from .maps import boundary_summary
 from .order import OrderResult, optimal_order
+from .plant_set import PlantSetData, plant_set_data
 from .problem_tables import problem_tables, settings_table
 from .reproduction import reproduction_table
 from .selection import selection_table
@@ -56,6 +57,8 @@ class ReportData:
         Without ``[simulation]``: None.
     reproduction : DataFrame or None
         Without a published file: None.
+    plant_set : PlantSetData or None
+        One plant model: None.
     errors : dict part → exception
         The parts that failed.
     """
@@ -71,6 +74,7 @@ class ReportData:
     order: OrderResult | None = None
     experiment: Experiment | None = None
     reproduction: pd.DataFrame | None = None
+    plant_set: PlantSetData | None = None
     errors: dict = field(default_factory=dict)
 
     def get(self, part: str):
@@ -86,6 +90,8 @@ class ReportData:
             out["optimal_order"] = self.order.figure
         if self.experiment is not None:
             out.update(self.experiment.figures)
+        if self.plant_set is not None:
+            out.update(self.plant_set.figures)
         return out
 
     def grid_selections(self) -> dict[str, pd.DataFrame]:
@@ -148,6 +154,8 @@ def compute_report(comp: Comparison, progress_factory=None) -> ReportData:
     data.figures = figure_data(comp, data.selections)  # records its own failures, per figure
     part("comparison", _comparison, comp)
     part("boundary_summary", boundary_summary, comp)
+    if problem.is_plant_set:
+        part("plant_set", plant_set_data, comp, data.selections, pf("plant models"), timing="plant models")
     t0 = time.perf_counter()
     part("box", box_comparison, problem, {k: comp.fronts(k) for k in ("grid", "epsilon")}, pf("box vs corners"))
     if "box" in data.errors or not data.box.empty:  # timed only when shown

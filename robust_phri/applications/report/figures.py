@@ -176,7 +176,7 @@ def _panel_grid(n: int, width: float = 5.0, height: float = 4.0, max_cols: int =
 
 def _boundary_segments(b: pd.DataFrame, p0: str, p1: str):
     """(x, y) of each continuous piece of a boundary: per marginal corner, in ω order, broken at gaps in ω."""
-    keys = [k for k in ("m_eq", "b_eq") if k in b]
+    keys = [k for k in ("model", "m_eq", "b_eq") if k in b]  # (model: a plant set's boundaries, one per model)
     groups = b.groupby(keys) if keys else [((), b)]
     for _, g in groups:
         if "omega" in g:

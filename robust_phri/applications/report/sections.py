@@ -24,6 +24,7 @@ from .compute import FRONT_KINDS, ReportData
 from .document import Document
 from .figure_data import FigureData, cite
 from .experiment import virtual_experiment_verdicts
+from .plant_set import render_plant_set
 from .reproduction import RESULTS
 
 __all__ = ["Context", "Section", "SECTIONS", "render_sections"]
@@ -302,6 +303,7 @@ def render_reproduction(ctx: Context) -> None:
 #: The sections of the report, in order.  A section may write nothing (not asked for, or not applicable).
 SECTIONS: list[Section] = [
     Section("Problem", render_problem),
+    Section("Plant models", render_plant_set),
     Section("Fair comparison", render_comparison),
     Section("Transparency and robustness maps", render_maps),
     Section("Design selection", render_selection),
