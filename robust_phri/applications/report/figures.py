@@ -21,7 +21,7 @@ from ...methods.metrics.names import OK_STATUSES, STABLE, TRANSPARENCY_COST, VEC
 from .styles import EXTRA_COLORS, MARKERS, PALETTE, UNSTABLE_COLOR, Style
 
 __all__ = ["pareto_figure", "map_figure", "cutoff_figure", "bode_figure", "nyquist_figure", "order_figure",
-           "experiment_figure", "front_file_figure", "log_axis", "cutoff_column", "new_figure", "thin", "COLORS",
+           "experiment_figure", "front_file_figure", "nyquist_frame", "log_axis", "cutoff_column", "new_figure", "thin", "COLORS",
            "MAX_GRID_POINTS"]
 
 COLORS = list(PALETTE)
@@ -420,6 +420,18 @@ def bode_figure(curves: Sequence[tuple], f_hz: np.ndarray, band_hz: tuple[float,
     return fig
 
 
+def nyquist_frame(ax, title: str, fontsize: float = 9) -> None:
+    """The frame of a Nyquist panel: the −1 point, the window around it, equal axes, labels and grid."""
+    ax.plot([-1], [0], "k+", ms=10)
+    ax.set_xlim(-2.6, 1.0)
+    ax.set_ylim(-1.8, 1.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re L [-]")
+    ax.set_ylabel("Im L [-]")
+    ax.set_title(title, fontsize=fontsize)
+    ax.grid(True, alpha=0.3)
+
+
 def nyquist_figure(panels: Sequence[tuple[str, float, float, Sequence[tuple[float, float, np.ndarray]]]]) -> Figure:
     """Nyquist plots of L = P Z_eq / Z_c at the robustness corners, with the circle |1 + L| = ρ.
 
@@ -436,14 +448,7 @@ def nyquist_figure(panels: Sequence[tuple[str, float, float, Sequence[tuple[floa
             ax.plot(L.real, L.imag, color=_color(j), lw=1.2, label=f"m_eq={m:g} kg, b_eq={b:g} N s/m")
             ax.plot(L.real, -L.imag, color=_color(j), lw=0.6, ls=":")
         ax.plot(-1 + rho * np.cos(t), rho * np.sin(t), "k--", lw=1, label="|1 + L| = ρ (selected design's margin)")
-        ax.plot([-1], [0], "k+", ms=10)
-        ax.set_xlim(-2.6, 1.0)
-        ax.set_ylim(-1.8, 1.8)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re L [-]")
-        ax.set_ylabel("Im L [-]")
-        ax.set_title(f"{lab}\n(k_eq = {k_eq:g} N/m)", fontsize=9)
-        ax.grid(True, alpha=0.3)
+        nyquist_frame(ax, f"{lab}\n(k_eq = {k_eq:g} N/m)", 9)
         ax.annotate(f"ρ = {rho:.3f}", (-1, rho), xytext=(0, 3), textcoords="offset points", ha="center",
                     va="bottom", fontsize=8)
     # one legend for all panels (the corners are the same), below them: no curve is hidden

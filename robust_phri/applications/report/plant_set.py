@@ -19,7 +19,7 @@ from ...model.loop import Plant, equivalent_impedance
 from ...methods.epsilon import epsilon_front
 from ...methods.metrics.names import CUTOFF_HZ, STABLE, TRANSPARENCY_COST, VECTOR_MARGIN
 from .figure_data import FigureData
-from .figures import new_figure
+from .figures import new_figure, nyquist_frame
 from .results import Comparison
 from .selection import selected_designs
 from .styles import EXTRA_COLORS, PALETTE
@@ -164,14 +164,7 @@ def nyquist_models_figure(panels, colors: dict):
             ax.plot(L.real, -L.imag, color=colors.get(m, "0.5"), lw=0.5, ls=":")
         if np.isfinite(rho):
             ax.plot(-1 + rho * np.cos(t), rho * np.sin(t), "k--", lw=1, label="|1 + L| = ρ over all models")
-        ax.plot([-1], [0], "k+", ms=10)
-        ax.set_xlim(-2.6, 1.0)
-        ax.set_ylim(-1.8, 1.8)
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re L [-]")
-        ax.set_ylabel("Im L [-]")
-        ax.set_title(lab, fontsize=8)
-        ax.grid(True, alpha=0.3)
+        nyquist_frame(ax, lab, 8)
     for ax in axes[n:]:
         ax.set_visible(False)
     handles, labs = axes[0].get_legend_handles_labels()
