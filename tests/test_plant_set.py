@@ -235,6 +235,9 @@ def _frd_short(tmp_path):
     (lambda d, tmp: d.update(plants={"m": {"like": "nominal", "G": {"delay": [0.01, 0.02], "num": [[1.0, 2.0]]}}},
                              plant_set={"samples": 33}), "plants"),
     (lambda d, tmp: d["transparency"].update(over="mean"), "transparency.over"),
+    # a family whose members have different RHP pole counts: the stated count is wrong for some of them
+    (lambda d, tmp: d.update(plants={"m": {"like": "nominal", "rhp_poles": 0,
+                                           "G": {"den": [1.0, [-5.0, 40.0], 916.2729]}}}), "plants.m.rhp_poles"),
     (lambda d, tmp: d.update(plant_set={"samples": 1}), "plant_set.samples"),
     (lambda d, tmp: d.update(plants={"m": {"like": "nominal", "G": {"delay": [float("nan"), 0.02]}}}),
      "plants.m.G.delay[0]"),

@@ -166,7 +166,7 @@ def _tf_family(cx, path: str, name: str, t: Mapping, tf_tables: Mapping, samples
                 lst[i] = float(x)
                 tabs[k][c] = lst
         label = "; ".join(f"{fp.split('.', 2)[2]} = {x:.6g}" for (fp, _, _), x in zip(ranges, combo))
-        out.append((f"{name}_{j}", _tf_plant(cx, tabs, path, t), label))
+        out.append((f"{name}_{j}", _tf_plant(cx, tabs, path, t, f"family member {name}_{j}: {label}"), label))
     # one settings row per range, not one per member of the family
     del cx.settings[n_rows:]
     for fp, _, (lo, hi) in ranges:
@@ -185,14 +185,15 @@ def _range(cx, v: list, path: str, lo: float, hi: float) -> tuple[float, float]:
     return a, b
 
 
-def _tf_plant(cx, tables: Mapping, path: str, t: Mapping) -> Plant:
-    """The Plant of G/H tables; a stated ``rhp_poles`` must equal the count of the denominators."""
+def _tf_plant(cx, tables: Mapping, path: str, t: Mapping, member: str = "") -> Plant:
+    """The Plant of G/H tables; a stated ``rhp_poles`` must equal the count of the denominators (of every family member)."""
     plant = Plant(_transfer_function(cx, tables["G"], f"{path}.G"), _transfer_function(cx, tables["H"], f"{path}.H"))
     if "rhp_poles" in t:
         stated = cx.number(t["rhp_poles"], f"{path}.rhp_poles", lo=0, hi=1000, integer=True)
         if stated != plant.rhp_poles():
-            cx.fail(f"{path}.rhp_poles", f"states {stated} right-half-plane poles, but G H has "
-                    f"{plant.rhp_poles()} (counted from the denominators)", stated)
+            cx.fail(f"{path}.rhp_poles", f"states {stated} right-half-plane poles, but G H "
+                    + (f"of {member} " if member else "") + f"has {plant.rhp_poles()} (counted from the denominators)",
+                    stated)
     return plant
 
 
