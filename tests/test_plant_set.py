@@ -260,3 +260,14 @@ def test_cli_refuses_a_bad_plant_set_with_exit_2(tmp_path, capsys):
     rc = main(["evaluate", str(tmp_path / "p.toml"), "--structure", "ioac", "--param", "m_F=3", "--param", "b_F=90"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "plants.m.G.delay" in err and "lower > upper" in err
+
+
+def test_implementation_is_verified_on_every_model(example):
+    params = {"m_F": 3.2, "b_F": 90.0}
+    r = rp.implement(example, "ioac", params, rate_hz=1000.0, method="tustin", hold="in_plant")
+    e = rp.evaluate(example, "ioac", params)
+    v = r.verification
+    # the ideal side is the set's own evaluation (ρ the minimum over the models)
+    assert_allclose(v.ideal["vector_margin"], e.vector_margin, rtol=1e-12)
+    assert v.ideal["vector_margin"] < rp.evaluate(example.model_problem("reference"), "ioac", params).vector_margin
+    assert v.stable and abs(v.delta_rho) < 0.01

@@ -3,7 +3,8 @@
 Both evaluators are :class:`~robust_phri.methods.metrics.DesignEvaluator`
 with the problem's grids, corners and worst-case mode; the implemented one
 runs on :class:`~.controller.ImplementedController` (the sampled-data
-approximation stated there), for any plant (transfer function or FRD).
+approximation stated there), for any plant (transfer function or FRD) and
+for a plant set (every model, :class:`~robust_phri.methods.metrics.PlantSetEvaluator`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from ..metrics import names
 from ..metrics.evaluator import DesignEvaluator
+from ..metrics.plant_set import PlantSetEvaluator
 from .controller import ImplementedController
 from .filters import DiscreteFilter
 
@@ -66,14 +68,24 @@ def _num(x):
     return x if np.isfinite(x) else None
 
 
-def _evaluate(problem, structure, theta) -> dict:
-    scen = tuple(problem.scenarios)
-    ev = DesignEvaluator(
-        structure, problem.plant, problem.robustness_corners(), problem.stability_corners(scen),
+def _evaluator(problem, structure, plant, scen) -> DesignEvaluator:
+    return DesignEvaluator(
+        structure, plant, problem.robustness_corners(), problem.stability_corners(scen),
         problem.robustness.grid, problem.transparency, worst_case=problem.robustness.worst_case,
         robustness_box=problem.robustness_box(), stability_boxes=[problem.scenarios[s] for s in scen],
         stability_groups={s: problem.scenarios[s].corners() for s in scen},
     )
+
+
+def _evaluate(problem, structure, theta) -> dict:
+    scen = tuple(problem.scenarios)
+    models = problem.plant_models
+    if len(models) > 1:
+        # a plant set: ρ the minimum, stable on every model, C of the nominal (or worst) model
+        ev = PlantSetEvaluator({m: _evaluator(problem, structure, p, scen) for m, p in models.items()},
+                               problem.nominal_model, problem.cost_over)
+    else:
+        ev = _evaluator(problem, structure, problem.plant, scen)
     out = ev.evaluate(theta)
     res = {names.VECTOR_MARGIN: float(out["min_return_difference"][0]),
            names.TRANSPARENCY_COST: float(out[names.TRANSPARENCY_COST][0])}
