@@ -33,6 +33,8 @@ BUILTINS = {
     "foac": {"alpha": 0.7},
     "foac-free-alpha": {},
     "msd": {},
+    "msd-free-alpha": {},
+    "fmsd": {"alpha": 0.7},
 }
 
 
@@ -47,6 +49,10 @@ def _direct(name: str, settings: dict, s: np.ndarray, theta: np.ndarray) -> np.n
         return m * np.exp(theta[:, 2:3] * np.log(s)) + b
     if name == "msd":
         return m * s + b + theta[:, 2:3] / s
+    if name == "msd-free-alpha":
+        return m * np.exp(theta[:, 3:4] * np.log(s)) + b + theta[:, 2:3] / s
+    if name == "fmsd":
+        return m * np.exp(settings["alpha"] * np.log(s)) + b + theta[:, 2:3] / s
     raise AssertionError(name)
 
 
@@ -119,6 +125,8 @@ CAPABILITIES = {
     "foac": {"is_affine", "has_impedance_terms", "has_time_domain_form"},
     "foac-free-alpha": {"has_impedance_terms", "has_time_domain_form", "has_affine_sections"},
     "msd": {"is_affine", "has_impedance_terms", "has_impedance_zeros", "has_time_domain_form"},
+    "msd-free-alpha": {"has_impedance_terms", "has_time_domain_form", "has_affine_sections"},
+    "fmsd": {"is_affine", "has_impedance_terms", "has_time_domain_form"},
 }
 FLAGS = ("is_affine", "has_impedance_terms", "has_impedance_zeros", "has_time_domain_form", "has_affine_sections")
 
@@ -222,6 +230,7 @@ def paper_problem():
                 "ioac": {"type": "ioac"},
                 "msd": {"type": "msd"},
                 "ffa": {"type": "foac-free-alpha"},
+                "mfa": {"type": "msd-free-alpha"},
                 "foac-0.4": {"type": "foac", "alpha": 0.4},
             }
         ),
@@ -475,3 +484,41 @@ def test_msd_cutoff_with_a_spring_is_finite(paper_problem):
     ev = paper_problem.evaluator("msd")
     wc = ev.cutoff_hz(np.array([[3.2, 90.0, 300.0]]), paper_problem.selection_stiffness)
     assert np.isfinite(wc).all()
+
+
+def test_msd_free_alpha_evaluates_like_msd_and_foac_free_alpha(paper_problem):
+    """α = 1 is the msd, k_F = 0 the FOAC free α (through its affine sections, against those structures)."""
+    theta = np.array([[3.2, 90.0, 0.0], [1.0, 10.0, 50.0], [20.0, 300.0, 200.0], [0.2, 0.001, 0.0]])
+    a = paper_problem.evaluator("msd").evaluate(theta)
+    b = paper_problem.evaluator("mfa").evaluate(np.column_stack([theta, np.ones(4)]))
+    alpha = np.array([0.4, 0.7, 1.0, 0.2])
+    c = paper_problem.evaluator("ffa").evaluate(np.column_stack([theta[:, :2], alpha]))
+    d = paper_problem.evaluator("mfa").evaluate(np.column_stack([theta[:, :2], np.zeros(4), alpha]))
+    for key in ("stable", "vector_margin", "transparency_cost"):
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-9, equal_nan=True)
+        np.testing.assert_allclose(c[key], d[key], rtol=1e-9, equal_nan=True)
+
+
+def test_msd_free_alpha_sections_equal_its_numpy_path(paper_problem):
+    """The compiled per-α sections give the numpy path's metrics (random designs, shared and distinct α)."""
+    from robust_phri.methods.metrics import DesignEvaluator
+
+    spec = paper_problem.structure("mfa")
+    rng = np.random.default_rng(4)
+    th = np.column_stack([rng.uniform(0.2, 60, 24), rng.uniform(1.0, 400, 24), rng.uniform(0, 400, 24),
+                          np.repeat([0.3, 0.55, 0.8, 1.0], 6)])
+    fast = paper_problem.evaluator("mfa").evaluate(th)
+    slow = DesignEvaluator(spec.structure, paper_problem.plant, paper_problem.robustness_corners(),
+                           paper_problem.stability_corners(), paper_problem.robustness.grid,
+                           paper_problem.transparency, use_kernel=False).evaluate(th)
+    np.testing.assert_array_equal(fast["stable"], slow["stable"])
+    for key in ("vector_margin", "transparency_cost"):
+        np.testing.assert_allclose(fast[key], slow[key], rtol=1e-6, equal_nan=True)
+
+
+def test_msd_free_alpha_refuses_designs_outside_its_stability_test():
+    with pytest.raises(ValueError, match=r"msd-free-alpha.*alpha = 1\.5"):
+        make_structure("msd-free-alpha").impedance([1j], [1.0, 1.0, 1.0, 1.5])
+    with pytest.raises(ValueError, match=r"outside"):
+        make_structure("fmsd", alpha=1.5)
+

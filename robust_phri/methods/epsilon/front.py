@@ -293,8 +293,11 @@ class EpsilonFront:
         """(θ, ρ, coarse start grid or None) of the most robust design."""
         solver, sid = self.solver, self.structure_id
         if self.start is None:
+            # 15 per axis up to three parameters; beyond, as many points as 15³ (7⁴ for four):
+            # each zoom evaluates the whole grid, and 15⁴ designs took minutes
+            n = 15 if solver.n_p <= 3 else int(15 ** (3 / solver.n_p))
             with outer_thread_count():
-                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds)
+                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=n)
             if not np.isfinite(rho):
                 raise ValueError(f"structure {sid!r}: no stable design on the start grid")
             return theta, rho, coarse

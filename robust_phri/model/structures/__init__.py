@@ -17,6 +17,7 @@ from .foac import FOAC
 from .foac_free_alpha import FOACFreeAlpha
 from .ioac import IOAC
 from .msd import MassSpringDamper
+from .msd_free_alpha import FractionalMSD, MSDFreeAlpha
 
 __all__ = [
     "AffineBasis",
@@ -26,6 +27,8 @@ __all__ = [
     "FOAC",
     "FOACFreeAlpha",
     "MassSpringDamper",
+    "MSDFreeAlpha",
+    "FractionalMSD",
     "ENTRY_POINT_GROUP",
     "available_structures",
     "get_structure_class",
@@ -42,6 +45,8 @@ _BUILTIN: dict[str, type[Structure]] = {
     "foac": FOAC,
     "foac-free-alpha": FOACFreeAlpha,
     "msd": MassSpringDamper,
+    "msd-free-alpha": MSDFreeAlpha,
+    "fmsd": FractionalMSD,
 }
 
 
