@@ -416,7 +416,8 @@ def _run_locked(args, problem, settings, out: Path) -> int:
     messages = [f"structure {sid}: no stable design on the grid (empty front)" for sid in summary.empty]
     if not args.no_report:
         words = ["robust-phri", "run", str(args.problem)] + (["--out", str(args.out)] if args.out else []) + (
-            ["--worst-case", args.worst_case] if args.worst_case else []) + (["--trusted"] if args.trusted else [])
+            ["--worst-case", args.worst_case] if args.worst_case else []) + (
+            ["--n-levels", str(args.n_levels)] if args.n_levels else []) + (["--trusted"] if args.trusted else [])
         comp = build_report(problem, out, baselines=summary.done, scan_failures=summary.failures, n_levels=args.n_levels,
                             progress_factory=_progress(args), command=shlex.join(words), settings=settings,
                             baselines_on_disk=True)

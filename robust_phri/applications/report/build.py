@@ -21,6 +21,7 @@ from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
 from .stored import Stored, fingerprints, load_stored, write_fingerprints
+from .stored_parts import PartStore
 
 __all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
 
@@ -104,10 +105,15 @@ def build_report(
     t_start = time.perf_counter()
     out = Path(out_dir)
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
+    # computed here, or by the study runner into ``out``: its fingerprints are stored for a later ``reuse``
+    on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
     comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
-                       scan_failures, settings, reuse, baselines_on_disk)
+                       scan_failures, settings, reuse, on_disk)
     t_compute = sum(comp.timings.values())
-    data = compute_report(comp, progress_factory)
+    store = PartStore(out, reuse=reuse and comparison is None and baselines is None) if on_disk else None
+    data = compute_report(comp, progress_factory, store)
+    if store is not None and (comp.reused or store.reused):  # said only when something was reused
+        comp.reused += store.lines
     body = Document()
     render_sections(Context(data, body, draw_figures(data, out)), sections)
     tail = _tail(comp)
@@ -120,10 +126,11 @@ def build_report(
 
 
 def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_factory, write_baselines,
-                scan_failures, settings, reuse=False, baselines_on_disk=False) -> Comparison:
+                scan_failures, settings, reuse=False, on_disk=False) -> Comparison:
     """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends.
 
-    Computed ones store their fingerprints (``results.json``) once their files are written.
+    Computed ones (``on_disk``: their files are in ``out``) store their
+    fingerprints (``results.json``) once their files are written.
     """
     from ..study import run_study, write_baseline
 
@@ -132,7 +139,6 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
     settings = settings or validate_report_settings(problem)
     check_n_levels(problem, n_levels)  # before the scans below
     stored = Stored()
-    on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
     if comparison is None and baselines is None:
         prints = fingerprints(problem, settings, n_levels or settings.epsilon_levels)
         if reuse:
@@ -229,8 +235,8 @@ def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, to
     doc.p(f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
           f"scans, ε-fronts and boundaries; see Timings).")
     if comp.reused:
-        doc.p("Results already in the output folder (reused where their problem fingerprint in `results.json` "
-              "matches; `compare --recompute` computes everything again):")
+        doc.p("Results already in the output folder (reused where their problem fingerprint in `results.json`, "
+              "or in `studies/<study>.json`, matches; `compare --recompute` computes everything again):")
         doc.items(comp.reused)
     if comp.empty:
         doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)

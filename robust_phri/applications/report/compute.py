@@ -19,10 +19,11 @@ from .experiment import Experiment, experiment
 from .fair_comparison import comparison_tables
 from .figure_data import FigureData, figure_data
 from .maps import boundary_summary
-from .order import OrderResult, optimal_order
+from .order import OrderResult, order_plan, order_result, order_study_of
 from .problem_tables import problem_tables, settings_table
 from .reproduction import reproduction_table
 from .selection import selection_table
+from .stored_parts import PartStore, box_fingerprint, order_fingerprint
 
 __all__ = ["ReportData", "compute_report", "FRONT_KINDS"]
 
@@ -109,25 +110,42 @@ def _comparison(comp: Comparison) -> dict:
             for kind in FRONT_KINDS}
 
 
-def _with_progress(fn, progress):
-    """``fn`` reporting 0/1 when it starts and 1/1 when it ends (a step without progress of its own)."""
-    def run(*args):
-        if progress is not None:
-            progress(0, 1)
-        out = fn(*args)
-        if progress is not None:
-            progress(1, 1)
-        return out
-    return run
+def _order(comp: Comparison, pf, store: PartStore | None) -> OrderResult:
+    """The optimal-order section's result: stored by an earlier report (same fingerprint), else computed (and stored)."""
+    plan = order_plan(comp)
+    key = order_fingerprint(comp.problem, comp.settings.optimal_order, plan) if store is not None else ""
+    study = store.load("optimal_order", key, "optimal order") if store is not None else None
+    if study is None:
+        study = order_study_of(comp, plan, pf("optimal order"))
+        if store is not None:
+            store.save("optimal_order", key, study)
+    return order_result(comp, plan, study)
 
 
-def compute_report(comp: Comparison, progress_factory=None) -> ReportData:
+def _box(comp: Comparison, pf, store: PartStore | None) -> pd.DataFrame:
+    """Corners vs box: stored by an earlier report (same fingerprint), else computed (and stored when shown)."""
+    fronts = {k: comp.fronts(k) for k in ("grid", "epsilon")}
+    problem = comp.problem
+    if store is None or problem.robustness.worst_case != "corners" or not problem.raw:  # nothing to store
+        return box_comparison(problem, fronts, pf("box vs corners"))
+    key = box_fingerprint(problem, fronts)
+    table = store.load("box_vs_corners", key, "box vs corners")
+    if table is None:
+        table = box_comparison(problem, fronts, pf("box vs corners"))
+        store.save("box_vs_corners", key, table)
+    return table
+
+
+def compute_report(comp: Comparison, progress_factory=None, store: PartStore | None = None) -> ReportData:
     """Compute every part of the report from ``comp``, in the order of the sections.
 
     The box comparison, the optimal order and the virtual experiment, when
     they apply, add their wall time to ``comp.timings``;
     ``progress_factory(label)`` (optional, → a ``progress(done, total)`` or
     None) shows the box comparison and the optimal order as they run.
+    ``store`` (optional, :class:`~.stored_parts.PartStore`): the box
+    comparison and the optimal order are loaded from it when stored with the
+    same fingerprint, else computed and saved into it.
     """
     pf = progress_factory or (lambda label: None)
     problem, settings = comp.problem, comp.settings
@@ -149,11 +167,11 @@ def compute_report(comp: Comparison, progress_factory=None) -> ReportData:
     part("comparison", _comparison, comp)
     part("boundary_summary", boundary_summary, comp)
     t0 = time.perf_counter()
-    part("box", box_comparison, problem, {k: comp.fronts(k) for k in ("grid", "epsilon")}, pf("box vs corners"))
+    part("box", _box, comp, pf, store)
     if "box" in data.errors or not data.box.empty:  # timed only when shown
         comp.timings["box vs corners"] = time.perf_counter() - t0
     if settings.optimal_order is not None:
-        part("order", _with_progress(optimal_order, pf("optimal order")), comp, timing="optimal order")
+        part("order", _order, comp, pf, store, timing="optimal order")
     if problem.simulation is not None:
         # designs of [simulation].designs, else the last rule's grid selection
         part("experiment", experiment, problem, grid_sel, timing="virtual experiment")

@@ -16,7 +16,7 @@ from .figure_data import FigureData
 if TYPE_CHECKING:
     from ...methods.studies.order import OrderStudy
 
-__all__ = ["OrderResult", "order_levels", "optimal_order"]
+__all__ = ["OrderResult", "OrderPlan", "order_levels", "order_plan", "order_study_of", "order_result", "optimal_order"]
 
 #: Largest (m_F, b_F) grid per α of the grid check: then it costs about as much as the α sweep.
 GRID_CAP = (80, 81)
@@ -70,18 +70,57 @@ def order_levels(comp: Comparison) -> np.ndarray:
     return np.round(np.linspace(lo, hi, o.n_levels + 2)[1:-1], 4)
 
 
-def optimal_order(comp: Comparison) -> OrderResult:
-    """α*(ρ) from the free-α ε-front, the α sweep and the grid check (:func:`robust_phri.methods.studies.order.order_study`)."""
-    from ...methods.studies.order import order_study
+@dataclass(frozen=True)
+class OrderPlan:
+    """What the optimal-order study of a report is run with (cheap to find; the study's fingerprint).
 
+    Attributes
+    ----------
+    levels : ndarray
+        ε levels [-] (:func:`order_levels`).
+    at : float
+        Level of the headline numbers [-].
+    n_m, n_b : int
+        (m_F, b_F) grid of the grid check: :data:`GRID_CAP`, never finer than the base's own grid.
+    """
+
+    levels: np.ndarray
+    at: float
+    n_m: int
+    n_b: int
+
+
+def order_plan(comp: Comparison) -> OrderPlan:
+    """The :class:`OrderPlan` of ``comp``'s ``[report.optimal_order]`` (``ValueError`` as :func:`order_levels`)."""
     problem, o = comp.problem, comp.settings.optimal_order
     levels = order_levels(comp)
     at = o.at if o.at is not None else float(levels[len(levels) // 2])
-    # never finer than the problem's own grid of the base structure
     n_m, n_b = (min(cap, ax.size) for cap, ax in zip(GRID_CAP, problem.structures[o.base].grid_axes()))
-    st = order_study(problem, o.base, np.asarray(o.alphas), levels, np.asarray(o.grid_alphas), n_m=n_m, n_b=n_b, at=at,
-                     compared_alphas=o.compared_alphas)
+    return OrderPlan(levels, float(at), int(n_m), int(n_b))
+
+
+def order_study_of(comp: Comparison, plan: OrderPlan, progress=None) -> "OrderStudy":
+    """The study (:func:`robust_phri.methods.studies.order.order_study`) of ``plan``: the slow part.
+
+    ``progress(done, total)``, optional, as it runs.
+    """
+    from ...methods.studies.order import order_study
+
+    o = comp.settings.optimal_order
+    return order_study(comp.problem, o.base, np.asarray(o.alphas), plan.levels, np.asarray(o.grid_alphas),
+                       n_m=plan.n_m, n_b=plan.n_b, at=plan.at, compared_alphas=o.compared_alphas, progress=progress)
+
+
+def order_result(comp: Comparison, plan: OrderPlan, st: "OrderStudy") -> OrderResult:
+    """What the section shows of the study ``st`` (computed, or stored by an earlier report)."""
     ref = st.summary["reference_alpha"]
     cap = (f"Left: C against ρ for fixed α, the α-sweep envelope, the free-α ε-front and the grid envelope. "
            f"Middle: optimal order α*(ρ) by the three methods. Right: gain in C of the free-α optimum over α = {ref:g}.")
-    return OrderResult(o, levels, at, st, FigureData(cap, F.order_figure, (st.fronts, st.free, ref, comp.alpha_styles())))
+    return OrderResult(comp.settings.optimal_order, plan.levels, plan.at, st,
+                       FigureData(cap, F.order_figure, (st.fronts, st.free, ref, comp.alpha_styles())))
+
+
+def optimal_order(comp: Comparison, progress=None) -> OrderResult:
+    """α*(ρ) from the free-α ε-front, the α sweep and the grid check (:func:`robust_phri.methods.studies.order.order_study`)."""
+    plan = order_plan(comp)
+    return order_result(comp, plan, order_study_of(comp, plan, progress))

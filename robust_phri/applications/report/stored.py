@@ -26,7 +26,7 @@ from ..checkpoint import source_digest
 from ..files import write_text
 from ..study import output_path
 
-__all__ = ["STORE_NAME", "Stored", "fingerprints", "load_stored", "write_fingerprints", "computing_code_digest"]
+__all__ = ["STORE_NAME", "Stored", "fingerprints", "scan_fingerprint", "load_stored", "write_fingerprints", "computing_code_digest"]
 
 #: The fingerprint file, in the output folder.
 STORE_NAME = "results.json"
@@ -42,12 +42,17 @@ def computing_code_digest() -> str:
     return source_digest(("model", "methods"))
 
 
+def scan_fingerprint(problem: Problem, sid: str, code: str) -> str:
+    """Digest of the scan of structure ``sid`` computed by the code of digest ``code`` (:func:`computing_code_digest`)."""
+    return digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
+
+
 def fingerprints(problem: Problem, settings: ReportSettings, n_levels: int) -> dict[str, dict[str, str]]:
     """structure → {"scan": digest, "epsilon": digest} of the results the report computes."""
     code = computing_code_digest()
     out = {}
     for sid in problem.structures:
-        scan = digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
+        scan = scan_fingerprint(problem, sid, code)
         eps = hexdigest((scan, int(n_levels), [(r.name, r.rho_min, r.rho_min_from, r.cost_max, r.cutoff_min_hz,
                                                  r.stiffness, r.objective) for r in settings.rules]))
         out[sid] = {"scan": scan, "epsilon": eps}

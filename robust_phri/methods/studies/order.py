@@ -85,6 +85,11 @@ def _free_problem(problem: Problem, base: str, alpha_range: tuple[float, float])
     return _problem_with(problem, {FREE_ID: free})
 
 
+def _swept(alphas: Sequence[float], reference_alpha: float) -> np.ndarray:
+    """The orders :func:`optimal_order` sweeps: ``alphas`` and the reference, sorted, without repeats [-]."""
+    return np.unique(np.round(np.concatenate([np.asarray(alphas, dtype=float), [reference_alpha]]), 10))
+
+
 @dataclass
 class OrderSweep:
     """α*(ε) on an α sweep (:func:`optimal_order`).
@@ -174,7 +179,7 @@ def optimal_order(
 
     spec = _foac_spec(problem, base, "optimal_order")
     ref = float(spec.structure.settings["alpha"]) if reference_alpha is None else float(reference_alpha)
-    alphas = np.unique(np.round(np.concatenate([np.asarray(alphas, dtype=float), [ref]]), 10))
+    alphas = _swept(alphas, ref)
     levels = np.sort(np.asarray(levels, dtype=float))
     swept = _problem_with(problem, {f"_alpha_{a:g}": _foac_at(spec, a, f"_alpha_{a:g}") for a in alphas})
     cost = np.full((alphas.size, levels.size), np.nan)
@@ -224,6 +229,7 @@ def free_alpha_front(
     sweep: OrderSweep,
     *,
     alpha_range: tuple[float, float] | None = None,
+    progress: Callable[[int, int], None] | None = None,
     **options,
 ) -> pd.DataFrame:
     """α*(ε) from the ε-front of FOAC with α a design variable (``foac-free-alpha``, SCP).
@@ -243,6 +249,8 @@ def free_alpha_front(
         :func:`optimal_order` of the same problem and base.
     alpha_range : (float, float), optional
         Bounds of α [-]; default the sweep's lowest and highest α.
+    progress : callable, optional
+        ``progress(done, total)`` as the levels are solved.
     **options
         Passed to :class:`~robust_phri.methods.epsilon.EpsilonSolver` (``tol``,
         ``trust_radius``, ...).
@@ -277,7 +285,9 @@ def free_alpha_front(
         solver = EpsilonSolver(free, FREE_ID, method="scp", **options)
         bounds = solver.bounds
         previous = None
-        for _, lvl in table.iterrows():
+        for i, (_, lvl) in enumerate(table.iterrows()):
+            if progress:  # before the level: a level can end in ``continue``
+                progress(i, len(table))
             eps = float(lvl["epsilon"])
             anchors = []
             if np.isfinite(lvl["cost_opt"]):
@@ -304,6 +314,8 @@ def free_alpha_front(
                          "transparency_cost": best.transparency_cost, "vector_margin": best.vector_margin,
                          "stable": best.stable, "status": best.label, "iterations": iters, "solve_time_s": t,
                          "start": start, "on_bound": ", ".join(on)})
+    if progress:
+        progress(len(table), len(table))
     out = pd.DataFrame(rows).reindex(columns=FREE_ALPHA_COLUMNS)
     out["alpha_sweep"] = table["alpha_opt"].to_numpy()
     out["cost_sweep"] = table["cost_opt"].to_numpy()
@@ -439,6 +451,7 @@ def order_study(
     n_m: int = 100,
     n_b: int = 101,
     compared_alphas: Sequence[float] = COMPARED_ALPHAS,
+    progress: Callable[[int, int], None] | None = None,
 ) -> OrderStudy:
     """Which FOAC order is optimal, by three methods, and how much it gains over the base's α.
 
@@ -459,14 +472,28 @@ def order_study(
         Grid points of m_F and b_F of the grid check.
     compared_alphas : sequence of float
         Orders listed as ``cost_alpha_<α>`` columns of ``fronts`` (those swept).
+    progress : callable, optional
+        ``progress(done, total)`` over the three parts: one step per swept α,
+        one per free-α level, one for the grid check.
 
     Returns
     -------
     OrderStudy
     """
-    sweep = optimal_order(problem, base, alphas, levels)
-    free = free_alpha_front(problem, base, sweep)
+    # one total for the three parts, each reporting inside its own share of it
+    n_sweep = _swept(alphas, float(_foac_spec(problem, base, "order_study").structure.settings["alpha"])).size
+    total = n_sweep + len(levels) + 1
+
+    def share(offset: int):
+        return None if progress is None else (lambda done, _total: progress(offset + done, total))
+
+    if progress:
+        progress(0, total)
+    sweep = optimal_order(problem, base, alphas, levels, progress=share(0))
+    free = free_alpha_front(problem, base, sweep, progress=share(n_sweep))
     grid = grid_order(problem, base, grid_alphas, levels, n_m=n_m, n_b=n_b)
+    if progress:
+        progress(total, total)
     sa, ga = sweep.alphas, grid.alphas
     fronts = pd.DataFrame({"epsilon": sweep.table["epsilon"]})
     for a in compared_alphas:
