@@ -402,9 +402,11 @@ def _run_locked(args, problem, settings, out: Path) -> int:
     import shlex
 
     from .report import build_report, outcome_messages
+    from .report.stored import scan_recorder
     from .study import run_study
 
-    summary = run_study(problem, out, _progress(args))  # scans written to disk before any report work
+    # scans written to disk (and their fingerprints to results.json) before any report work
+    summary = run_study(problem, out, _progress(args), on_scan=scan_recorder(out, problem))
     _check_interrupted()  # a Ctrl-C that a structure's failure handler recorded ends the run here
     if summary.done:  # a result: shown with --quiet too (it hides only the progress)
         print(summary.table().to_string(index=False), file=sys.stderr)

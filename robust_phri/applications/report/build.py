@@ -20,7 +20,7 @@ from .compute import ReportData, compute_report
 from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
-from .stored import Stored, fingerprints, load_stored, write_fingerprints
+from .stored import Stored, fingerprints, load_stored, scan_recorder, write_fingerprints
 from .stored_parts import PartStore
 
 __all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
@@ -144,10 +144,10 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
         if reuse:
             stored = load_stored(out, prints)
         if stored.baselines:
-            baselines, scan_failures = _scan_missing(problem, out, stored, progress_factory, scan_failures)
+            baselines, scan_failures = _scan_missing(problem, out, stored, prints, progress_factory, scan_failures)
         else:
-            # scans first, each written as soon as it ends (run_study), so no report work can lose one
-            study = run_study(problem, out, progress_factory)
+            # scans first, each written (and recorded) as soon as it ends (run_study), so no report work can lose one
+            study = run_study(problem, out, progress_factory, on_scan=scan_recorder(out, problem, prints))
             baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
     elif write_baselines:
         for b in (comparison.baselines if comparison is not None else baselines).values():
@@ -171,22 +171,33 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
     return comp
 
 
-def _scan_missing(problem, out: Path, stored: Stored, progress_factory, scan_failures):
-    """Baselines: the stored ones, and those not stored computed (each written as soon as it ends)."""
-    from ...methods.studies.baseline import baseline
-    from ..study import write_baseline
+def _scan_missing(problem, out: Path, stored: Stored, prints, progress_factory, scan_failures):
+    """Baselines: the stored ones, and those not stored computed (each written and recorded as soon as it ends).
 
-    done, failures = dict(stored.baselines), dict(scan_failures or {})
-    for sid in problem.structures:
-        if sid in done or sid in failures:
-            continue
-        try:
-            progress = progress_factory(f"scan {sid}") if progress_factory else None
-            done[sid] = baseline(problem, sid, progress)
-            write_baseline(done[sid], output_path(out, sid))
-        except Exception as exc:  # one broken structure must not lose the others
-            failures[sid] = one_line(exc)
-    return done, failures
+    ``summary.csv`` is written of all of them, also when interrupted (the
+    structures not reached are "missing").
+    """
+    from ...methods.studies.baseline import StudySummary, baseline
+    from ..study import write_baseline, write_summary
+
+    summary = StudySummary(out, dict(stored.baselines), dict(scan_failures or {}))
+    record = scan_recorder(out, problem, prints, stored.epsilon)
+    try:
+        for sid in problem.structures:
+            if sid in summary.done or sid in summary.failures:
+                continue
+            try:
+                progress = progress_factory(f"scan {sid}") if progress_factory else None
+                result = baseline(problem, sid, progress)
+                write_baseline(result, output_path(out, sid))
+                summary.done[sid] = result
+            except Exception as exc:  # one broken structure must not lose the others
+                summary.failures[sid] = one_line(exc)
+                continue
+            record(summary)
+    finally:
+        write_summary(problem, summary)
+    return summary.done, summary.failures
 
 
 def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:

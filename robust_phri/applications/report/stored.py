@@ -26,7 +26,7 @@ from ..checkpoint import source_digest
 from ..files import write_text
 from ..study import output_path
 
-__all__ = ["STORE_NAME", "Stored", "fingerprints", "scan_fingerprint", "load_stored", "write_fingerprints", "computing_code_digest"]
+__all__ = ["STORE_NAME", "Stored", "fingerprints", "scan_fingerprint", "load_stored", "write_fingerprints", "scan_recorder", "computing_code_digest"]
 
 #: The fingerprint file, in the output folder.
 STORE_NAME = "results.json"
@@ -47,12 +47,15 @@ def scan_fingerprint(problem: Problem, sid: str, code: str) -> str:
     return digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
 
 
-def fingerprints(problem: Problem, settings: ReportSettings, n_levels: int) -> dict[str, dict[str, str]]:
-    """structure → {"scan": digest, "epsilon": digest} of the results the report computes."""
+def fingerprints(problem: Problem, settings: ReportSettings | None, n_levels: int) -> dict[str, dict[str, str]]:
+    """structure → {"scan": digest, "epsilon": digest} of the results the report computes (no settings: scans only)."""
     code = computing_code_digest()
     out = {}
     for sid in problem.structures:
         scan = scan_fingerprint(problem, sid, code)
+        if settings is None:
+            out[sid] = {"scan": scan}
+            continue
         eps = hexdigest((scan, int(n_levels), [(r.name, r.rho_min, r.rho_min_from, r.cost_max, r.cutoff_min_hz,
                                                  r.stiffness, r.objective) for r in settings.rules]))
         out[sid] = {"scan": scan, "epsilon": eps}
@@ -67,6 +70,17 @@ def write_fingerprints(out: Path, prints: dict[str, dict[str, str]], baselines, 
             entries[sid] = {"scan": fp["scan"], **({"epsilon": fp["epsilon"]} if sid in epsilon else {})}
     text = json.dumps({"format": _FORMAT, "structures": entries}, indent=1, sort_keys=True) + "\n"
     return write_text(text, output_path(out, STORE_NAME))
+
+
+def scan_recorder(out: Path, problem: Problem, prints: dict | None = None, epsilon: dict | None = None):
+    """An ``on_scan(summary)`` for :func:`~robust_phri.applications.study.run_study`: ``results.json`` of the scans done so far.
+
+    So the scans of a run interrupted later are reused.  ``prints``: the
+    :func:`fingerprints` (default: of the scans only); ``epsilon``: ε-fronts
+    already on disk (and recorded in ``prints``) that stay recorded.
+    """
+    prints = prints if prints is not None else fingerprints(problem, None, 0)
+    return lambda summary: write_fingerprints(out, prints, summary.done, epsilon or {})
 
 
 @dataclass
@@ -121,7 +135,8 @@ def load_stored(out: Path, prints: dict[str, dict[str, str]]) -> Stored:
         if st.baselines[sid].empty_front:  # no stable design: no ε-front to load
             continue
         if e.get("epsilon") != fp["epsilon"]:
-            st.recompute[sid] = "ε-front computed (its levels or the selection rules changed)"
+            st.recompute[sid] = ("ε-front computed (none stored)" if "epsilon" not in e else
+                                 "ε-front computed (its levels or the selection rules changed)")
             continue
         try:
             st.epsilon[sid] = pd.read_csv(folder / "front_epsilon.csv")
