@@ -97,7 +97,17 @@ def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, 
         _, mismatch, errors = filecmp.cmpfiles(first / sub, out / sub, c.common_files, shallow=False)
         assert mismatch in ([], ["timings.csv"]) and not errors, (sub, mismatch)
     assert _body((out / "report.md").read_text()) == _body((first / "report.md").read_text())
-    assert "optimal order: reused from the output folder (same fingerprint)" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text()
+    assert "optimal order: reused from the output folder (same fingerprint)" in md
+
+    # the Markdown's table of contents: every level-2 and -3 heading, each link to its own anchor (as in the HTML)
+    toc = re.search(r"\*\*Contents\*\*\n\n((?:[ ]*- \[[^\n]*\n)+)", md).group(1)
+    links = re.findall(r"\]\(#([^)]+)\)", toc)
+    heads = re.findall(r'<a id="([^"]+)"></a>\n\n#{2,3} ', md)
+    assert links == heads and len(links) > 10 and "optimal-fractional-order" in links
+    html = (out / "report.html").read_text()
+    assert all(f"<h2 id='{a}'>" in html or f"<h3 id='{a}'>" in html for a in links)
+    assert md.index("**Contents**") < md.index("## Problem")
 
     # another headline level: only the optimal order is computed again, the box comparison still reused
     # (the figures are not drawn here: they were compared above, and drawing them is most of a report's time)

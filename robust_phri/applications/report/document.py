@@ -91,9 +91,21 @@ class Document:
         self.blocks.append(("fig", png, caption))
 
     def markdown(self) -> str:
+        """The Markdown text: a table of contents (as the HTML's) before the first level-2 heading, which,
+        as every heading below the title, has an explicit anchor (``<a id=...>``, the HTML's ids: the same
+        links in both)."""
         out = []
+        heads = iter(self.headings())
+        toc = [(lv, t, a) for lv, t, a in self.headings() if lv in (2, 3)]
         for b in self.blocks:
             if b[0] == "h":
+                lv, text, anchor = next(heads)
+                if lv > 1 and toc:
+                    out.append("**Contents**\n\n" + "\n".join(f"{'  ' * (lv3 - 2)}- [{_md_link_text(t)}](#{a})"
+                                                              for lv3, t, a in toc))
+                    toc = []
+                if lv > 1:  # the title stays the first line
+                    out.append(f"<a id=\"{anchor}\"></a>")
                 out.append("#" * b[1] + " " + b[2])
             elif b[0] == "p":
                 out.append(b[1])
@@ -155,6 +167,11 @@ class Document:
                            f"<figcaption>{e(b[2])}{vec}</figcaption></figure>")
         out.append("</body></html>")
         return "\n".join(out) + "\n"
+
+
+def _md_link_text(text: str) -> str:
+    """``text`` as the text of a Markdown link (its brackets escaped)."""
+    return re.sub(r"([\[\]\\])", r"\\\1", text)
 
 
 def _toc(toc: list[tuple[int, str, str]]) -> str:
