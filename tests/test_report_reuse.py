@@ -72,7 +72,14 @@ def _body(md: str) -> str:
 def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, counted, capsys):
     pb = tiny_problem(tmp_path)
     out = tmp_path / "rep"
-    assert main(["run", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["run", str(pb), "--out", str(out), "--n-levels", "3"]) == 0
+    err = capsys.readouterr().err
+    # progress of every step over a few seconds (here shorter: the problem is small)
+    for label in ("scan ioac", "epsilon ioac", "box vs corners", "optimal order", "figures"):
+        assert re.search(rf"^{label} \[#+\] 100% (\d+)/\1 ", err, re.M), label
+    # the order study's steps: 2 swept α, 2 free-α levels, the grid check
+    assert re.findall(r"^optimal order \[[# ]+\] +\d+% (\d)/5 ", err, re.M) == ["0", "1", "2", "3", "4", "5"]
     # the counters see the run's computations (so that zero below means something)
     assert counted["scan"] == 2 and counted["epsilon"] >= 2 and counted["order"] == 1 and counted["box"] == 1
     assert len(pd.read_csv(out / "data" / "box_vs_corners.csv")) > 0
@@ -85,6 +92,7 @@ def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, 
     assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
     assert dict(counted) == {}  # no scan, no ε-front, no optimal order, no box comparison
     err = capsys.readouterr().err
+    assert "%" not in err  # --quiet: no progress, the results still said
     for line in ("ioac: scan and ε-front reused", "foac-0.4: scan and ε-front reused",
                  "box vs corners: reused from the output folder", "optimal order: reused from the output folder"):
         assert f"robust-phri: compare: {line}" in err
@@ -119,7 +127,7 @@ def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, 
     counted.clear()
     capsys.readouterr()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(build, "draw_figures", lambda data, out: {})
+        mp.setattr(build, "draw_figures", lambda data, out, progress=None: {})
         assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
     assert dict(counted) == {"order": 1}
     err = capsys.readouterr().err
@@ -159,7 +167,7 @@ def test_an_interrupted_run_keeps_its_scans_and_summary_and_compare_computes_onl
 
     counted.clear()
     capsys.readouterr()
-    monkeypatch.setattr(build, "draw_figures", lambda data, out: {})  # the figures are not what is tested here
+    monkeypatch.setattr(build, "draw_figures", lambda data, out, progress=None: {})  # the figures are not what is tested here
     monkeypatch.setattr(O, "order_study", failing)
     assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 1
     assert counted["scan"] == 1  # foac-0.4 only

@@ -81,11 +81,14 @@ def run_study(
 
     A failure in one structure is recorded and the others still run; files
     already written are kept.  ``on_scan(summary)``, optional, is called
-    after each structure's files are written (e.g. to record their
-    fingerprints).  ``summary.csv`` is written at the end, and also when the
-    run is interrupted (the structures not reached are "missing").
+    before the first scan and after each structure's files are written
+    (e.g. to record what is on disk: at first nothing of this run).
+    ``summary.csv`` is written at the end, and also when the run is
+    interrupted (the structures not reached are "missing").
     """
     summary = StudySummary(Path(out_dir))
+    if on_scan is not None:
+        on_scan(summary)
     try:
         for sid in problem.structures:
             try:

@@ -115,7 +115,11 @@ def build_report(
     if store is not None and (comp.reused or store.reused):  # said only when something was reused
         comp.reused += store.lines
     body = Document()
-    render_sections(Context(data, body, draw_figures(data, out)), sections)
+    progress = progress_factory("figures") if progress_factory else None
+    t0 = time.perf_counter()
+    drawn = draw_figures(data, out, progress)
+    comp.timings["figures"] = time.perf_counter() - t0
+    render_sections(Context(data, body, drawn), sections)
     tail = _tail(comp)
     total = given_scan_s + (time.perf_counter() - t_start)  # scans done before this call (by the study runner) count too
     doc = _head(problem, comp, out, command, total, t_compute)
@@ -182,6 +186,7 @@ def _scan_missing(problem, out: Path, stored: Stored, prints, progress_factory, 
 
     summary = StudySummary(out, dict(stored.baselines), dict(scan_failures or {}))
     record = scan_recorder(out, problem, prints, stored.epsilon)
+    record(summary)  # the entries of the files rewritten below are gone before they are
     try:
         for sid in problem.structures:
             if sid in summary.done or sid in summary.failures:
@@ -200,14 +205,19 @@ def _scan_missing(problem, out: Path, stored: Stored, prints, progress_factory, 
     return summary.done, summary.failures
 
 
-def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
+def draw_figures(data: ReportData, out: Path, progress=None) -> dict[str, FigureData]:
     """Draw every figure of ``data`` as ``out/figures/<name>.png`` (and ``.pdf``) and write its data as ``out/data/<csv>.csv``.
 
     Returns the figures drawn; one that fails is recorded in
-    ``comp.failures`` (``figure <name>``) and left out.
+    ``comp.failures`` (``figure <name>``) and left out.  ``progress(done,
+    total)``, optional, as the figures are drawn (a report's figures take
+    as long as its ε-fronts).
     """
     drawn = {}
-    for name, fd in data.all_figures().items():
+    figures = data.all_figures()
+    for i, (name, fd) in enumerate(figures.items()):
+        if progress is not None:
+            progress(i, len(figures))
         try:
             fig = fd.draw(*fd.args)
         except Exception as exc:  # one broken figure must not lose the others
@@ -217,6 +227,8 @@ def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
         for dn, df in fd.data.items():
             write_csv(df, output_path(out, "data", f"{dn}.csv"))
         drawn[name] = fd
+    if progress is not None:
+        progress(len(figures), len(figures))
     return drawn
 
 
