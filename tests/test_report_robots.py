@@ -184,7 +184,7 @@ def test_failing_section_is_named_and_the_rest_written(tmp_path, ioac_problem, m
     out = tmp_path / "rep"
     comp = R.build_report(ioac_problem, out)
     text = (out / "report.md").read_text()
-    sec = text.split("## Fair comparison\n\n", 1)[1].split("\n## ", 1)[0]
+    sec = re.split(r'\n(?:<a id="[^"]+"></a>\n\n)?## ', text.split("## Fair comparison\n\n", 1)[1], maxsplit=1)[0]
     assert sec.strip() == "**This section failed**: RuntimeError: boom in the comparison tables"
     assert "- section Fair comparison: RuntimeError: boom in the comparison tables" in text
     assert "- figure maps: ValueError: maps broken" in text
