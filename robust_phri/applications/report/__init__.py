@@ -16,6 +16,9 @@ One concept per module, computation separate from rendering:
 :mod:`.compute`
     :func:`~.compute.compute_report`: all of the above into one
     :class:`~.compute.ReportData`.
+:mod:`.stored`, :mod:`.stored_parts`
+    What an earlier report left in the output folder, reused when its
+    fingerprint matches.
 :mod:`.sections`, :mod:`.document`, :mod:`.build`
     One ``render`` function per section, listed in
     :data:`~.sections.SECTIONS`; the Markdown/HTML writer; the driver
@@ -38,6 +41,14 @@ before any computation (see :mod:`robust_phri.methods.problem.report`).
 ``<structure>/``
     ``grid.parquet``, ``front_grid.csv``, ``front_weighted_sum.csv`` (the
     baseline, :mod:`robust_phri.methods.studies.baseline`) and ``front_epsilon.csv``.
+``summary.csv``
+    One row per structure (:mod:`robust_phri.applications.study`), also of
+    a partial store ("missing" rows).
+``results.json``, ``studies/*.json``
+    The fingerprints of the scans and ε-fronts (:mod:`.stored`), and the
+    optimal-order study and the box comparison with theirs
+    (:mod:`.stored_parts`): what a later ``compare`` of the same problem
+    reuses instead of computing.
 
 Robustness: a section (or figure) that fails is named in the report with its
 one-line reason and listed under "Failures"; the other sections and every

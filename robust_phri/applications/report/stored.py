@@ -7,7 +7,10 @@ and the code that computed it) and of its ε-front (the scan's, the number
 of levels and the selection rules, which add levels).  A later report of the
 same folder loads the scan files and ``front_epsilon.csv`` of each structure
 whose fingerprints match instead of computing them; whatever changed is
-computed again.
+computed again.  Each scan is recorded as soon as its files are written
+(:func:`scan_recorder`), so the scans of an interrupted run are reused; an
+ε-front only once every front is final (refined for the selection rules).
+The report's other slow parts are stored by :mod:`.stored_parts`.
 """
 
 from __future__ import annotations
