@@ -826,7 +826,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--recompute", action="store_true",
-                   help="compute every scan and epsilon-front again (default: reuse those in --out of the same problem)")
+                   help="compute every scan, epsilon-front and study again (default: reuse those in --out of the "
+                        "same problem)")
     s.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("plot", help="draw one or more front CSVs (rho against C) into a figure")
