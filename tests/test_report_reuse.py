@@ -1,8 +1,8 @@
 """Issue 19: `compare` after `run` computes nothing again and writes the same report.
 
 A reduced paper problem (two structures on a 10 x 50 grid, three ε levels, an optimal-order section of two
-orders and two levels, no virtual experiment): every scan, ε-front, optimal-order study and box comparison is
-counted while `run` and then `compare` write into the same folder.
+orders and two levels, no virtual experiment): every scan, ε-front, stability boundary, optimal-order study and
+box comparison is counted while `run` and then `compare` write into the same folder.
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ def tiny_problem(tmp_path: Path) -> Path:
     text = re.sub(r"\[structures\.\"foac-0\.(7|05)\"\]\n([^\n]+\n)*", "", text)
     text, n = re.subn(r"levels = \[0\.3[^\n]*\]", "levels = [0.5, 0.6]\nalphas = [0.4, 1.0]\ngrid_alphas = [0.4, 1.0]", text)
     assert n == 1
-    text = text.replace('boundary_scenarios = ["S2", "S3"]', "boundary_scenarios = []")
     text = text.split("\n[simulation]")[0]
     (tmp_path / "aydin2020_published.toml").write_bytes((ROOT / "problems" / "aydin2020_published.toml").read_bytes())
     pb = tmp_path / "tiny.toml"
@@ -39,10 +38,12 @@ def tiny_problem(tmp_path: Path) -> Path:
 
 @pytest.fixture
 def counted(monkeypatch):
-    """Counter of the computations a report can make: scans, ε-fronts, optimal-order studies, box comparisons."""
+    """Counter of the computations a report can make: scans, ε-fronts, stability boundaries, optimal-order studies,
+    box comparisons."""
     import robust_phri.applications.report.comparison as C
     import robust_phri.applications.report.compute as R
     import robust_phri.applications.study as S
+    import robust_phri.methods.scan as M
     import robust_phri.methods.studies.baseline as B
     import robust_phri.methods.studies.order as O
 
@@ -56,7 +57,8 @@ def counted(monkeypatch):
 
     # every module that holds a name of a computing function (imported at its top or at call time)
     for mod, name, what in ((S, "baseline", "scan"), (B, "baseline", "scan"), (C, "_epsilon", "epsilon"),
-                            (O, "order_study", "order"), (R, "box_comparison", "box")):
+                            (M, "stability_boundary", "boundary"), (O, "order_study", "order"),
+                            (R, "box_comparison", "box")):
         monkeypatch.setattr(mod, name, count(what, getattr(mod, name)))
     return calls
 
@@ -82,6 +84,7 @@ def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, 
     assert re.findall(r"^optimal order \[[# ]+\] +\d+% (\d)/5 ", err, re.M) == ["0", "1", "2", "3", "4", "5"]
     # the counters see the run's computations (so that zero below means something)
     assert counted["scan"] == 2 and counted["epsilon"] >= 2 and counted["order"] == 1 and counted["box"] == 1
+    assert counted["boundary"] == 4  # ioac and foac-0.4 at S2 and S3 (the reproduction's are these)
     assert len(pd.read_csv(out / "data" / "box_vs_corners.csv")) > 0
     assert (out / "studies" / "optimal_order.json").is_file() and (out / "studies" / "box_vs_corners.json").is_file()
     first = tmp_path / "first"
@@ -90,10 +93,11 @@ def test_compare_after_run_computes_nothing_and_gives_the_same_report(tmp_path, 
     counted.clear()
     capsys.readouterr()
     assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
-    assert dict(counted) == {}  # no scan, no ε-front, no optimal order, no box comparison
+    assert dict(counted) == {}  # no scan, ε-front, stability boundary, optimal order or box comparison
     err = capsys.readouterr().err
     assert "%" not in err  # --quiet: no progress, the results still said
     for line in ("ioac: scan and ε-front reused", "foac-0.4: scan and ε-front reused",
+                 "stability boundaries: reused from the output folder",
                  "box vs corners: reused from the output folder", "optimal order: reused from the output folder"):
         assert f"robust-phri: compare: {line}" in err
 
@@ -173,7 +177,8 @@ def test_an_interrupted_run_keeps_its_scans_and_summary_and_compare_computes_onl
     assert counted["scan"] == 1  # foac-0.4 only
     err = capsys.readouterr().err
     for line in ("ioac: scan reused from the output folder (same problem fingerprint); ε-front computed (none stored)",
-                 "foac-0.4: scan and ε-front computed (none stored)", "box vs corners: computed (none stored)",
+                 "foac-0.4: scan and ε-front computed (none stored)", "stability boundaries: computed (none stored)",
+                 "box vs corners: computed (none stored)",
                  "optimal order: computed (none stored)",
                  "section Optimal fractional order failed: RuntimeError: order study broke"):
         assert f"robust-phri: compare: {line}\n" in err, line
@@ -181,3 +186,4 @@ def test_an_interrupted_run_keeps_its_scans_and_summary_and_compare_computes_onl
     assert summary[["structure", "status"]].values.tolist() == [["ioac", "ok"], ["foac-0.4", "ok"]]
     assert not (out / "studies" / "optimal_order.json").exists() and (out / "studies" / "box_vs_corners.json").exists()
     assert "## Optimal fractional order" in (out / "report.md").read_text()  # named as failed, the rest written
+

@@ -21,7 +21,7 @@ from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
 from .stored import Stored, fingerprints, load_stored, scan_recorder, write_fingerprints
-from .stored_parts import PartStore
+from .stored_parts import PartStore, boundaries_fingerprint
 
 __all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
 
@@ -107,10 +107,10 @@ def build_report(
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
     # computed here, or by the study runner into ``out``: its fingerprints are stored for a later ``reuse``
     on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
-    comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
-                       scan_failures, settings, reuse, on_disk)
-    t_compute = sum(comp.timings.values())
     store = PartStore(out, reuse=reuse and comparison is None and baselines is None) if on_disk else None
+    comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
+                       scan_failures, settings, reuse, on_disk, store)
+    t_compute = sum(comp.timings.values())
     data = compute_report(comp, progress_factory, store)
     if store is not None and (comp.reused or store.reused):  # said only when something was reused
         comp.reused += store.lines
@@ -130,11 +130,13 @@ def build_report(
 
 
 def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_factory, write_baselines,
-                scan_failures, settings, reuse=False, on_disk=False) -> Comparison:
+                scan_failures, settings, reuse=False, on_disk=False, store: PartStore | None = None) -> Comparison:
     """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends.
 
     Computed ones (``on_disk``: their files are in ``out``) store their
-    fingerprints (``results.json``) once their files are written.
+    fingerprints (``results.json``) once their files are written, and the
+    stability boundaries go to ``store`` (loaded from it when stored with
+    the same fingerprint).
     """
     from ..study import run_study, write_baseline
 
@@ -164,8 +166,13 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
         for sid, e in comparison.epsilon.items():
             save_epsilon(sid, e)
         return comparison
+    key = boundaries_fingerprint(problem, settings) if store is not None and settings.boundary_scenarios else None
+    given = store.load("boundaries", key, "stability boundaries") if key is not None else None
     comp = compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
-                   on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon)
+                   on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon, boundaries=given)
+    # stored only complete: a structure without its boundaries (its scan failed) would never get them
+    if key is not None and given is None and not any(k.startswith(("scan ", "boundary ")) for k in comp.failures):
+        store.save("boundaries", key, comp.boundaries)
     comp.reused = stored.lines() if stored.baselines else []  # said only when something was reused
     for sid in stored.baselines:
         comp.timings[f"scan {sid}"] = 0.0

@@ -42,6 +42,7 @@ def compare(
     on_epsilon: Callable[[str, pd.DataFrame], None] | None = None,
     settings: ReportSettings | None = None,
     epsilon: Mapping[str, pd.DataFrame] | None = None,
+    boundaries: Mapping[tuple[str, str], pd.DataFrame] | None = None,
 ) -> Comparison:
     """Compute the grid baselines (unless given), ε-fronts and stability boundaries.
 
@@ -64,9 +65,12 @@ def compare(
     epsilon : mapping structure → ε-front table, optional
         Finished ε-fronts (refined for the rules, e.g. stored by an earlier
         report): neither computed nor refined again, nor passed to ``on_epsilon``.
+    boundaries : mapping (structure, scenario) → stability boundary, optional
+        All the stability boundaries of the problem (stored by an earlier
+        report): none is computed.
     """
     settings = settings or validate_report_settings(problem)
-    comp = Comparison(problem, settings, dict(baselines or {}), dict(epsilon or {}))
+    comp = Comparison(problem, settings, dict(baselines or {}), dict(epsilon or {}), dict(boundaries or {}))
     given = set(comp.epsilon)
     check_n_levels(problem, n_levels)
     n_levels = n_levels or settings.epsilon_levels
@@ -84,7 +88,10 @@ def compare(
             comp.timings[f"epsilon {sid}"] = 0.0
         else:
             _epsilon_front(comp, sid, n_levels, pf, on_epsilon)
-        _boundaries(comp, sid)
+        if boundaries is None:
+            _boundaries(comp, sid)
+        elif any(s == sid for s, _ in boundaries):
+            comp.timings[f"boundaries {sid}"] = 0.0
     try:
         _refine_epsilon_for_rules(comp, n_extra=8, skip=given)
     except Exception as exc:  # the fronts computed so far are kept

@@ -1,7 +1,7 @@
-"""The report's own studies kept in the output folder: the optimal order and the box comparison.
+"""The report's own studies kept in the output folder: stability boundaries, optimal order, box comparison.
 
 They are the slow parts of a report after the scans and ε-fronts (the
-optimal order about a minute on the paper's problem).  Each is written, once
+optimal order half a minute on the paper's problem).  Each is written, once
 computed, as ``studies/<name>.json``: its fingerprint (every input that
 changes its numbers, and the code that computed them) and its result, with
 full-precision floats, so that a reused result gives the same report.  A
@@ -18,6 +18,9 @@ The fingerprints:
 ``box_vs_corners``
     The scan fingerprint of every structure and the parameters of every
     front design it re-evaluates.
+``boundaries``
+    The scan fingerprint of every structure and the boundary scenarios with
+    their upper k_eq; stored only when every structure has its boundaries.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from ..study import output_path
 from . import box
 from .stored import computing_code_digest, scan_fingerprint
 
-__all__ = ["PartStore", "order_fingerprint", "box_fingerprint", "PARTS_FOLDER"]
+__all__ = ["PartStore", "order_fingerprint", "box_fingerprint", "boundaries_fingerprint", "PARTS_FOLDER"]
 
 #: Folder of the stored studies, in the output folder.
 PARTS_FOLDER = "studies"
@@ -61,6 +64,14 @@ def box_fingerprint(problem: Problem, fronts_by_kind) -> str:
     # the comparison's own code is in this floor, outside the computing code's digest
     own = hashlib.sha256(Path(box.__file__).read_bytes()).hexdigest()
     return hexdigest(("box_vs_corners", scans, designs, own))
+
+
+def boundaries_fingerprint(problem: Problem, settings) -> str:
+    """Fingerprint of the stability boundaries of every structure at ``settings.boundary_scenarios`` (ReportSettings)."""
+    code = computing_code_digest()
+    scans = {sid: scan_fingerprint(problem, sid, code) for sid in problem.structures}
+    at = [(sc, float(problem.scenarios[sc].k_eq[1])) for sc in settings.boundary_scenarios]
+    return hexdigest(("boundaries", scans, at))
 
 
 def _number(x):
@@ -131,8 +142,17 @@ def _order_from_json(d: dict) -> OrderStudy:
     return OrderStudy(sweep, _frame_from_json(d["free"]), grid, _frame_from_json(d["fronts"]), summary)
 
 
+def _boundaries_to_json(boundaries: dict) -> dict:
+    return {"keys": [list(k) for k in boundaries], "frames": [_frame_to_json(f) for f in boundaries.values()]}
+
+
+def _boundaries_from_json(d: dict) -> dict:
+    return {(k[0], k[1]): _frame_from_json(f) for k, f in zip(d["keys"], d["frames"], strict=True)}
+
+
 #: name → (encode, decode) of each stored study.
 _CODECS = {
+    "boundaries": (_boundaries_to_json, _boundaries_from_json),
     "optimal_order": (_order_to_json, _order_from_json),
     "box_vs_corners": (_frame_to_json, _frame_from_json),
 }
