@@ -46,9 +46,9 @@ before any computation (see :mod:`robust_phri.methods.problem.report`).
     a partial store ("missing" rows).
 ``results.json``, ``studies/*.json``
     The fingerprints of the scans and ε-fronts (:mod:`.stored`), and the
-    optimal-order study and the box comparison with theirs
-    (:mod:`.stored_parts`): what a later ``compare`` of the same problem
-    reuses instead of computing.
+    stability boundaries, the optimal-order study and the box comparison
+    with theirs (:mod:`.stored_parts`): what a later ``compare`` of the same
+    problem reuses instead of computing.
 
 Robustness: a section (or figure) that fails is named in the report with its
 one-line reason and listed under "Failures"; the other sections and every

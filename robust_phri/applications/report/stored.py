@@ -10,7 +10,8 @@ whose fingerprints match instead of computing them; whatever changed is
 computed again.  Each scan is recorded as soon as its files are written
 (:func:`scan_recorder`), so the scans of an interrupted run are reused; an
 ε-front only once every front is final (refined for the selection rules).
-The report's other slow parts are stored by :mod:`.stored_parts`.
+The report's other slow parts (boundaries, optimal order, box comparison)
+are stored by :mod:`.stored_parts`.
 """
 
 from __future__ import annotations
