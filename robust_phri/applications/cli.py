@@ -409,9 +409,11 @@ def _run_locked(args, problem, settings, out: Path) -> int:
     import shlex
 
     from .report import build_report, outcome_messages
+    from .report.stored import scan_recorder
     from .study import run_study
 
-    summary = run_study(problem, out, _progress(args))  # scans written to disk before any report work
+    # scans written to disk (and their fingerprints to results.json) before any report work
+    summary = run_study(problem, out, _progress(args), on_scan=scan_recorder(out, problem))
     _check_interrupted()  # a Ctrl-C that a structure's failure handler recorded ends the run here
     if summary.done:  # a result: shown with --quiet too (it hides only the progress)
         print(summary.table().to_string(index=False), file=sys.stderr)
@@ -423,7 +425,8 @@ def _run_locked(args, problem, settings, out: Path) -> int:
     messages = [f"structure {sid}: no stable design on the grid (empty front)" for sid in summary.empty]
     if not args.no_report:
         words = ["robust-phri", "run", str(args.problem)] + (["--out", str(args.out)] if args.out else []) + (
-            ["--worst-case", args.worst_case] if args.worst_case else []) + (["--trusted"] if args.trusted else [])
+            ["--worst-case", args.worst_case] if args.worst_case else []) + (
+            ["--n-levels", str(args.n_levels)] if args.n_levels else []) + (["--trusted"] if args.trusted else [])
         comp = build_report(problem, out, baselines=summary.done, scan_failures=summary.failures, n_levels=args.n_levels,
                             progress_factory=_progress(args), command=shlex.join(words), settings=settings,
                             baselines_on_disk=True)
@@ -851,7 +854,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--n-levels", type=int, default=None, help="epsilon levels per structure (default: problem's [report])")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--recompute", action="store_true",
-                   help="compute every scan and epsilon-front again (default: reuse those in --out of the same problem)")
+                   help="compute every scan, epsilon-front and study again (default: reuse those in --out of the "
+                        "same problem)")
     s.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("plot", help="draw one or more front CSVs (rho against C) into a figure")

@@ -20,7 +20,8 @@ from .compute import ReportData, compute_report
 from .document import Document, write_document
 from .figure_data import FigureData
 from .sections import Context, Section, render_sections
-from .stored import Stored, fingerprints, load_stored, write_fingerprints
+from .stored import Stored, fingerprints, load_stored, scan_recorder, write_fingerprints
+from .stored_parts import PartStore, boundaries_fingerprint
 
 __all__ = ["build_report", "write_report", "outcome_messages", "draw_figures", "save_figure", "FIGURE_DPI"]
 
@@ -104,12 +105,21 @@ def build_report(
     t_start = time.perf_counter()
     out = Path(out_dir)
     given_scan_s = sum(b.scan_time_s for b in (baselines or {}).values()) if comparison is None else 0.0
+    # computed here, or by the study runner into ``out``: its fingerprints are stored for a later ``reuse``
+    on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
+    store = PartStore(out, reuse=reuse and comparison is None and baselines is None) if on_disk else None
     comp = _comparison(problem, out, comparison, baselines, n_levels, progress_factory, write_baselines,
-                       scan_failures, settings, reuse, baselines_on_disk)
+                       scan_failures, settings, reuse, on_disk, store)
     t_compute = sum(comp.timings.values())
-    data = compute_report(comp, progress_factory)
+    data = compute_report(comp, progress_factory, store)
+    if store is not None and (comp.reused or store.reused):  # said only when something was reused
+        comp.reused += store.lines
     body = Document()
-    render_sections(Context(data, body, draw_figures(data, out)), sections)
+    progress = progress_factory("figures") if progress_factory else None
+    t0 = time.perf_counter()
+    drawn = draw_figures(data, out, progress)
+    comp.timings["figures"] = time.perf_counter() - t0
+    render_sections(Context(data, body, drawn), sections)
     tail = _tail(comp)
     total = given_scan_s + (time.perf_counter() - t_start)  # scans done before this call (by the study runner) count too
     doc = _head(problem, comp, out, command, total, t_compute)
@@ -120,10 +130,13 @@ def build_report(
 
 
 def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_factory, write_baselines,
-                scan_failures, settings, reuse=False, baselines_on_disk=False) -> Comparison:
+                scan_failures, settings, reuse=False, on_disk=False, store: PartStore | None = None) -> Comparison:
     """The comparison of :func:`build_report`: given, or computed with every scan and ε-front written as it ends.
 
-    Computed ones store their fingerprints (``results.json``) once their files are written.
+    Computed ones (``on_disk``: their files are in ``out``) store their
+    fingerprints (``results.json``) once their files are written, and the
+    stability boundaries go to ``store`` (loaded from it when stored with
+    the same fingerprint).
     """
     from ..study import run_study, write_baseline
 
@@ -132,16 +145,15 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
     settings = settings or validate_report_settings(problem)
     check_n_levels(problem, n_levels)  # before the scans below
     stored = Stored()
-    on_disk = comparison is None and (baselines is None or baselines_on_disk or bool(write_baselines))
     if comparison is None and baselines is None:
         prints = fingerprints(problem, settings, n_levels or settings.epsilon_levels)
         if reuse:
             stored = load_stored(out, prints)
         if stored.baselines:
-            baselines, scan_failures = _scan_missing(problem, out, stored, progress_factory, scan_failures)
+            baselines, scan_failures = _scan_missing(problem, out, stored, prints, progress_factory, scan_failures)
         else:
-            # scans first, each written as soon as it ends (run_study), so no report work can lose one
-            study = run_study(problem, out, progress_factory)
+            # scans first, each written (and recorded) as soon as it ends (run_study), so no report work can lose one
+            study = run_study(problem, out, progress_factory, on_scan=scan_recorder(out, problem, prints))
             baselines, scan_failures = study.done, {**study.failures, **(scan_failures or {})}
     elif write_baselines:
         for b in (comparison.baselines if comparison is not None else baselines).values():
@@ -154,8 +166,13 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
         for sid, e in comparison.epsilon.items():
             save_epsilon(sid, e)
         return comparison
+    key = boundaries_fingerprint(problem, settings) if store is not None and settings.boundary_scenarios else None
+    given = store.load("boundaries", key, "stability boundaries") if key is not None else None
     comp = compare(problem, baselines, n_levels, progress_factory, scan_failures=scan_failures,
-                   on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon)
+                   on_epsilon=save_epsilon, settings=settings, epsilon=stored.epsilon, boundaries=given)
+    # stored only complete: a structure without its boundaries (its scan failed) would never get them
+    if key is not None and given is None and not any(k.startswith(("scan ", "boundary ")) for k in comp.failures):
+        store.save("boundaries", key, comp.boundaries)
     comp.reused = stored.lines() if stored.baselines else []  # said only when something was reused
     for sid in stored.baselines:
         comp.timings[f"scan {sid}"] = 0.0
@@ -165,32 +182,49 @@ def _comparison(problem, out: Path, comparison, baselines, n_levels, progress_fa
     return comp
 
 
-def _scan_missing(problem, out: Path, stored: Stored, progress_factory, scan_failures):
-    """Baselines: the stored ones, and those not stored computed (each written as soon as it ends)."""
-    from ...methods.studies.baseline import baseline
-    from ..study import write_baseline
+def _scan_missing(problem, out: Path, stored: Stored, prints, progress_factory, scan_failures):
+    """Baselines: the stored ones, and those not stored computed (each written and recorded as soon as it ends).
 
-    done, failures = dict(stored.baselines), dict(scan_failures or {})
-    for sid in problem.structures:
-        if sid in done or sid in failures:
-            continue
-        try:
-            progress = progress_factory(f"scan {sid}") if progress_factory else None
-            done[sid] = baseline(problem, sid, progress)
-            write_baseline(done[sid], output_path(out, sid))
-        except Exception as exc:  # one broken structure must not lose the others
-            failures[sid] = one_line(exc)
-    return done, failures
+    ``summary.csv`` is written of all of them, also when interrupted (the
+    structures not reached are "missing").
+    """
+    from ...methods.studies.baseline import StudySummary, baseline
+    from ..study import write_baseline, write_summary
+
+    summary = StudySummary(out, dict(stored.baselines), dict(scan_failures or {}))
+    record = scan_recorder(out, problem, prints, stored.epsilon)
+    record(summary)  # the entries of the files rewritten below are gone before they are
+    try:
+        for sid in problem.structures:
+            if sid in summary.done or sid in summary.failures:
+                continue
+            try:
+                progress = progress_factory(f"scan {sid}") if progress_factory else None
+                result = baseline(problem, sid, progress)
+                write_baseline(result, output_path(out, sid))
+                summary.done[sid] = result
+            except Exception as exc:  # one broken structure must not lose the others
+                summary.failures[sid] = one_line(exc)
+                continue
+            record(summary)
+    finally:
+        write_summary(problem, summary)
+    return summary.done, summary.failures
 
 
-def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
+def draw_figures(data: ReportData, out: Path, progress=None) -> dict[str, FigureData]:
     """Draw every figure of ``data`` as ``out/figures/<name>.png`` (and ``.pdf``) and write its data as ``out/data/<csv>.csv``.
 
     Returns the figures drawn; one that fails is recorded in
-    ``comp.failures`` (``figure <name>``) and left out.
+    ``comp.failures`` (``figure <name>``) and left out.  ``progress(done,
+    total)``, optional, as the figures are drawn (a report's figures take
+    as long as its ε-fronts).
     """
     drawn = {}
-    for name, fd in data.all_figures().items():
+    figures = data.all_figures()
+    for i, (name, fd) in enumerate(figures.items()):
+        if progress is not None:
+            progress(i, len(figures))
         try:
             fig = fd.draw(*fd.args)
         except Exception as exc:  # one broken figure must not lose the others
@@ -200,6 +234,8 @@ def draw_figures(data: ReportData, out: Path) -> dict[str, FigureData]:
         for dn, df in fd.data.items():
             write_csv(df, output_path(out, "data", f"{dn}.csv"))
         drawn[name] = fd
+    if progress is not None:
+        progress(len(figures), len(figures))
     return drawn
 
 
@@ -229,8 +265,8 @@ def _head(problem: Problem, comp: Comparison, out: Path, command: str | None, to
     doc.p(f"Generating this report took {total:.0f} s wall time ({t_compute:.0f} s of it computing "
           f"scans, ε-fronts and boundaries; see Timings).")
     if comp.reused:
-        doc.p("Results already in the output folder (reused where their problem fingerprint in `results.json` "
-              "matches; `compare --recompute` computes everything again):")
+        doc.p("Results already in the output folder (reused where their problem fingerprint in `results.json`, "
+              "or in `studies/<study>.json`, matches; `compare --recompute` computes everything again):")
         doc.items(comp.reused)
     if comp.empty:
         doc.p("**No stable design on the grid** of " + ", ".join(f"`{sid}`" for sid in comp.empty)

@@ -7,7 +7,11 @@ and the code that computed it) and of its ε-front (the scan's, the number
 of levels and the selection rules, which add levels).  A later report of the
 same folder loads the scan files and ``front_epsilon.csv`` of each structure
 whose fingerprints match instead of computing them; whatever changed is
-computed again.
+computed again.  Each scan is recorded as soon as its files are written
+(:func:`scan_recorder`), so the scans of an interrupted run are reused; an
+ε-front only once every front is final (refined for the selection rules).
+The report's other slow parts (boundaries, optimal order, box comparison)
+are stored by :mod:`.stored_parts`.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from ..checkpoint import source_digest
 from ..files import write_text
 from ..study import output_path
 
-__all__ = ["STORE_NAME", "Stored", "fingerprints", "load_stored", "write_fingerprints", "computing_code_digest"]
+__all__ = ["STORE_NAME", "Stored", "fingerprints", "scan_fingerprint", "load_stored", "write_fingerprints", "scan_recorder", "computing_code_digest"]
 
 #: The fingerprint file, in the output folder.
 STORE_NAME = "results.json"
@@ -42,12 +46,20 @@ def computing_code_digest() -> str:
     return source_digest(("model", "methods"))
 
 
-def fingerprints(problem: Problem, settings: ReportSettings, n_levels: int) -> dict[str, dict[str, str]]:
-    """structure → {"scan": digest, "epsilon": digest} of the results the report computes."""
+def scan_fingerprint(problem: Problem, sid: str, code: str) -> str:
+    """Digest of the scan of structure ``sid`` computed by the code of digest ``code`` (:func:`computing_code_digest`)."""
+    return digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
+
+
+def fingerprints(problem: Problem, settings: ReportSettings | None, n_levels: int) -> dict[str, dict[str, str]]:
+    """structure → {"scan": digest, "epsilon": digest} of the results the report computes (no settings: scans only)."""
     code = computing_code_digest()
     out = {}
     for sid in problem.structures:
-        scan = digest_parts({**fingerprint_parts(problem, sid, 0, 0), "code": code})
+        scan = scan_fingerprint(problem, sid, code)
+        if settings is None:
+            out[sid] = {"scan": scan}
+            continue
         eps = hexdigest((scan, int(n_levels), [(r.name, r.rho_min, r.rho_min_from, r.cost_max, r.cutoff_min_hz,
                                                  r.stiffness, r.objective) for r in settings.rules]))
         out[sid] = {"scan": scan, "epsilon": eps}
@@ -62,6 +74,17 @@ def write_fingerprints(out: Path, prints: dict[str, dict[str, str]], baselines, 
             entries[sid] = {"scan": fp["scan"], **({"epsilon": fp["epsilon"]} if sid in epsilon else {})}
     text = json.dumps({"format": _FORMAT, "structures": entries}, indent=1, sort_keys=True) + "\n"
     return write_text(text, output_path(out, STORE_NAME))
+
+
+def scan_recorder(out: Path, problem: Problem, prints: dict | None = None, epsilon: dict | None = None):
+    """An ``on_scan(summary)`` for :func:`~robust_phri.applications.study.run_study`: ``results.json`` of the scans done so far.
+
+    So the scans of a run interrupted later are reused.  ``prints``: the
+    :func:`fingerprints` (default: of the scans only); ``epsilon``: ε-fronts
+    already on disk (and recorded in ``prints``) that stay recorded.
+    """
+    prints = prints if prints is not None else fingerprints(problem, None, 0)
+    return lambda summary: write_fingerprints(out, prints, summary.done, epsilon or {})
 
 
 @dataclass
@@ -116,7 +139,8 @@ def load_stored(out: Path, prints: dict[str, dict[str, str]]) -> Stored:
         if st.baselines[sid].empty_front:  # no stable design: no ε-front to load
             continue
         if e.get("epsilon") != fp["epsilon"]:
-            st.recompute[sid] = "ε-front computed (its levels or the selection rules changed)"
+            st.recompute[sid] = ("ε-front computed (none stored)" if "epsilon" not in e else
+                                 "ε-front computed (its levels or the selection rules changed)")
             continue
         try:
             st.epsilon[sid] = pd.read_csv(folder / "front_epsilon.csv")
