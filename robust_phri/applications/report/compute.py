@@ -20,11 +20,11 @@ from .fair_comparison import comparison_tables
 from .figure_data import FigureData, figure_data
 from .maps import boundary_summary
 from .order import OrderResult, order_plan, order_result, order_study_of
-from .plant_set import PlantSetData, plant_set_data
+from .plant_set import PlantSetData, plant_set_data, single_model_levels
 from .problem_tables import problem_tables, settings_table
 from .reproduction import reproduction_table
 from .selection import selection_table
-from .stored_parts import PartStore, box_fingerprint, order_fingerprint
+from .stored_parts import PartStore, box_fingerprint, order_fingerprint, plant_set_fingerprint
 
 __all__ = ["ReportData", "compute_report", "FRONT_KINDS"]
 
@@ -142,6 +142,16 @@ def _box(comp: Comparison, pf, store: PartStore | None) -> pd.DataFrame:
     return table
 
 
+def _plant_set(comp: Comparison, selections, pf, store: PartStore | None) -> PlantSetData | None:
+    """The plant-set section's data; each model's own ε-fronts stored by an earlier report (same fingerprint) are reused."""
+    key = plant_set_fingerprint(comp.problem, single_model_levels(comp)) if store is not None else ""
+    fronts = store.load("plant_set_fronts", key, "single-model fronts") if store is not None else None
+    data = plant_set_data(comp, selections, pf("plant models"), fronts=fronts)
+    if store is not None and fronts is None:
+        store.save("plant_set_fronts", key, data.fronts)
+    return data
+
+
 def compute_report(comp: Comparison, progress_factory=None, store: PartStore | None = None) -> ReportData:
     """Compute every part of the report from ``comp``, in the order of the sections.
 
@@ -173,7 +183,7 @@ def compute_report(comp: Comparison, progress_factory=None, store: PartStore | N
     part("comparison", _comparison, comp)
     part("boundary_summary", boundary_summary, comp)
     if problem.is_plant_set:
-        part("plant_set", plant_set_data, comp, data.selections, pf("plant models"), timing="plant models")
+        part("plant_set", _plant_set, comp, data.selections, pf, store, timing="plant models")
     t0 = time.perf_counter()
     part("box", _box, comp, pf, store)
     if "box" in data.errors or not data.box.empty:  # timed only when shown

@@ -24,7 +24,7 @@ from .results import Comparison
 from .selection import selected_designs
 from .styles import EXTRA_COLORS, PALETTE
 
-__all__ = ["PlantSetData", "plant_set_data", "models_table", "render_plant_set", "MAX_LEVELS"]
+__all__ = ["PlantSetData", "plant_set_data", "models_table", "render_plant_set", "single_model_levels", "MAX_LEVELS"]
 
 #: Most levels of each single-model ε-front of the figure (evenly over the robust front's levels).
 MAX_LEVELS = 20
@@ -67,6 +67,12 @@ def models_table(problem) -> pd.DataFrame:
                      "delay_s": plant.G.delay + plant.H.delay if tf else np.nan,
                      "rhp_poles": int(plant.rhp_poles()), "description": problem.model_descriptions.get(name, "")})
     return pd.DataFrame(rows)
+
+
+def single_model_levels(comp: Comparison) -> dict[str, list[float]]:
+    """Structure → the levels of each model's own ε-front (up to :data:`MAX_LEVELS` of the robust front's)."""
+    robust = comp.fronts("epsilon")
+    return {sid: _levels(robust[sid]) for sid in comp.problem.structures if sid in robust and len(robust[sid])}
 
 
 def _levels(front: pd.DataFrame) -> list[float]:
@@ -235,13 +241,14 @@ def _design_figures(comp: Comparison, designs, colors) -> dict[str, FigureData]:
     }
 
 
-def plant_set_data(comp: Comparison, selections, progress=None) -> PlantSetData | None:
-    """The section's data (None for a problem with one plant model)."""
+def plant_set_data(comp: Comparison, selections, progress=None, fronts: pd.DataFrame | None = None) -> PlantSetData | None:
+    """The section's data (None for a problem with one plant model); ``fronts``: the fronts table stored earlier."""
     problem = comp.problem
     if not problem.is_plant_set:
         return None
     colors = _model_colors(problem.plant_models)
-    fronts = _fronts(comp, progress)
+    if fronts is None:
+        fronts = _fronts(comp, progress)
     designs = selected_designs(comp, selections)
     figures = {}
     if len(fronts):

@@ -21,6 +21,9 @@ The fingerprints:
 ``boundaries``
     The scan fingerprint of every structure and the boundary scenarios with
     their upper k_eq; stored only when every structure has its boundaries.
+``plant_set_fronts``
+    (a plant set) The scan fingerprint of every structure and the levels of
+    each model's own ε-front (:func:`~.plant_set.single_model_levels`).
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ from ..study import output_path
 from . import box
 from .stored import computing_code_digest, scan_fingerprint
 
-__all__ = ["PartStore", "order_fingerprint", "box_fingerprint", "boundaries_fingerprint", "PARTS_FOLDER"]
+__all__ = ["PartStore", "order_fingerprint", "box_fingerprint", "boundaries_fingerprint", "plant_set_fingerprint",
+           "PARTS_FOLDER"]
 
 #: Folder of the stored studies, in the output folder.
 PARTS_FOLDER = "studies"
@@ -72,6 +76,13 @@ def boundaries_fingerprint(problem: Problem, settings) -> str:
     scans = {sid: scan_fingerprint(problem, sid, code) for sid in problem.structures}
     at = [(sc, float(problem.scenarios[sc].k_eq[1])) for sc in settings.boundary_scenarios]
     return hexdigest(("boundaries", scans, at))
+
+
+def plant_set_fingerprint(problem: Problem, levels: dict) -> str:
+    """Fingerprint of the single-model ε-fronts of a plant set at ``levels`` (structure → levels)."""
+    code = computing_code_digest()
+    scans = {sid: scan_fingerprint(problem, sid, code) for sid in problem.structures}
+    return hexdigest(("plant_set_fronts", scans, {sid: np.asarray(v, dtype=float) for sid, v in levels.items()}))
 
 
 def _number(x):
@@ -155,6 +166,7 @@ _CODECS = {
     "boundaries": (_boundaries_to_json, _boundaries_from_json),
     "optimal_order": (_order_to_json, _order_from_json),
     "box_vs_corners": (_frame_to_json, _frame_from_json),
+    "plant_set_fronts": (_frame_to_json, _frame_from_json),
 }
 
 
