@@ -9,9 +9,9 @@ import pytest
 from robust_phri.applications.report import validate_report_settings
 from robust_phri.applications.report.compute import ReportData
 from robust_phri.applications.report.document import Document
-from robust_phri.applications.report.figure_data import FIGURES
 from robust_phri.applications.report.implementation import (
     RATES_HZ,
+    implementation_data,
     implementation_figure,
     implementation_table,
     render_implementation,
@@ -65,13 +65,16 @@ def test_figure_rho_against_order_and_rate(comp, selections):
 
 
 def test_section_renders_and_is_registered(comp, selections):
-    assert FIGURES["implementation_rho"] is implementation_figure
     assert [s.render for s in SECTIONS if s.title == "Implementation"] == [render_implementation]
     doc = Document()
-    render_implementation(Context(ReportData(comp, selections), doc, {}))
+    data = ReportData(comp, selections)
+    data.implementation = implementation_data(comp, selections)
+    assert "implementation_rho" in data.all_figures()
+    render_implementation(Context(data, doc, {}))
     assert doc.blocks[0] == ("h", 2, "Implementation") and any(b[0] == "table" for b in doc.blocks)
     # a problem without [implementation]: no section, no figure
     bare = Comparison(dataclasses.replace(comp.problem, implementation=None), comp.settings)
     doc = Document()
     render_implementation(Context(ReportData(bare, selections), doc, {}))
     assert doc.blocks == [] and implementation_figure(bare, selections) == {}
+    assert implementation_data(bare, selections) is None

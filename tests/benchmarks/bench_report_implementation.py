@@ -4,7 +4,7 @@
 
 runs ``robust-phri run problems/aydin2020.toml --out OUT`` (default a temporary folder, never reports/) with
 timers around the section's three parts: the figure's sweeps (``implementation_figure``), its drawing
-(``draw_implementation``) and the table (``render_implementation``); prints the run's wall time and theirs.
+(``draw_implementation``) and the table (``implementation_table``); prints the run's wall time and theirs.
 """
 
 import sys
@@ -13,8 +13,6 @@ import time
 
 import robust_phri.applications.report.implementation as impl
 from robust_phri.applications.cli import main
-from robust_phri.applications.report import sections
-from robust_phri.applications.report.figure_data import FIGURES
 
 TIMES: dict[str, float] = {}
 
@@ -31,10 +29,9 @@ def timed(name, fn):
 
 def main_() -> None:
     out = sys.argv[1] if len(sys.argv) > 1 else tempfile.mkdtemp(prefix="bench_report_implementation_")
-    FIGURES["implementation_rho"] = timed("figure sweeps", FIGURES["implementation_rho"])
+    impl.implementation_figure = timed("figure sweeps", impl.implementation_figure)
+    impl.implementation_table = timed("table", impl.implementation_table)
     impl.draw_implementation = timed("figure drawing", impl.draw_implementation)
-    sections.SECTIONS[:] = [sections.Section(s.title, timed("table", s.render)) if s.title == "Implementation"
-                            else s for s in sections.SECTIONS]
     t0 = time.perf_counter()
     rc = main(["run", "problems/aydin2020.toml", "--out", out, "--quiet"])
     total = time.perf_counter() - t0

@@ -20,6 +20,7 @@ from .fair_comparison import comparison_tables
 from .figure_data import FigureData, figure_data
 from .maps import boundary_summary
 from .order import OrderResult, order_plan, order_result, order_study_of
+from .implementation import ImplementationData, implementation_data
 from .plant_set import PlantSetData, plant_set_data, single_model_levels
 from .problem_tables import problem_tables, settings_table
 from .reproduction import reproduction_table
@@ -60,6 +61,8 @@ class ReportData:
         Without a published file: None.
     plant_set : PlantSetData or None
         One plant model: None.
+    implementation : ImplementationData or None
+        Without ``[implementation]``: None.
     errors : dict part → exception
         The parts that failed.
     """
@@ -76,6 +79,7 @@ class ReportData:
     experiment: Experiment | None = None
     reproduction: pd.DataFrame | None = None
     plant_set: PlantSetData | None = None
+    implementation: ImplementationData | None = None
     errors: dict = field(default_factory=dict)
 
     def get(self, part: str):
@@ -93,6 +97,8 @@ class ReportData:
             out.update(self.experiment.figures)
         if self.plant_set is not None:
             out.update(self.plant_set.figures)
+        if self.implementation is not None:
+            out.update(self.implementation.figures)
         return out
 
     def grid_selections(self) -> dict[str, pd.DataFrame]:
@@ -193,6 +199,8 @@ def compute_report(comp: Comparison, progress_factory=None, store: PartStore | N
     if problem.simulation is not None:
         # designs of [simulation].designs, else the last rule's grid selection
         part("experiment", experiment, problem, grid_sel, timing="virtual experiment")
+    if problem.implementation is not None:
+        part("implementation", implementation_data, comp, data.selections, timing="implementation")
     if settings.published_data is not None:
         part("reproduction", reproduction_table, comp, settings.published_data, grid_sel)
     return data

@@ -10,14 +10,15 @@ the rate (125 … 1000 Hz, N = 4, band up to 0.4 × rate) for the fractional
 designs.  Each verification is one evaluation of the implemented loop (a few
 ms), so the section costs well under a second for the paper problem.
 
-The section is registered in :data:`~.sections.SECTIONS` and its figure
-builder in :data:`~.figure_data.FIGURES` (by :mod:`.sections`).
+:func:`implementation_data` computes the table and the figure (a part of
+:func:`~.compute.compute_report`, timed there); :func:`render_implementation`
+shows them (registered in :data:`~.sections.SECTIONS`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -30,7 +31,8 @@ from .figure_data import FigureData
 from .figures import new_figure
 from .selection import selected_designs
 
-__all__ = ["implementation_figure", "implementation_table", "render_implementation", "ORDERS", "RATES_HZ"]
+__all__ = ["ImplementationData", "implementation_data", "implementation_figure", "implementation_table",
+           "render_implementation", "ORDERS", "RATES_HZ"]
 
 #: Orders N of the refined (and plain) Oustaloup filter in the figure.
 ORDERS = (1, 2, 3, 4, 5, 6, 8)
@@ -161,8 +163,23 @@ def draw_implementation(sweeps: pd.DataFrame):
     return fig
 
 
+@dataclass
+class ImplementationData:
+    """The section's table (:func:`implementation_table`) and figures (name → FigureData)."""
+
+    table: pd.DataFrame
+    figures: dict
+
+
+def implementation_data(comp, selections) -> ImplementationData | None:
+    """The section's data (None without an ``[implementation]`` table)."""
+    if comp.problem.implementation is None:
+        return None
+    return ImplementationData(implementation_table(comp, selections), implementation_figure(comp, selections))
+
+
 def implementation_figure(comp, selections) -> dict[str, FigureData]:
-    """The figure builder (:data:`~.figure_data.FIGURES`): nothing without ``[implementation]`` or a fractional design."""
+    """The figure of ρ against order and rate: nothing without ``[implementation]`` or a fractional design."""
     if comp.problem.implementation is None:
         return {}
     sweeps = _sweeps(comp, selections)
@@ -198,7 +215,7 @@ def render_implementation(ctx) -> None:
         doc.p(f"The frequency grids reach {f_top:g} Hz, above the Nyquist frequency {s.rate_hz / 2:g} Hz: there the "
               "sampled-data model keeps only the fundamental (aliases ignored), which holds where the loop (G, H) "
               "rolls off below the Nyquist frequency.")
-    table = implementation_table(ctx.comp, ctx.data.selections)
+    table = ctx.data.get("implementation").table
     if table.empty:
         doc.p("No selected design with a time-domain form (Z_c = m_F s^α + b_F + k_F/s): nothing to implement.")
     else:

@@ -24,8 +24,7 @@ from .compute import FRONT_KINDS, ReportData
 from .document import Document
 from .figure_data import FigureData, cite
 from .experiment import virtual_experiment_verdicts
-from .figure_data import FIGURES
-from .implementation import implementation_figure, render_implementation
+from .implementation import render_implementation
 from .plant_set import render_plant_set
 from .reproduction import RESULTS
 
@@ -317,7 +316,6 @@ SECTIONS: list[Section] = [
 ]
 
 
-FIGURES["implementation_rho"] = implementation_figure  # the section "Implementation"'s figure
 
 
 def render_sections(ctx: Context, sections: Sequence[Section] | None = None) -> None:
