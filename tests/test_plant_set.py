@@ -17,6 +17,7 @@ import json
 import tomllib
 
 import numpy as np
+import pandas as pd
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
@@ -271,3 +272,20 @@ def test_implementation_is_verified_on_every_model(example):
     assert_allclose(v.ideal["vector_margin"], e.vector_margin, rtol=1e-12)
     assert v.ideal["vector_margin"] < rp.evaluate(example.model_problem("reference"), "ioac", params).vector_margin
     assert v.stable and abs(v.delta_rho) < 0.01
+
+
+def test_committed_report_robust_front_is_above_every_model():
+    """The committed reports/aydin2020_plants: at every level the robust ε-front is at or above each model's own."""
+    path = ROOT / "reports" / "aydin2020_plants" / "data" / "plant_set_fronts.csv"
+    fronts = pd.read_csv(path)
+    robust = fronts[fronts["model"] == "(all models)"]
+    assert len(robust) and robust["stable"].all()
+    models = set(fronts["model"]) - {"(all models)"}
+    assert models == {"reference", "latency_1", "latency_2", "latency_3", "heavy_pose", "measured"}
+    for (sid, m), one in fronts[fronts["model"] != "(all models)"].groupby(["structure", "model"]):
+        r = robust[robust["structure"] == sid].set_index("epsilon")["transparency_cost"]
+        one = one.set_index("epsilon")["transparency_cost"]
+        common = one.index.intersection(r.index)
+        assert len(common) >= 10, (sid, m)
+        # at or above, to the solvers' tolerance (each a verified local optimum; 1e-4 in C)
+        assert (r[common] >= one[common] - 1e-4).all(), (sid, m, (one[common] - r[common]).max())
