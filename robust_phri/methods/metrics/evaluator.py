@@ -29,7 +29,8 @@ from . import names
 from .contour import ContourWindings
 from .cutoff import cutoff_hz
 from .grids import FrequencyGrid
-from .kernels import affine_contour_metrics, affine_refine_minima, threads_for
+from .kernels import affine_contour_metrics, affine_refine_minima, min_designs, threads_for
+from .small_batch import evaluate_small
 from .transparency import TransparencySettings, cost_from_terms, cost_terms
 from .worst_case import WORST_CASES, BoxWorstCase, bounding_box
 
@@ -146,6 +147,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         self._cost_terms = None
         self._cost_parts = None  # real and imaginary parts of the cost basis, contiguous
         self._masks = None  # (robustness, stability) corner masks, built on first use
+        self._gmasks = None  # corner masks of the stability test and of each group (fused path)
         self._cost_basis = structure.affine_basis(self.s_cost) if structure.is_affine else None
 
         if worst_case not in WORST_CASES:
@@ -178,11 +180,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         if self._cost_basis is not None:
             # real arithmetic, one parameter at a time: several times faster than a
             # complex theta @ phi with its inner dimension of 2 or 3
-            if self._cost_parts is None:
-                b = self._cost_basis
-                self._cost_parts = (np.ascontiguousarray(b.phi0.real), np.ascontiguousarray(b.phi0.imag),
-                                    np.ascontiguousarray(b.phi.real), np.ascontiguousarray(b.phi.imag))
-            p0r, p0i, pr, pi = self._cost_parts
+            p0r, p0i, pr, pi = self._cost_real_parts()
             zr = p0r + theta[:, 0:1] * pr[0]
             zi = p0i + theta[:, 0:1] * pi[0]
             for k in range(1, theta.shape[1]):
@@ -191,9 +189,21 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             z_abs = np.hypot(zr, zi)
         else:
             z_abs = np.abs(self.structure.impedance(self.s_cost, theta))
-        if self._cost_terms is None:  # the weights and the θ-independent offset, once
+        return cost_from_terms(z_abs, self._cost_terms_once())
+
+    def _cost_real_parts(self):
+        """Real and imaginary parts of the affine cost basis, contiguous (built on first use)."""
+        if self._cost_parts is None:
+            b = self._cost_basis
+            self._cost_parts = (np.ascontiguousarray(b.phi0.real), np.ascontiguousarray(b.phi0.imag),
+                                np.ascontiguousarray(b.phi.real), np.ascontiguousarray(b.phi.imag))
+        return self._cost_parts
+
+    def _cost_terms_once(self):
+        """The weights and the θ-independent offset of C (:func:`~.transparency.cost_terms`, once)."""
+        if self._cost_terms is None:
             self._cost_terms = cost_terms(self.p_cost_abs, self.transparency)
-        return cost_from_terms(z_abs, self._cost_terms)
+        return self._cost_terms
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
         """Stability, ρ and C of every parameter set.
@@ -218,14 +228,41 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             ``stability_groups`` one ``stable_<name>`` (bool) per group.
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        if self._fused(theta.shape[0]):
+            return self._evaluate_fused(theta)  # serial throughout
         # a batch too small for numba's threads runs on the calling thread (see ``kernels``)
         with threads_for(theta.shape[0], box=self.worst_case == "box"):
             return self._evaluate(theta)
+
+    #: Take the fused path of :mod:`.small_batch` for the batches the kernels run serially
+    #: (False: always the general path; the tests compare both).
+    FUSED = True
+
+    def _fused(self, n: int) -> bool:
+        """The batch of ``n`` designs takes the fused small-batch path (affine, corners, serial sizes)."""
+        return (self.FUSED and self._basis is not None and self.worst_case == "corners"
+                and 0 < n < min_designs())
+
+    def _evaluate_fused(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` by :func:`~.small_batch.evaluate_small`; its hard cases by the general path."""
+        out, rows = evaluate_small(self, theta)
+        if rows.size:
+            with threads_for(rows.size):
+                rest = self._evaluate_general(theta[rows])
+            for name, v in rest.items():
+                out[name][rows] = v
+        return out
 
     def _evaluate(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`evaluate` of a 2-D float array."""
         if self._sections is not None:
             return self._evaluate_sections(theta)
+        if self._fused(theta.shape[0]):
+            return self._evaluate_fused(theta)
+        return self._evaluate_general(theta)
+
+    def _evaluate_general(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` of a 2-D float array by the general path (every structure and mode)."""
         rob, stab = self._corner_masks()
         rho2, wind, ok = self._sampled_contour(theta, rob, stab)
         deep, eps_ext, near_any = self._decide_windings(theta, stab, wind, ok)
@@ -260,6 +297,16 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
                 stab[idx] = True
             self._masks = (rob, stab)
         return self._masks
+
+    def _group_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Corner masks (n_groups + 1, n_corners) of the stability test and of each group, and their Z_eq ≡ 0 flags."""
+        if self._gmasks is None:
+            groups = [(self.stab_idx, self.stab_zero), *self.stability_groups.values()]
+            masks = np.zeros((len(groups), self.corners.shape[0]), dtype=bool)
+            for q, (idx, _) in enumerate(groups):
+                masks[q, idx] = True
+            self._gmasks = (masks, np.array([z for _, z in groups], dtype=bool))
+        return self._gmasks
 
     def _sampled_contour(self, theta, rob, stab):
         """(min |1 + L|² over the robustness corners, refined; winding numbers; trusted) on the grid's contour."""

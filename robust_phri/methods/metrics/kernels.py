@@ -35,7 +35,7 @@ from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
            "affine_box_stability", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
-           "min_designs", "threads_for", "zonotope_distances",
+           "min_designs", "serial_twin", "threads_for", "zonotope_distances",
            "zonotope_support"]
 
 #: Smallest batch (designs) for which the contour kernels run on numba's threads.
@@ -61,12 +61,7 @@ def by_batch(parallel_kernel=None, *, box: bool = False):
     if parallel_kernel is None:
         return functools.partial(by_batch, box=box)
     f = parallel_kernel.py_func
-    # a copy under its own name: numba's on-disk cache is keyed by the qualified
-    # name and the bytecode, not by ``parallel``, so the twins would share entries
-    twin = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_serial", f.__defaults__, f.__closure__)
-    twin.__qualname__ = f.__qualname__ + "_serial"
-    # parallel=True implies numba's numpy error model (x/0 is inf or NaN, as in the numpy path): the twin keeps it
-    serial = njit(cache=True, fastmath=False, error_model="numpy")(twin)
+    serial = serial_twin(parallel_kernel)
 
     @functools.wraps(f)
     def run(theta, *args):
@@ -76,6 +71,20 @@ def by_batch(parallel_kernel=None, *, box: bool = False):
 
     run.parallel, run.serial = parallel_kernel, serial
     return run
+
+
+def serial_twin(parallel_kernel):
+    """The serial form of a compiled ``parallel=True`` kernel (``prange`` runs as ``range``), compiled on first call.
+
+    Every design is an independent iteration, so it gives the parallel form's bits.
+    """
+    f = parallel_kernel.py_func
+    # a copy under its own name: numba's on-disk cache is keyed by the qualified
+    # name and the bytecode, not by ``parallel``, so the twins would share entries
+    twin = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_serial", f.__defaults__, f.__closure__)
+    twin.__qualname__ = f.__qualname__ + "_serial"
+    # parallel=True implies numba's numpy error model (x/0 is inf or NaN, as in the numpy path): the twin keeps it
+    return njit(cache=True, fastmath=False, error_model="numpy")(twin)
 
 
 def min_designs(box: bool = False) -> int:

@@ -1,0 +1,89 @@
+"""The evaluator's fused small-batch path gives the general path's bits (issue 16).
+
+Random designs of every built-in structure, in their bounds and outside
+(negative, zero, tiny and huge parameters), one per call and in batches, with
+two stability scenarios; timings are in ``tests/benchmarks/bench_evaluator.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robust_phri as rp
+from robust_phri.methods.metrics import DesignEvaluator
+
+CASES = [  # (problem file, structure, stability scenarios)
+    ("problems/aydin2020.toml", "ioac", ("S1", "S2")),
+    ("problems/aydin2020.toml", "foac-0.4", ("S1", "S2")),
+    ("problems/aydin2020.toml", "foac-0.05", ("S1", "S3")),
+    ("problems/aydin2020.toml", "foac-0.7", ("S1", "S2")),
+    ("problems/exo_unstable.toml", "foac-0.8", None),  # an unstable plant
+    ("problems/rehab_msd.toml", "msd", None),
+    ("problems/rehab_msd.toml", "foac-free-alpha", None),
+]
+
+_PROBLEMS: dict = {}
+
+
+def _problem(path):
+    if path not in _PROBLEMS:
+        _PROBLEMS[path] = rp.load_problem(path)
+    return _PROBLEMS[path]
+
+
+def _designs(structure, n, seed):
+    """In-bounds designs, then edge cases: signs flipped, zeros, huge and (two) tiny values."""
+    rng = np.random.default_rng(seed)
+    params = structure.parameters
+    lo = np.array([p.lower for p in params])
+    up = np.array([p.upper for p in params])
+    th = lo + (up - lo) * rng.random((n, len(params)))
+    # tiny parameters take the general path seconds per design (deep indentations): two rows
+    scale = rng.choice([-1.0, 0.0, 1e6, 1e12, 1.0], size=(n // 2, len(params)))
+    scale[:2] = rng.choice([1e-12, 1e-300, 1.0], size=(2, len(params)))
+    edge = th[: n // 2] * scale
+    if structure.name == "foac-free-alpha":  # α must stay in (0, 2); one α shared by some designs
+        edge[:, 2] = rng.choice([1e-6, 0.5, 1.0, 1.999], size=edge.shape[0])
+        th[: n // 3, 2] = 0.5
+    edge[2] = 0.0 if structure.name != "foac-free-alpha" else [0.0, 0.0, 0.5]
+    edge[3, :2] = [1.0, -1.0]
+    edge[4, :2] = [-0.7, 4.6e-4]  # handed back to the general path (foac-0.4: an untrusted winding)
+    return np.vstack([th, edge])
+
+
+def _assert_same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].dtype == b[k].dtype, k
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("path, sid, scen", CASES, ids=[c[1] + "-" + c[0].split("/")[-1][:-5] for c in CASES])
+def test_fused_path_gives_the_general_paths_bits(monkeypatch, path, sid, scen):
+    pb = _problem(path)
+    theta = _designs(pb.structure(sid).structure, 30, seed=len(sid))
+    fused = pb.evaluator(sid, stability_scenarios=scen)
+    assert fused._basis is not None or fused._sections is not None  # the fused path is reachable
+    batch = fused.evaluate(theta)
+    single = [fused.evaluate(t[None]) for t in theta[::4]]
+    monkeypatch.setattr(DesignEvaluator, "FUSED", False)
+    general = pb.evaluator(sid, stability_scenarios=scen)
+    _assert_same(batch, general.evaluate(theta))
+    for t, one in zip(theta[::4], single):
+        _assert_same(one, general.evaluate(t[None]))
+    # the designs cover stable, unstable and undecided verdicts
+    assert batch["stable"].any() and (~batch["stable"] & ~batch["marginal"]).any()
+
+
+def test_fused_path_is_taken_and_hands_back_hard_designs(monkeypatch):
+    pb = _problem("problems/aydin2020.toml")
+    ev = pb.evaluator("foac-0.4")
+    calls = []
+    general = DesignEvaluator._evaluate_general
+    monkeypatch.setattr(DesignEvaluator, "_evaluate_general", lambda self, th: calls.append(th.shape[0])
+                        or general(self, th))
+    ev.evaluate(np.array([[13.9, 40.2], [20.0, 30.0]]))
+    assert calls == []  # two ordinary designs: no general path at all
+    ev.evaluate(np.array([[13.9, 40.2], [-0.7, 4.6e-4]]))  # an untrusted winding number
+    assert calls == [1]
