@@ -30,7 +30,7 @@ from .contour import ContourWindings
 from .cutoff import cutoff_hz
 from .grids import FrequencyGrid
 from .kernels import affine_contour_metrics, affine_refine_minima, min_designs, threads_for
-from .small_batch import evaluate_small
+from .small_batch import evaluate_sections_small, evaluate_small
 from .transparency import TransparencySettings, cost_from_terms, cost_terms
 from .worst_case import WORST_CASES, BoxWorstCase, bounding_box
 
@@ -239,23 +239,31 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
     FUSED = True
 
     def _fused(self, n: int) -> bool:
-        """The batch of ``n`` designs takes the fused small-batch path (affine, corners, serial sizes)."""
-        return (self.FUSED and self._basis is not None and self.worst_case == "corners"
-                and 0 < n < min_designs())
+        """The batch of ``n`` designs takes the fused small-batch path (affine or sections, corners, serial sizes)."""
+        if not (self.FUSED and self.worst_case == "corners" and 0 < n < min_designs()):
+            return False
+        if self._sections is not None:
+            return hasattr(self.structure, "section_bases")
+        return self._basis is not None
 
     def _evaluate_fused(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`evaluate` by :func:`~.small_batch.evaluate_small`; its hard cases by the general path."""
-        out, rows = evaluate_small(self, theta)
+        """:meth:`evaluate` by :mod:`.small_batch`; its hard cases by the general path."""
+        if self._sections is not None:
+            out, rows = evaluate_sections_small(self, theta)
+            general = self._evaluate_sections
+        else:
+            out, rows = evaluate_small(self, theta)
+            general = self._evaluate_general
         if rows.size:
             with threads_for(rows.size):
-                rest = self._evaluate_general(theta[rows])
+                rest = general(theta[rows])
             for name, v in rest.items():
                 out[name][rows] = v
         return out
 
     def _evaluate(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`evaluate` of a 2-D float array."""
-        if self._sections is not None:
+        if self._sections is not None and not self._fused(theta.shape[0]):
             return self._evaluate_sections(theta)
         if self._fused(theta.shape[0]):
             return self._evaluate_fused(theta)

@@ -25,7 +25,7 @@ from ...model.stability import TRUST_RATIO
 from . import names
 from .kernels import affine_contour_metrics, affine_refine_minima, serial_twin
 
-__all__ = ["evaluate_small", "contour_part", "verdict_part"]
+__all__ = ["evaluate_small", "evaluate_sections_small", "contour_part", "window_refine", "verdict_part"]
 
 _contour = affine_contour_metrics.serial
 _refine = affine_refine_minima.serial
@@ -33,22 +33,27 @@ _indentation = serial_twin(_indentation_rows)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def contour_part(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio, refine, phi0_f, phi_f, g_f, r,
+def contour_part(theta, rows, phi0, phi, g, n_arc, rob, stab, trust_ratio, refine, phi0_f, phi_f, g_f, r,
                  p0r, p0i, pr, pi, indent, coef, expo1, corners, p0, p1, kappa2, radius,
                  eps):  # pragma: no cover - compiled
-    """Contour metrics, refined minima, indentation radii and the real parts of Z_c on the cost grid.
+    """Contour metrics, refined minima, indentation radii and Z_c on the cost grid.
 
     Parameters
     ----------
     theta : float64 (n, p)
-    phi0, phi, g, n_arc, rob, stab, trust_ratio
+    rows : int64 (n,)
+        Each design's row of the bases (an affine section; all 0 for an affine structure).
+    phi0, phi : complex128 (k, n_path), (k, p, n_path)
+        Affine bases of Z_c on the contour path, one row per section.
+    g, n_arc, rob, stab, trust_ratio
         As :func:`~.kernels.affine_contour_metrics`.
     refine : bool
         Refine the minima on the fine grid ``phi0_f, phi_f, g_f`` (``r``
-        fine samples per coarse step) as :func:`~.kernels.affine_refine_minima`;
-        False: the caller does (the windowed fine grid of an affine section).
-    p0r, p0i, pr, pi : float64 (n_k,), (n_k,), (p, n_k), (p, n_k)
-        Real and imaginary parts of the affine basis on the cost grid.
+        fine samples per coarse step; one basis, k = 1) as
+        :func:`~.kernels.affine_refine_minima`; False: the caller does
+        (:func:`window_refine`).
+    p0r, p0i, pr, pi : float64 (k, n_k), (k, n_k), (k, p, n_k), (k, p, n_k)
+        Real and imaginary parts of the affine bases on the cost grid.
     indent : bool
         Compute the indentation radii (the plant has a low-frequency model).
     coef, expo1 : float64 (n, T)
@@ -68,8 +73,22 @@ def contour_part(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio, refine, phi
     zr, zi : float64 (n, n_k)
         Z_c on the cost grid [N s/m].
     """
-    ymin, jmin, wind, ok = _contour(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio)
-    n, n_c = ymin.shape
+    n = theta.shape[0]
+    n_c = g.shape[0]
+    if phi0.shape[0] == 1:
+        ymin, jmin, wind, ok = _contour(theta, phi0[0], phi[0], g, n_arc, rob, stab, trust_ratio)
+    else:
+        # one design at a time with its section's basis: the kernel's bits for each
+        ymin = np.empty((n, n_c))
+        jmin = np.empty((n, n_c), dtype=np.int64)
+        wind = np.empty((n, n_c), dtype=np.int64)
+        ok = np.empty((n, n_c), dtype=np.bool_)
+        for i in range(n):
+            a, b, c, d = _contour(theta[i:i + 1], phi0[rows[i]], phi[rows[i]], g, n_arc, rob, stab, trust_ratio)
+            ymin[i] = a[0]
+            jmin[i] = b[0]
+            wind[i] = c[0]
+            ok[i] = d[0]
     if refine:
         refined = _refine(theta, phi0_f, phi_f, g_f, jmin * r, rob, r)
     else:
@@ -82,20 +101,50 @@ def contour_part(theta, phi0, phi, g, n_arc, rob, stab, trust_ratio, refine, phi
         for c in range(n_c):
             if stab[c] and (not ok[i, c] or (indent and ext[i, c] < eps)):
                 slow[i] = True
-    n_k = p0r.shape[0]
+    n_k = p0r.shape[1]
     zr = np.empty((n, n_k))
     zi = np.empty((n, n_k))
     for i in range(n):
+        q = rows[i]
         for j in range(n_k):
             # the general path's order: offset plus θ_0 φ_0, then the other parameters
-            a = p0r[j] + theta[i, 0] * pr[0, j]
-            b = p0i[j] + theta[i, 0] * pi[0, j]
+            a = p0r[q, j] + theta[i, 0] * pr[q, 0, j]
+            b = p0i[q, j] + theta[i, 0] * pi[q, 0, j]
             for k in range(1, theta.shape[1]):
-                a += theta[i, k] * pr[k, j]
-                b += theta[i, k] * pi[k, j]
+                a += theta[i, k] * pr[q, k, j]
+                b += theta[i, k] * pi[q, k, j]
             zr[i, j] = a
             zi[i, j] = b
     return ymin, jmin, wind, ok, refined, slow, zr, zi
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def window_refine(theta, phi0_w, phi_w, g_f, design, corner, lo, off, length, center, r):  # pragma: no cover - compiled
+    """:func:`~.kernels.affine_refine_minima` on windows of the fine grid, one per (design, corner).
+
+    Window k (of design ``design[k]``, corner ``corner[k]``, in the order of
+    the corners) covers the fine samples ``lo[k] … lo[k] + length[k] − 1``,
+    where the basis is ``phi0_w[off[k]:off[k] + length[k]]`` (and the same
+    columns of ``phi_w``); it reaches one sample beyond the search on each
+    side, so the values are those of the whole fine grid, and the minimum
+    over a design's corners is taken as the kernel takes it.
+    """
+    n = theta.shape[0]
+    n_c = g_f.shape[0]
+    out = np.full(n, np.inf)
+    one = np.zeros(n_c, dtype=np.bool_)
+    for k in range(design.shape[0]):
+        i = design[k]
+        c = corner[k]
+        a = off[k]
+        e = a + length[k]
+        one[c] = True
+        res = _refine(theta[i:i + 1], phi0_w[a:e], phi_w[:, a:e], g_f[:, lo[k]:lo[k] + length[k]],
+                      center[i:i + 1] - lo[k], one, r)
+        one[c] = False
+        if res[0] < out[i]:
+            out[i] = res[0]
+    return out
 
 
 @njit(cache=True, fastmath=False)
@@ -189,40 +238,94 @@ def evaluate_small(ev, theta: np.ndarray):
         The designs the general path must evaluate (their entries in ``out``
         are placeholders).
     """
-    rob, stab = ev._corner_masks()
+    rob, _ = ev._corner_masks()
     basis = ev._basis
     n = theta.shape[0]
     # an affine section meeting a few designs refines on windows of the fine grid (the caller's method)
     windowed = ev._fine is None and ev._fine_g is not None and n <= ev.WINDOW_DESIGNS and rob.any()
-    if windowed:
-        fb, fg = basis, ev.g_path  # unused placeholders of the right types
-    else:
-        fb, fg = ev._fine_terms()
+    fine = None if windowed else ev._fine_terms()
     p0r, p0i, pr, pi = ev._cost_real_parts()
+    parts = _contour_parts(ev, theta, _ZERO_ROWS[:n] if n <= _ZERO_ROWS.size else np.zeros(n, dtype=np.int64),
+                           basis.phi0[None], basis.phi[None], fine,
+                           (p0r[None], p0i[None], pr[None], pi[None]), ev.structure)
+    if windowed:
+        parts[4] = ev._refine_margin_fine(theta, parts[1], rob)
+    return _finish(ev, theta, ev.structure, parts)
+
+
+def evaluate_sections_small(ev, theta: np.ndarray):
+    """:func:`evaluate_small` of a structure with affine sections, every section in one pass.
+
+    The structure's ``section_bases(keys, s)`` gives the bases of all the
+    batch's sections at once (for foac-free-alpha one np.power call, the
+    values of FOAC(α)'s basis), so designs with their own α pay no per-α
+    evaluator; ρ is refined on each design's window of the fine grid.
+    Returns ``(out, rows)`` as :func:`evaluate_small`.
+    """
+    st = ev.structure
+    keys, inverse, reduced = st.affine_sections(theta)
+    rob, _ = ev._corner_masks()
+    phi0, phi = st.section_bases(keys, ev.path)
+    c0, c = st.section_bases(keys, ev.s_cost)
+    cost = tuple(np.ascontiguousarray(x) for x in (c0.real, c0.imag, c.real, c.imag))
+    rows = np.asarray(inverse, dtype=np.int64)
+    if phi0.shape[0] == 1:
+        rows = np.zeros(theta.shape[0], dtype=np.int64)
+    parts = _contour_parts(ev, reduced, rows, phi0, phi, None, cost, st, theta)
+    if rob.any():
+        r = ev.refine_factor
+        if ev._fine_g is None:
+            s_f = 1j * ev.robustness_grid.denser(r).omega()
+            ev._fine_g = (s_f, ev._g(s_f))
+        s_f, g_f = ev._fine_g
+        center = parts[1] * r
+        # a window per (design, robustness corner): one coarse step (plus a sample) around its minimum
+        design, corner = np.nonzero(np.broadcast_to(rob, center.shape))
+        mid = center[design, corner]
+        lo = np.maximum(mid - r - 1, 0)
+        length = np.minimum(mid + r + 1, s_f.size - 1) - lo + 1
+        off = np.concatenate([[0], np.cumsum(length)[:-1]])
+        idx = np.arange(length.sum()) + np.repeat(lo - off, length)
+        w0, w = st.section_bases(np.repeat(keys[rows[design]], length), s_f[idx][:, None])
+        parts[4] = window_refine(reduced, w0[:, 0].copy(), np.ascontiguousarray(w[:, :, 0].T), g_f,
+                                 design, corner, lo, off, length, center, r)
+    return _finish(ev, reduced, st, parts, theta)
+
+
+def _contour_parts(ev, theta, rows, phi0, phi, fine, cost, structure, theta_full=None):
+    """The arguments of :func:`contour_part` from the evaluator (as a list, for the caller to amend)."""
+    rob, stab = ev._corner_masks()
     lf = ev._low_frequency()
     if lf is not None:
-        coef, expo = ev.structure.impedance_terms(theta)
+        coef, expo = structure.impedance_terms(theta if theta_full is None else theta_full)
         coef = np.ascontiguousarray(coef, dtype=float)
-        expo1 = np.ascontiguousarray(np.broadcast_to(expo, coef.shape), dtype=float) + 1.0
+        expo = np.asarray(expo, dtype=float)
+        expo1 = (expo if expo.shape == coef.shape else np.broadcast_to(expo, coef.shape)) + 1.0
         lfp = (float(lf.p0), float(lf.p1), float(lf.kappa2), float(lf.radius))
     else:
         coef = expo1 = _EMPTY
         lfp = (0.0, 0.0, 0.0, 0.0)
-    eps = float(ev.omega[0])
-    ymin, jmin, wind, ok, refined, slow, zr, zi = contour_part(
-        theta, basis.phi0, basis.phi, ev.g_path, ev.n_arc, rob, stab, TRUST_RATIO,
-        not windowed, fb.phi0, fb.phi, fg, ev.refine_factor, p0r, p0i, pr, pi,
-        lf is not None, coef, expo1, ev.corners, *lfp, eps)
-    if windowed:
-        refined = ev._refine_margin_fine(theta, jmin, rob)
+    if fine is None:  # no refinement in the kernel: placeholders of the right types
+        fphi0, fphi, fg = phi0[0], phi[0], ev.g_path
+    else:
+        fphi0, fphi, fg = fine[0].phi0, fine[0].phi, fine[1]
+    return list(contour_part(theta, rows, phi0, phi, ev.g_path, ev.n_arc, rob, stab, TRUST_RATIO,
+                             fine is not None, fphi0, fphi, fg, ev.refine_factor, *cost,
+                             lf is not None, coef, expo1, ev.corners, *lfp, float(ev.omega[0])))
+
+
+def _finish(ev, theta, structure, parts, theta_full=None):
+    """The metrics from :func:`contour_part`'s results: open-loop poles, verdicts, C; (out, slow rows)."""
+    ymin, jmin, wind, ok, refined, slow, zr, zi = parts
+    full = theta if theta_full is None else theta_full
     rho2 = np.minimum(ymin.min(axis=1), refined)
     if ev.rob_trivial:
         rho2 = np.minimum(rho2, 1.0)
-    if ev.structure.has_impedance_zeros:
-        near = ev._axis_zeros(theta)
+    if structure.has_impedance_zeros:
+        near = ev._axis_zeros(full)
         if near is not None:
             slow |= np.isfinite(near).any(axis=1)
-    p_all, p_in = ev._open_loop_poles(theta)
+    p_all, p_in = ev._open_loop_poles(full)
     masks, zero = ev._group_masks()
     w, offset, ln_base = ev._cost_terms_once()
     lx = np.log(np.hypot(zr, zi))
@@ -244,3 +347,4 @@ def evaluate_small(ev, theta: np.ndarray):
 
 
 _EMPTY = np.zeros((0, 0))
+_ZERO_ROWS = np.zeros(1024, dtype=np.int64)

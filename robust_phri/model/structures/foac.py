@@ -41,16 +41,22 @@ def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
     ndarray of int, shape (n,)
         0 or 1; −1 where Z_c ≡ 0 or a zero is on a circle of ``radii``.
     """
-    m, b, alpha = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (m, b, alpha)))
-    count = ((m * b) < 0).astype(int)
+    # (no np.broadcast_arrays: the elementwise operations broadcast, and it cost a third of the call)
+    m, b, alpha = (np.asarray(x, dtype=float) for x in (m, b, alpha))
+    neg = (m * b) < 0
+    count = neg.astype(int)
     if radii is not None:
         with np.errstate(all="ignore"):
             # compare in logs: |b/m|^(1/α) over- or underflows for tiny α
             log_r = (np.log(np.abs(b)) - np.log(np.abs(m))) / alpha
         lo, hi = np.log(radii[0]), np.log(radii[1])
-        count = np.where((count == 1) & ~((log_r > lo) & (log_r < hi)), 0, count)
-        count = np.where((m * b < 0) & ((log_r == lo) | (log_r == hi)), -1, count)
-    return np.where((b == 0) & (m == 0), -1, np.where(b == 0, 0, count))
+        count = np.where(neg & ~((log_r > lo) & (log_r < hi)), 0, count)
+        count = np.where(neg & ((log_r == lo) | (log_r == hi)), -1, count)
+    b0 = b == 0
+    out = np.where(b0 & (m == 0), -1, np.where(b0, 0, count))
+    if out.shape != alpha.shape and alpha.ndim:  # an array α with scalar m, b: one count per α
+        out = np.broadcast_to(out, np.broadcast_shapes(out.shape, alpha.shape)).copy()
+    return out
 
 
 def fractional_power(s: np.ndarray, alpha: float) -> np.ndarray:
@@ -110,7 +116,9 @@ class FOAC(Structure):
     def impedance_terms(self, theta):
         """m_F s^α + b_F: coefficients (m_F, b_F), exponents (α, 0)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        return theta[:, :2].copy(), np.broadcast_to([self.alpha, 0.0], (theta.shape[0], 2)).copy()
+        expo = np.zeros((theta.shape[0], 2))
+        expo[:, 0] = self.alpha
+        return theta[:, :2].copy(), expo
 
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """RHP zeros of m_F s^α + b_F (:func:`power_law_rhp_zeros`): one iff m_F b_F < 0, none for b_F = 0."""

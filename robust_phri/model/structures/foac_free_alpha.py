@@ -114,6 +114,35 @@ class FOACFreeAlpha(Structure):
         """
         return FOAC(alpha=float(alpha))
 
+    @staticmethod
+    def section_bases(keys, s) -> tuple[np.ndarray, np.ndarray]:
+        """Affine bases of many sections at once: row i is ``section_structure(keys[i]).affine_basis(s_i)``.
+
+        One np.power call for every α (the same values as FOAC(α)'s basis,
+        computed α by α), so a batch of designs with their own α pays no
+        per-α Python work.
+
+        Parameters
+        ----------
+        keys : array_like, shape (m,)
+            α of each row [-].
+        s : array_like of complex, shape (n_s,) or (m, n_s)
+            The points, shared or one row per key [rad/s].
+
+        Returns
+        -------
+        phi0 : ndarray of complex, shape (m, n_s)
+        phi : ndarray of complex, shape (m, 2, n_s)
+            Bases (s^α, 1) of (m_F, b_F).
+        """
+        keys = np.asarray(keys, dtype=float)
+        s = np.asarray(s, dtype=complex)
+        shape = (keys.shape[0], s.shape[-1])
+        phi = np.empty((shape[0], 2, shape[1]), dtype=complex)
+        phi[:, 0] = fractional_power(np.broadcast_to(s, shape), keys[:, None])
+        phi[:, 1] = 1.0
+        return np.zeros(shape, dtype=complex), phi
+
     def impedance_terms(self, theta):
         """m_F s^α + b_F: coefficients (m_F, b_F), exponents (α, 0), α per row."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))

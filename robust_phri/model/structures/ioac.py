@@ -39,7 +39,9 @@ class IOAC(Structure):
     def impedance_terms(self, theta):
         """m_F s + b_F: coefficients (m_F, b_F), exponents (1, 0)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        return theta[:, :2].copy(), np.broadcast_to([1.0, 0.0], (theta.shape[0], 2)).copy()
+        expo = np.zeros((theta.shape[0], 2))
+        expo[:, 0] = 1.0
+        return theta[:, :2].copy(), expo
 
     def rhp_impedance_zeros(self, theta, radii=None) -> np.ndarray:
         """RHP zeros of m_F s + b_F: one (s = −b_F/m_F) iff m_F b_F < 0; none for b_F = 0 (zero at s = 0)."""
