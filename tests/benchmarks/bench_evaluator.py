@@ -3,13 +3,15 @@
 Run:  python tests/benchmarks/bench_evaluator.py [--repeats 200] [--skip-load]
 
 Prints, for foac-0.4 (affine, compiled kernels) and foac-free-alpha (each
-design its own α: one affine section per design), the median wall time per
-design of one-design calls and of batches of 100, twice: on the machine as it
-is, and with two busy-loop processes this script starts (and stops) itself,
-as when a user runs other optimisers beside it.  Each figure is printed with
-numba's thread choice by batch size (the default) and with numba's threads
-forced for every batch (the behaviour before issue 16), and the targets:
-one design ≤ 0.1 ms, batches of 100 ≤ 0.02 ms per design.
+design its own α), the median wall time per design of one-design calls and
+of batches of 100, twice: on the machine as it is, and with two busy-loop
+processes this script starts (and stops) itself, as when a user runs other
+optimisers beside it.  Each figure is printed for the default (the fused
+small-batch path of :mod:`robust_phri.methods.metrics.small_batch`), for the
+general path with numba's thread choice by batch size (the evaluator before
+the fused path) and for the general path with numba's threads forced for
+every batch (before issue 16), with the targets (one design ≤ 0.1 ms,
+batches of 100 ≤ 0.02 ms per design) and the default's ratio to them.
 """
 
 from __future__ import annotations
@@ -62,30 +64,36 @@ def per_design_ms(ev, theta: np.ndarray, batch: int, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
+MODES = ("fused", "general", "threads always")
+
+
 def measure(evs, thetas, repeats: int) -> dict:
     out = {}
     for sid, ev in evs.items():
         for batch in (1, 100):
-            for mode in ("by batch", "always parallel"):
+            for mode in MODES:
                 saved = kernels.PARALLEL_MIN_DESIGNS, kernels.PARALLEL_MIN_BOX_DESIGNS
-                if mode == "always parallel":
+                if mode == "threads always":
                     kernels.PARALLEL_MIN_DESIGNS = kernels.PARALLEL_MIN_BOX_DESIGNS = 0
+                ev.FUSED = mode == "fused"
                 try:
                     ev.evaluate(thetas[sid][:batch])  # warm (compilation, caches)
                     n = repeats if batch == 1 else 10 * repeats
                     out[sid, batch, mode] = per_design_ms(ev, thetas[sid], batch, n)
                 finally:
                     kernels.PARALLEL_MIN_DESIGNS, kernels.PARALLEL_MIN_BOX_DESIGNS = saved
+                    del ev.FUSED  # back to the class default
     return out
 
 
 def report(title: str, res: dict) -> None:
-    print(f"\n{title} (load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
-    print(f"{'structure':<18}{'batch':>6}{'by batch [ms/design]':>22}{'always parallel':>17}{'target':>8}  ok")
+    print(f"\n{title} (load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores), ms per design")
+    print(f"{'structure':<18}{'batch':>6}" + "".join(f"{m:>16}" for m in MODES) + f"{'target':>8}{'ratio':>7}  ok")
     for sid, batch in sorted({(k[0], k[1]) for k in res}):
-        a, b = res[sid, batch, "by batch"], res[sid, batch, "always parallel"]
         t = TARGETS[batch]
-        print(f"{sid:<18}{batch:>6}{a:>22.4f}{b:>17.4f}{t:>8.3f}  {'yes' if a <= t else 'NO'}")
+        a = res[sid, batch, "fused"]
+        row = "".join(f"{res[sid, batch, m]:>16.4f}" for m in MODES)
+        print(f"{sid:<18}{batch:>6}{row}{t:>8.3f}{a / t:>7.2f}  {'yes' if a <= t else 'NO'}")
 
 
 def main() -> None:

@@ -394,14 +394,19 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         zeros inside the contour.
         """
         count = self.structure.rhp_impedance_zeros
-        total = np.asarray(count(theta), dtype=int)
-        if not _takes_radii(getattr(count, "__func__", count)):
-            return self.p_rhp + total, self.p_rhp + total
         lo, hi = self.VISIBLE_RADII
         # with a per-design indentation (:meth:`_indentation`) every RHP zero of Z_c
         # (down to EPS_FLOOR) is at least 4 indentation radii from s = 0, so inside
         r_lo = EPS_FLOOR if self._low_frequency() is not None else lo * self.omega[0]
-        inner = np.asarray(count(theta, radii=(r_lo, hi * self.omega[-1])), dtype=int)
+        radii = (r_lo, hi * self.omega[-1])
+        pair = getattr(self.structure, "rhp_impedance_zero_pair", None)
+        if pair is not None:  # both counts in one pass (the built-ins)
+            total, inner = (np.asarray(x, dtype=int) for x in pair(theta, radii))
+            return _add_counts(self.p_rhp, total), _add_counts(self.p_rhp, inner)
+        total = np.asarray(count(theta), dtype=int)
+        if not _takes_radii(getattr(count, "__func__", count)):
+            return self.p_rhp + total, self.p_rhp + total
+        inner = np.asarray(count(theta, radii=radii), dtype=int)
         return _add_counts(self.p_rhp, total), _add_counts(self.p_rhp, inner)
 
     def _verdict(self, wind, ok, p_ol, idx, zero):

@@ -6,7 +6,7 @@ import numpy as np
 
 from .base import Parameter, Structure
 
-__all__ = ["FOAC", "fractional_power", "power_law_rhp_zeros"]
+__all__ = ["FOAC", "fractional_power", "power_law_rhp_zeros", "power_law_rhp_zero_pair"]
 
 #: α range in which the argument-principle test of robust_phri is valid:
 #: for 0 < α < 2 the zeros of m_F s^α + b_F are counted exactly by
@@ -41,22 +41,42 @@ def power_law_rhp_zeros(m, b, alpha, radii=None) -> np.ndarray:
     ndarray of int, shape (n,)
         0 or 1; −1 where Z_c ≡ 0 or a zero is on a circle of ``radii``.
     """
+    total, inner = _power_law_counts(m, b, alpha, radii)
+    return total if radii is None else inner
+
+
+def power_law_rhp_zero_pair(m, b, alpha, radii) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`power_law_rhp_zeros` without ``radii``, with ``radii``) in one pass (the evaluator needs both)."""
+    return _power_law_counts(m, b, alpha, radii)
+
+
+def _power_law_counts(m, b, alpha, radii):
+    """The counts of :func:`power_law_rhp_zeros` in the whole half-plane and within ``radii`` (None without)."""
     # (no np.broadcast_arrays: the elementwise operations broadcast, and it cost a third of the call)
     m, b, alpha = (np.asarray(x, dtype=float) for x in (m, b, alpha))
     neg = (m * b) < 0
     count = neg.astype(int)
-    if radii is not None:
-        with np.errstate(all="ignore"):
-            # compare in logs: |b/m|^(1/α) over- or underflows for tiny α
-            log_r = (np.log(np.abs(b)) - np.log(np.abs(m))) / alpha
-        lo, hi = np.log(radii[0]), np.log(radii[1])
-        count = np.where(neg & ~((log_r > lo) & (log_r < hi)), 0, count)
-        count = np.where(neg & ((log_r == lo) | (log_r == hi)), -1, count)
     b0 = b == 0
-    out = np.where(b0 & (m == 0), -1, np.where(b0, 0, count))
-    if out.shape != alpha.shape and alpha.ndim:  # an array α with scalar m, b: one count per α
-        out = np.broadcast_to(out, np.broadcast_shapes(out.shape, alpha.shape)).copy()
-    return out
+    dead = b0 & (m == 0)
+    total = _widen(np.where(dead, -1, np.where(b0, 0, count)), alpha)
+    if radii is None:
+        return total, None
+    if not neg.any():  # the radii only move the zeros of m b < 0 (the common case: no logarithms)
+        return total, total.copy()
+    with np.errstate(all="ignore"):
+        # compare in logs: |b/m|^(1/α) over- or underflows for tiny α
+        log_r = (np.log(np.abs(b)) - np.log(np.abs(m))) / alpha
+    lo, hi = np.log(radii[0]), np.log(radii[1])
+    count = np.where(neg & ~((log_r > lo) & (log_r < hi)), 0, count)
+    count = np.where(neg & ((log_r == lo) | (log_r == hi)), -1, count)
+    return total, _widen(np.where(dead, -1, np.where(b0, 0, count)), alpha)
+
+
+def _widen(count: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """``count`` with one entry per α where α is an array and m, b are scalars."""
+    if count.shape != alpha.shape and alpha.ndim:
+        return np.broadcast_to(count, np.broadcast_shapes(count.shape, alpha.shape)).copy()
+    return count
 
 
 def fractional_power(s: np.ndarray, alpha: float) -> np.ndarray:
@@ -124,3 +144,8 @@ class FOAC(Structure):
         """RHP zeros of m_F s^α + b_F (:func:`power_law_rhp_zeros`): one iff m_F b_F < 0, none for b_F = 0."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         return power_law_rhp_zeros(theta[:, 0], theta[:, 1], self.alpha, radii)
+
+    def rhp_impedance_zero_pair(self, theta, radii):
+        """(:meth:`rhp_impedance_zeros` of ``theta``, the same within ``radii``) in one pass."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return power_law_rhp_zero_pair(theta[:, 0], theta[:, 1], self.alpha, radii)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
-from .foac import ALPHA_RANGE, FOAC, fractional_power, power_law_rhp_zeros
+from .foac import ALPHA_RANGE, FOAC, fractional_power, power_law_rhp_zero_pair, power_law_rhp_zeros
 
 __all__ = ["FOACFreeAlpha"]
 
@@ -153,6 +153,12 @@ class FOACFreeAlpha(Structure):
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         self._check_alpha(theta[:, 2])
         return power_law_rhp_zeros(theta[:, 0], theta[:, 1], theta[:, 2], radii)
+
+    def rhp_impedance_zero_pair(self, theta, radii):
+        """(:meth:`rhp_impedance_zeros` of ``theta``, the same within ``radii``) in one pass."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        self._check_alpha(theta[:, 2])
+        return power_law_rhp_zero_pair(theta[:, 0], theta[:, 1], theta[:, 2], radii)
 
     def _impedance(self, s, theta):
         m, b, alpha = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Parameter, Structure
-from .foac import power_law_rhp_zeros
+from .foac import power_law_rhp_zero_pair, power_law_rhp_zeros
 
 __all__ = ["IOAC"]
 
@@ -47,3 +47,8 @@ class IOAC(Structure):
         """RHP zeros of m_F s + b_F: one (s = −b_F/m_F) iff m_F b_F < 0; none for b_F = 0 (zero at s = 0)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         return power_law_rhp_zeros(theta[:, 0], theta[:, 1], 1.0, radii)
+
+    def rhp_impedance_zero_pair(self, theta, radii):
+        """(:meth:`rhp_impedance_zeros` of ``theta``, the same within ``radii``) in one pass."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        return power_law_rhp_zero_pair(theta[:, 0], theta[:, 1], 1.0, radii)
