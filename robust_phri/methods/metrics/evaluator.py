@@ -226,6 +226,13 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             boundary, or Z_c has a zero on the imaginary axis or one the
             contour cannot see; reported not stable), and with
             ``stability_groups`` one ``stable_<name>`` (bool) per group.
+
+        Notes
+        -----
+        In corners mode, a batch the kernels run serially (below
+        :data:`~.kernels.PARALLEL_MIN_DESIGNS`) of an affine structure, or of
+        one with ``section_bases``, takes the fused path of :mod:`.small_batch`
+        (about 0.07 ms for one design instead of 0.2 ms; the same bits).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         if self._fused(theta.shape[0]):
@@ -240,7 +247,7 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
 
     def _fused(self, n: int) -> bool:
         """The batch of ``n`` designs takes the fused small-batch path (affine or sections, corners, serial sizes)."""
-        if not (self.FUSED and self.worst_case == "corners" and 0 < n < min_designs()):
+        if not (self.FUSED and self.worst_case == "corners" and 0 < n < min_designs() and self.structure.parameters):
             return False
         if self._sections is not None:
             return hasattr(self.structure, "section_bases")
