@@ -283,13 +283,35 @@ def evaluate_sections_small(ev, theta: np.ndarray):
         design, corner = np.nonzero(np.broadcast_to(rob, center.shape))
         mid = center[design, corner]
         lo = np.maximum(mid - r - 1, 0)
-        length = np.minimum(mid + r + 1, s_f.size - 1) - lo + 1
-        off = np.concatenate([[0], np.cumsum(length)[:-1]])
-        idx = np.arange(length.sum()) + np.repeat(lo - off, length)
-        w0, w = st.section_bases(np.repeat(keys[rows[design]], length), s_f[idx][:, None])
+        hi = np.minimum(mid + r + 1, s_f.size - 1)
+        off, idx, owner = _merged_windows(design, lo, hi)
+        w0, w = st.section_bases(keys[rows[owner]], s_f[idx][:, None])
         parts[4] = window_refine(reduced, w0[:, 0].copy(), np.ascontiguousarray(w[:, :, 0].T), g_f,
-                                 design, corner, lo, off, length, center, r)
+                                 design, corner, lo, off, hi - lo + 1, center, r)
     return _finish(ev, reduced, st, parts, theta)
+
+
+def _merged_windows(design, lo, hi):
+    """Fine samples of every window, overlapping windows of one design merged (s^α once per sample).
+
+    Returns ``(off, idx, owner)``: window k's first sample is ``off[k]`` in
+    the flat arrays, ``idx`` the fine index and ``owner`` the design of each
+    flat sample.  The windows have equal lengths (but at the grid's ends),
+    so sorted by start they are sorted by end too.
+    """
+    order = np.lexsort((lo, design))
+    d, a, b = design[order], lo[order], hi[order]
+    new = np.ones(d.size, dtype=bool)
+    new[1:] = (d[1:] != d[:-1]) | (a[1:] > b[:-1])
+    first = np.flatnonzero(new)
+    gid = np.cumsum(new) - 1
+    g_lo = a[first]
+    g_len = np.maximum.reduceat(b, first) - g_lo + 1
+    g_off = np.concatenate([[0], np.cumsum(g_len)[:-1]])
+    off = np.empty_like(lo)
+    off[order] = g_off[gid] + (a - g_lo[gid])
+    idx = np.arange(g_len.sum()) + np.repeat(g_lo - g_off, g_len)
+    return off, idx, np.repeat(d[first], g_len)
 
 
 def _contour_parts(ev, theta, rows, phi0, phi, fine, cost, structure, theta_full=None):
