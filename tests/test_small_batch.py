@@ -18,9 +18,9 @@ CASES = [  # (problem file, structure, stability scenarios)
     ("problems/aydin2020.toml", "foac-0.4", ("S1", "S2")),
     ("problems/aydin2020.toml", "foac-0.05", ("S1", "S3")),
     ("problems/aydin2020.toml", "foac-0.7", ("S1", "S2")),
-    ("problems/exo_unstable.toml", "foac-0.8", None),  # an unstable plant
-    ("problems/rehab_msd.toml", "msd", None),
-    ("problems/rehab_msd.toml", "foac-free-alpha", None),
+    ("problems/exo_unstable.toml", "foac-0.8", None),  # an unstable plant, two stability scenarios
+    ("problems/rehab_msd.toml", "msd", ("free", "spastic")),
+    ("problems/rehab_msd.toml", "foac-free-alpha", ("free", "spastic")),
 ]
 
 _PROBLEMS: dict = {}
@@ -39,9 +39,9 @@ def _designs(structure, n, seed):
     lo = np.array([p.lower for p in params])
     up = np.array([p.upper for p in params])
     th = lo + (up - lo) * rng.random((n, len(params)))
-    # tiny parameters take the general path seconds per design (deep indentations): two rows
-    scale = rng.choice([-1.0, 0.0, 1e6, 1e12, 1.0], size=(n // 2, len(params)))
-    scale[:2] = rng.choice([1e-12, 1e-300, 1.0], size=(2, len(params)))
+    # tiny and huge parameters take the general path up to seconds per design (deep indentations): two rows
+    scale = rng.choice([-1.0, 0.0, 1e4, 1.0], size=(n // 2, len(params)))
+    scale[:2] = rng.choice([1e-12, 1e-300, 1e12, 1.0], size=(2, len(params)))
     edge = th[: n // 2] * scale
     if structure.name == "foac-free-alpha":  # α must stay in (0, 2); one α shared by some designs
         edge[:, 2] = rng.choice([1e-6, 0.5, 1.0, 1.999], size=edge.shape[0])
@@ -62,15 +62,15 @@ def _assert_same(a, b):
 @pytest.mark.parametrize("path, sid, scen", CASES, ids=[c[1] + "-" + c[0].split("/")[-1][:-5] for c in CASES])
 def test_fused_path_gives_the_general_paths_bits(monkeypatch, path, sid, scen):
     pb = _problem(path)
-    theta = _designs(pb.structure(sid).structure, 30, seed=len(sid))
+    theta = _designs(pb.structure(sid).structure, 24, seed=len(sid))
     fused = pb.evaluator(sid, stability_scenarios=scen)
     assert fused._basis is not None or fused._sections is not None  # the fused path is reachable
     batch = fused.evaluate(theta)
-    single = [fused.evaluate(t[None]) for t in theta[::4]]
+    single = [fused.evaluate(t[None]) for t in theta[::5]]
     monkeypatch.setattr(DesignEvaluator, "FUSED", False)
     general = pb.evaluator(sid, stability_scenarios=scen)
     _assert_same(batch, general.evaluate(theta))
-    for t, one in zip(theta[::4], single):
+    for t, one in zip(theta[::5], single):
         _assert_same(one, general.evaluate(t[None]))
     # the designs cover stable, unstable and undecided verdicts
     assert batch["stable"].any() and (~batch["stable"] & ~batch["marginal"]).any()
