@@ -264,6 +264,7 @@ def evaluate_sections_small(ev, theta: np.ndarray):
     """
     st = ev.structure
     keys, inverse, reduced = st.affine_sections(theta)
+    reduced = np.ascontiguousarray(reduced, dtype=float)  # the kernels' one compiled signature
     rob, _ = ev._corner_masks()
     phi0, phi = st.section_bases(keys, ev.path)
     c0, c = st.section_bases(keys, ev.s_cost)
@@ -280,7 +281,7 @@ def evaluate_sections_small(ev, theta: np.ndarray):
         s_f, g_f = ev._fine_g
         center = parts[1] * r
         # a window per (design, robustness corner): one coarse step (plus a sample) around its minimum
-        design, corner = np.nonzero(np.broadcast_to(rob, center.shape))
+        design, corner = (np.ascontiguousarray(x) for x in np.nonzero(np.broadcast_to(rob, center.shape)))
         mid = center[design, corner]
         lo = np.maximum(mid - r - 1, 0)
         hi = np.minimum(mid + r + 1, s_f.size - 1)
