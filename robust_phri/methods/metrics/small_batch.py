@@ -269,9 +269,7 @@ def evaluate_sections_small(ev, theta: np.ndarray):
     phi0, phi = st.section_bases(keys, ev.path)
     c0, c = st.section_bases(keys, ev.s_cost)
     cost = tuple(np.ascontiguousarray(x) for x in (c0.real, c0.imag, c.real, c.imag))
-    rows = np.asarray(inverse, dtype=np.int64)
-    if phi0.shape[0] == 1:
-        rows = np.zeros(theta.shape[0], dtype=np.int64)
+    rows = np.asarray(inverse, dtype=np.int64)  # each design's section (all 0 for one section)
     parts = _contour_parts(ev, reduced, rows, phi0, phi, None, cost, st, theta)
     if rob.any():
         r = ev.refine_factor
@@ -297,8 +295,8 @@ def _merged_windows(design, lo, hi):
 
     Returns ``(off, idx, owner)``: window k's first sample is ``off[k]`` in
     the flat arrays, ``idx`` the fine index and ``owner`` the design of each
-    flat sample.  The windows have equal lengths (but at the grid's ends),
-    so sorted by start they are sorted by end too.
+    flat sample.  A window starting beyond the previous one's end (in the
+    order of starts) begins a new run; each window lies inside its run.
     """
     order = np.lexsort((lo, design))
     d, a, b = design[order], lo[order], hi[order]
