@@ -1,6 +1,6 @@
 """Evaluator-call benchmark (issue 16): cost per design of ``DesignEvaluator.evaluate`` by batch size and load.
 
-Run:  python tests/benchmarks/bench_evaluator.py [--repeats 200] [--skip-load]
+Run:  python tests/benchmarks/bench_evaluator.py [--repeats 200] [--skip-load] [--front]
 
 Prints, for foac-0.4 (affine, compiled kernels) and foac-free-alpha (each
 design its own α), the median wall time per design of one-design calls and
@@ -12,6 +12,8 @@ general path with numba's thread choice by batch size (the evaluator before
 the fused path) and for the general path with numba's threads forced for
 every batch (before issue 16), with the targets (one design ≤ 0.1 ms,
 batches of 100 ≤ 0.02 ms per design) and the default's ratio to them.
+``--front`` first times the default ε-front of foac-0.4 with the fused and
+with the general path (and checks that its numbers are the same).
 """
 
 from __future__ import annotations
@@ -96,12 +98,39 @@ def report(title: str, res: dict) -> None:
         print(f"{sid:<18}{batch:>6}{row}{t:>8.3f}{a / t:>7.2f}  {'yes' if a <= t else 'NO'}")
 
 
+def front_times(pb, repeats: int = 2) -> None:
+    """The default ε-front of foac-0.4 with the fused and with the general path (wall time, same numbers)."""
+    from robust_phri.methods.epsilon import epsilon_front
+    from robust_phri.methods.metrics import DesignEvaluator
+
+    epsilon_front(pb, "foac-0.4", levels=[0.8])  # warm
+    times, frames = {True: [], False: []}, {}
+    try:
+        for _ in range(repeats):
+            for fused in (True, False):
+                DesignEvaluator.FUSED = fused
+                t0 = time.perf_counter()
+                frames[fused] = epsilon_front(pb, "foac-0.4").to_frame()
+                times[fused].append(time.perf_counter() - t0)
+    finally:
+        DesignEvaluator.FUSED = True
+    a, b = frames[True], frames[False]
+    cols = [c for c in a.columns if c != "solve_time_s"]
+    same = a[cols].equals(b[cols])
+    print(f"\nε-front of foac-0.4, {len(a)} levels (load {os.getloadavg()[0]:.1f}): fused "
+          f"{min(times[True]):.2f} s, general {min(times[False]):.2f} s (best of {repeats}); "
+          f"same numbers: {same}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--skip-load", action="store_true")
+    ap.add_argument("--front", action="store_true", help="also time the default ε-front of foac-0.4 both ways")
     args = ap.parse_args()
     pb = rp.load_problem(PAPER)
+    if args.front:
+        front_times(pb)
     rng = np.random.default_rng(0)
     evs = {sid: pb.evaluator(sid) for sid in ("foac-0.4", "foac-free-alpha")}
     thetas = {sid: designs(ev, 400, rng) for sid, ev in evs.items()}
