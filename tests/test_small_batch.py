@@ -87,3 +87,31 @@ def test_fused_path_is_taken_and_hands_back_hard_designs(monkeypatch):
     assert calls == []  # two ordinary designs: no general path at all
     ev.evaluate(np.array([[13.9, 40.2], [-0.7, 4.6e-4]]))  # an untrusted winding number
     assert calls == [1]
+
+
+class _PlainMass(rp.Structure):
+    """Z_c = m_F s + b_F declared affine only: no impedance terms (no indentation radii), its own zero count."""
+
+    name = "plain-mass"
+    is_affine = True
+    parameters = (rp.Parameter("m_F", "kg", 0.2, 100.0, 0.1), rp.Parameter("b_F", "N s/m", 0.001, 500.0, 1.0))
+
+    def _affine_basis(self, s):
+        return np.zeros_like(s), np.vstack([s, np.ones_like(s)])
+
+    def rhp_impedance_zeros(self, theta):  # no radii: every zero taken to be inside the contour
+        theta = np.atleast_2d(theta)
+        return ((theta[:, 0] * theta[:, 1]) < 0).astype(int)
+
+
+def test_fused_path_of_a_plugin_structure_without_terms(monkeypatch):
+    pb = _problem("problems/aydin2020.toml")
+    args = (_PlainMass(), pb.plant, pb.robustness_corners(), pb.stability_corners(), pb.robustness.grid,
+            pb.transparency)
+    groups = {s: pb.scenarios[s].corners() for s in ("S1", "S2")}
+    theta = _designs(_PlainMass(), 24, seed=9)
+    fused = DesignEvaluator(*args, stability_groups=groups)
+    assert fused._low_frequency() is None
+    batch = fused.evaluate(theta)
+    monkeypatch.setattr(DesignEvaluator, "FUSED", False)
+    _assert_same(batch, DesignEvaluator(*args, stability_groups=groups).evaluate(theta))
