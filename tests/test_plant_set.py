@@ -162,9 +162,13 @@ def test_robust_front_dominated_by_single_model_fronts_and_verified(example):
         r = single.evaluator(sid).evaluate(th)
         assert r["stable"].all(), m
         assert (r["vector_margin"] >= robust.index.to_numpy() - RHO_TOL).all(), m
-        # the feasible set shrinks: never cheaper than a single model's front (its local optimum, to 1e-4)
+        # the feasible set shrinks: never cheaper than a single model's front (its local optimum, to 1e-4),
+        # both measured with the robust problem's C (the model's own C differs by a design-independent constant)
         one = rp.epsilon_front(single, sid, levels=levels).to_frame().set_index("epsilon")
-        assert (robust["transparency_cost"] >= one["transparency_cost"] - 1e-4).all(), m
+        c_one = example.evaluator(sid).transparency_cost(one[["m_F", "b_F"]].to_numpy())
+        offset = one["transparency_cost"].to_numpy() - c_one
+        assert_allclose(offset, offset[0], atol=1e-9)
+        assert (robust["transparency_cost"].to_numpy() >= c_one - 1e-4).all(), m
     # never above the robust grid front by more than the grid's resolution allows (coarse grid, 1e-6)
     d = _example_dict()
     d.pop("report")

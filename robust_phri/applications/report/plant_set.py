@@ -43,7 +43,10 @@ class PlantSetData:
         [s], empty for data), ``rhp_poles``, ``description``.
     fronts : DataFrame
         ``structure``, ``model`` (or ``"(all models)"``), ``epsilon``,
-        ``transparency_cost`` [-], ``vector_margin`` [-], ``stable``.
+        ``transparency_cost`` [-] (C as the robust problem measures it: of
+        the nominal or worst model), ``vector_margin`` [-] (of that model
+        alone), ``stable``, ``model_transparency_cost`` [-] (the model's own
+        C; empty on the robust rows).
     selected : DataFrame
         Each selected design on each model: ``design``, ``structure``,
         ``model``, ``stable``, ``vector_margin`` [-], ``transparency_cost``
@@ -96,9 +99,14 @@ def _fronts(comp: Comparison, progress=None) -> pd.DataFrame:
                                        TRANSPARENCY_COST: r[TRANSPARENCY_COST], VECTOR_MARGIN: r[VECTOR_MARGIN],
                                        STABLE: r[STABLE]}))
         f = epsilon_front(problem.model_problem(m), sid, levels=_levels(robust[sid])).to_frame()
+        # C as the robust problem measures it (the nominal or worst model's): the models' own C differ
+        # from it by a design-independent constant, so the single-model front is the same design set,
+        # and only on one objective are the fronts comparable (the robust one at or above each)
+        theta = f[list(problem.structure(sid).param_names)].to_numpy(float)
+        cost = problem.evaluator(sid).transparency_cost(theta) if len(theta) else np.empty(0)
         parts.append(pd.DataFrame({"structure": sid, "model": m, "epsilon": f["epsilon"],
-                                   TRANSPARENCY_COST: f[TRANSPARENCY_COST], VECTOR_MARGIN: f[VECTOR_MARGIN],
-                                   STABLE: f[STABLE]}))
+                                   TRANSPARENCY_COST: cost, VECTOR_MARGIN: f[VECTOR_MARGIN], STABLE: f[STABLE],
+                                   "model_transparency_cost": f[TRANSPARENCY_COST]}))
     if progress is not None:
         progress(len(todo), len(todo))
     cols = ["structure", "model", "epsilon", TRANSPARENCY_COST, VECTOR_MARGIN, STABLE]
@@ -252,9 +260,12 @@ def plant_set_data(comp: Comparison, selections, progress=None, fronts: pd.DataF
     designs = selected_designs(comp, selections)
     figures = {}
     if len(fronts):
+        over = "nominal" if problem.cost_over == "nominal" else "worst"
         cap = ("ε-constraint fronts: the robust front over all plant models (black) beside each model's own front "
-               "(dashed, at up to {} of the robust front's levels). The robust front lies at or above every model's: "
-               "its feasible set is the intersection of theirs.").format(MAX_LEVELS)
+               f"(dashed, at up to {MAX_LEVELS} of the robust front's levels: ρ ≥ ε on that model alone), every C "
+               f"measured as the robust problem's ({over} model's C; the models' own C differ from it by a "
+               "design-independent constant, in the CSV). The robust front lies at or above every model's: its "
+               "feasible set is the intersection of theirs.")
         figures["plant_set_fronts"] = FigureData(cap, fronts_figure, (fronts, comp.labels(), colors),
                                                  {"plant_set_fronts": fronts})
     if designs:
@@ -283,8 +294,8 @@ def render_plant_set(ctx) -> None:
     ctx.table(data.models, "plant_models", dash=("delay_s",))
     ctx.fig("plant_set_fronts")
     if len(data.selected):
-        doc.p("The selected designs on each model alone (ρ, stability and ω_c of that model; the design's values "
-              "over the set are the worst of these):")
+        doc.p("The selected designs on each model alone (ρ, C, stability and ω_c of that model; the design's ρ and "
+              "ω_c over the set are the worst of these):")
         ctx.table(data.selected, "plant_set_selected", dash=("cutoff_hz", "vector_margin"))
     for name in ("plant_set_nyquist", "plant_set_impedance"):
         ctx.fig(name)

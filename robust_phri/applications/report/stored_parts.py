@@ -41,7 +41,7 @@ from ...methods.scan.fingerprint import hexdigest
 from ...methods.studies.order import GridOrder, OrderStudy, OrderSweep
 from ..files import write_text
 from ..study import output_path
-from . import box
+from . import box, plant_set
 from .stored import computing_code_digest, scan_fingerprint
 
 __all__ = ["PartStore", "order_fingerprint", "box_fingerprint", "boundaries_fingerprint", "plant_set_fingerprint",
@@ -82,7 +82,9 @@ def plant_set_fingerprint(problem: Problem, levels: dict) -> str:
     """Fingerprint of the single-model ε-fronts of a plant set at ``levels`` (structure → levels)."""
     code = computing_code_digest()
     scans = {sid: scan_fingerprint(problem, sid, code) for sid in problem.structures}
-    return hexdigest(("plant_set_fronts", scans, {sid: np.asarray(v, dtype=float) for sid, v in levels.items()}))
+    # the table is made in this floor (plant_set.py), outside the computing code's digest
+    own = hashlib.sha256(Path(plant_set.__file__).read_bytes()).hexdigest()
+    return hexdigest(("plant_set_fronts", scans, {sid: np.asarray(v, dtype=float) for sid, v in levels.items()}, own))
 
 
 def _number(x):
