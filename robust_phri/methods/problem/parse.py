@@ -34,7 +34,7 @@ from .fields import SAFE_NAME, TRUSTED_HINT, join_path, short_repr, toml_error
 from .limits import (FREQ_LIMITS_HZ, MAX_COST_POINTS, MAX_FREQ_POINTS, MAX_GRID_POINTS,
                      MAX_MAGNITUDE, MAX_PROBLEM_BYTES, MAX_SIM_STEPS, MIN_MAGNITUDE, MIN_W_STEP, default_memory_gib,
                      memory_estimates, memory_message)
-from .plants import parse_plant_models
+from .plants import check_plant_models, parse_plant_models
 from .published import read_published
 from .implementation import parse_implementation
 from .simulation import SimulationDesign, SimulationSettings
@@ -236,11 +236,12 @@ def _parse(cx: _Ctx, data: Mapping[str, Any]) -> Problem:
     required = {"problem", "plant", "scenarios", "robustness", "transparency", "structures"}
     data = cx.table(data, "", required, _TOP_KEYS - required)
     meta, name = _meta(cx, data["problem"])
+    models = parse_plant_models(cx, data)
     scenarios, descriptions = _scenarios(cx, data["scenarios"])
     robustness = _robustness(cx, data["robustness"], scenarios)
     stab = _stability(cx, data, scenarios, robustness.scenario)
     transparency = _transparency(cx, data["transparency"])
-    models = parse_plant_models(cx, data, robustness.grid, transparency)
+    check_plant_models(cx, models, robustness.grid, transparency)
     plant = models.models[models.nominal]
     cost_over = _cost_over(cx, data["transparency"], len(models.models))
     stiffness, default_rules = _selection(cx, data.get("selection", {}), scenarios, robustness)

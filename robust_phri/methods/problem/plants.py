@@ -33,7 +33,7 @@ from ..metrics import FrequencyGrid, TransparencySettings
 from .fields import join_path
 from .limits import MAX_COEFFICIENT, MAX_DELAY_S
 
-__all__ = ["MAX_PLANT_MODELS", "MAX_FAMILY_SAMPLES", "PlantModels", "parse_plant_models"]
+__all__ = ["MAX_PLANT_MODELS", "MAX_FAMILY_SAMPLES", "PlantModels", "parse_plant_models", "check_plant_models"]
 
 #: Most plant models of one problem (after expanding the families): each model is a full evaluation of every design.
 MAX_PLANT_MODELS = 64
@@ -44,20 +44,27 @@ DEFAULT_SAMPLES = 3
 
 
 class PlantModels:
-    """The parsed models: ``nominal`` (name), ``models`` (name → plant, nominal first), ``descriptions``."""
+    """The parsed models: ``nominal`` (name), ``models`` (name → plant, nominal first), ``descriptions``,
+    ``paths`` (name → the field path of its table, for messages)."""
 
-    def __init__(self, nominal: str, models: dict, descriptions: dict) -> None:
-        self.nominal, self.models, self.descriptions = nominal, models, descriptions
+    def __init__(self, nominal: str, models: dict, descriptions: dict, paths: dict) -> None:
+        self.nominal, self.models, self.descriptions, self.paths = nominal, models, descriptions, paths
 
 
-def parse_plant_models(cx, data: Mapping[str, Any], grid: FrequencyGrid,
-                       transparency: TransparencySettings) -> PlantModels:
+def check_plant_models(cx, models: PlantModels, grid: FrequencyGrid, transparency: TransparencySettings) -> None:
+    """Every model's response as the single plant's always was: finite and nonzero on the robustness and
+    transparency grids, no RHP pole inside the contour's indentation; frequency-response data covering both grids."""
+    for name, plant in models.models.items():
+        _check_plant_response(cx, plant, grid, transparency, models.paths[name])
+
+
+def parse_plant_models(cx, data: Mapping[str, Any]) -> PlantModels:
     """[plant], [plants.*] and [plant_set] of a parsed problem table (``cx``: the parse context).
 
-    Every model is checked as the single plant always was (a proper
-    transfer function, no pole on the imaginary axis, a response finite and
-    nonzero on the robustness and transparency grids; frequency-response
-    data covering both grids).
+    Every model is a proper transfer function pair without a pole on the
+    imaginary axis, or frequency-response data with a stated RHP pole count;
+    :func:`check_plant_models` checks their responses on the grids (after the
+    grids are read: the settings rows stay in file order).
     """
     nominal_t = data["plant"]
     nominal = "nominal"
@@ -67,17 +74,16 @@ def parse_plant_models(cx, data: Mapping[str, Any], grid: FrequencyGrid,
         desc = cx.text(nominal_t.get("description", ""), "plant.description")
         nominal_t = {k: v for k, v in nominal_t.items() if k not in ("name", "description")}
     plant = _plant(cx, nominal_t, "plant")
-    _check_plant_response(cx, plant, grid, transparency, "plant")
-    models, descriptions = {nominal: plant}, {nominal: desc}
+    models, descriptions, paths = {nominal: plant}, {nominal: desc}, {nominal: "plant"}
     tf_tables = {nominal: nominal_t} if isinstance(plant, Plant) else {}
 
     if "plants" not in data and "plant_set" not in data:
-        return PlantModels(nominal, models, descriptions)
+        return PlantModels(nominal, models, descriptions, paths)
     set_t = cx.table(data.get("plant_set", {}), "plant_set", set(), {"samples"})
     samples = cx.opt(set_t, "samples", DEFAULT_SAMPLES, "plant_set.samples",
                      lambda v, p: cx.number(v, p, lo=2, hi=MAX_FAMILY_SAMPLES, integer=True))
     if "plants" not in data:
-        return PlantModels(nominal, models, descriptions)
+        return PlantModels(nominal, models, descriptions, paths)
     plants_t = data["plants"]
     if not isinstance(plants_t, Mapping) or not plants_t:
         cx.fail("plants", "must be a table of models [plants.<name>]", plants_t)
@@ -96,15 +102,15 @@ def parse_plant_models(cx, data: Mapping[str, Any], grid: FrequencyGrid,
         for mname, model, values in family:
             if mname in models:
                 cx.fail(p, f"model name {mname!r} is used twice (the nominal [plant] is named {nominal!r})")
-            _check_plant_response(cx, model, grid, transparency, p)
             models[mname] = model
+            paths[mname] = p
             descriptions[mname] = "; ".join(x for x in (text, values) if x)
             if len(models) > MAX_PLANT_MODELS:
                 cx.fail("plants", f"more than {MAX_PLANT_MODELS} plant models after expanding the families "
                         f"(plant_set.samples = {samples}); sample the ranges more coarsely")
         if "frd" not in t and len(family) == 1:
             tf_tables[name] = _merged(cx, p, t, tf_tables)[0]
-    return PlantModels(nominal, models, descriptions)
+    return PlantModels(nominal, models, descriptions, paths)
 
 
 def _merged(cx, path: str, t: Mapping, tf_tables: Mapping) -> tuple[dict, dict]:
