@@ -25,6 +25,7 @@ import clarabel
 
 from ..metrics.names import LevelStatus
 from .backend import FEAS_TOL, ConicProblem, SubproblemError
+from .models import linear_term
 
 __all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP"]
 
@@ -127,26 +128,34 @@ class DescentMixin:
         instability).
         """
         active = r0 < self.screen * eps_it
+        grid = self.grid
+        col = grid.point_col
         cs, Bs = self.model.constraint(theta)
-        z0 = cs + Bs @ theta
-        g_anchor = self.grid.anchor_g(z0)
-        u = z0[None, :] + g_anchor
+        z0 = cs + linear_term(Bs, theta)
+        z0p, a0p = z0[col], np.abs(z0)[col]
+        g_anchor = grid.anchor_points(z0)
+        u = z0p + g_anchor
         uh = np.conj(u) / np.abs(u)
+        e = eps_it / grid.point_kappa() if grid.stab_rows.size else eps_it
+        disc = self.constraint == "disc" and eps_it < 1.0
+        if disc:
+            centre = -grid.point_g / (1.0 - e**2)
+            radius = e * np.abs(grid.point_g) / (1.0 - e**2)
+            nrm = z0p - centre
+            nh = np.conj(nrm) / np.abs(nrm)
         while True:
             new = self._step(theta, eps_it, lower, upper, active, work)
-            z = cs + Bs @ new
-            e = eps_it / self.grid.kappa[:, None] if self.grid.stab_rows.size else eps_it
-            if self.constraint == "disc" and eps_it < 1.0:
-                centre = -self.grid.g_con / (1.0 - e**2)
-                radius = e * np.abs(self.grid.g_con) / (1.0 - e**2)
-                nrm = z0[None, :] - centre
-                slack = np.real(np.conj(nrm) / np.abs(nrm) * (z[None, :] - centre)) - radius
+            z = cs + linear_term(Bs, new)
+            zp = z[col]
+            if disc:
+                slack = np.real(nh * (zp - centre)) - radius
             else:
-                slack = np.real(uh * (z[None, :] + g_anchor)) - e * np.abs(z)[None, :]
-            viol = (slack / np.abs(z0)[None, :] < -FEAS_TOL) & ~active
+                slack = np.real(uh * (zp + g_anchor)) - e * np.abs(z)[col]
+            viol = (slack / a0p < -FEAS_TOL) & ~active
+            r_new = grid.point_ratio(new)
             if not viol.any():
-                return new, self.grid.ratio(new)
-            active |= viol | (self.grid.ratio(new) < self.screen * eps_it)
+                return new, r_new
+            active |= viol | (r_new < self.screen * eps_it)
 
     def _restore(self, theta, eps_target, steps: int = 6):
         """Move ``theta`` back onto |1 + L| ≥ ``eps_target`` on the constraint grid (affine structures).
@@ -156,34 +165,38 @@ class DescentMixin:
         None when ``steps`` steps do not reach the target.
         """
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
-        c, B = self.grid.con_model
+        grid = self.grid
+        c, B = grid.con_model
+        col, n_rob = grid.point_col, grid._n_rob_points
+        kappa = grid.point_kappa()[n_rob:] if grid.stab_rows.size else None
         th = theta
         for _ in range(steps + 1):
-            z = c + B @ th
-            u = z[None, :] + self.grid.anchor_g(z)
-            r = np.abs(u) / np.abs(z)[None, :]
-            kappa = 1.0
-            if self.grid.stab_rows.size:
+            z = c + linear_term(B, th)
+            u = z[col] + grid.anchor_points(z)
+            r = np.abs(u) / np.abs(z)[col]
+            k_i = 1.0
+            if kappa is not None:
                 r_plain = r.copy()
-                r[self.grid.n_rob :] *= self.grid.kappa[self.grid.n_rob :, None]
-            i, j = np.unravel_index(np.argmin(r), r.shape)
-            if r[i, j] >= eps_target:
+                r[n_rob:] *= kappa
+            k = int(np.argmin(r))
+            if r[k] >= eps_target:
                 return th, r
-            zj, uj = z[j], u[i, j]
+            j = col[k]
+            zj, uj = z[j], u[k]
             if not abs(uj) > 0:  # 0 on the value set (box): no gradient direction
                 return None
-            r_ij = r[i, j]
-            if self.grid.stab_rows.size:
-                kappa, r_ij = self.grid.kappa[i], r_plain[i, j]
+            r_ij = r[k]
+            if kappa is not None:
+                k_i, r_ij = grid.kappa[grid.point_row[k]], r_plain[k]
             # d|u|/dθ = Re(conj(u) B)/|u|, d|z|/dθ = Re(conj(z) B)/|z| (times κ on a stability row)
             grad = (np.real(np.conj(uj) * B[j]) / abs(uj) - r_ij * np.real(np.conj(zj) * B[j]) / abs(zj)) / abs(zj)
-            if kappa != 1.0:
-                grad = kappa * grad
+            if k_i != 1.0:
+                grad = k_i * grad
             g2 = float(grad @ grad)
             if not g2 > 0:
                 return None
             # aim a little above the target: the step is exact only to first order
-            th = np.minimum(np.maximum(th + (eps_target - r[i, j] + 1e-9 * eps_target) * grad / g2, lo), up)
+            th = np.minimum(np.maximum(th + (eps_target - r[k] + 1e-9 * eps_target) * grad / g2, lo), up)
         return None
 
     def _verified_restore(self, theta, eps_target, steps: int = 6, rho_min: float = -np.inf):
@@ -238,28 +251,29 @@ class DescentMixin:
         # steps + 1 checks, the last one of the last solve's result
         for k in range(steps + 1):
             c, B = self.model.constraint(th)
-            z = c + B @ th
-            u = z[None, :] + self.grid.anchor_g(z)
-            r = np.abs(u) / np.abs(z)[None, :]
-            kap = self.grid.kappa[:, None] if self.grid.stab_rows.size else 1.0
-            r = r * kap if self.grid.stab_rows.size else r
+            z = c + linear_term(B, th)
+            col = self.grid.point_col
+            u = z[col] + self.grid.anchor_points(z)
+            r = np.abs(u) / np.abs(z)[col]
+            r = r * self.grid.point_kappa() if self.grid.stab_rows.size else r
             if float(r.min(initial=np.inf)) >= eps_target:
                 return th, r
             if k == steps:
                 break
             # (a sample inside the value set, |u| = 0, has no gradient direction)
-            ci, fj = np.nonzero((r < self.screen * eps_target) & (np.abs(u) > 0))
-            if not ci.size:
+            pk = np.flatnonzero((r < self.screen * eps_target) & (np.abs(u) > 0))
+            if not pk.size:
                 break
-            uk, zk, Bk = u[ci, fj], z[fj], B[fj]
-            kk = self.grid.kappa[ci] if self.grid.stab_rows.size else 1.0
+            fj = col[pk]
+            uk, zk, Bk = u[pk], z[fj], B[fj]
+            kk = self.grid.kappa[self.grid.point_row[pk]] if self.grid.stab_rows.size else 1.0
             # d|1 + L|/dθ = (Re(conj(u) B)/|u| − r Re(conj(z) B)/|z|) / |z|, u = Z_c + g (times κ on a stability row)
             grad = (np.real(np.conj(uk)[:, None] * Bk) / np.abs(uk)[:, None]
-                    - (r[ci, fj] / kk / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
+                    - (r[pk] / kk / np.abs(zk))[:, None] * np.real(np.conj(zk)[:, None] * Bk)) / np.abs(zk)[:, None]
             if self.grid.stab_rows.size:
                 grad = grad * kk[:, None]
             # aim a little above the target: the step is exact only to first order
-            need = eps_target - r[ci, fj] + 1e-9 * eps_target
+            need = eps_target - r[pk] + 1e-9 * eps_target
             # x = (ξ, t), move D ξ: min t s.t. grad D ξ ≥ need, bounds, ‖ξ‖ ≤ t
             G = grad * D[None, :]
             eye = np.eye(n + 1)
@@ -301,7 +315,7 @@ class DescentMixin:
         c_last = c_new
         for k in range(1, 11):
             trial = np.minimum(np.maximum(theta + 2.0**k * d, lo), up)
-            r_t = self.grid.ratio(trial)
+            r_t = self.grid.point_ratio(trial)
             if float(r_t.min(initial=np.inf)) < eps_it - FEAS_TOL:
                 back = self._restore(trial, eps_it) if self.structure.is_affine else None
                 if back is None:
@@ -349,7 +363,7 @@ class DescentMixin:
         c_old = self.cost(theta)
         hist = [c_old]
         out = Descent(theta, hist, path=[theta])  # path: accepted iterates, for locating a lost stability
-        r_theta = self.grid.fit_stability_rows(self.grid.ratio(theta), epsilon)
+        r_theta = self.grid.fit_stability_rows(self.grid.point_ratio(theta), epsilon)
         # never ask for more margin than the anchor has on the grid: the anchor
         # must be feasible for the subproblem
         eps_level = min(epsilon, float(r_theta.min(initial=np.inf)))
@@ -390,7 +404,7 @@ class DescentMixin:
             # follow the minimum of |1 + L| between grid samples, where the
             # evaluator's refined ρ sits (ratio is recomputed on the grown grid)
             if self.grid.add_frequencies(self.grid.offending_frequencies(theta, self.track * eps_it)):
-                r_new = self.grid.fit_stability_rows(self.grid.ratio(theta), eps_level)
+                r_new = self.grid.fit_stability_rows(self.grid.point_ratio(theta), eps_level)
                 if not float(r_new.min(initial=np.inf)) > 0:
                     # a new sample lies in the value set of 1 + L (box mode):
                     # no descent can go on from there; the last iterate stands

@@ -35,6 +35,7 @@ import numpy as np
 from ...model.loop import equivalent_impedance
 from ..metrics import box_terms, zonotope_distance_compiled, zonotope_nearest
 from ..metrics.kernels import affine_offending
+from .models import linear_term
 
 __all__ = ["ConstraintGrid", "local_minima"]
 
@@ -87,11 +88,16 @@ class ConstraintGrid:
         #: the plant models, nominal first: every row is repeated for each (one model: the rows as always)
         self.plants = tuple(problem.plant_models.values())
         self.n_models = len(self.plants)
+        n_c, n_s = (1 if self.box else self.rob.shape[0]), self.stab_rows.shape[0]
         #: ρ rows (model-major): one per model in box mode, else one per (model, robustness corner)
-        self.n_rob = self.n_models * (1 if self.box else self.rob.shape[0])
+        self.n_rob = self.n_models * n_c
+        #: per model, its constraint rows: its ρ rows, then its stability rows
+        self.model_rows = tuple(np.concatenate([np.arange(m * n_c, (m + 1) * n_c),
+                                                self.n_rob + np.arange(m * n_s, (m + 1) * n_s)])
+                                for m in range(self.n_models))
         self.stability_margin = float(stability_margin)
         #: per constraint row, the factor κ of the scaled ratio κ|1 + L| ≥ ε (1 on the ρ rows)
-        self.kappa = np.ones(self.n_rob + self.n_models * self.stab_rows.shape[0])
+        self.kappa = np.ones(self.n_rob + self.n_models * n_s)
         self._stab_req = self.stability_margin  # |1 + L| required at those rows at the current level
         self.omega_dense = ev.omega
         self._log_omega_dense = np.log(ev.omega)
@@ -104,12 +110,10 @@ class ConstraintGrid:
             fine[:: self._fine_factor], ev.omega, rtol=1e-12)
         self._omega_fine = fine if aligned else None
         self._fine_cache = None  # (g, affine model) on the fine grid, built on first use
+        self._model_blocks = None  # per model, (g dense, g fine) of its rows, contiguous, built on first use
         self.dense_basis = self.structure.affine_basis(1j * self.omega_dense) if self.structure.is_affine else None
         self.g_dense = self.g(1j * self.omega_dense)
-        self.omega_con = np.empty(0)
-        self._con_sorted = np.empty(0)
-        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
-        self._reset_con_model()
+        self._clear()
 
     @property
     def has_stability_rows(self) -> bool:
@@ -117,19 +121,15 @@ class ConstraintGrid:
         return bool(self.stab_rows.size)
 
     def g(self, s: np.ndarray) -> np.ndarray:
-        """P(s) Z_eq,i(s) for every constraint corner, shape (n_corners, n_s).
+        """P(s) Z_eq,i(s) for every constraint row, shape (n_rows, n_s).
 
-        Box mode: the centre and the generators of the value set of P Z_eq
-        over the robustness box (:func:`robust_phri.methods.metrics.box_terms`),
-        shape (1 + n_gen, n_s).
+        Box mode: per model the centre and the generators of the value set of
+        P Z_eq over the robustness box (:func:`robust_phri.methods.metrics.box_terms`),
+        shape (n_models (1 + n_gen), n_s).
         """
         if self.box:
             # per model: the centre, then the generators (model-major blocks of 1 + n_gen rows)
-            blocks = []
-            for plant in self.plants:
-                a0, a = box_terms(plant(s), s, self.ev.robustness_box)
-                blocks += [a0[None, :], a]
-            return np.vstack(blocks)
+            return np.vstack([self.g_model(m, s) for m in range(self.n_models)])
         z_rob = equivalent_impedance(s, self.rob[:, 0], self.rob[:, 1], self.rob[:, 2])
         p = [plant(s)[None, :] for plant in self.plants]
         rows = [pm * z_rob for pm in p]
@@ -138,23 +138,36 @@ class ConstraintGrid:
             rows += [pm * z_stab for pm in p]
         return np.vstack(rows) if len(rows) > 1 else rows[0]
 
+    def g_model(self, m: int, s: np.ndarray) -> np.ndarray:
+        """:meth:`g` of model ``m``'s rows (``model_rows[m]``; box: its centre and generators), shape (n, n_s)."""
+        p = self.plants[m](s)
+        if self.box:
+            a0, a = box_terms(p, s, self.ev.robustness_box)
+            return np.vstack([a0[None, :], a])
+        rows = [p[None, :] * equivalent_impedance(s, self.rob[:, 0], self.rob[:, 1], self.rob[:, 2])]
+        if self.stab_rows.size:
+            z_stab = equivalent_impedance(s, self.stab_rows[:, 0], self.stab_rows[:, 1], self.stab_rows[:, 2])
+            rows.append(p[None, :] * z_stab)
+        return np.vstack(rows) if len(rows) > 1 else rows[0]
+
     def fit_stability_rows(self, r: np.ndarray, epsilon: float) -> np.ndarray:
         """Lower the stability rows' requirement to what the current iterate has, when it has less.
 
-        ``r``: :meth:`ratio` at the iterate (rescaled in place and returned).
-        The iterate (a stable anchor, or reached from one inside the convex
-        set) keeps its contact margin; without this its shortfall at a
-        stability row would lower ε of the ρ rows too (``_iterate`` never asks
-        more than the anchor has), and the level would slide.
+        ``r``: :meth:`point_ratio` at the iterate (rescaled in place and
+        returned).  The iterate (a stable anchor, or reached from one inside
+        the convex set) keeps its contact margin; without this its shortfall
+        at a stability row would lower ε of the ρ rows too (``_iterate``
+        never asks more than the anchor has), and the level would slide.
         """
         if not self.stab_rows.size or self.box:
             return r
-        m = float(r[self.n_rob :].min(initial=np.inf))
+        k = self._n_rob_points
+        m = float(r[k:].min(initial=np.inf))
         if 0.0 < m < epsilon:
             f = m / epsilon
             self.kappa[self.n_rob :] /= f
             self._stab_req *= f
-            r[self.n_rob :] /= f
+            r[k:] /= f
         return r
 
     def set_level(self, epsilon: float) -> None:
@@ -162,37 +175,94 @@ class ConstraintGrid:
         self._stab_req = min(self.stability_margin, float(epsilon))
         self.kappa[self.n_rob :] = max(1.0, float(epsilon) / self.stability_margin)
 
-    def _reset_con_model(self) -> None:
+    # ------------------------------------------------ frequencies and points
+    def _clear(self) -> None:
+        """An empty constraint grid: no frequencies, no points."""
+        self.omega_con = np.empty(0)
+        self._con_sorted = np.empty(0)  # the frequencies sorted, and the column of each
+        self._con_col = np.empty(0, dtype=np.int64)
+        self._owned = [np.empty(0)] * self.n_models  # per model, its frequencies, sorted
+        #: per constraint point, its row and its column (index into ``omega_con``), sorted by (row, column)
+        self.point_row = np.empty(0, dtype=np.int64)
+        self.point_col = np.empty(0, dtype=np.int64)
+        #: per point, P Z_eq of its row at its frequency (box: the centre and generators, shape (1 + n_gen, n_points))
+        self.point_g = np.empty((self.g_dense.shape[0] // self.n_models, 0) if self.box else 0, dtype=complex)
+        self._key = np.empty(0, dtype=np.int64)
+        self._n_rob_points = 0
         # affine model c + B θ of Z_c on the constraint grid (CCP): it only
         # changes when the grid grows, so it is extended, never rebuilt
         self.con_model = (np.empty(0, dtype=complex), np.empty((0, self.n_p), dtype=complex))
 
-    def add_frequencies(self, omega) -> int:
-        """Add frequencies [rad/s] to the constraint grid; returns how many were new."""
-        omega = np.asarray(omega, dtype=float).ravel()
-        # membership by binary search in a sorted copy of the grid: setdiff1d
-        # (sort and unique of the whole grid) cost more than the rest of a
-        # step's bookkeeping
-        known = self._con_sorted
+    @staticmethod
+    def _new_values(known: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """The values of ``omega`` not in the sorted ``known``, sorted and unique."""
+        # membership by binary search: setdiff1d (sort and unique of the whole
+        # grid) cost more than the rest of a step's bookkeeping
         k = np.minimum(np.searchsorted(known, omega), max(known.size - 1, 0))
-        new = np.unique(omega[known[k] != omega] if known.size else omega)
-        if new.size:
-            self._con_sorted = np.sort(np.concatenate([known, new]))
-        if new.size:
-            self.omega_con = np.concatenate([self.omega_con, new])
-            self.g_con = np.concatenate([self.g_con, self.g(1j * new)], axis=1)
-            if self.structure.is_affine:
-                basis = self.structure.affine_basis(1j * new)
-                c0, B0 = self.con_model
-                self.con_model = (np.concatenate([c0, basis.phi0]), np.vstack([B0, basis.phi.T]))
-        return int(new.size)
+        return np.unique(omega[known[k] != omega] if known.size else omega)
+
+    def add_frequencies(self, omega) -> int:
+        """Add frequencies [rad/s] to the constraint grid; returns how many (model, frequency) pairs were new.
+
+        ``omega``: an array (a constraint point at each row of every model) or
+        a sequence of one array per model (points at that model's rows only,
+        e.g. :meth:`offending_frequencies`): each model's rows are sampled
+        where its own |1 + L| has its minima, so the number of points grows
+        linearly with the number of models.
+        """
+        if isinstance(omega, (list, tuple)):
+            if len(omega) != self.n_models:
+                raise ValueError(f"add_frequencies: {len(omega)} frequency arrays for {self.n_models} plant models")
+            per_model = [np.asarray(w, dtype=float).ravel() for w in omega]
+        else:
+            per_model = [np.asarray(omega, dtype=float).ravel()] * self.n_models
+        self._add_columns(per_model[0] if self.n_models == 1 else np.concatenate(per_model))
+        added = 0
+        for m, w in enumerate(per_model):
+            new = self._new_values(self._owned[m], w)
+            if new.size:
+                self._owned[m] = np.sort(np.concatenate([self._owned[m], new]))
+                self._add_points(m, new)
+                added += new.size
+        return added
+
+    def _add_columns(self, omega: np.ndarray) -> None:
+        """Append the new ones of ``omega`` to ``omega_con`` (and the affine model's rows)."""
+        new = self._new_values(self._con_sorted, omega)
+        if not new.size:
+            return
+        values = np.concatenate([self._con_sorted, new])
+        cols = np.concatenate([self._con_col, self.omega_con.size + np.arange(new.size)])
+        order = np.argsort(values, kind="stable")
+        self._con_sorted, self._con_col = values[order], cols[order]
+        self.omega_con = np.concatenate([self.omega_con, new])
+        if self.structure.is_affine:
+            basis = self.structure.affine_basis(1j * new)
+            c0, B0 = self.con_model
+            self.con_model = (np.concatenate([c0, basis.phi0]), np.vstack([B0, basis.phi.T]))
+
+    def _add_points(self, m: int, new: np.ndarray) -> None:
+        """Points at every row of model ``m`` at the frequencies ``new`` (sorted, already columns)."""
+        cols = self._con_col[np.searchsorted(self._con_sorted, new)]
+        g = self.g_model(m, 1j * new)
+        rows = np.array([m]) if self.box else self.model_rows[m]
+        p_row = np.repeat(rows, new.size)
+        p_col = np.tile(cols, rows.size)
+        key = (p_row << 32) + p_col
+        order = np.argsort(key, kind="stable")
+        pos = np.searchsorted(self._key, key[order])
+        self._key = np.insert(self._key, pos, key[order])
+        self.point_row = np.insert(self.point_row, pos, p_row[order])
+        self.point_col = np.insert(self.point_col, pos, p_col[order])
+        if self.box:
+            self.point_g = np.insert(self.point_g, pos, np.tile(g, rows.size)[:, order], axis=1)
+        else:
+            self.point_g = np.insert(self.point_g, pos, g.ravel()[order])
+        self._n_rob_points = int(np.searchsorted(self.point_row, self.n_rob))
 
     def init(self, theta) -> None:
         """Every ``stride``-th robustness-grid point and the minima of |1 + L| at ``theta``."""
-        self.omega_con = np.empty(0)
-        self._con_sorted = np.empty(0)
-        self.g_con = np.empty((self.g_dense.shape[0], 0), dtype=complex)
-        self._reset_con_model()
+        self._clear()
         self.add_frequencies(self.omega_dense[:: self.stride])
         self.add_frequencies(self.offending_frequencies(theta, np.inf))
 
@@ -201,29 +271,51 @@ class ConstraintGrid:
         theta = np.asarray(theta, dtype=float)
         if self.structure.is_affine:
             c, B = self.con_model
-            return c + theta @ B.T
+            return c + linear_term(B, theta)
         return self.structure.impedance(1j * self.omega_con, theta)
 
-    def ratio(self, theta) -> np.ndarray:
-        """|Z_c + g| / |Z_c| = |1 + L| on the constraint grid, shape (n_corners, n_con).
+    @property
+    def n_points(self) -> int:
+        """Number of constraint points ((row, frequency) pairs)."""
+        return int(self.point_row.size)
 
-        The stability rows (after the ρ rows) are scaled by κ (:meth:`set_level`),
-        so that every row's constraint reads ratio ≥ ε.
+    def point_kappa(self) -> np.ndarray:
+        """κ of each point's row, shape (n_points,)."""
+        return self.kappa[self.point_row]
+
+    def point_ratio(self, theta) -> np.ndarray:
+        """|Z_c + g| / |Z_c| = |1 + L| at every constraint point, shape (n_points,).
+
+        The stability rows' points (after the ρ rows') are scaled by κ
+        (:meth:`set_level`), so that every point's constraint reads ratio ≥ ε.
         """
         z = self.z_con(theta)
+        zp = z[self.point_col]
         if self.box:
-            return self.box_rows(z, self.g_con)
-        r = np.abs(z[None, :] + self.g_con) / np.abs(z)[None, :]
+            return self.box_ratio(zp, self.point_g)
+        r = np.abs(zp + self.point_g) / np.abs(z)[self.point_col]
         if self.stab_rows.size:
-            r[self.n_rob :] *= self.kappa[self.n_rob :, None]
+            k = self._n_rob_points
+            r[k:] *= self.kappa[self.point_row[k:]]
         return r
+
+    def dense(self, values: np.ndarray, fill: float) -> np.ndarray:
+        """Per-point ``values`` as an array (n_rows, n_con) (box: (n_models, n_con)), ``fill`` where a row has no point."""
+        out = np.full((self.kappa.size if not self.box else self.n_models, self.omega_con.size), fill,
+                      dtype=values.dtype)
+        out[self.point_row, self.point_col] = values
+        return out
+
+    def ratio(self, theta) -> np.ndarray:
+        """:meth:`point_ratio` as an array (n_rows, n_con), inf where a row has no point (no constraint)."""
+        return self.dense(self.point_ratio(theta), np.inf)
 
     def dense_ratio(self, theta) -> np.ndarray:
         """|1 + L| on the evaluator's robustness grid, shape (n_corners, n_omega) (stability rows unscaled)."""
         theta = np.asarray(theta, dtype=float)
         if self.dense_basis is not None:
             b = self.dense_basis
-            z = b.phi0 + theta @ b.phi
+            z = b.phi0 + linear_term(b.phi.T, theta)
         else:
             z = self.structure.impedance(1j * self.omega_dense, theta)
         if self.box:
@@ -237,13 +329,26 @@ class ConstraintGrid:
             return self.box_rows(z, self.g(1j * omega))
         return np.abs(1.0 + self.g(1j * omega)[: self.n_rob] / z[None, :])
 
+    def min_ratio_at(self, omega, theta) -> float:
+        """Smallest |1 + L| of each model's ρ rows at its frequencies ``omega`` (one array per model) [-]."""
+        out = np.inf
+        for m, w in enumerate(omega):
+            w = np.asarray(w, dtype=float)
+            if not w.size:
+                continue
+            z = self.structure.impedance(1j * w, theta)
+            g = self.g_model(m, 1j * w)
+            r = self.box_ratio(z, g) if self.box else np.abs(1.0 + g[: self.rob.shape[0]] / z[None, :])
+            out = min(out, float(r.min(initial=np.inf)))
+        return out
+
     # --------------------------------------------------------- box worst case
     @staticmethod
     def box_ratio(z: np.ndarray, g: np.ndarray) -> np.ndarray:
         """min over the box of |Z_c + P Z_eq| / |Z_c| = min |1 + L|, shape of ``z``.
 
         ``g`` holds the centre and the generators of P Z_eq over the box
-        (rows of :meth:`_g`), broadcast against ``z`` along the last axes.
+        (rows of :meth:`g_model`), broadcast against ``z`` along the last axes.
         """
         # compiled: the same bits as ``zonotope_distance``, without its temporaries (the
         # box front spent a fifth of its time there)
@@ -254,26 +359,29 @@ class ConstraintGrid:
         k = g.shape[0] // self.n_models
         return np.stack([self.box_ratio(z, g[m * k : (m + 1) * k]) for m in range(self.n_models)])
 
-    def anchor_g(self, z0: np.ndarray) -> np.ndarray:
-        """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0`` (constraint grid).
+    def anchor_points(self, z0: np.ndarray) -> np.ndarray:
+        """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0``, per point.
 
-        Corners: every corner's P Z_eq (``g_con``).  Box: per frequency the
-        point g* of the value set G nearest −Z_c(θ0), shape (1, n_con): with
-        n0 = (z0 + g*)/|z0 + g*|, Re(conj(n0) g*) = min_{g ∈ G} Re(conj(n0) g)
-        (support function), so the corners' tangent row Re(conj(n0)(Z_c +
-        g*)) ≥ ε|Z_c| is min_{g ∈ G} |Z_c + g| ≥ … linearised: an inner
-        approximation valid for every g ∈ G, exact at θ0 (the tangent of the
-        convex distance from −Z_c to G).
+        ``z0``: Z_c(θ0) on the constraint grid, shape (n_con,).  Corners:
+        each point's P Z_eq (``point_g``).  Box: per point the point g* of the
+        value set G nearest −Z_c(θ0): with n0 = (z0 + g*)/|z0 + g*|,
+        Re(conj(n0) g*) = min_{g ∈ G} Re(conj(n0) g) (support function), so
+        the corners' tangent row Re(conj(n0)(Z_c + g*)) ≥ ε|Z_c| is
+        min_{g ∈ G} |Z_c + g| ≥ … linearised: an inner approximation valid
+        for every g ∈ G, exact at θ0 (the tangent of the convex distance from
+        −Z_c to G).
         """
         if not self.box:
-            return self.g_con
-        g = self.g_con
-        k = g.shape[0] // self.n_models
-        return np.stack([zonotope_nearest(z0 + g[m * k], g[m * k + 1 : (m + 1) * k]) - z0
-                         for m in range(self.n_models)])
+            return self.point_g
+        zp = z0[self.point_col]
+        return zonotope_nearest(zp + self.point_g[0], self.point_g[1:]) - zp
 
-    def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
-        """Dense-grid frequencies near each local minimum of |1 + L| below ``epsilon`` [rad/s].
+    def anchor_g(self, z0: np.ndarray) -> np.ndarray:
+        """:meth:`anchor_points` as an array (n_rows, n_con) (box: (n_models, n_con)), NaN where a row has no point."""
+        return self.dense(self.anchor_points(z0), np.nan)
+
+    def offending_frequencies(self, theta, epsilon: float) -> tuple:
+        """Per model, the dense-grid frequencies near each local minimum of its |1 + L| below ``epsilon`` [rad/s].
 
         For each such minimum the sample, its two neighbours and the vertex of
         the parabola in ln ω (where the evaluator's refined ρ sits) are returned.
@@ -281,37 +389,46 @@ class ConstraintGrid:
         refines ρ there); with ``epsilon = inf`` only those.  The stability
         rows are treated alike, unscaled (|1 + L| below ``epsilon``): the
         samples must follow the minima where a contact loop could cross −1
-        between them, not only those near its requirement.
+        between them, not only those near its requirement.  Returns one array
+        per plant model (its rows' minima), for :meth:`add_frequencies`.
         """
-        return self._offending(np.asarray(theta, dtype=float), float(epsilon), None, True)
+        theta, epsilon = np.asarray(theta, dtype=float), float(epsilon)
+        if self.n_models == 1:
+            return (self._offending(theta, epsilon),)
+        if self._compiled_offending:
+            return tuple(self._offending(theta, epsilon, m) for m in range(self.n_models))
+        y = self.dense_ratio(theta) ** 2  # once for every model's rows
+        return tuple(self._offending(theta, epsilon, m, y) for m in range(self.n_models))
 
-    def _offending(self, theta, epsilon: float, rows, always: bool) -> np.ndarray:
-        """:meth:`offending_frequencies` of constraint rows ``rows`` (None: all) [rad/s].
+    @property
+    def _compiled_offending(self) -> bool:
+        # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
+        return self._omega_fine is not None and self.dense_basis is not None and not self.box
 
-        ``always``: each row's global minimum too (the compiled pass always
-        includes it, so rows without a minimum below ``epsilon`` must not be
-        passed with ``always=False``).
+    def _offending(self, theta, epsilon: float, model=None, y=None) -> np.ndarray:
+        """:meth:`offending_frequencies` of model ``model``'s rows (None: every row) [rad/s].
+
+        ``y``: |1 + L|² of every row on the dense grid, when already computed (numpy path).
         """
         w = self.omega_dense
-        # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
-        if self._omega_fine is not None and self.dense_basis is not None and not self.box:
+        if self._compiled_offending:
             g_f, basis_f = self._fine_terms()
             g_d = self.g_dense
-            if rows is not None:
-                g_d, g_f = np.ascontiguousarray(g_d[rows]), np.ascontiguousarray(g_f[rows])
+            if model is not None:
+                g_d, g_f = self._model_terms()[model]
             b = self.dense_basis
             near, vertex = affine_offending(theta, b.phi0, b.phi, g_d,
                                             basis_f.phi0, basis_f.phi, g_f, self._fine_factor, float(epsilon) ** 2)
             return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
-        y = self.dense_ratio(theta) ** 2
+        y = self.dense_ratio(theta) ** 2 if y is None else y
         row_id = np.arange(y.shape[0])
-        if rows is not None:
-            y, row_id = y[rows], row_id[rows]
+        if model is not None:
+            row_id = np.array([model]) if self.box else self.model_rows[model]
+            y = y[row_id]
         idx = np.zeros_like(y, dtype=bool) if np.isinf(epsilon) else local_minima(y, epsilon**2)
-        if always:
-            # each corner's smallest sample always: the evaluator refines ρ around
-            # it, where a dip between samples can be far deeper than the samples
-            idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
+        # each corner's smallest sample always: the evaluator refines ρ around
+        # it, where a dip between samples can be far deeper than the samples
+        idx[np.arange(y.shape[0]), np.argmin(y, axis=1)] = True
         rows_i, cols = np.nonzero(idx)
         inner = (cols > 0) & (cols < w.size - 1)
         r, c = rows_i[inner], cols[inner]
@@ -340,15 +457,27 @@ class ConstraintGrid:
             vertex = np.exp(lw[c] + k * h / q)
         return np.unique(np.concatenate([w[near], vertex]))
 
-
-    def fine_window(self, theta, level: float) -> np.ndarray:
-        """Fine-grid frequencies within one dense step of each local minimum of |1 + L| below ``level`` [rad/s]."""
+    def fine_window(self, theta, level: float) -> tuple:
+        """Per model, the fine-grid frequencies within one dense step of each local minimum of its |1 + L| below ``level`` [rad/s]."""
         if self._omega_fine is None:
             return self.offending_frequencies(theta, level)
-        cols = np.unique(np.nonzero(local_minima(self.dense_ratio(theta), level))[1])
+        low = local_minima(self.dense_ratio(theta), level)
         q = self._fine_factor
-        J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
-        return self._omega_fine[np.unique(J)]
+        out = []
+        for m in range(self.n_models):
+            rows = low if self.n_models == 1 else low[[m] if self.box else self.model_rows[m]]
+            cols = np.unique(np.nonzero(rows)[1])
+            J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
+            out.append(self._omega_fine[np.unique(J)])
+        return tuple(out)
+
+    def _model_terms(self) -> list:
+        """Per model, (P Z_eq of its rows on the dense grid, on the fine grid), contiguous (compiled pass)."""
+        if self._model_blocks is None:
+            g_f, _ = self._fine_terms()
+            self._model_blocks = [(np.ascontiguousarray(self.g_dense[rows]), np.ascontiguousarray(g_f[rows]))
+                                  for rows in self.model_rows]
+        return self._model_blocks
 
     def _fine_terms(self):
         """(P Z_eq per constraint corner, affine basis or None) on the fine grid, built on first use."""

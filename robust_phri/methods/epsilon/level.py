@@ -176,10 +176,10 @@ class LevelMixin:
             # added only after the last subproblem: then the grid, not ε, is
             # what needs refining
             if (self.grid.add_frequencies(self.grid.offending_frequencies(theta, self.track * epsilon))
-                    and float(self.grid.ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL):
+                    and float(self.grid.point_ratio(theta).min(initial=np.inf)) < eps_solve - FEAS_TOL):
                 continue
             w_bad = self.grid.offending_frequencies(theta, epsilon)
-            exact = float(self.grid.ratio_at(w_bad, theta).min(initial=np.inf))
+            exact = self.grid.min_ratio_at(w_bad, theta)
             if res.stable and exact >= epsilon - self.rho_tol:
                 # |1 + L| meets ε at the minimum's samples and at the parabola's
                 # vertex: only the evaluator's parabolic estimate falls short,
@@ -195,7 +195,7 @@ class LevelMixin:
                 last = (eps_solve, res.vector_margin)
                 eps_solve = min(eps_solve + step, 0.5 * (eps_solve + 1.0))
             self.grid.add_frequencies(w_bad)
-            if self.method == "ccp" and float(self.grid.ratio(theta0).min(initial=np.inf)) < eps_solve:
+            if self.method == "ccp" and float(self.grid.point_ratio(theta0).min(initial=np.inf)) < eps_solve:
                 # the descent never asks for more than its anchor has, so a
                 # raised ε needs an anchor raised onto it (else the attempt
                 # repeats the last one); verified stable, as every anchor

@@ -11,7 +11,24 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["AffineModel", "LinearisedModel", "make_model"]
+__all__ = ["AffineModel", "LinearisedModel", "make_model", "linear_term"]
+
+
+def linear_term(B: np.ndarray, theta) -> np.ndarray:
+    """B θ summed term by term, shape (n,) (or (n_sets, n) for 2-D ``theta``), without BLAS.
+
+    ``B``: shape (n, n_params).  OpenBLAS splits these thin products over
+    threads once n reaches a few thousand (the constraint grid of a plant
+    set of four models); on a loaded 2-core machine, next to numba's threads,
+    one such call took 6 ms instead of 10 µs (the four-model ε-front of
+    tests/benchmarks/bench_plant_set.py 17 s → 6 s).  The same bits as
+    ``theta @ B.T`` (the same order of the sums; tests/test_epsilon_models.py).
+    """
+    theta = np.asarray(theta, dtype=float)
+    acc = theta[..., 0, None] * B[:, 0]
+    for k in range(1, B.shape[1]):
+        acc = acc + theta[..., k, None] * B[:, k]
+    return acc
 
 
 class AffineModel:
@@ -54,7 +71,7 @@ class LinearisedModel:
         """(c, B) at the complex frequencies ``s``, linearised at θ0."""
         z0 = self.structure.impedance(s, theta0)
         B = self.structure.jacobian(s, theta0).T
-        return z0 - B @ theta0, B
+        return z0 - linear_term(B, theta0), B
 
 
 def make_model(method: str, structure, s_cost: np.ndarray, grid):

@@ -19,7 +19,7 @@ from .blocks import Anchor, BoxBlock, CostBlock, DiscBlock, Subproblem, TangentB
 from .descent import DescentMixin
 from .grid import ConstraintGrid
 from .level import LevelMixin
-from .models import make_model
+from .models import linear_term, make_model
 
 __all__ = ["EpsilonSolver", "STABILITY_MARGIN"]
 
@@ -145,10 +145,10 @@ class EpsilonSolver(LevelMixin, DescentMixin):
         self.grid.init(theta)
 
     def ratio(self, theta) -> np.ndarray:
-        """|1 + L| on the constraint grid, κ-scaled (:meth:`ConstraintGrid.ratio`)."""
+        """|1 + L| on the constraint grid, κ-scaled, shape (n_rows, n_con) (:meth:`ConstraintGrid.ratio`)."""
         return self.grid.ratio(theta)
 
-    def offending_frequencies(self, theta, epsilon: float) -> np.ndarray:
+    def offending_frequencies(self, theta, epsilon: float) -> tuple:
         """:meth:`ConstraintGrid.offending_frequencies`."""
         return self.grid.offending_frequencies(theta, epsilon)
 
@@ -176,24 +176,23 @@ class EpsilonSolver(LevelMixin, DescentMixin):
 
         Parameters
         ----------
-        active : ndarray of bool, shape (n_corners, n_con), optional
-            Constraint points to include (default: all).
+        active : ndarray of bool, shape (n_points,), optional
+            Constraint points to include (default: all; :meth:`ConstraintGrid.point_ratio`'s order).
         """
         D = np.maximum(upper - lower, 1e-12)
         cc, Bc = self.model.cost(theta0)                           # (K,), (K, n_p)
         z0c = cc + Bc @ theta0
         cs, Bs = self.model.constraint(theta0)                     # (M,), (M, n_p)
-        z0s = cs + Bs @ theta0
-        g_anchor = self.grid.anchor_g(z0s)
-        if active is None:
-            active = np.ones(g_anchor.shape, dtype=bool)
-        ci, fi = np.nonzero(active)
-        g = g_anchor[ci, fi]
+        z0s = cs + linear_term(Bs, theta0)
+        g_anchor = self.grid.anchor_points(z0s)
+        pk = slice(None) if active is None else np.flatnonzero(active)
+        ci, fi = self.grid.point_row[pk], self.grid.point_col[pk]
+        g = g_anchor[pk]
         # each row's own level: ε on the ρ rows, ε/κ on the stability rows
         eps_row = epsilon / self.grid.kappa[ci] if self.grid.has_stability_rows else epsilon
         w = 1.0 / np.abs(z0s[fi])                                  # row scaling of each cone
         # Z_c = c + B θ = (c + B lower) + (B D) ξ
-        c_s = (cs[fi] + Bs[fi] @ lower) * w
+        c_s = (cs[fi] + linear_term(Bs[fi], lower)) * w
         B_s = Bs[fi] * D[None, :] * w[:, None]
         if self.constraint == "disc" and epsilon < 1.0:
             margin = DiscBlock(z0s[fi], c_s, B_s, g, eps_row, w)
