@@ -22,7 +22,16 @@ problem whose stability scenarios are the robustness scenario (the paper's:
 S1) has no such rows: its fronts are bitwise those without them.  A plant
 set (several plant models, ``Problem.plant_models``) repeats every row
 for each model: rows are (model, corner) pairs, g = P_m Z_eq, the ρ rows of
-all models first, then their stability rows; in box mode one row per model.  Only the
+all models first, then their stability rows; in box mode one row per model.
+
+The constraints are held per *point*, a (row, frequency) pair, in index
+arrays (``point_row``, ``point_col`` into ``omega_con``, sorted by row, then
+column): a model's rows have points at the stride grid and at the
+frequencies its own minima asked for, not at the other models' (which would
+make the work M × n_con(M), n_con growing with M too: the four-model front
+spent most of its time on such points).  With one model every row has a
+point at every frequency, in the order of the dense (rows × n_con) array,
+so its fronts are those of the dense grid bit for bit.  Only the
 constraint points with |1 + L| < ``screen`` · ε at the anchor enter a
 subproblem; the rest are checked at its solution
 (:meth:`~robust_phri.methods.epsilon.descent.DescentMixin._screened_step`).
