@@ -102,3 +102,22 @@ def test_point_ratio_is_the_dense_ratio_where_a_row_has_a_point(plant_set):
     full = np.abs(1.0 + g.g(1j * g.omega_con) / z[None, :])
     np.testing.assert_allclose(r, full[g.point_row, g.point_col], rtol=1e-12)
     assert np.isinf(g.ratio(theta0)).sum() == g.kappa.size * g.omega_con.size - g.n_points
+
+
+def test_per_model_offending_frequencies_compiled_match_numpy(plant_set):
+    """Each model's minima: the compiled pass (per model's rows) returns exactly the numpy path's frequencies."""
+    solver, theta0 = plant_set
+    g = solver.grid
+    rng = np.random.default_rng(11)
+    lo, up = solver.bounds[:, 0], solver.bounds[:, 1]
+    for theta in (theta0, *(lo + rng.random((4, 2)) * (up - lo))):
+        for level in (np.inf, 0.5, 0.9):
+            fast = g.offending_frequencies(theta, level)
+            basis, g.dense_basis = g.dense_basis, None  # forces the numpy path
+            try:
+                ref = g.offending_frequencies(theta, level)
+            finally:
+                g.dense_basis = basis
+            assert len(fast) == len(ref) == 3
+            for a, b in zip(fast, ref):
+                assert_array_equal(a, b)
