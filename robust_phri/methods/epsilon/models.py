@@ -21,7 +21,8 @@ def linear_term(B: np.ndarray, theta) -> np.ndarray:
     threads once n reaches a few thousand (the constraint grid of a plant
     set of four models); on a loaded 2-core machine, next to numba's threads,
     one such call took 6 ms instead of 10 µs (the four-model ε-front of
-    tests/benchmarks/bench_plant_set.py 17 s → 6 s).  The same bits as
+    tests/benchmarks/bench_plant_set.py under cProfile: 17.0 s, 6.2 s with
+    one BLAS thread).  The same bits as
     ``theta @ B.T`` (the same order of the sums; tests/test_epsilon_models.py).
     """
     theta = np.asarray(theta, dtype=float)
