@@ -5,7 +5,8 @@ constraint grid (1-D and 2-D θ), so single-model fronts are unchanged; in a
 plant set every model's rows have points only at the stride grid and at that
 model's own minima of |1 + L| (so the points grow linearly with the models);
 the per-point ratio is the dense ratio wherever a row has a point; a set of
-one model has a point at every (row, frequency).
+one model has a point at every (row, frequency); in box mode each model's one row has the
+zonotope ratio of its own plant at its own frequencies.
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from conftest import PAPER, paper_dict
 SID = "foac-0.4"
 
 
-def _problem(delays=()):
+def _problem(delays=(), **robustness):
     """The paper problem (one structure), plus one latency model per entry of ``delays`` [s]."""
     d = paper_dict({SID: paper_dict()["structures"][SID]})
     d.pop("simulation")
     d.pop("report")
+    d["robustness"].update(robustness)
     if delays:
         d["plants"] = {f"latency_{i}": {"like": "nominal", "G": {"delay": t}} for i, t in enumerate(delays)}
     return parse_problem(d, source=str(PAPER), base_dir=PAPER.parent)
@@ -121,3 +123,20 @@ def test_per_model_offending_frequencies_compiled_match_numpy(plant_set):
             assert len(fast) == len(ref) == 3
             for a, b in zip(fast, ref):
                 assert_array_equal(a, b)
+
+
+def test_box_mode_plant_set_points():
+    """Box mode: one row per model, its points at its own frequencies, the zonotope ratio of its own plant."""
+    solver = EpsilonSolver(_problem((0.019,), worst_case="box"), SID)
+    theta0, _, _ = most_robust_design(solver.ev, solver.bounds, n=7, zooms=0)
+    g = solver.grid
+    g.init(theta0)
+    assert g.box and g.n_models == 2 and g.point_g.shape == (g.g_dense.shape[0] // 2, g.n_points)
+    own = g.offending_frequencies(theta0, np.inf)
+    for m in range(2):
+        assert set(g.omega_con[g.point_col[g.point_row == m]]) == set(g.omega_dense[:: g.stride]) | set(own[m])
+    z = g.z_con(theta0)
+    dense = g.box_rows(z, g.g(1j * g.omega_con))
+    assert_array_equal(g.point_ratio(theta0), dense[g.point_row, g.point_col])
+    anchor = g.anchor_points(z)
+    assert anchor.shape == (g.n_points,) and np.all(np.isfinite(anchor))

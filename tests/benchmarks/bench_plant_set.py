@@ -81,8 +81,8 @@ def main() -> None:
     n1, s1, f1 = rows[0][:3]
     print(f"\n{sid}: scan of {rp.parameter_grid(problem(1, sid).structure(sid)).shape[0]} designs, "
           f"ε-front of {args.levels} levels")
-    print(f"{'models':>6} {'scan s':>8} {'ratio':>6} {'ratio/models':>12} {'front s':>8} {'ratio':>6} {'ratio/models':>12}"
-          f" {'subproblems':>11} {'points':>7}")
+    print(f"{'models':>6} {'scan s':>8} {'ratio':>6} {'ratio/models':>12} {'front s':>8} {'ratio':>6} "
+          f"{'ratio/models':>12} {'subproblems':>11} {'points':>7}")
     for n, s, f, its, points in rows:
         print(f"{n:>6} {s:>8.2f} {s / s1:>6.2f} {s / s1 / (n / n1):>12.2f} {f:>8.2f} {f / f1:>6.2f} "
               f"{f / f1 / (n / n1):>12.2f} {its:>11} {points:>7}")

@@ -309,7 +309,7 @@ class ConstraintGrid:
         return r
 
     def dense(self, values: np.ndarray, fill: float) -> np.ndarray:
-        """Per-point ``values`` as an array (n_rows, n_con) (box: (n_models, n_con)), ``fill`` where a row has no point."""
+        """Per-point ``values`` as an array (n_rows, n_con) (box: (n_models, n_con)), ``fill`` where no point."""
         out = np.full((self.kappa.size if not self.box else self.n_models, self.omega_con.size), fill,
                       dtype=values.dtype)
         out[self.point_row, self.point_col] = values
@@ -467,7 +467,7 @@ class ConstraintGrid:
         return np.unique(np.concatenate([w[near], vertex]))
 
     def fine_window(self, theta, level: float) -> tuple:
-        """Per model, the fine-grid frequencies within one dense step of each local minimum of its |1 + L| below ``level`` [rad/s]."""
+        """Per model, the fine-grid frequencies within one dense step of each minimum of its |1 + L| below ``level`` [rad/s]."""
         if self._omega_fine is None:
             return self.offending_frequencies(theta, level)
         low = local_minima(self.dense_ratio(theta), level)
