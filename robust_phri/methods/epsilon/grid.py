@@ -331,13 +331,6 @@ class ConstraintGrid:
             return self.box_rows(z, self.g_dense)
         return np.abs(1.0 + self.g_dense / z[None, :])
 
-    def ratio_at(self, omega: np.ndarray, theta) -> np.ndarray:
-        """|1 + L| (ρ corners) or its box minimum at frequencies ``omega`` [rad/s], shape (n_rows, n_omega)."""
-        z = self.structure.impedance(1j * omega, theta)
-        if self.box:
-            return self.box_rows(z, self.g(1j * omega))
-        return np.abs(1.0 + self.g(1j * omega)[: self.n_rob] / z[None, :])
-
     def min_ratio_at(self, omega, theta) -> float:
         """Smallest |1 + L| of each model's ρ rows at its frequencies ``omega`` (one array per model) [-]."""
         out = np.inf
