@@ -138,6 +138,26 @@ def test_set_metrics_are_min_and_all_of_the_models(structure, params):
     assert stable.any() and (~stable).any()  # the sample has both kinds
 
 
+@pytest.mark.parametrize("structure", ["ioac", "foac-0.4"])
+def test_stacked_contour_pass_gives_each_models_own_numbers(structure):
+    """A scan-sized batch: one compiled contour pass over every model's corners, the models' own numbers bit for bit."""
+    from robust_phri.methods.metrics.kernels import min_designs
+
+    params = {"type": "foac", "alpha": 0.4} if structure == "foac-0.4" else {"type": "ioac"}
+    params.update({"m_F": {"lower": 0.2, "upper": 100.0, "step": 1.0}, "b_F": {"lower": 0.001, "upper": 500.0, "step": 10.0}})
+    contact = {"C": {"m_eq": [0.0, 5.0], "b_eq": [0.0, 41.0], "k_eq": [610.0, 1610.0]}}
+    pb = _set_problem({structure: params}, scenarios=("S1", "C"), extra_scenarios=contact)
+    n = min_designs() + 200
+    th = np.random.default_rng(7).uniform([-5.0, -20.0], [100.0, 500.0], (n, 2))
+    ev = pb.evaluator(structure)
+    assert all(e.stackable(n) for e in ev.evaluators.values())
+    got = ev.evaluate_models(th)
+    for m in pb.plant_models:
+        alone = pb.model_problem(m).evaluator(structure).evaluate(th)
+        for k, v in alone.items():
+            assert_array_equal(got[m][k], v, err_msg=f"{m} {k}")
+
+
 def test_worst_model_cost_is_the_largest_over_the_models():
     pb = _set_problem({"foac-0.7": {"type": "foac", "alpha": 0.7, "m_F": {"lower": 0.2, "upper": 100.0, "step": 1.0},
                                     "b_F": {"lower": 0.001, "upper": 500.0, "step": 10.0}}})

@@ -276,10 +276,15 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
             return self._evaluate_fused(theta)
         return self._evaluate_general(theta)
 
-    def _evaluate_general(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`evaluate` of a 2-D float array by the general path (every structure and mode)."""
+    def _evaluate_general(self, theta: np.ndarray, contour=None) -> dict[str, np.ndarray]:
+        """:meth:`evaluate` of a 2-D float array by the general path (every structure and mode).
+
+        ``contour``: the ``(rho2, wind, ok)`` of :meth:`_sampled_contour`
+        already computed (a plant set's one compiled pass over all its
+        models, :meth:`stacked_contour`); the arrays are modified in place.
+        """
         rob, stab = self._corner_masks()
-        rho2, wind, ok = self._sampled_contour(theta, rob, stab)
+        rho2, wind, ok = self._sampled_contour(theta, rob, stab) if contour is None else contour
         deep, eps_ext, near_any = self._decide_windings(theta, stab, wind, ok)
         p_ol = self._open_loop_poles(theta)
         stable, undecided, rhp = self._verdict(wind, ok, p_ol, self.stab_idx, self.stab_zero)
@@ -322,6 +327,41 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
                 masks[q, idx] = True
             self._gmasks = (masks, np.array([z for _, z in groups], dtype=bool))
         return self._gmasks
+
+    def stackable(self, n: int) -> bool:
+        """A batch of ``n`` designs whose contour pass can be one compiled pass with other plants' corners.
+
+        Affine structures in corners mode on the general path (the batch is
+        not one of the fused small-batch path's).
+        """
+        return self._basis is not None and self._sections is None and self.worst_case == "corners" and not self._fused(n)
+
+    @staticmethod
+    def stacked_contour(evaluators, theta) -> list:
+        """``contour`` arguments of :meth:`_evaluate_general` for evaluators differing only in the plant.
+
+        One call of the compiled contour kernel over every evaluator's
+        corners (Z_c once per sample, shared by all of them); each
+        evaluator then refines its own minima.  Per corner the kernel's
+        results do not depend on the other corners: each slice is what the
+        evaluator's own pass gives, bit for bit.
+        """
+        first = evaluators[0]
+        masks = [ev._corner_masks() for ev in evaluators]
+        g = np.vstack([ev.g_path for ev in evaluators])
+        rob = np.concatenate([m[0] for m in masks])
+        stab = np.concatenate([m[1] for m in masks])
+        ymin, jmin, wind, ok = affine_contour_metrics(theta, first._basis.phi0, first._basis.phi, g, first.n_arc,
+                                                      rob, stab, TRUST_RATIO)
+        out, a = [], 0
+        for ev, (rob_m, _) in zip(evaluators, masks):
+            b = a + rob_m.size
+            rho2 = np.minimum(ymin[:, a:b].min(axis=1), ev._refine_margin_fine(theta, jmin[:, a:b], rob_m))
+            if ev.rob_trivial:
+                rho2 = np.minimum(rho2, 1.0)
+            out.append((rho2, np.ascontiguousarray(wind[:, a:b]), np.ascontiguousarray(ok[:, a:b])))
+            a = b
+        return out
 
     def _sampled_contour(self, theta, rob, stab):
         """(min |1 + L|² over the robustness corners, refined; winding numbers; trusted) on the grid's contour."""

@@ -14,10 +14,12 @@
 * ω_c: the lowest over the models (NaN where any model's T_disp loop is
   not stable, as for one model).
 
-Each model has its own :class:`~.evaluator.DesignEvaluator` (its own
-compiled kernel pass over the whole batch, its own refined contour), so the
-cost is linear in the number of models and a set of one is exactly the
-single-plant evaluator.  No I/O.
+Each model has its own :class:`~.evaluator.DesignEvaluator`; for a batch
+of an affine structure (a scan's chunk) the contour pass of all models is
+one compiled kernel call over every model's corners, Z_c computed once per
+sample for all of them, and each model's evaluator finishes its own
+windings, refinement and verdicts.  The cost is linear in the number of
+models and a set of one is exactly the single-plant evaluator.  No I/O.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from typing import Mapping
 import numpy as np
 
 from . import names
+from .evaluator import DesignEvaluator
+from .kernels import threads_for
 
 __all__ = ["PlantSetEvaluator", "model_column"]
 
@@ -107,8 +111,21 @@ class PlantSetEvaluator:
         return self.evaluators[self.cost_model].transparency_cost(theta)
 
     def evaluate_models(self, theta) -> dict[str, dict[str, np.ndarray]]:
-        """Each model's own :meth:`DesignEvaluator.evaluate`, by model name."""
+        """Each model's own :meth:`DesignEvaluator.evaluate`, by model name (the same numbers, bit for bit).
+
+        For a batch of an affine structure on the general path (a scan's
+        chunk) the contour pass of every model is one compiled kernel call
+        over all models' corners (:meth:`DesignEvaluator.stacked_contour`);
+        the models' own steps (windings the grid cannot decide, refinement,
+        verdicts) follow per model.
+        """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        evs = list(self.evaluators.values())
+        if theta.shape[0] and all(ev.stackable(theta.shape[0]) for ev in evs) and _same_contour(evs):
+            with threads_for(theta.shape[0]):
+                contours = DesignEvaluator.stacked_contour(evs, theta)
+                return {m: ev._evaluate_general(theta, contour=c)
+                        for (m, ev), c in zip(self.evaluators.items(), contours)}
         return {m: ev.evaluate(theta) for m, ev in self.evaluators.items()}
 
     def evaluate(self, theta) -> dict[str, np.ndarray]:
@@ -167,3 +184,11 @@ class PlantSetEvaluator:
     def cutoff_by_model(self, theta, k_e: float, grid=None) -> dict[str, np.ndarray]:
         """Each model's cut-off of T_disp at ``k_e`` [Hz], by name."""
         return {m: ev.cutoff_hz(theta, k_e, grid) for m, ev in self.evaluators.items()}
+
+
+def _same_contour(evaluators) -> bool:
+    """The evaluators share the contour path and the structure's basis on it (they differ only in the plant)."""
+    first = evaluators[0]
+    return all(ev.n_arc == first.n_arc and ev.path.shape == first.path.shape and ev.structure is first.structure
+               for ev in evaluators[1:])
+
