@@ -295,12 +295,14 @@ def test_problem_files_page_numbers():
     sec = (ROOT / "docs" / "problem-files.md").read_text(encoding="utf-8")
     pb = rp.load_problem(PROBLEMS / "rehab_msd.toml")
     assert math.prod(len(a) for a in pb.structures["msd"].grid_axes()) == 2016 and "2016 `msd` designs" in sec
-    # every toml snippet of the section is verbatim in the worked example's file
+    # every toml snippet of the section is verbatim in the worked example's file (the plant-set one in its own)
     toml_text = (PROBLEMS / "cobot_resonance.toml").read_text()
+    plants_text = (PROBLEMS / "aydin2020_plants.toml").read_text()
     import re
 
     for block in re.findall(r"```toml\n(.*?)```", sec, re.S):
+        text = plants_text if "[plants." in block else toml_text
         for ln in block.splitlines():
-            assert ln in toml_text, ln
+            assert ln in text, ln
     pb = rp.load_problem(PROBLEMS / "cobot_resonance.toml")
     assert pb.transparency.z_ref == 150.0 and pb.selection_stiffness == 1500.0
