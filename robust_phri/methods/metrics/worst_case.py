@@ -19,7 +19,7 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability, zonotope_distances, zonotope_support
+from .kernels import affine_box_margin, affine_box_stability, zonotope_support
 
 __all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms",
            "zero_exclusion", "bounding_box",
