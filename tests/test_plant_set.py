@@ -313,3 +313,20 @@ def test_committed_report_robust_front_is_above_every_model():
         assert len(common) >= 10, (sid, m)
         # at or above, to the solvers' tolerance (each a verified local optimum; 1e-4 in C)
         assert (r[common] >= one[common] - 1e-4).all(), (sid, m, (one[common] - r[common]).max())
+
+
+@pytest.mark.parametrize("structure", ["ioac", "foac-0.7", "foac-0.4"])
+def test_committed_report_robust_front_never_above_the_robust_grid_front(structure):
+    """reports/aydin2020_plants: at every ε-level C ≤ the robust grid front's least C with ρ ≥ ε (+ 1e-6)."""
+    folder = ROOT / "reports" / "aydin2020_plants" / structure
+    eps = pd.read_csv(folder / "front_epsilon.csv")
+    grid = pd.read_csv(folder / "front_grid.csv")
+    eps = eps[eps["stable"].astype(bool)]
+    assert len(eps) >= 40
+    checked = 0
+    for _, r in eps.iterrows():
+        ok = grid[grid["vector_margin"] >= r["epsilon"]]
+        if len(ok):
+            assert r["transparency_cost"] <= ok["transparency_cost"].min() + 1e-6, r["epsilon"]
+            checked += 1
+    assert checked >= 40

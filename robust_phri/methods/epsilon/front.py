@@ -471,14 +471,29 @@ class EpsilonFront:
         return kept
 
     def beat_baseline(self, eps: float, res: LevelResult) -> LevelResult:
-        """The better of ``res`` and a descent from the baseline's best design with ρ ≥ ε, when that is cheaper."""
+        """The better of ``res`` and a descent from the baseline's best design with ρ ≥ ε, when that is cheaper.
+
+        When neither reaches the baseline design's C (a descent from a design
+        next to the stability boundary can fail), that design itself, verified
+        by the evaluator, is the level's result (status ``path_best``: the
+        start of the descent's path), so a level is never above its baseline.
+        """
         feas = np.flatnonzero(self.b_rho >= eps)
         if not feas.size:
             return res
         k = int(feas[np.argmin(self.b_cost[feas])])
         if res.success and self.b_cost[k] >= res.transparency_cost:
             return res
-        return _keep_better(res, self.solver.solve_level(eps, self.b_theta[k]))
+        res = _keep_better(res, self.solver.solve_level(eps, self.b_theta[k]))
+        if res.success and res.transparency_cost <= self.b_cost[k]:
+            return res
+        theta = np.asarray(self.b_theta[k], dtype=float)
+        v = self.solver.ev.evaluate(theta[None, :])
+        if not (v["stable"][0] and v["vector_margin"][0] >= eps - self.solver.rho_tol):
+            return res
+        return LevelResult(eps, theta.copy(), status=LevelStatus.PATH_BEST, iterations=res.iterations,
+                           solve_time_s=res.solve_time_s, transparency_cost=float(v["transparency_cost"][0]),
+                           vector_margin=float(v["vector_margin"][0]), stable=True)
 
     def carry_down(self, eps: float, res: LevelResult) -> LevelResult:
         """``res``, or the last verified level's design where that is cheaper (feasible here: ε falls).
