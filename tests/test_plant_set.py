@@ -158,6 +158,18 @@ def test_stacked_contour_pass_gives_each_models_own_numbers(structure):
             assert_array_equal(got[m][k], v, err_msg=f"{m} {k}")
 
 
+def test_a_copy_has_its_own_settings(example):
+    """copy.copy of a set's evaluator (as the ε-front's candidate grid makes) leaves the original's dense_factors."""
+    import copy as _copy
+
+    ev = example.evaluator("ioac")
+    before = ev.dense_factors
+    other = _copy.copy(ev)
+    other.dense_factors = ()
+    assert ev.dense_factors == before and all(e.dense_factors == before for e in ev.evaluators.values())
+    assert other.dense_factors == () and all(e.dense_factors == () for e in other.evaluators.values())
+
+
 def test_worst_model_cost_is_the_largest_over_the_models():
     pb = _set_problem({"foac-0.7": {"type": "foac", "alpha": 0.7, "m_F": {"lower": 0.2, "upper": 100.0, "step": 1.0},
                                     "b_F": {"lower": 0.001, "upper": 500.0, "step": 10.0}}})

@@ -24,6 +24,7 @@ models and a set of one is exactly the single-plant evaluator.  No I/O.
 
 from __future__ import annotations
 
+import copy
 from typing import Mapping
 
 import numpy as np
@@ -73,6 +74,15 @@ class PlantSetEvaluator:
             self.cost_model = max(costs, key=lambda m: (costs[m], m == nominal))
         else:
             self.cost_model = nominal
+
+    def __copy__(self) -> "PlantSetEvaluator":
+        # a copy with settings of its own (the ε-front's candidate grid switches dense_factors off on
+        # its copy): each model's evaluator copied too, sharing their θ-independent arrays
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.evaluators = {m: copy.copy(ev) for m, ev in self.evaluators.items()}
+        new._nominal_ev = new.evaluators[self.nominal]
+        return new
 
     # the geometry the ε-front's constraint grid reads: the same for every model
     @property
