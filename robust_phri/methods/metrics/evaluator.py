@@ -235,11 +235,13 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         (about 0.07 ms for one design instead of 0.2 ms; the same bits).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        if self._fused(theta.shape[0]):
-            return self._evaluate_fused(theta)  # serial throughout
-        # a batch too small for numba's threads runs on the calling thread (see ``kernels``)
-        with threads_for(theta.shape[0], box=self.worst_case == "box"):
-            return self._evaluate(theta)
+        # a degenerate design (Z_c = 0 or overflowing at a sample) has NaN/inf metrics, not numpy warnings
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            if self._fused(theta.shape[0]):
+                return self._evaluate_fused(theta)  # serial throughout
+            # a batch too small for numba's threads runs on the calling thread (see ``kernels``)
+            with threads_for(theta.shape[0], box=self.worst_case == "box"):
+                return self._evaluate(theta)
 
     #: Take the fused path of :mod:`.small_batch` for the batches the kernels run serially
     #: (False: always the general path; the tests compare both).
