@@ -115,3 +115,22 @@ def test_fused_path_of_a_plugin_structure_without_terms(monkeypatch):
     batch = fused.evaluate(theta)
     monkeypatch.setattr(DesignEvaluator, "FUSED", False)
     _assert_same(batch, DesignEvaluator(*args, stability_groups=groups).evaluate(theta))
+
+
+def test_fused_path_of_msd_free_alpha(monkeypatch):
+    """The four-parameter msd-free-alpha (sections with three parameters each) on the fused path: the general path's bits."""
+    pb = _problem("problems/aydin2020.toml")
+    rng = np.random.default_rng(16)
+    n = 24
+    theta = np.column_stack([rng.uniform(0.0, 100.0, n), rng.uniform(1e-3, 500.0, n), rng.uniform(0.0, 500.0, n),
+                             rng.choice([0.2, 0.5, 0.5, 0.8, 1.0], n)])
+    theta[:3, 1] = [1e-3, 1e-3, 1e-3]  # the low-damping edge, where designs go unstable
+    fused = pb.evaluator("msd-free-alpha")
+    batch = fused.evaluate(theta)
+    single = [fused.evaluate(t[None]) for t in theta[::5]]
+    monkeypatch.setattr(DesignEvaluator, "FUSED", False)
+    general = pb.evaluator("msd-free-alpha")
+    _assert_same(batch, general.evaluate(theta))
+    for t, one in zip(theta[::5], single):
+        _assert_same(one, general.evaluate(t[None]))
+

@@ -108,6 +108,36 @@ class MSDFreeAlpha(Structure):
         """The fixed-order :class:`FractionalMSD` (α) of the designs with order ``alpha``."""
         return FractionalMSD(alpha=float(alpha))
 
+    @staticmethod
+    def section_bases(keys, s) -> tuple[np.ndarray, np.ndarray]:
+        """Affine bases of many sections at once: row i is ``section_structure(keys[i]).affine_basis(s_i)``.
+
+        One np.power call for every α (the values of FractionalMSD(α)'s basis),
+        for the evaluator's fused small-batch path.
+
+        Parameters
+        ----------
+        keys : array_like, shape (m,)
+            α of each row [-].
+        s : array_like of complex, shape (n_s,) or (m, n_s)
+            The points, shared or one row per key [rad/s].
+
+        Returns
+        -------
+        phi0 : ndarray of complex, shape (m, n_s)
+        phi : ndarray of complex, shape (m, 3, n_s)
+            Bases (s^α, 1, 1/s) of (m_F, b_F, k_F).
+        """
+        keys = np.asarray(keys, dtype=float)
+        s = np.asarray(s, dtype=complex)
+        shape = (keys.shape[0], s.shape[-1])
+        sb = np.broadcast_to(s, shape)
+        phi = np.empty((shape[0], 3, shape[1]), dtype=complex)
+        phi[:, 0] = fractional_power(sb, keys[:, None])
+        phi[:, 1] = 1.0
+        phi[:, 2] = 1.0 / sb
+        return np.zeros(shape, dtype=complex), phi
+
     def impedance_terms(self, theta):
         """m_F s^α + b_F + k_F/s: coefficients (m_F, b_F, k_F), exponents (α, 0, −1), α per row."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
