@@ -87,17 +87,15 @@ def _levels(front: pd.DataFrame) -> list[float]:
 
 def _fronts(comp: Comparison, progress=None) -> pd.DataFrame:
     problem = comp.problem
-    parts = []
     robust = comp.fronts("epsilon")
-    todo = [(sid, m) for sid in problem.structures if sid in robust and len(robust[sid]) for m in problem.plant_models]
+    sids = [sid for sid in problem.structures if sid in robust and len(robust[sid])]
+    parts = [pd.DataFrame({"structure": sid, "model": ROBUST, "epsilon": robust[sid]["epsilon"],
+                           TRANSPARENCY_COST: robust[sid][TRANSPARENCY_COST],
+                           VECTOR_MARGIN: robust[sid][VECTOR_MARGIN], STABLE: robust[sid][STABLE]}) for sid in sids]
+    todo = [(sid, m) for sid in sids for m in problem.plant_models]
     for i, (sid, m) in enumerate(todo):
         if progress is not None:
             progress(i, len(todo))
-        if m == next(iter(problem.plant_models)):
-            r = robust[sid]
-            parts.append(pd.DataFrame({"structure": sid, "model": ROBUST, "epsilon": r["epsilon"],
-                                       TRANSPARENCY_COST: r[TRANSPARENCY_COST], VECTOR_MARGIN: r[VECTOR_MARGIN],
-                                       STABLE: r[STABLE]}))
         f = epsilon_front(problem.model_problem(m), sid, levels=_levels(robust[sid])).to_frame()
         # C as the robust problem measures it (the nominal or worst model's): the models' own C differ
         # from it by a design-independent constant, so the single-model front is the same design set,
@@ -110,7 +108,10 @@ def _fronts(comp: Comparison, progress=None) -> pd.DataFrame:
     if progress is not None:
         progress(len(todo), len(todo))
     cols = ["structure", "model", "epsilon", TRANSPARENCY_COST, VECTOR_MARGIN, STABLE]
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    out = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    # the robust rows first, then per structure its models (the order the figure and the CSV read in)
+    order = {sid: k for k, sid in enumerate(sids)}
+    return out.sort_values("structure", key=lambda c: c.map(order), kind="stable").reset_index(drop=True)
 
 
 def _selected(comp: Comparison, designs) -> pd.DataFrame:

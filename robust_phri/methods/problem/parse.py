@@ -390,11 +390,11 @@ def _transparency(cx: _Ctx, t: Any) -> TransparencySettings:
 
 def _cost_over(cx: _Ctx, t: Mapping, n_models: int) -> str:
     """transparency.over: C on the nominal plant model, or the worst (largest) C over the models."""
-    over = cx.opt(t, "over", "nominal", "transparency.over", cx.string)
+    over = cx.string(t.get("over", "nominal"), "transparency.over")
     if over not in COST_OVER:
         cx.fail("transparency.over", f"must be one of {', '.join(map(repr, COST_OVER))}", over)
-    if n_models == 1 and "over" not in t:
-        cx.settings.pop()  # one model: the setting changes no number, no settings row (the tables stay as they were)
+    if n_models > 1 or "over" in t:  # with one model it changes no number: no settings row
+        cx.record("transparency.over", over, "over" not in t)
     return over
 
 

@@ -6,6 +6,7 @@ import numpy as np
 
 from .base import Parameter, Structure
 from .foac import fractional_power
+from .foac_free_alpha import FOACFreeAlpha
 
 __all__ = ["MSDFreeAlpha", "FractionalMSD"]
 
@@ -128,15 +129,12 @@ class MSDFreeAlpha(Structure):
         phi : ndarray of complex, shape (m, 3, n_s)
             Bases (s^α, 1, 1/s) of (m_F, b_F, k_F).
         """
-        keys = np.asarray(keys, dtype=float)
-        s = np.asarray(s, dtype=complex)
-        shape = (keys.shape[0], s.shape[-1])
-        sb = np.broadcast_to(s, shape)
-        phi = np.empty((shape[0], 3, shape[1]), dtype=complex)
-        phi[:, 0] = fractional_power(sb, keys[:, None])
-        phi[:, 1] = 1.0
-        phi[:, 2] = 1.0 / sb
-        return np.zeros(shape, dtype=complex), phi
+        # FOAC free α's bases (s^α, 1), and the spring's 1/s
+        phi0, phi2 = FOACFreeAlpha.section_bases(keys, s)
+        phi = np.empty((phi2.shape[0], 3, phi2.shape[2]), dtype=complex)
+        phi[:, :2] = phi2
+        phi[:, 2] = 1.0 / np.broadcast_to(np.asarray(s, dtype=complex), phi0.shape)
+        return phi0, phi
 
     def impedance_terms(self, theta):
         """m_F s^α + b_F + k_F/s: coefficients (m_F, b_F, k_F), exponents (α, 0, −1), α per row."""
