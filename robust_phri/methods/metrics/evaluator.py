@@ -424,9 +424,20 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         # zero exclusion: a family with one stable member (here: every corner) is
         # stable iff 0 is outside its value set on the whole contour
         # (and designs with a zero of Z_c next to the axis: the box's samples step over it)
-        self._box_verdict(theta, stable, undecided, None, deep[:, self.stab_idx].any(axis=1) | near_any)
+        overall_deep = deep[:, self.stab_idx].any(axis=1) | near_any
+        if not self.stability_groups:
+            self._box_verdict(stable, undecided, *self._box_stability_of(theta, stable), overall_deep)
+            return rho
+        # group b's box is stability_boxes[b] and the overall test takes them all: each box's
+        # zero exclusion once, for the designs stable at the corners of its group or of all
+        n_b = len(self.stability_boxes)
+        hit = np.zeros((n_b, theta.shape[0]), dtype=bool)
+        box_ok = np.zeros((n_b, theta.shape[0]), dtype=bool)
         for b, ((idx, _), g) in enumerate(zip(self.stability_groups.values(), groups.values())):
-            self._box_verdict(theta, g[0], g[1], [b], deep[:, idx].any(axis=1) | near_any)
+            hit[b], box_ok[b] = self._box_stability_of(theta, g[0] | stable, [b])
+            self._box_verdict(g[0], g[1], hit[b], box_ok[b], deep[:, idx].any(axis=1) | near_any)
+        any_hit = hit.any(axis=0)
+        self._box_verdict(stable, undecided, any_hit, box_ok.all(axis=0) & ~any_hit, overall_deep)
         return rho
 
     #: Radii of the zeros of Z_c that the contour surely encloses, as multiples of

@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
+           "affine_box_stability", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
            "min_designs", "serial_twin", "threads_for", "zonotope_distances",
            "zonotope_support"]
 
@@ -426,6 +426,16 @@ def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     The same candidate directions (the normals ±n_k of every generator, the
     directions of the 2^n points c ± g_1 ± … ± g_n) and the same arithmetic.
     """
+    return _vertex_part(cr, ci, gr, gi, n_gen, _normal_part(cr, ci, gr, gi, n_gen))
+
+
+@njit(cache=True, fastmath=False)
+def _normal_part(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
+    """max(0, the candidates ±n_k of :func:`_zonotope_distance_at`): a lower bound of the distance.
+
+    It is > 0 iff 0 is outside the set, unless all generators are parallel
+    (or zero): the edge normals are the separating axes of a polygon.
+    """
     best = 0.0
     for k in range(n_gen):
         norm = np.hypot(gr[k], gi[k])
@@ -438,6 +448,12 @@ def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
             v = v - abs(nr * gr[m] + ni * gi[m])
         if v > best:
             best = v
+    return best
+
+
+@njit(cache=True, fastmath=False)
+def _vertex_part(cr, ci, gr, gi, n_gen, best):  # pragma: no cover - compiled
+    """max(``best``, the vertex candidates of :func:`_zonotope_distance_at`)."""
     for mask in range(1 << n_gen):
         vr = cr
         vi = ci
@@ -462,31 +478,38 @@ def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=False)
-def _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, bound):  # pragma: no cover - compiled
-    """min over the box of |1 + L| at sample j: zonotope centre 1 + a0/Z_c, generators a_k/Z_c.
-
-    Returns ``inf`` without the exact distance when its lower bound
-    |c| − Σ|g_k| (``a_abs`` = |a_k|) is not below ``bound``: such a sample
-    cannot be the minimum.
-    """
+def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, out):  # pragma: no cover - compiled
+    """|c| − Σ|g_k| at sample j (inf where Z_c = 0), the centre c in out[0], 1/Z_c in out[1]."""
     zc = phi0[j]
     for k in range(theta.shape[1]):
         zc += theta[i, k] * phi[k, j]
-    if zc == 0:  # Z_c = 0: the loop gain is unbounded, the sample is no minimum
+    if zc == 0:
         return np.inf
     inv = 1.0 / zc
     c = 1.0 + a0[j] * inv
-    n_gen = a.shape[0]
     spread = 0.0
-    for k in range(n_gen):
+    for k in range(a_abs.shape[0]):
         spread += a_abs[k, j]
-    if abs(c) - spread * abs(inv) >= bound:
-        return np.inf
+    out[0] = c
+    out[1] = inv
+    return abs(c) - spread * abs(inv)
+
+
+@njit(cache=True, fastmath=False)
+def _box_distance_from(a, j, c, inv, gr, gi, bound, strict):  # pragma: no cover - compiled
+    """The zonotope distance at sample j (centre c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
+
+    ``strict``: only a bound above ``bound`` discards the sample (ties are kept).
+    """
+    n_gen = a.shape[0]
     for k in range(n_gen):
         g = a[k, j] * inv
         gr[k] = g.real
         gi[k] = g.imag
-    return _zonotope_distance_at(c.real, c.imag, gr, gi, n_gen)
+    nb = _normal_part(c.real, c.imag, gr, gi, n_gen)
+    if nb > bound or (not strict and nb == bound):
+        return np.inf
+    return _vertex_part(c.real, c.imag, gr, gi, n_gen, nb)
 
 
 @by_batch(box=True)
@@ -497,6 +520,11 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
     As ``DesignEvaluator._box_margin``: the zonotope distance on the axis
     grid, then on the grid ``r`` times denser within ±r fine samples of the
     sampled minimum (no parabola: the distance is only piecewise smooth).
+    The distance is computed first at the sample of the smallest lower
+    bound |c| − Σ|g_k|, then only at the samples whose bounds (that one,
+    then the edge normals') do not exceed the smallest distance so far;
+    ties go to the first sample, so the minimum and where it is are those of
+    the distance at every sample.
 
     Parameters
     ----------
@@ -524,13 +552,27 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
     for i in prange(n):
         gr = np.empty(max(n_gen, 1))
         gi = np.empty(max(n_gen, 1))
+        lb = np.empty(n_axis)
+        cs = np.empty(n_axis, dtype=np.complex128)
+        invs = np.empty(n_axis, dtype=np.complex128)
+        tmp = np.empty(2, dtype=np.complex128)
+        j0 = 0
+        for j in range(n_axis):
+            lb[j] = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, tmp)
+            cs[j] = tmp[0]
+            invs[j] = tmp[1]
+            if lb[j] < lb[j0]:
+                j0 = j
         best = np.inf
         jb = 0
+        if n_axis > 0 and lb[j0] < np.inf:
+            best = _box_distance_from(a, j0, cs[j0], invs[j0], gr, gi, np.inf, True)
+            jb = j0
         for j in range(n_axis):
-            # samples whose lower bound is above the best so far are skipped (the
-            # minimum and where it is are unchanged: skipped samples are not below it)
-            d = _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, best)
-            if d < best:
+            if j == j0 or not lb[j] < np.inf or lb[j] > best:
+                continue
+            d = _box_distance_from(a, j, cs[j], invs[j], gr, gi, best, True)
+            if d < best or (d == best and j < jb):
                 best = d
                 jb = j
         # the fine window of ±r samples around the coarse minimum
@@ -541,9 +583,12 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
 
 @njit(cache=True, fastmath=False)
 def _box_window_min(theta, i, phi0, phi, a0, a, a_abs, lo, hi, gr, gi, best):  # pragma: no cover - compiled
-    """min(``best``, box distance at samples lo..hi)."""
+    """min(``best``, box distance at samples lo..hi); samples whose bounds reach ``best`` are skipped."""
+    tmp = np.empty(2, dtype=np.complex128)
     for j in range(lo, hi + 1):
-        best = min(best, _box_distance_at(theta, i, phi0, phi, a0, a, a_abs, j, gr, gi, best))
+        if _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, tmp) >= best:
+            continue
+        best = min(best, _box_distance_from(a, j, tmp[0], tmp[1], gr, gi, best, False))
     return best
 
 
@@ -576,16 +621,82 @@ def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma:
             proved[j] = True
 
 
+def box_generator_terms(gz):
+    """θ-independent parts of the zero exclusion's polynomial plane, per box: Σ|g_k|, Σ|Δg_k|, Σ|Δ²g_k|.
+
+    Parameters
+    ----------
+    gz : complex128 (n_box, n_gen, n_path)
+        Half-width generators per box, zero-padded [N/m].
+
+    Returns
+    -------
+    spread, move, sec : float64 (n_box, n_path), (n_box, n_path − 1), (n_box, n_path)
+        The sums over generators of |g_k(s_j)|, of |g_k(s_{j+1}) − g_k(s_j)|
+        and (at inner samples, 0 at the ends) of the second differences.
+    """
+    n_box, _, n_path = gz.shape
+    spread = np.abs(gz).sum(axis=1)
+    move = np.abs(np.diff(gz, axis=-1)).sum(axis=1) if n_path > 1 else np.zeros((n_box, 0))
+    sec = np.zeros((n_box, n_path))
+    if n_path > 2:
+        sec[:, 1:-1] = np.abs(np.diff(gz, 2, axis=-1)).sum(axis=1)
+    return spread, move, sec
+
+
+@njit(cache=True, fastmath=False)
+def _exact_box_distance(gz, b, j, cr, ci, gtr, gti):  # pragma: no cover - compiled
+    """The zonotope distance of the polynomial-plane set of box b at sample j (centre cr + i ci)."""
+    n_gen = gz.shape[1]
+    for k in range(n_gen):
+        g = gz[b, k, j]
+        gtr[k] = g.real
+        gti[k] = g.imag
+    return _zonotope_distance_at(cr, ci, gtr, gti, n_gen)
+
+
+@njit(cache=True, fastmath=False)
+def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
+    """The f-plane's second-difference allowance at sample j (ends and the arc's kink as ``_proved_intervals``), cached."""
+    n = cfr.shape[0]
+    if np.isnan(cache[j]):
+        if j == n_arc:
+            cache[j] = min(_sec_at(cfr, cfi, gfr, gfi, min(max(n_arc - 1, 1), n - 2)),
+                           _sec_at(cfr, cfi, gfr, gfi, min(max(n_arc + 1, 1), n - 2)))
+        else:
+            cache[j] = _sec_at(cfr, cfi, gfr, gfi, min(max(j, 1), n - 2))
+    return cache[j]
+
+
+@njit(cache=True, fastmath=False)
+def _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc, trust_ratio, b, fcache):  # pragma: no cover - compiled
+    """Interval j is proved free of 0 in the polynomial plane or in the f-plane (``_proved_intervals``'s test)."""
+    move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
+    if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
+        return True
+    move = np.hypot(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
+    for k in range(gfr.shape[0]):
+        move += np.hypot(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
+    allow = trust_ratio * max(_f_sec(cfr, cfi, gfr, gfi, j, n_arc, fcache),
+                              _f_sec(cfr, cfi, gfr, gfi, j + 1, n_arc, fcache))
+    return 0.5 * (dz[j] * ainv[j] + dz[j + 1] * ainv[j + 1] - move) > allow
+
+
 @by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
-def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # pragma: no cover - compiled
+def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_arc, trust_ratio):  # pragma: no cover - compiled
     """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
 
     ``BoxWorstCase._box_stability`` on one path (all boxes): per box the
     value sets in the polynomial plane, s Z_c/P + (m s² + b s + k), and in
     the f-plane (the same divided by s Z_c/P); an interval between samples
     is proved free of 0 in either plane as in :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`.
-    One fused pass per design and box, hence its length.
+    The distances start as the lower bound |c| − Σ|g_k| of the polynomial
+    plane (scaled by |1/(s Z_c/P)| in the f-plane): a test passed with a
+    lower bound is passed with the distance, so the exact distance is
+    computed only where the bound is ≤ 0 (a possible hit) or an interval
+    fails with it; a box is abandoned at its first interval that fails with
+    the exact distances.  One fused pass per design and box, hence its length.
 
     Parameters
     ----------
@@ -598,6 +709,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # p
         m̄ s² + b̄ s + k̄ per box [N/m].
     gz : complex128 (n_box, n_gen, n_path)
         Half-width generators per box, zero-padded [N/m].
+    spread, gmove, gsec : float64
+        :func:`box_generator_terms` of ``gz``.
     n_arc : int
         Index of the path sample j ε.
     trust_ratio : float
@@ -617,21 +730,21 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # p
     for i in prange(n):
         czr = np.empty(n_path)
         czi = np.empty(n_path)
-        gzr = np.empty((n_gen, n_path))
-        gzi = np.empty((n_gen, n_path))
         cfr = np.empty(n_path)
         cfi = np.empty(n_path)
         gfr = np.empty((n_gen, n_path))
         gfi = np.empty((n_gen, n_path))
         dz = np.empty(n_path)
-        df = np.empty(n_path)
+        ainv = np.empty(n_path)
+        exact = np.empty(n_path, dtype=np.bool_)
+        secz = np.empty(n_path)
+        fcache = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
-        proved = np.empty(n_path - 1, dtype=np.bool_)
         h_all = False
         ok_all = True
         for b in range(n_box):
-            settled = True
+            h_b = False
             for j in range(n_path):
                 zc = phi0[j]
                 for k in range(theta.shape[1]):
@@ -645,35 +758,69 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, n_arc, trust_ratio):  # p
                 cfr[j] = cf.real
                 cfi[j] = cf.imag
                 for k in range(n_gen):
-                    g = gz[b, k, j]
-                    gzr[k, j] = g.real
-                    gzi[k, j] = g.imag
-                    gtr[k] = g.real
-                    gti[k] = g.imag
-                    gf = g * inv
+                    gf = gz[b, k, j] * inv
                     gfr[k, j] = gf.real
                     gfi[k, j] = gf.imag
-                dz[j] = _zonotope_distance_at(c.real, c.imag, gtr, gti, n_gen)
-                df[j] = dz[j] * abs(inv)
+                ainv[j] = abs(inv)
+                lb = abs(c) - spread[b, j]
+                exact[j] = False
+                if lb > 0:
+                    dz[j] = lb
+                else:
+                    # the edge normals first: > 0 excludes 0 (a lower bound, no hit);
+                    # the vertices only where they do not
+                    for k in range(n_gen):
+                        g = gz[b, k, j]
+                        gtr[k] = g.real
+                        gti[k] = g.imag
+                    dz[j] = _normal_part(c.real, c.imag, gtr, gti, n_gen)
+                    if not dz[j] > 0:
+                        dz[j] = _vertex_part(c.real, c.imag, gtr, gti, n_gen, dz[j])
+                        exact[j] = True
+                        if dz[j] <= 0:
+                            h_b = True
+                fcache[j] = np.nan
+            h_all = h_all or h_b
+            if h_all:
+                break  # decided: some member of a box has a closed-loop pole on the contour
+            if not ok_all:
+                continue  # only a hit in a later box can change the verdict
+            ok_b = True
             if n_path > 0:
                 j = n_path - 1
                 s = np.hypot(cfr[j] - 1.0, cfi[j])
                 for k in range(n_gen):
                     s += np.hypot(gfr[k, j], gfi[k, j])
-                settled = s < 0.5
-            h_b = False
-            for j in range(n_path):
-                if dz[j] <= 0:
-                    h_b = True
-            for j in range(n_path - 1):
-                proved[j] = False
-            _proved_intervals(czr, czi, gzr, gzi, dz, n_arc, trust_ratio, proved)
-            _proved_intervals(cfr, cfi, gfr, gfi, df, n_arc, trust_ratio, proved)
-            ok_b = settled and not h_b
-            for j in range(n_path - 1):
-                if not proved[j]:
-                    ok_b = False
-            h_all = h_all or h_b
+                ok_b = s < 0.5
+            if ok_b and n_path > 2:
+                for j in range(1, n_path - 1):
+                    secz[j] = np.hypot(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
+                                       czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
+                secz[0] = secz[1]
+                secz[n_path - 1] = secz[n_path - 2]
+                secz[n_arc] = min(secz[n_arc - 1], secz[n_arc + 1])
+            elif ok_b:
+                ok_b = n_path < 2
+            if ok_b:
+                for j in range(n_path - 1):
+                    # the polynomial plane's test inline (it decides nearly every interval)
+                    move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
+                    if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
+                        continue
+                    if _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc,
+                                        trust_ratio, b, fcache):
+                        continue
+                    if exact[j] and exact[j + 1]:
+                        ok_b = False
+                        break
+                    for q in (j, j + 1):
+                        if not exact[q]:
+                            dz[q] = _exact_box_distance(gz, b, q, czr[q], czi[q], gtr, gti)
+                            exact[q] = True
+                    if not _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc,
+                                            trust_ratio, b, fcache):
+                        ok_b = False
+                        break
             ok_all = ok_all and ok_b
         hit[i] = h_all
         ok[i] = ok_all and not h_all

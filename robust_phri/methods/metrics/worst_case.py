@@ -19,7 +19,7 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability, zonotope_support
+from .kernels import affine_box_margin, affine_box_stability, box_generator_terms, zonotope_support
 
 __all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms",
            "zero_exclusion", "bounding_box",
@@ -314,15 +314,15 @@ class BoxWorstCase:
             gz = np.zeros((len(terms), max(t[1].shape[0] for t in terms), path.size), dtype=complex)
             for b, (_, g) in enumerate(terms):
                 gz[b, : g.shape[0]] = g
-            self._box_cache[key] = (path, sp, z0, gz, n_arc)
-        path, sp, z0, gz, n_arc = self._box_cache[key]
+            self._box_cache[key] = (path, sp, z0, gz, box_generator_terms(gz), n_arc)
+        path, sp, z0, gz, gterms, n_arc = self._box_cache[key]
         # the basis belongs to this evaluator's structure (``_box_cache`` is shared with
         # the affine-section evaluators of foac-free-alpha; ``_dense`` is not)
         if factor == 1:
-            return self._basis, sp, z0, gz, n_arc
+            return self._basis, sp, z0, gz, gterms, n_arc
         if ("box", factor) not in self._dense:
             self._dense[("box", factor)] = self.structure.affine_basis(path)
-        return self._dense[("box", factor)], sp, z0, gz, n_arc
+        return self._dense[("box", factor)], sp, z0, gz, gterms, n_arc
 
     def _box_stability(self, theta: np.ndarray, boxes=None) -> tuple[np.ndarray, np.ndarray]:
         """Zero exclusion of 1 + L over the stability boxes along the indented contour.
@@ -363,10 +363,12 @@ class BoxWorstCase:
             if not todo.size:
                 break
             if self._basis is not None:
-                basis, sp, z0, gz, n_arc = self._box_path_kernel_terms(factor)
+                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor)
                 if boxes is not None:
                     z0, gz = np.ascontiguousarray(z0[boxes]), np.ascontiguousarray(gz[boxes])
-                hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, n_arc, TRUST_RATIO)
+                    gterms = tuple(np.ascontiguousarray(t[boxes]) for t in gterms)
+                hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
+                                                           n_arc, TRUST_RATIO)
                 todo = todo[~hit[todo] & ~ok[todo]]
                 continue
             path, sp, terms, n_arc = self._box_path_terms(factor)
@@ -386,15 +388,23 @@ class BoxWorstCase:
             todo = todo[~hit[todo] & ~ok[todo]]
         return hit, ok
 
-    def _box_verdict(self, theta, stable, undecided, boxes, deep=None) -> None:
-        """Zero exclusion of ``boxes`` (indices, None: all) for the designs ``stable`` at their corners, in place.
+    def _box_stability_of(self, theta, designs, boxes=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_box_stability` of the designs marked in ``designs`` (bool, shape (n_sets,)); False elsewhere."""
+        idx = np.flatnonzero(designs)
+        hit = np.zeros(theta.shape[0], dtype=bool)
+        ok = np.zeros(theta.shape[0], dtype=bool)
+        if idx.size:
+            hit[idx], ok[idx] = self._box_stability(theta[idx], boxes)
+        return hit, ok
+
+    @staticmethod
+    def _box_verdict(stable, undecided, hit, box_ok, deep=None) -> None:
+        """Verdicts of the designs ``stable`` at their corners from their zero exclusion (``hit``, ``box_ok``), in place.
 
         ``deep`` marks designs whose corners needed an indentation below ε: the
         zero exclusion samples the grid's contour only, so they stay undecided.
         """
         idx = np.flatnonzero(stable)
-        hit, box_ok = self._box_stability(theta[idx], boxes)
-        if deep is not None:
-            box_ok &= ~deep[idx]
-        stable[idx] = box_ok
-        undecided[idx] = ~hit & ~box_ok
+        ok = box_ok[idx] if deep is None else box_ok[idx] & ~deep[idx]
+        stable[idx] = ok
+        undecided[idx] = ~hit[idx] & ~ok
