@@ -134,3 +134,27 @@ def test_fused_path_of_msd_free_alpha(monkeypatch):
     for t, one in zip(theta[::5], single):
         _assert_same(one, general.evaluate(t[None]))
 
+
+
+BOX_CASES = [CASES[0], CASES[1], CASES[4], CASES[5]]
+
+
+@pytest.mark.parametrize("path, sid, scen", BOX_CASES, ids=[c[1] + "-" + c[0].split("/")[-1][:-5] for c in BOX_CASES])
+def test_fused_path_in_box_mode_gives_the_general_paths_bits(monkeypatch, path, sid, scen):
+    # the box step runs on the fused verdicts; the designs handed back get the general path's box step
+    pb = _problem(path).with_worst_case("box")
+    theta = _designs(pb.structure(sid).structure, 16, seed=3 + len(sid))
+    fused = pb.evaluator(sid, stability_scenarios=scen)
+    calls = []
+    general_path = DesignEvaluator._evaluate_general
+    monkeypatch.setattr(DesignEvaluator, "_evaluate_general", lambda self, th, contour=None: calls.append(th.shape[0])
+                        or general_path(self, th, contour))
+    batch = fused.evaluate(theta)
+    single = [fused.evaluate(t[None]) for t in theta[:4]]
+    assert sum(calls) < theta.shape[0]  # most designs took the fused path
+    monkeypatch.setattr(DesignEvaluator, "FUSED", False)
+    general = pb.evaluator(sid, stability_scenarios=scen)
+    _assert_same(batch, general.evaluate(theta))
+    for t, one in zip(theta[:4], single):
+        _assert_same(one, general.evaluate(t[None]))
+    assert batch["stable"].any() and (~batch["stable"] & ~batch["marginal"]).any()

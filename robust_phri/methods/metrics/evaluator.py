@@ -229,10 +229,11 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
 
         Notes
         -----
-        In corners mode, a batch the kernels run serially (below
-        :data:`~.kernels.PARALLEL_MIN_DESIGNS`) of an affine structure, or of
-        one with ``section_bases``, takes the fused path of :mod:`.small_batch`
-        (about 0.07 ms for one design instead of 0.2 ms; the same bits).
+        A batch the contour kernels run serially (below
+        :data:`~.kernels.PARALLEL_MIN_DESIGNS`) of an affine structure, or in
+        corners mode of one with ``section_bases``, takes the fused path of
+        :mod:`.small_batch` (about 0.07 ms for one design instead of 0.2 ms
+        in corners mode; the same bits).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
         # a degenerate design (Z_c = 0 or overflowing at a sample) has NaN/inf metrics, not numpy warnings
@@ -248,11 +249,11 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
     FUSED = True
 
     def _fused(self, n: int) -> bool:
-        """The batch of ``n`` designs takes the fused small-batch path (affine or sections, corners, serial sizes)."""
-        if not (self.FUSED and self.worst_case == "corners" and 0 < n < min_designs() and self.structure.parameters):
+        """The batch of ``n`` designs takes the fused small-batch path (affine, or sections in corners mode; serial sizes)."""
+        if not (self.FUSED and 0 < n < min_designs() and self.structure.parameters):
             return False
         if self._sections is not None:
-            return hasattr(self.structure, "section_bases")
+            return self.worst_case == "corners" and hasattr(self.structure, "section_bases")
         return self._basis is not None
 
     def _evaluate_fused(self, theta: np.ndarray) -> dict[str, np.ndarray]:

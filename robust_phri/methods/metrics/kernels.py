@@ -477,22 +477,41 @@ def _vertex_part(cr, ci, gr, gi, n_gen, best):  # pragma: no cover - compiled
     return best
 
 
+#: Relative slack of :func:`_box_lower_bound`: a sample is skipped only when its
+#: bound exceeds the best distance by more than this (times the magnitudes
+#: involved), far above the rounding of either, so skipping never changes a bit.
+_BOUND_SLACK = 1e-9
+
+
 @njit(cache=True, fastmath=False)
-def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, out):  # pragma: no cover - compiled
-    """|c| − Σ|g_k| at sample j (inf where Z_c = 0), the centre c in out[0], 1/Z_c in out[1]."""
+def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j):  # pragma: no cover - compiled
+    """(|c| − Σ|g_k|, its slack, Z_c) at sample j without a complex division (inf where Z_c = 0).
+
+    c Z_c = Z_c + a0 and |g_k| = |a_k|/|Z_c|, hence (|Z_c + a0| − Σ|a_k|)/|Z_c|.
+    """
     zc = phi0[j]
     for k in range(theta.shape[1]):
         zc += theta[i, k] * phi[k, j]
     if zc == 0:
-        return np.inf
-    inv = 1.0 / zc
-    c = 1.0 + a0[j] * inv
+        return np.inf, 0.0, zc
     spread = 0.0
     for k in range(a_abs.shape[0]):
         spread += a_abs[k, j]
-    out[0] = c
-    out[1] = inv
-    return abs(c) - spread * abs(inv)
+    u = zc + a0[j]
+    m = np.sqrt(zc.real * zc.real + zc.imag * zc.imag)
+    mu = np.sqrt(u.real * u.real + u.imag * u.imag)
+    return (mu - spread) / m, _BOUND_SLACK * (mu + spread) / m, zc
+
+
+@njit(cache=True, fastmath=False)
+def _box_distance_at(a0, a, j, zc, gr, gi, bound, strict):  # pragma: no cover - compiled
+    """The zonotope distance at sample j (centre 1 + a0/Z_c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
+
+    ``strict``: only a bound above ``bound`` discards the sample (ties are kept).
+    """
+    inv = 1.0 / zc
+    c = 1.0 + a0[j] * inv
+    return _box_distance_from(a, j, c, inv, gr, gi, bound, strict)
 
 
 @njit(cache=True, fastmath=False)
@@ -514,7 +533,7 @@ def _box_distance_from(a, j, c, inv, gr, gi, bound, strict):  # pragma: no cover
 
 @by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
-def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # pragma: no cover - compiled
+def affine_box_margin(theta, phi0, phi, a0, a, a_abs, phi0f, phif, a0f, af, af_abs, r):  # pragma: no cover - compiled
     """Exact min over ω and over the robustness box of |1 + L(jω)| for an affine structure.
 
     As ``DesignEvaluator._box_margin``: the zonotope distance on the axis
@@ -533,7 +552,9 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
         Affine basis of Z_c on the axis grid.
     a0, a : complex128 (n_axis,), (n_gen, n_axis)
         Centre and generators of P Z_eq over the box (``box_terms``).
-    phi0f, phif, a0f, af
+    a_abs : float64 (n_gen, n_axis)
+        |a| (computed once by the caller: on the fine grid it costs more than a design).
+    phi0f, phif, a0f, af, af_abs
         The same on the fine axis grid.
     r : int
         Fine samples per coarse step.
@@ -546,32 +567,28 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
     n_axis = phi0.shape[0]
     n_f = phi0f.shape[0]
     n_gen = a.shape[0]
-    a_abs = np.abs(a)
-    af_abs = np.abs(af)
     out = np.empty(n)
     for i in prange(n):
         gr = np.empty(max(n_gen, 1))
         gi = np.empty(max(n_gen, 1))
         lb = np.empty(n_axis)
-        cs = np.empty(n_axis, dtype=np.complex128)
-        invs = np.empty(n_axis, dtype=np.complex128)
-        tmp = np.empty(2, dtype=np.complex128)
+        slack = np.empty(n_axis)
+        zcs = np.empty(n_axis, dtype=np.complex128)
         j0 = 0
         for j in range(n_axis):
-            lb[j] = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, tmp)
-            cs[j] = tmp[0]
-            invs[j] = tmp[1]
+            lb[j], slack[j], zcs[j] = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j)
             if lb[j] < lb[j0]:
                 j0 = j
         best = np.inf
         jb = 0
         if n_axis > 0 and lb[j0] < np.inf:
-            best = _box_distance_from(a, j0, cs[j0], invs[j0], gr, gi, np.inf, True)
+            best = _box_distance_at(a0, a, j0, zcs[j0], gr, gi, np.inf, True)
             jb = j0
         for j in range(n_axis):
-            if j == j0 or not lb[j] < np.inf or lb[j] > best:
+            # NaN bounds (a NaN design) are not skipped: the distance decides, as without bounds
+            if j == j0 or lb[j] == np.inf or lb[j] - slack[j] > best * (1.0 + _BOUND_SLACK):
                 continue
-            d = _box_distance_from(a, j, cs[j], invs[j], gr, gi, best, True)
+            d = _box_distance_at(a0, a, j, zcs[j], gr, gi, best, True)
             if d < best or (d == best and j < jb):
                 best = d
                 jb = j
@@ -583,12 +600,12 @@ def affine_box_margin(theta, phi0, phi, a0, a, phi0f, phif, a0f, af, r):  # prag
 
 @njit(cache=True, fastmath=False)
 def _box_window_min(theta, i, phi0, phi, a0, a, a_abs, lo, hi, gr, gi, best):  # pragma: no cover - compiled
-    """min(``best``, box distance at samples lo..hi); samples whose bounds reach ``best`` are skipped."""
-    tmp = np.empty(2, dtype=np.complex128)
+    """min(``best``, box distance at samples lo..hi); samples whose bounds exceed ``best`` are skipped."""
     for j in range(lo, hi + 1):
-        if _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j, tmp) >= best:
+        lb, slack, zc = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j)
+        if lb == np.inf or lb - slack > best * (1.0 + _BOUND_SLACK):
             continue
-        best = min(best, _box_distance_from(a, j, tmp[0], tmp[1], gr, gi, best, False))
+        best = min(best, _box_distance_at(a0, a, j, zc, gr, gi, best, False))
     return best
 
 

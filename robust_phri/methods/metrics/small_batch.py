@@ -222,12 +222,12 @@ def verdict_part(wind, ok, p_all, p_in, masks, zero, lx, w, offset, ln_base):  #
 
 
 def evaluate_small(ev, theta: np.ndarray):
-    """:meth:`DesignEvaluator.evaluate` of an affine evaluator in corners mode, fused.
+    """:meth:`DesignEvaluator.evaluate` of an affine evaluator, fused (in box mode with the general path's box step).
 
     Parameters
     ----------
     ev : DesignEvaluator
-        With an affine basis (``ev._basis``) and ``worst_case="corners"``.
+        With an affine basis (``ev._basis``).
     theta : ndarray, shape (n, p)
 
     Returns
@@ -354,6 +354,8 @@ def _finish(ev, theta, structure, parts, theta_full=None):
                                                 np.asarray(p_in, dtype=np.int64), masks, zero, lx, w,
                                                 float(offset), float(ln_base))
     rho = np.sqrt(rho2)
+    if ev.worst_case == "box":
+        rho = _box_step(ev, full, rho, stable, undecided, rhp, slow)
     out = {
         names.STABLE: stable[0],
         names.VECTOR_MARGIN: np.where(stable[0], rho, np.nan),
@@ -365,6 +367,20 @@ def _finish(ev, theta, structure, parts, theta_full=None):
     for q, name in enumerate(ev.stability_groups, start=1):
         out[names.stable_column(name)] = stable[q]
     return out, np.flatnonzero(slow)
+
+
+def _box_step(ev, theta, rho, stable, undecided, rhp, slow):
+    """The box worst case on the fused path's verdicts (rows (overall, groups...)), in place; ρ over the box.
+
+    The designs handed to the general path (``slow``) are left out of the
+    zero exclusion; the others have neither a deep indentation nor a zero
+    of Z_c next to the axis, as the general path's box step then assumes.
+    """
+    stable[:, slow] = False
+    groups = {name: (stable[q], undecided[q], rhp[q]) for q, name in enumerate(ev.stability_groups, start=1)}
+    n = theta.shape[0]
+    return ev._box_worst_case(theta, rho, stable[0], undecided[0], groups, np.zeros((n, ev.corners.shape[0]), dtype=bool),
+                              np.zeros(n, dtype=bool))
 
 
 _EMPTY = np.zeros((0, 0))

@@ -239,11 +239,12 @@ class BoxWorstCase:
     BOX_BLOCK = 1_000_000
 
     def _box_axis_terms(self, factor: int):
-        """s, a0 and a of the robustness box on the axis grid ``factor`` times denser (cached)."""
+        """s, a0, a and |a| of the robustness box on the axis grid ``factor`` times denser (cached)."""
         key = ("axis", factor)
         if key not in self._box_cache:
             s = 1j * self.robustness_grid.denser(factor).omega() if factor > 1 else 1j * self.omega
-            self._box_cache[key] = (s, *box_terms(self.plant(s), s, self.robustness_box))
+            a0, a = box_terms(self.plant(s), s, self.robustness_box)
+            self._box_cache[key] = (s, a0, a, np.abs(a))
         return self._box_cache[key]
 
     def _box_margin(self, theta: np.ndarray) -> np.ndarray:
@@ -256,14 +257,14 @@ class BoxWorstCase:
         between vertices and edges), and a vertex estimate through such a
         switch falls below the true minimum; every value returned is attained.
         """
-        s, a0, a = self._box_axis_terms(1)
-        sf, a0f, af = self._box_axis_terms(self.refine_factor)
+        s, a0, a, a_abs = self._box_axis_terms(1)
+        sf, a0f, af, af_abs = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
         if self._basis is not None:
             # compiled: the same samples and candidates, about 20x faster than the numpy blocks
             b, fb = self._basis, self._fine_terms()[0]
-            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a,
-                                     fb.phi0, fb.phi, a0f, af, r)
+            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, a_abs,
+                                     fb.phi0, fb.phi, a0f, af, af_abs, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
