@@ -1,10 +1,12 @@
 """Box-mode benchmark (issue 16): the exact box worst case against the corners, as ratios measured in one run.
 
-Run:  python tests/benchmarks/bench_box.py [--structure foac-0.4] [--levels 61] [--skip-scan]
+Run:  python tests/benchmarks/bench_box.py [--structure foac-0.4] [--levels 61] [--skip-scan] [--kernels]
 
 Prints the time of the ε-front (levels 0.30…0.90) with ``worst_case = "box"``
 and with the corners, and their ratio (target ≤ 1.5), then the same for the
-paper-resolution grid scan (target ≤ 2).  Each is timed after a warm-up run
+paper-resolution grid scan (target ≤ 2); ``--kernels`` first prints the CPU
+time per design of the two box kernels and of the whole corners evaluation,
+on one thread (20,000 random designs).  Each is timed after a warm-up run
 (compilation and caches outside the timing); only the ratios mean anything
 on a shared machine.
 """
@@ -36,15 +38,56 @@ def timed(f, repeats: int = 1) -> float:
     return best
 
 
+def kernel_costs(corners, box, sid: str, n: int = 20_000) -> None:
+    """CPU µs per design, one thread: zero exclusion, box margin, corners evaluation."""
+    from robust_phri.methods.metrics import kernels
+    from robust_phri.model.stability import TRUST_RATIO
+
+    ev = box.evaluator(sid)
+    spec = box.structure(sid)
+    lo = np.array([p.lower for p in spec.parameters])
+    hi = np.array([p.upper for p in spec.parameters])
+    theta = lo + (hi - lo) * np.random.default_rng(1).random((n, lo.size))
+    basis, sp, z0, gz, gterms, n_arc = ev._box_path_kernel_terms(1)
+    _, a0, a, a_abs = ev._box_axis_terms(1)
+    _, a0f, af, af_abs = ev._box_axis_terms(ev.refine_factor)
+    fine = ev._fine_terms()[0]
+    runs = {
+        "zero exclusion": lambda t: kernels.affine_box_stability.serial(t, basis.phi0, basis.phi, sp, z0, gz, *gterms,
+                                                                        n_arc, TRUST_RATIO),
+        "box margin": lambda t: kernels.affine_box_margin.serial(t, basis.phi0[ev.n_arc:], basis.phi[:, ev.n_arc:], a0,
+                                                                 a, a_abs, fine.phi0, fine.phi, a0f, af, af_abs,
+                                                                 ev.refine_factor),
+    }
+    ev_c = corners.evaluator(sid)
+
+    def corners_eval(t):
+        with kernels.threads_for(1):
+            ev_c._evaluate_general(t)
+
+    runs["corners evaluation"] = corners_eval
+    for name, f in runs.items():
+        f(theta[:10])
+        best = np.inf
+        for _ in range(3):
+            t0 = time.process_time()
+            f(theta)
+            best = min(best, time.process_time() - t0)
+        print(f"{sid}, {name}: {best / n * 1e6:.1f} us per design (CPU, one thread)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--structure", default="foac-0.4")
     ap.add_argument("--levels", type=int, default=61)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--skip-scan", action="store_true")
+    ap.add_argument("--kernels", action="store_true", help="first the box kernels' cost per design")
     args = ap.parse_args()
     corners = rp.load_problem(PAPER)
     box = corners.with_worst_case("box")
+    if args.kernels:
+        kernel_costs(corners, box, args.structure)
     levels = list(np.linspace(0.30, 0.90, args.levels))
     sid = args.structure
     for pb in (corners, box):
