@@ -455,26 +455,51 @@ def _normal_part(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
 def _vertex_part(cr, ci, gr, gi, n_gen, best):  # pragma: no cover - compiled
     """max(``best``, the vertex candidates of :func:`_zonotope_distance_at`)."""
     for mask in range(1 << n_gen):
-        vr = cr
-        vi = ci
-        for k in range(n_gen):
-            if (mask >> k) & 1:
-                vr = vr - gr[k]
-                vi = vi - gi[k]
-            else:
-                vr = vr + gr[k]
-                vi = vi + gi[k]
-        norm = np.hypot(vr, vi)
-        if not norm > 0:
-            continue
-        ur = vr / norm
-        ui = vi / norm
-        v = ur * cr + ui * ci
-        for k in range(n_gen):
-            v = v - abs(ur * gr[k] + ui * gi[k])
+        v = _vertex_candidate(cr, ci, gr, gi, n_gen, mask)
         if v > best:
             best = v
     return best
+
+
+@njit(cache=True, fastmath=False)
+def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compiled
+    """h(u) = u·c − Σ|u·g_k| for u along c + Σ ±g_k (bit k of ``mask`` set: −g_k); −inf where that point is 0.
+
+    Every candidate is a lower bound of the distance, in the arithmetic of
+    :func:`_vertex_part` (which takes their maximum).
+    """
+    vr = cr
+    vi = ci
+    for k in range(n_gen):
+        if (mask >> k) & 1:
+            vr = vr - gr[k]
+            vi = vi - gi[k]
+        else:
+            vr = vr + gr[k]
+            vi = vi + gi[k]
+    norm = np.hypot(vr, vi)
+    if not norm > 0:
+        return -np.inf
+    ur = vr / norm
+    ui = vi / norm
+    v = ur * cr + ui * ci
+    for k in range(n_gen):
+        v = v - abs(ur * gr[k] + ui * gi[k])
+    return v
+
+
+@njit(cache=True, fastmath=False)
+def _facing_vertex(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
+    """The mask of the vertex c − Σ sgn(c·g_k) g_k (the set's extreme point towards 0 along c).
+
+    When the point of the set nearest 0 is a vertex it is usually this one,
+    so its candidate is a cheap and often tight lower bound of the distance.
+    """
+    mask = 0
+    for k in range(n_gen):
+        if cr * gr[k] + ci * gi[k] > 0:
+            mask |= 1 << k
+    return mask
 
 
 #: Relative slack of :func:`_box_lower_bound`: a sample is skipped only when its
@@ -527,6 +552,10 @@ def _box_distance_from(a, j, c, inv, gr, gi, bound, strict):  # pragma: no cover
         gi[k] = g.imag
     nb = _normal_part(c.real, c.imag, gr, gi, n_gen)
     if nb > bound or (not strict and nb == bound):
+        return np.inf
+    # every candidate is ≤ the distance: one above the bound discards the sample
+    hv = _vertex_candidate(c.real, c.imag, gr, gi, n_gen, _facing_vertex(c.real, c.imag, gr, gi, n_gen))
+    if hv > bound or (not strict and hv == bound):
         return np.inf
     return _vertex_part(c.real, c.imag, gr, gi, n_gen, nb)
 
