@@ -24,6 +24,7 @@ unstable.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 __all__ = [
     "TRUST_RATIO",
@@ -67,6 +68,11 @@ def contour_path(omega: np.ndarray, n_arc: int = N_ARC) -> np.ndarray:
 def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tuple[np.ndarray, np.ndarray]:
     """Counter-clockwise winding number of the full contour image, from the upper half.
 
+    A compiled loop (:func:`_winding_rows`) with the arithmetic of the numpy
+    form :func:`_winding_numpy`, hence its results bit for bit, without the
+    temporaries (on the refined contours, 10⁴–10⁵ samples per design, the
+    numpy form was most of the time of a 3-parameter ε-front).
+
     Parameters
     ----------
     f : ndarray of complex, shape (..., n_path)
@@ -82,6 +88,16 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
         False where the samples cannot decide W: a chord too close to 0 for
         the local curvature, or f(jω_max) not yet settled near 1 (|L| ≥ 0.5).
     """
+    f = np.asarray(f, dtype=complex)
+    if f.shape[-1] < 3:
+        return _winding_numpy(f, trust_ratio)
+    shape = f.shape[:-1]
+    w, ok = _winding_rows(np.ascontiguousarray(f.reshape(-1, f.shape[-1])), trust_ratio**2)
+    return w.reshape(shape), ok.reshape(shape)
+
+
+def _winding_numpy(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`winding_from_samples` by numpy (the reference of the compiled form; paths of fewer than 3 samples)."""
     re, im = f.real, f.imag
     up = im > 0
     cross = up[..., :-1] != up[..., 1:]
@@ -116,6 +132,90 @@ def winding_from_samples(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tup
     trusted &= clear2.min(axis=-1) > 0
     trusted &= np.abs(f[..., -1] - 1.0) < 0.5
     return winding.astype(int), trusted
+
+
+@njit(cache=True, fastmath=False)
+def _nanmin(a, b):  # pragma: no cover - compiled
+    """np.minimum of two floats: NaN if either is NaN."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a <= b else b
+
+
+@njit(cache=True, fastmath=False)
+def _cross_scalar(ar, ai, br, bi):  # pragma: no cover - compiled
+    """:func:`_crossing` of one segment (a → b)."""
+    up0 = ai > 0
+    up1 = bi > 0
+    x = ar - (br - ar) * ai / (bi - ai)
+    if up0 != up1 and x < 0:
+        return 1 if up0 else -1
+    return 0
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _winding_rows(f, tr2):  # pragma: no cover - compiled
+    """(W, trusted) of each row of f (complex, n ≥ 3 samples), in :func:`_winding_numpy`'s arithmetic.
+
+    ``tr2`` = trust_ratio².  Every float operation is the numpy form's, in
+    its order (2.0 f as the complex product numpy takes); NaN propagates
+    through minima and clipping as there.
+    """
+    n_rows, n = f.shape
+    wind = np.zeros(n_rows, dtype=np.int64)
+    trusted = np.zeros(n_rows, dtype=np.bool_)
+    for r in prange(n_rows):
+        count = 0
+        ok = True
+        clear_min = np.inf
+        clear_nan = False
+        cl_prev = 0.0
+        for j in range(n - 1):
+            a_re = f[r, j].real
+            a_im = f[r, j].imag
+            b_re = f[r, j + 1].real
+            b_im = f[r, j + 1].imag
+            dre = b_re - a_re
+            dim = b_im - a_im
+            up0 = a_im > 0
+            if j >= 1 and up0 != (b_im > 0):
+                x = a_re - dre * a_im / dim
+                if x < 0:
+                    count += 1 if up0 else -1
+            d2 = dre * dre + dim * dim
+            near = _nanmin(a_re * a_re + a_im * a_im, b_re * b_re + b_im * b_im)
+            t = -(a_re * dre + a_im * dim) / d2
+            # np.clip(t, 0, 1) = minimum(maximum(t, 0), 1), NaN kept
+            if t == t:
+                t = min(max(t, 0.0), 1.0)
+            if not d2 > 0:
+                t = 0.0
+            cx = a_re + t * dre
+            cy = a_im + t * dim
+            cl = 0.25 * near if d2 <= near else cx * cx + cy * cy
+            if cl != cl:
+                clear_nan = True
+            elif cl < clear_min:
+                clear_min = cl
+            if j >= 1:
+                # second difference at samples j−1, j, j+1: (f_{j+1} − 2.0 f_j) + f_{j−1}
+                tr = 2.0 * a_re - 0.0 * a_im
+                ti = 2.0 * a_im + 0.0 * a_re
+                sr = (b_re - tr) + f[r, j - 1].real
+                si = (b_im - ti) + f[r, j - 1].imag
+                if not (sr * sr + si * si <= tr2 * _nanmin(cl_prev, cl)):
+                    ok = False
+            cl_prev = cl
+        f0r = f[r, 0].real
+        f0i = 0.0
+        f1 = f[r, 1]
+        w1 = _cross_scalar(f0r, f0i, f1.real, f1.imag) + _cross_scalar(f1.real, -f1.imag, f0r, f0i)
+        wind[r] = 2 * count + w1
+        last = np.hypot(f[r, n - 1].real - 1.0, f[r, n - 1].imag)
+        trusted[r] = ok and not clear_nan and clear_min > 0 and last < 0.5
+    return wind, trusted
 
 
 def _crossing(a, b):
