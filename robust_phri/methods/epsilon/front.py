@@ -46,6 +46,13 @@ EPSILON_COLUMNS = ("structure", "epsilon", "transparency_cost", "vector_margin",
 
 ProgressCallback = Callable[[int, int], None]
 
+#: A level's design rides a stability row when its |1 + L| there is below
+#: BOUNDARY_BAND times the rows' requirement (:meth:`EpsilonFront.off_boundary`) [-].
+BOUNDARY_BAND = 1.25
+#: A level's design whose verified ρ exceeds ε by more than this is held by a stability boundary, not by ρ ≥ ε
+#: (:meth:`EpsilonFront.off_boundary`; the paper's fronts: at most 9e-7) [-].
+RHO_SLACK = 1e-4
+
 
 def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
@@ -267,6 +274,14 @@ class EpsilonFront:
         cheaper; :func:`~.polish.polish_level`) and state its KKT residual
         (columns ``certificate``, ``optimality_residual``).  Kept only when verified and cheaper: a
         polish never makes a level worse.
+    boundary_starts : int
+        A level whose design rides the stability boundary of a scenario other
+        than the robustness one (less |1 + L| at its rows than they ask for)
+        is also descended from the most robust design and from the
+        ``boundary_starts`` − 1 cheapest candidates with ρ ≥ ε that keep that
+        margin, and the cheaper verified result kept
+        (:meth:`off_boundary`; 0: never).  Problems without such scenarios
+        (the paper's) are unaffected.
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``, ``constraints``).
@@ -278,8 +293,8 @@ class EpsilonFront:
                  restart_window: float = 0.05, restart_every: int = 4, predict: bool = True,
                  early_stop: bool = True, rate_age: int = 8, kind: str | None = None,
                  baseline: pd.DataFrame | None = None, candidate_dense_factors: tuple = (), polish: bool = True,
-                 **options) -> None:
-        self.polish = polish
+                 boundary_starts: int = 2, **options) -> None:
+        self.polish, self.boundary_starts = polish, int(boundary_starts)
         self.problem, self.structure_id = problem, structure_id
         self.levels_given, self.n_levels, self.rho_min, self.start = levels, n_levels, rho_min, start
         self.progress, self.kind, self.baseline = progress, kind, baseline
@@ -329,6 +344,7 @@ class EpsilonFront:
             rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
             low_end = "the lowest-C stable design of the 15 x 15 start grid, an estimate of the grid front's low end"
         solver.init_constraint_grid(theta_start)
+        self.c_theta = self.c_rho = self.c_cost = None  # the restart candidates, when made
         if self.restarts or (low_end is not None and baseline is None):
             rho_min, low_end = self._candidates(rho_min, low_end)
         if levels is None:
@@ -433,6 +449,13 @@ class EpsilonFront:
             self.pending = []
         elif self.restarts:
             self.pending.append(i)
+        if self.boundary_starts:
+            off = self.off_boundary(eps, res)
+            if off is not res and off.success and (not res.success or res.transparency_cost - off.transparency_cost
+                                                   > STOP_NOISE * max(1.0, abs(res.transparency_cost))):
+                # (another branch: it may be lower at the levels above too)
+                self.backtrack(i, off.theta)
+            res = off
         if self.b_theta is not None:
             res = self.beat_baseline(eps, res)
         res = self.carry_down(eps, res)
@@ -469,6 +492,55 @@ class EpsilonFront:
         if kept is res and res.success:
             self.lost.add(k2)
         return kept
+
+    def off_boundary(self, eps: float, res: LevelResult) -> LevelResult:
+        """The better of ``res`` and descents from designs with stability margin, when ``res`` rides a stability boundary.
+
+        A level's design rides a stability boundary when its |1 + L| at a
+        stability row (e.g. the contact scenario's) is below
+        ``BOUNDARY_BAND`` times the rows' requirement min(``stability_margin``,
+        ε), or when its ρ exceeds ε by more than ``RHO_SLACK`` (then neither
+        ρ nor those rows hold it: the stability boundary of a corner that
+        only the verification checks does).  Carried down, such a design
+        cannot move along the boundary (the crossing frequency moves between
+        samples), and the front's cheaper branch lies off it (gantry_frd
+        foac-0.6 at ε = 0.390: the design carried from ε = 0.405, C = 6.386,
+        against 5.518 from the most robust design; the grid front has 5.790).
+        So the level is also descended from the most robust design and from
+        the ``boundary_starts`` − 1 lowest-C candidates with ρ ≥ ε and that
+        margin, with the stability rows' requirement as set and a quarter of
+        it (it can cost C: cobot_resonance foac-0.5 at ε = 0.655, −3.120
+        against −3.456 from the most robust design; every result is verified
+        stable in every scenario all the same); each descent is abandoned as
+        soon as it cannot beat ``res``.
+        """
+        grid = self.solver.grid
+        if not res.success:
+            return res
+        need = min(grid.stability_margin, eps)
+        rows = grid.has_stability_rows and grid.stability_rows_margin(res.theta) < BOUNDARY_BAND * need
+        if not (rows or res.vector_margin - eps > RHO_SLACK):
+            return res
+        starts = [self.theta_start]
+        feas = np.flatnonzero(self.c_rho >= eps) if self.c_rho is not None else np.empty(0, dtype=int)
+        # (the cheapest first; at most 50 looked at: each is one |1 + L| on the robustness grid)
+        for k in feas[np.argsort(self.c_cost[feas], kind="stable")][:50]:
+            if len(starts) >= self.boundary_starts:
+                break
+            t = self.c_theta[k]
+            if not any(np.allclose(t, u, rtol=0.05, atol=0.0) for u in (*starts, res.theta)) and (
+                    grid.stability_rows_margin(t) >= need):
+                starts.append(t)
+        margin = grid.stability_margin
+        try:
+            for m in (margin, 0.25 * margin) if grid.has_stability_rows else (margin,):
+                grid.stability_margin = m
+                for t in starts:
+                    res = _keep_better(res, self.solver.solve_level(eps, t, beat=res))
+        finally:
+            grid.stability_margin = margin
+            grid.set_level(eps)
+        return res
 
     def beat_baseline(self, eps: float, res: LevelResult) -> LevelResult:
         """The better of ``res`` and a descent from the baseline's best design with ρ ≥ ε, when that is cheaper.

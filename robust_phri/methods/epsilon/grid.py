@@ -179,6 +179,18 @@ class ConstraintGrid:
             r[k:] /= f
         return r
 
+    def stability_rows_margin(self, theta) -> float:
+        """Smallest |1 + L| of the stability rows at ``theta``, unscaled [-] (inf without rows).
+
+        On the robustness grid and at the constraint points (where the
+        descent tracked their minima on the fine grid).
+        """
+        if not self.stab_rows.size or self.box:
+            return np.inf
+        k = self._n_rob_points
+        at_points = self.point_ratio(theta)[k:] / self.kappa[self.point_row[k:]]
+        return float(min(self.dense_ratio(theta)[self.n_rob :].min(initial=np.inf), at_points.min(initial=np.inf)))
+
     def set_level(self, epsilon: float) -> None:
         """Scale the stability rows for level ``epsilon``: κ|1 + L| ≥ ε ⇔ |1 + L| ≥ min(stability_margin, ε)."""
         self._stab_req = min(self.stability_margin, float(epsilon))
