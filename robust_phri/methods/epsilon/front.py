@@ -360,6 +360,8 @@ class EpsilonFront:
         self.above, self.levels = levels[:n_above], levels[n_above:]
         self.theta_start, self.rho_start, self.low_end, self.rho_min_used = theta_start, rho_start, low_end, rho_min
         self.anchor = theta_start
+        # default levels down to an estimated low end: extended while the front goes on (:meth:`extend`)
+        self.extend_low, self.extended = self.levels_given is None and self.rho_min is None and baseline is None, 0
         self.lost: set[int] = set()  # candidates whose descent already lost at a higher level
         self.results: list[LevelResult] = []
         self.trace: list[tuple[float, np.ndarray]] = []  # (ε, θ) of the last consecutive verified levels
@@ -393,13 +395,38 @@ class EpsilonFront:
     def run(self) -> "EpsilonFrontResult":
         """Solve every level, ε decreasing; the :class:`EpsilonFrontResult`."""
         self.setup()
-        for i in range(self.levels.size):
+        i = 0
+        while i < self.levels.size:
             self.next(i)
+            if i == self.levels.size - 1:
+                self.extend()
             if self.progress:
                 self.progress(i + 1, self.levels.size)
+            i += 1
         if self.polish:
             self.polish_levels()
         return self.result()
+
+    def extend(self) -> None:
+        """Append a default level below the last, with the same spacing, while the front goes on there.
+
+        The default low end is an estimate (the start and candidate grids'
+        lowest-C designs), often above the grid front's: rev_b's IOAC stopped
+        at ρ = 0.877, its grid front reaches 0.864.  The front goes on while
+        ρ ≥ ε still binds (ρ − ε ≤ ``RHO_SLACK``) and C still falls (by more
+        than the CCP's stopping noise); at most ``n_levels`` levels are
+        added, never at ε ≤ 0.  Only for default levels without a baseline.
+        """
+        res, lv = self.results, self.levels
+        if not self.extend_low or len(res) < 2 or self.extended >= self.n_levels:
+            return
+        last, prev = res[-1], res[-2]
+        e = 2.0 * float(lv[-1]) - float(lv[-2])
+        if not (last.success and prev.success and e > 0.0 and last.vector_margin - last.epsilon <= RHO_SLACK
+                and prev.transparency_cost - last.transparency_cost > STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
+            return
+        self.levels = np.append(lv, e)
+        self.extended += 1
 
     def polish_levels(self) -> None:
         """Polish every verified level, ε decreasing, also from the polished design above (:func:`polish_level`)."""
@@ -624,8 +651,12 @@ class EpsilonFront:
         solver = self.solver
         unreachable = [LevelResult(float(e), np.full(solver.n_p, np.nan), status=LevelStatus.UNREACHABLE)
                        for e in self.above]
+        low_end = self.low_end
+        if self.extended:
+            low_end = (f"{low_end}; {self.extended} levels added below it, the front's C still falling there, "
+                       f"down to {float(self.levels[-1]):.4g}")
         return EpsilonFrontResult(solver.spec.id, tuple(solver.spec.param_names), unreachable + self.results,
-                                  float(self.rho_start), self.low_end, self.rho_min_used, self.kind)
+                                  float(self.rho_start), low_end, self.rho_min_used, self.kind)
 
 
 def epsilon_front(problem: Problem, structure_id: str, levels: Sequence[float] | None = None, **settings
