@@ -207,7 +207,8 @@ class EpsilonFront:
         coarse start grid and of the 41 × 41 candidate grid (the grid front
         itself reaches the stability boundary, where ρ → 0; e.g. IOAC of the
         paper: 0.044, the paper's grid front 0.002, the 15 × 15 start grid
-        alone 0.364).
+        alone 0.364), below which the levels go on while the front still
+        falls (``extend``; IOAC of the paper: one more level, 0.036).
     start : dict or array_like, optional
         Most robust design to start from (name → value or column order).
     progress : callable, optional
@@ -282,6 +283,12 @@ class EpsilonFront:
         margin, and the cheaper verified result kept
         (:meth:`off_boundary`; 0: never).  Problems without such scenarios
         (the paper's) are unaffected.
+    extend : bool
+        With the default levels (no ``levels``, ``rho_min`` nor
+        ``baseline``), go on below the estimated low end, with the same
+        spacing, while the front still falls there (:meth:`extend`; the
+        extra levels are rows of the table like the others, and ``coverage``
+        says how many).
     **options
         Passed to :class:`EpsilonSolver` (``tol``, ``rho_tol``, ``max_iter``,
         ``max_refine``, ``stride``, ``trust_radius``, ``constraints``).
@@ -293,8 +300,8 @@ class EpsilonFront:
                  restart_window: float = 0.05, restart_every: int = 4, predict: bool = True,
                  early_stop: bool = True, rate_age: int = 8, kind: str | None = None,
                  baseline: pd.DataFrame | None = None, candidate_dense_factors: tuple = (), polish: bool = True,
-                 boundary_starts: int = 2, **options) -> None:
-        self.polish, self.boundary_starts = polish, int(boundary_starts)
+                 boundary_starts: int = 2, extend: bool = True, **options) -> None:
+        self.polish, self.boundary_starts, self.extend_levels = polish, int(boundary_starts), bool(extend)
         self.problem, self.structure_id = problem, structure_id
         self.levels_given, self.n_levels, self.rho_min, self.start = levels, n_levels, rho_min, start
         self.progress, self.kind, self.baseline = progress, kind, baseline
@@ -361,7 +368,8 @@ class EpsilonFront:
         self.theta_start, self.rho_start, self.low_end, self.rho_min_used = theta_start, rho_start, low_end, rho_min
         self.anchor = theta_start
         # default levels down to an estimated low end: extended while the front goes on (:meth:`extend`)
-        self.extend_low, self.extended = self.levels_given is None and self.rho_min is None and baseline is None, 0
+        self.extend_low = self.extend_levels and self.levels_given is None and self.rho_min is None and baseline is None
+        self.extended = 0
         self.lost: set[int] = set()  # candidates whose descent already lost at a higher level
         self.results: list[LevelResult] = []
         self.trace: list[tuple[float, np.ndarray]] = []  # (ε, θ) of the last consecutive verified levels
@@ -413,16 +421,21 @@ class EpsilonFront:
         The default low end is an estimate (the start and candidate grids'
         lowest-C designs), often above the grid front's: rev_b's IOAC stopped
         at ρ = 0.877, its grid front reaches 0.864.  The front goes on while
-        ρ ≥ ε still binds (ρ − ε ≤ ``RHO_SLACK``) and C still falls (by more
-        than the CCP's stopping noise); at most ``n_levels`` levels are
-        added, never at ε ≤ 0.  Only for default levels without a baseline.
+        ρ ≥ ε still binds (ρ − ε ≤ ``RHO_SLACK``), C still falls (by more
+        than the CCP's stopping noise) and the last level's descent converged
+        (``optimal`` or ``refined``); at most ``n_levels`` levels are added,
+        never at ε ≤ 0.  Only for default levels without a baseline.
         """
         res, lv = self.results, self.levels
         if not self.extend_low or len(res) < 2 or self.extended >= self.n_levels:
             return
         last, prev = res[-1], res[-2]
         e = 2.0 * float(lv[-1]) - float(lv[-2])
-        if not (last.success and prev.success and e > 0.0 and last.vector_margin - last.epsilon <= RHO_SLACK
+        # (a level that needed its path's best, not a converged descent, is where the front
+        # gets hard, next to the stability boundary: the paper's IOAC spent 1.2 s polishing
+        # three such levels below 0.036, as long as its other 100 levels took)
+        if not (last.status in (LevelStatus.OPTIMAL, LevelStatus.REFINED) and prev.success and e > 0.0
+                and last.vector_margin - last.epsilon <= RHO_SLACK
                 and prev.transparency_cost - last.transparency_cost > STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
             return
         self.levels = np.append(lv, e)
