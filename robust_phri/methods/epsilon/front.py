@@ -281,8 +281,10 @@ class EpsilonFront:
         is also descended from the most robust design and from the
         ``boundary_starts`` − 1 cheapest candidates with ρ ≥ ε that keep that
         margin, and the cheaper verified result kept
-        (:meth:`off_boundary`; 0: never).  Problems without such scenarios
-        (the paper's) are unaffected.
+        (:meth:`off_boundary`; 0: never; not with a ``baseline``, which
+        already keeps every level at or below it).  Problems without such
+        scenarios nor a design with ρ slack above ε (the paper's) are
+        unaffected.
     extend : bool
         With the default levels (no ``levels``, ``rho_min`` nor
         ``baseline``), go on below the estimated low end, with the same
@@ -489,7 +491,9 @@ class EpsilonFront:
             self.pending = []
         elif self.restarts:
             self.pending.append(i)
-        if self.boundary_starts:
+        if self.boundary_starts and self.b_theta is None:
+            # (with a baseline, beat_baseline already keeps the level at or below it; the
+            # report's fronts are then those before)
             off = self.off_boundary(eps, res)
             if off is not res and off.success and (not res.success or res.transparency_cost - off.transparency_cost
                                                    > STOP_NOISE * max(1.0, abs(res.transparency_cost))):
