@@ -567,8 +567,9 @@ class EpsilonFront:
             return res
         starts = [self.theta_start]
         feas = np.flatnonzero(self.c_rho >= eps) if self.c_rho is not None else np.empty(0, dtype=int)
+        order = feas[np.argsort(self.c_cost[feas], kind="stable")] if feas.size else feas
         # (the cheapest first; at most 50 looked at: each is one |1 + L| on the robustness grid)
-        for k in feas[np.argsort(self.c_cost[feas], kind="stable")][:50]:
+        for k in order[:50]:
             if len(starts) >= self.boundary_starts:
                 break
             t = self.c_theta[k]
