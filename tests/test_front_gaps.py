@@ -59,6 +59,19 @@ def test_no_boundary_restart_keeps_the_riding_design(gantry):
     assert row["transparency_cost"] > GRID_FRONT[0.390377][2] + 0.5
 
 
+def test_level_held_by_an_unsampled_stability_boundary_reaches_the_grid_front():
+    # cobot_resonance foac-0.5 at ε = 0.655: the 30-level front carried (18.917, 95.411), ρ 0.683 slack
+    # above ε, C −3.102; the grid front (its own grid, m_F step 0.8, b_F step 10): (30.4, 80), ρ 0.6555,
+    # C −3.1858 (evaluated below).  Reached with a quarter of the stability rows' requirement: −3.50.
+    cobot = load_problem(PROBLEMS / "cobot_resonance.toml")
+    grid = cobot.evaluator("foac-0.5").evaluate(np.array([[30.4, 80.0]]))
+    c_grid = float(grid["transparency_cost"][0])
+    assert grid["stable"][0] and grid["vector_margin"][0] >= 0.655322 and abs(c_grid + 3.185828) < 1e-5
+    row = epsilon_front(cobot, "foac-0.5", levels=[0.655322], start=(18.917324, 95.410703)).to_frame().iloc[0]
+    assert row["transparency_cost"] <= c_grid + 1e-3 * max(1.0, abs(c_grid))
+    assert row["stable"] and row["vector_margin"] >= 0.655322 - MARGIN_TOLERANCE
+
+
 @pytest.fixture(scope="module")
 def paper_front():
     return epsilon_front(load_problem(PROBLEMS / "aydin2020.toml"), "foac-0.4").to_frame()
@@ -72,7 +85,7 @@ def test_default_levels_go_on_below_the_estimated_low_end(paper_front):
     step = (rho_max - eps[99]) / 99
     np.testing.assert_allclose(np.diff(eps), -step, rtol=1e-9)
     assert eps[-1] < eps[99] and eps[-1] > 0
-    assert "levels added below it" in f.attrs["coverage"]
+    assert "2 levels added below it" in f.attrs["coverage"]
     assert f["stable"].all() and (f["vector_margin"] >= f["epsilon"] - MARGIN_TOLERANCE).all()
     assert (np.diff(f["transparency_cost"].to_numpy()) <= 1e-9).all()
 

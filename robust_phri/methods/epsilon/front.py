@@ -671,8 +671,8 @@ class EpsilonFront:
                        for e in self.above]
         low_end = self.low_end
         if self.extended:
-            low_end = (f"{low_end}; {self.extended} levels added below it, the front's C still falling there, "
-                       f"down to {float(self.levels[-1]):.4g}")
+            n = f"{self.extended} level{'s' if self.extended > 1 else ''}"
+            low_end = f"{low_end}; {n} added below it, the front's C still falling there, down to {float(self.levels[-1]):.4g}"
         return EpsilonFrontResult(solver.spec.id, tuple(solver.spec.param_names), unreachable + self.results,
                                   float(self.rho_start), low_end, self.rho_min_used, self.kind)
 
