@@ -423,9 +423,9 @@ class EpsilonFront:
         The default low end is an estimate (the start and candidate grids'
         lowest-C designs), often above the grid front's: rev_b's IOAC stopped
         at ρ = 0.877, its grid front reaches 0.864.  The front goes on while
-        ρ ≥ ε still binds (ρ − ε ≤ ``RHO_SLACK``), C still falls (by more
-        than the CCP's stopping noise) and the last level's descent converged
-        (``optimal`` or ``refined``); at most ``n_levels`` levels are added,
+        C still falls (by more than the CCP's stopping noise: at the front's
+        low end, the lowest C of all, it stops) and the last level's descent
+        converged (``optimal`` or ``refined``); at most ``n_levels`` levels are added,
         never at ε ≤ 0.  Only for default levels without a baseline.
         """
         res, lv = self.results, self.levels
@@ -436,8 +436,9 @@ class EpsilonFront:
         # (a level that needed its path's best, not a converged descent, is where the front
         # gets hard, next to the stability boundary: the paper's IOAC spent 1.2 s polishing
         # three such levels below 0.036, as long as its other 100 levels took)
+        # (ρ may be slack at a level where C still fell, held by a bound: cobot_resonance's
+        # foac-0.5 at m_F = 40; at the front's true low end C stops falling)
         if not (last.status in (LevelStatus.OPTIMAL, LevelStatus.REFINED) and prev.success and e > 0.0
-                and last.vector_margin - last.epsilon <= RHO_SLACK
                 and prev.transparency_cost - last.transparency_cost > STOP_NOISE * max(1.0, abs(prev.transparency_cost))):
             return
         self.levels = np.append(lv, e)
