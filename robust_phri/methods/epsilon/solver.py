@@ -30,7 +30,9 @@ __all__ = ["EpsilonSolver", "STABILITY_MARGIN"]
 #: samples (as the ρ rows do at theirs), so that the verified design stays
 #: stable in every stability scenario; the margin only needs to exceed the
 #: linearisation error: 0.02 is well below the contact margins of the optimal
-#: designs of problems/franka_contact.toml (it costs no C there).
+#: designs of problems/franka_contact.toml (it costs no C there).  Where it does
+#: cost C (a level riding those rows), a standalone front also tries a quarter
+#: of it (:meth:`~robust_phri.methods.epsilon.front.EpsilonFront.off_boundary`).
 STABILITY_MARGIN = 0.02
 
 
