@@ -156,53 +156,69 @@ class ContourWindings:
         pole of L, from |Re z| out to a few grid steps.  An untrusted count is
         re-sampled on the dense grids (and a denser cluster); still untrusted, the
         pair stays undecided.  This replaces the counts of the grid's samples.
+        The samples, P and Z_c on them do not depend on the corner: they are
+        made once per chunk of designs for every corner that needs them.
         """
         rows_all = np.flatnonzero(np.isfinite(near).any(axis=1))
         eps = float(self.omega[0])
         zr = near[rows_all]
-        w0 = np.abs(zr.imag)
-        sig = np.abs(zr.real)
+        todo = {}  # (corner, decades below ε) -> indices into rows_all still to decide
         for c in np.flatnonzero(stab):
             e2 = eps_ext[rows_all, c]
             dcol = deep[rows_all, c]
             fine = ~dcol | (e2 >= EPS_FLOOR)
             decades = np.where(dcol & fine, np.ceil(np.log10(eps / np.where(fine, e2, eps)) - 1e-12), 0).astype(int)
             for d in np.unique(decades[fine]):
-                todo = np.flatnonzero(fine & (decades == d))
-                for factor in (1, *self.dense_factors):
-                    if not todo.size:
-                        break
-                    path, p, ratio = self._axis_path(int(d), factor)
-                    n_u = self.AXIS_CLUSTER if factor == 1 else self.AXIS_DENSE
-                    chunk = max(1, 2_000_000 // (path.size + n_u * zr.shape[1]))
-                    for i in range(0, todo.size, chunk):
-                        sel = todo[i : i + chunk]
-                        rows = rows_all[sel]
-                        wz, sz, valid = w0[sel], sig[sel], np.isfinite(zr[sel])  # (k, n_zeros)
-                        wz, sz = np.where(valid, wz, 1.0), np.where(valid, sz, 1.0)
-                        span = self.AXIS_SPAN * (ratio - 1.0) * wz
-                        u_max = np.arcsinh(span / sz)
-                        u = np.linspace(-1.0, 1.0, n_u)
-                        om = wz[:, :, None] + sz[:, :, None] * np.sinh(u_max[:, :, None] * u)
-                        # zeros not next to the axis (NaN): their samples repeat ω_max, the contour's end
-                        om = np.where(valid[:, :, None], om, path[-1].imag)
-                        om = np.clip(om, abs(path[0]), path[-1].imag)  # inside the contour's axis part
-                        om = om.reshape(sel.size, -1)
-                        s_cl = 1j * om
-                        p_cl = self.plant(s_cl)
-                        s_all = np.concatenate([np.broadcast_to(path, (sel.size, path.size)), s_cl], axis=1)
-                        p_all = np.concatenate([np.broadcast_to(p, (sel.size, p.size)), p_cl], axis=1)
-                        order = np.argsort(s_all.imag, axis=1, kind="stable")
-                        s_all = np.take_along_axis(s_all, order, axis=1)
-                        p_all = np.take_along_axis(p_all, order, axis=1)
-                        n_s = s_all.shape[1]
-                        th = np.repeat(theta[rows], n_s, axis=0)
+                todo[(int(c), int(d))] = np.flatnonzero(fine & (decades == d))
+        for factor in (1, *self.dense_factors):
+            for d in sorted({d for _, d in todo}):
+                pairs = [(c, t) for (c, dd), t in todo.items() if dd == d and t.size]
+                if not pairs:
+                    continue
+                union = np.unique(np.concatenate([t for _, t in pairs]))
+                path, p, ratio = self._axis_path(d, factor)
+                n_u = self.AXIS_CLUSTER if factor == 1 else self.AXIS_DENSE
+                chunk = max(1, 2_000_000 // (path.size + n_u * zr.shape[1]))
+                for i in range(0, union.size, chunk):
+                    sel = union[i : i + chunk]
+                    s_all, p_all, zc = self._axis_samples(theta[rows_all[sel]], zr[sel], path, p, ratio, n_u)
+                    for c, t in pairs:
+                        mine = np.isin(sel, t)
+                        if not mine.any():
+                            continue
+                        rows = rows_all[sel[mine]]
+                        s_c = s_all[mine]
                         with np.errstate(all="ignore"):
-                            zc = self.structure.impedance_pairwise(s_all.ravel(), th).reshape(sel.size, n_s)
-                            g = p_all * equivalent_impedance(s_all.ravel(), *self.corners[c]).reshape(sel.size, n_s)
-                            f = 1.0 + g / zc
+                            g = p_all[mine] * equivalent_impedance(s_c.ravel(), *self.corners[c]).reshape(s_c.shape)
+                            f = 1.0 + g / zc[mine]
                         wind[rows, c], ok[rows, c] = winding_from_samples(f)
-                    todo = todo[~ok[rows_all[todo], c]]
+                for c, t in pairs:
+                    todo[(c, d)] = t[~ok[rows_all[t], c]]
+
+    def _axis_samples(self, theta, zr, path, p, ratio, n_u):
+        """The contour ``path`` with each design's clusters merged in order: s, P(s) and Z_c(s), shape (n, n_s)."""
+        wz, sz, valid = np.abs(zr.imag), np.abs(zr.real), np.isfinite(zr)  # (k, n_zeros)
+        wz, sz = np.where(valid, wz, 1.0), np.where(valid, sz, 1.0)
+        span = self.AXIS_SPAN * (ratio - 1.0) * wz
+        u_max = np.arcsinh(span / sz)
+        u = np.linspace(-1.0, 1.0, n_u)
+        om = wz[:, :, None] + sz[:, :, None] * np.sinh(u_max[:, :, None] * u)
+        # zeros not next to the axis (NaN): their samples repeat ω_max, the contour's end
+        om = np.where(valid[:, :, None], om, path[-1].imag)
+        om = np.clip(om, abs(path[0]), path[-1].imag)  # inside the contour's axis part
+        om = om.reshape(theta.shape[0], -1)
+        s_cl = 1j * om
+        p_cl = self.plant(s_cl)
+        s_all = np.concatenate([np.broadcast_to(path, (theta.shape[0], path.size)), s_cl], axis=1)
+        p_all = np.concatenate([np.broadcast_to(p, (theta.shape[0], p.size)), p_cl], axis=1)
+        order = np.argsort(s_all.imag, axis=1, kind="stable")
+        s_all = np.take_along_axis(s_all, order, axis=1)
+        p_all = np.take_along_axis(p_all, order, axis=1)
+        n_s = s_all.shape[1]
+        th = np.repeat(theta, n_s, axis=0)
+        with np.errstate(all="ignore"):
+            zc = self.structure.impedance_pairwise(s_all.ravel(), th).reshape(theta.shape[0], n_s)
+        return s_all, p_all, zc
 
     def _dense_winding(self, theta: np.ndarray, corner: int, factor: int):
         """Winding numbers on a ``factor`` times denser contour, for a subset of sets."""
