@@ -80,9 +80,12 @@ class ContourWindings:
         The indentation is rounded down to whole decades below ε (designs are
         grouped by it); an untrusted count is re-sampled on the dense grids.
         Pairs whose radius is below :data:`~robust_phri.model.lowfreq.EPS_FLOOR`
-        (or none was proved) stay undecided.
+        (or none was proved) stay undecided.  Z_c on a contour does not depend
+        on the corner: it is computed once per chunk of designs for every
+        corner that needs it.
         """
         eps = float(self.omega[0])
+        todo = {}  # (corner, decades below ε) -> designs still to decide
         for c in np.flatnonzero(deep.any(axis=0)):
             rows = np.flatnonzero(deep[:, c])
             e2 = eps_ext[rows, c]
@@ -91,19 +94,29 @@ class ContourWindings:
             rows, e2 = rows[fine], e2[fine]
             decades = np.ceil(np.log10(eps / e2) - 1e-12).astype(int)
             for d in np.unique(decades):
-                todo = rows[decades == d]
-                for factor in (1, *self.dense_factors):
-                    if not todo.size:
-                        break
-                    path, p = self._deep_path(int(d), factor)
-                    g = p * equivalent_impedance(path, *self.corners[c])
-                    chunk = max(1, 2_000_000 // path.size)
-                    for i in range(0, todo.size, chunk):
-                        sel = todo[i : i + chunk]
+                todo[(int(c), int(d))] = rows[decades == d]
+        for factor in (1, *self.dense_factors):
+            for d in sorted({d for _, d in todo}):
+                pairs = [(c, t) for (c, dd), t in todo.items() if dd == d and t.size]
+                if not pairs:
+                    continue
+                union = np.unique(np.concatenate([t for _, t in pairs]))
+                path, p = self._deep_path(d, factor)
+                gs = {c: p * equivalent_impedance(path, *self.corners[c]) for c, _ in pairs}
+                chunk = max(1, 2_000_000 // path.size)
+                for i in range(0, union.size, chunk):
+                    sel = union[i : i + chunk]
+                    with np.errstate(all="ignore"):
+                        zc = self.structure.impedance(path, theta[sel])
+                    for c, t in pairs:
+                        mine = np.isin(sel, t)
+                        if not mine.any():
+                            continue
                         with np.errstate(all="ignore"):
-                            f = 1.0 + g[None, :] / self.structure.impedance(path, theta[sel])
-                        wind[sel, c], ok[sel, c] = winding_from_samples(f)
-                    todo = todo[~ok[todo, c]]
+                            f = 1.0 + gs[c][None, :] / zc[mine]
+                        wind[sel[mine], c], ok[sel[mine], c] = winding_from_samples(f)
+                for c, t in pairs:
+                    todo[(c, d)] = t[~ok[t, c]]
 
     #: A zero z of Z_c with |Re z| ≤ AXIS_RATIO |Im z| (and ε < |Im z| < ω_max) is "next to the axis".
     AXIS_RATIO = 0.05
