@@ -62,14 +62,14 @@ class Functions:
     def at(self, x):
         key = (x.tobytes(), self.epsilon)
         if key not in self.cache:
+            if len(self.cache) >= 10000:  # bounded memory; cleared before the insert, which the caller reads
+                self.cache.clear()
             n = x.size
             pts = (np.vstack([x, x + self.h * np.eye(n)])) * self.span
             r = self.ev.evaluate(pts)
             rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
             c = np.nan_to_num(np.asarray(r["transparency_cost"], float), nan=1e6)
             self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
-            if len(self.cache) > 10000:
-                self.cache.clear()
         return self.cache[key]
 
 
