@@ -55,8 +55,9 @@ RHO_TOL = 1e-6
 class Functions:
     """C and ρ − ε with batched forward-difference gradients in θ/D (D: the bounds' span)."""
 
-    def __init__(self, ev, span, h=1e-7):
+    def __init__(self, ev, span, upper=None, h=1e-7):
         self.ev, self.span, self.h = ev, span, h
+        self.upper = np.full(span.size, np.inf) if upper is None else upper  # scaled upper bounds
         self.cache, self.epsilon = {}, 0.0
 
     def at(self, x):
@@ -65,11 +66,13 @@ class Functions:
             if len(self.cache) >= 10000:  # bounded memory; cleared before the insert, which the caller reads
                 self.cache.clear()
             n = x.size
-            pts = (np.vstack([x, x + self.h * np.eye(n)])) * self.span
+            # backward differences at an upper bound (a structure may refuse values beyond it, e.g. alpha > 1)
+            step = np.where(x + self.h <= self.upper, self.h, -self.h)
+            pts = (np.vstack([x, x + np.diag(step)])) * self.span
             r = self.ev.evaluate(pts)
             rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
             c = np.nan_to_num(np.asarray(r["transparency_cost"], float), nan=1e6)
-            self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
+            self.cache[key] = (c[0], (c[1:] - c[0]) / step, rho[0], (rho[1:] - rho[0]) / step)
         return self.cache[key]
 
 
@@ -106,7 +109,8 @@ def run_warm_slsqp(problem, sid, levels, theta_start):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
     span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
-    fn, bx = Functions(ev, span), bounds / span[:, None]
+    bx = bounds / span[:, None]
+    fn = Functions(ev, span, bx[:, 1])
     t = time.perf_counter()
     x, designs = theta_start / span, []
     for e in levels:
@@ -124,7 +128,8 @@ def run_ms_slsqp(problem, sid, levels, theta_start, c_warm, budget_s, seed=0):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
     span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
-    fn, bx = Functions(ev, span), bounds / span[:, None]
+    bx = bounds / span[:, None]
+    fn = Functions(ev, span, bx[:, 1])
     rng = np.random.default_rng(seed)
     best = c_warm.copy()
     t, k = time.perf_counter(), 0

@@ -72,7 +72,7 @@ class FOACFreeAlpha(Structure):
         bad = ~((alpha > lo) & (alpha < hi))
         if np.any(bad):
             raise ValueError(
-                f"structure 'foac-free-alpha': alpha = {float(alpha[bad][0]):g} is outside "
+                f"structure 'foac-free-alpha': alpha = {float(alpha[bad][0]):.15g} is outside "
                 f"({lo:g}, {hi:g}), where the stability test holds"
             )
 

@@ -84,7 +84,7 @@ class MSDFreeAlpha(Structure):
                   ("k_F", theta[:, 2], theta[:, 2] >= 0, "negative"))
         for name, value, ok, what in checks:
             if not np.all(ok):
-                raise ValueError(f"structure 'msd-free-alpha': {name} = {float(value[~ok][0]):g} is {what}, "
+                raise ValueError(f"structure 'msd-free-alpha': {name} = {float(value[~ok][0]):.15g} is {what}, "
                                  "where the stability test holds")
 
     def affine_sections(self, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
