@@ -95,28 +95,36 @@ class ContourWindings:
             decades = np.ceil(np.log10(eps / e2) - 1e-12).astype(int)
             for d in np.unique(decades):
                 todo[(int(c), int(d))] = rows[decades == d]
+        for factor, d, pairs, union in self._refined_contours(todo):
+            path, p = self._deep_path(d, factor)
+            gs = {c: p * equivalent_impedance(path, *self.corners[c]) for c, _ in pairs}
+            chunk = max(1, 2_000_000 // path.size)
+            for i in range(0, union.size, chunk):
+                sel = union[i : i + chunk]
+                with np.errstate(all="ignore"):
+                    zc = self.structure.impedance(path, theta[sel])
+                for c, t in pairs:
+                    mine = np.isin(sel, t)
+                    if not mine.any():
+                        continue
+                    with np.errstate(all="ignore"):
+                        f = 1.0 + gs[c][None, :] / zc[mine]
+                    wind[sel[mine], c], ok[sel[mine], c] = winding_from_samples(f)
+            for c, t in pairs:
+                todo[(c, d)] = t[~ok[t, c]]
+
+    def _refined_contours(self, todo):
+        """(factor, decades, [(corner, designs)], their union) for each refined contour with designs left, in order.
+
+        ``todo`` maps (corner, decades below ε) to the designs still to
+        decide; the caller removes the decided ones after each contour, so
+        the dense grids see only what the coarser ones left.
+        """
         for factor in (1, *self.dense_factors):
             for d in sorted({d for _, d in todo}):
                 pairs = [(c, t) for (c, dd), t in todo.items() if dd == d and t.size]
-                if not pairs:
-                    continue
-                union = np.unique(np.concatenate([t for _, t in pairs]))
-                path, p = self._deep_path(d, factor)
-                gs = {c: p * equivalent_impedance(path, *self.corners[c]) for c, _ in pairs}
-                chunk = max(1, 2_000_000 // path.size)
-                for i in range(0, union.size, chunk):
-                    sel = union[i : i + chunk]
-                    with np.errstate(all="ignore"):
-                        zc = self.structure.impedance(path, theta[sel])
-                    for c, t in pairs:
-                        mine = np.isin(sel, t)
-                        if not mine.any():
-                            continue
-                        with np.errstate(all="ignore"):
-                            f = 1.0 + gs[c][None, :] / zc[mine]
-                        wind[sel[mine], c], ok[sel[mine], c] = winding_from_samples(f)
-                for c, t in pairs:
-                    todo[(c, d)] = t[~ok[t, c]]
+                if pairs:
+                    yield factor, d, pairs, np.unique(np.concatenate([t for _, t in pairs]))
 
     #: A zero z of Z_c with |Re z| ≤ AXIS_RATIO |Im z| (and ε < |Im z| < ω_max) is "next to the axis".
     AXIS_RATIO = 0.05
@@ -183,30 +191,25 @@ class ContourWindings:
             decades = np.where(dcol & fine, np.ceil(np.log10(eps / np.where(fine, e2, eps)) - 1e-12), 0).astype(int)
             for d in np.unique(decades[fine]):
                 todo[(int(c), int(d))] = np.flatnonzero(fine & (decades == d))
-        for factor in (1, *self.dense_factors):
-            for d in sorted({d for _, d in todo}):
-                pairs = [(c, t) for (c, dd), t in todo.items() if dd == d and t.size]
-                if not pairs:
-                    continue
-                union = np.unique(np.concatenate([t for _, t in pairs]))
-                path, p, ratio = self._axis_path(d, factor)
-                n_u = self.AXIS_CLUSTER if factor == 1 else self.AXIS_DENSE
-                chunk = max(1, 2_000_000 // (path.size + n_u * zr.shape[1]))
-                for i in range(0, union.size, chunk):
-                    sel = union[i : i + chunk]
-                    s_all, p_all, zc = self._axis_samples(theta[rows_all[sel]], zr[sel], path, p, ratio, n_u)
-                    for c, t in pairs:
-                        mine = np.isin(sel, t)
-                        if not mine.any():
-                            continue
-                        rows = rows_all[sel[mine]]
-                        s_c = s_all[mine]
-                        with np.errstate(all="ignore"):
-                            g = p_all[mine] * equivalent_impedance(s_c.ravel(), *self.corners[c]).reshape(s_c.shape)
-                            f = 1.0 + g / zc[mine]
-                        wind[rows, c], ok[rows, c] = winding_from_samples(f)
+        for factor, d, pairs, union in self._refined_contours(todo):
+            path, p, ratio = self._axis_path(d, factor)
+            n_u = self.AXIS_CLUSTER if factor == 1 else self.AXIS_DENSE
+            chunk = max(1, 2_000_000 // (path.size + n_u * zr.shape[1]))
+            for i in range(0, union.size, chunk):
+                sel = union[i : i + chunk]
+                s_all, p_all, zc = self._axis_samples(theta[rows_all[sel]], zr[sel], path, p, ratio, n_u)
                 for c, t in pairs:
-                    todo[(c, d)] = t[~ok[rows_all[t], c]]
+                    mine = np.isin(sel, t)
+                    if not mine.any():
+                        continue
+                    rows = rows_all[sel[mine]]
+                    s_c = s_all[mine]
+                    with np.errstate(all="ignore"):
+                        g = p_all[mine] * equivalent_impedance(s_c.ravel(), *self.corners[c]).reshape(s_c.shape)
+                        f = 1.0 + g / zc[mine]
+                    wind[rows, c], ok[rows, c] = winding_from_samples(f)
+            for c, t in pairs:
+                todo[(c, d)] = t[~ok[rows_all[t], c]]
 
     def _axis_samples(self, theta, zr, path, p, ratio, n_u):
         """The contour ``path`` with each design's clusters merged in order: s, P(s) and Z_c(s), shape (n, n_s)."""
