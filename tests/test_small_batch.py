@@ -144,6 +144,8 @@ def test_fused_path_in_box_mode_gives_the_general_paths_bits(monkeypatch, path, 
     # the box step runs on the fused verdicts; the designs handed back get the general path's box step
     pb = _problem(path).with_worst_case("box")
     theta = _designs(pb.structure(sid).structure, 16, seed=3 + len(sid))
+    # |Z_c|² underflowing and overflowing on the whole grid (the margin's bounds then decide nothing)
+    theta = np.vstack([theta, theta[:1] * 1e-300, theta[1:2] * 1e150])
     fused = pb.evaluator(sid, stability_scenarios=scen)
     calls = []
     general_path = DesignEvaluator._evaluate_general

@@ -134,7 +134,7 @@ def _winding_numpy(f: np.ndarray, trust_ratio: float = TRUST_RATIO) -> tuple[np.
     return winding.astype(int), trusted
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _nanmin(a, b):  # pragma: no cover - compiled
     """np.minimum of two floats: NaN if either is NaN."""
     if a != a:
@@ -144,7 +144,7 @@ def _nanmin(a, b):  # pragma: no cover - compiled
     return a if a <= b else b
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _cross_scalar(ar, ai, br, bi):  # pragma: no cover - compiled
     """:func:`_crossing` of one segment (a → b)."""
     up0 = ai > 0

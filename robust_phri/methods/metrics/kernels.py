@@ -419,7 +419,7 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
     return dense[:nd], fine[:nf]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     """:func:`robust_phri.methods.metrics.zonotope_distance` of one set: centre (cr, ci), generators gr/gi[:n_gen].
 
@@ -429,7 +429,7 @@ def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     return _vertex_part(cr, ci, gr, gi, n_gen, _normal_part(cr, ci, gr, gi, n_gen))
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _normal_part(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     """max(0, the candidates ±n_k of :func:`_zonotope_distance_at`): a lower bound of the distance.
 
@@ -451,7 +451,7 @@ def _normal_part(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     return best
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _vertex_part(cr, ci, gr, gi, n_gen, best):  # pragma: no cover - compiled
     """max(``best``, the vertex candidates of :func:`_zonotope_distance_at`)."""
     for mask in range(1 << n_gen):
@@ -461,7 +461,7 @@ def _vertex_part(cr, ci, gr, gi, n_gen, best):  # pragma: no cover - compiled
     return best
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compiled
     """h(u) = u·c − Σ|u·g_k| for u along c + Σ ±g_k (bit k of ``mask`` set: −g_k); −inf where that point is 0.
 
@@ -488,7 +488,7 @@ def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compil
     return v
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _facing_vertex(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     """The mask of the vertex c − Σ sgn(c·g_k) g_k (the set's extreme point towards 0 along c).
 
@@ -508,7 +508,7 @@ def _facing_vertex(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
 _BOUND_SLACK = 1e-9
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j):  # pragma: no cover - compiled
     """(|c| − Σ|g_k|, its slack, Z_c) at sample j without a complex division (inf where Z_c = 0).
 
@@ -524,11 +524,13 @@ def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j):  # pragma: no cover - c
         spread += a_abs[k, j]
     u = zc + a0[j]
     m = np.sqrt(zc.real * zc.real + zc.imag * zc.imag)
+    if not m > 0:  # |Z_c|² underflows: no bound, the distance decides (as without bounds)
+        return -np.inf, 0.0, zc
     mu = np.sqrt(u.real * u.real + u.imag * u.imag)
     return (mu - spread) / m, _BOUND_SLACK * (mu + spread) / m, zc
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _box_distance_at(a0, a, j, zc, gr, gi, bound, strict):  # pragma: no cover - compiled
     """The zonotope distance at sample j (centre 1 + a0/Z_c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
 
@@ -539,7 +541,7 @@ def _box_distance_at(a0, a, j, zc, gr, gi, bound, strict):  # pragma: no cover -
     return _box_distance_from(a, j, c, inv, gr, gi, bound, strict)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _box_distance_from(a, j, c, inv, gr, gi, bound, strict):  # pragma: no cover - compiled
     """The zonotope distance at sample j (centre c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
 
@@ -627,7 +629,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, a_abs, phi0f, phif, a0f, af, af_a
     return out
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _box_window_min(theta, i, phi0, phi, a0, a, a_abs, lo, hi, gr, gi, best):  # pragma: no cover - compiled
     """min(``best``, box distance at samples lo..hi); samples whose bounds exceed ``best`` are skipped."""
     for j in range(lo, hi + 1):
@@ -690,7 +692,7 @@ def box_generator_terms(gz):
     return spread, move, sec
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _exact_box_distance(gz, b, j, cr, ci, gtr, gti):  # pragma: no cover - compiled
     """The zonotope distance of the polynomial-plane set of box b at sample j (centre cr + i ci)."""
     n_gen = gz.shape[1]
@@ -701,7 +703,7 @@ def _exact_box_distance(gz, b, j, cr, ci, gtr, gti):  # pragma: no cover - compi
     return _zonotope_distance_at(cr, ci, gtr, gti, n_gen)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
     """The f-plane's second-difference allowance at sample j (ends and the arc's kink as ``_proved_intervals``), cached."""
     n = cfr.shape[0]
@@ -714,7 +716,7 @@ def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
     return cache[j]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc, trust_ratio, b, fcache):  # pragma: no cover - compiled
     """Interval j is proved free of 0 in the polynomial plane or in the f-plane (``_proved_intervals``'s test)."""
     move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
@@ -810,7 +812,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_ar
                 ainv[j] = abs(inv)
                 lb = abs(c) - spread[b, j]
                 exact[j] = False
-                if lb > 0:
+                if lb > 0 and lb < np.inf:  # an infinite centre takes the exact path, as before
                     dz[j] = lb
                 else:
                     # the edge normals first: > 0 excludes 0 (a lower bound, no hit);
