@@ -649,26 +649,6 @@ def _sec_at(cr, ci, gr, gi, j):  # pragma: no cover - compiled
     return v
 
 
-@njit(cache=True, fastmath=False)
-def _proved_intervals(cr, ci, gr, gi, d, n_arc, trust_ratio, proved):  # pragma: no cover - compiled
-    """Mark the sample intervals proved free of 0 in one plane (see :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`)."""
-    n = cr.shape[0]
-    sec = np.empty(n)
-    for j in range(1, n - 1):
-        sec[j] = _sec_at(cr, ci, gr, gi, j)
-    sec[0] = sec[1]
-    sec[n - 1] = sec[n - 2]
-    # the kink where the indentation arc meets the axis: each side takes its own piece's value
-    sec[n_arc] = min(sec[n_arc - 1], sec[n_arc + 1])
-    for j in range(n - 1):
-        move = np.hypot(cr[j + 1] - cr[j], ci[j + 1] - ci[j])
-        for k in range(gr.shape[0]):
-            move += np.hypot(gr[k, j + 1] - gr[k, j], gi[k, j + 1] - gi[k, j])
-        allow = trust_ratio * max(sec[j], sec[j + 1])
-        if 0.5 * (d[j] + d[j + 1] - move) > allow:
-            proved[j] = True
-
-
 def box_generator_terms(gz):
     """θ-independent parts of the zero exclusion's polynomial plane, per box: Σ|g_k|, Σ|Δg_k|, Σ|Δ²g_k|.
 
@@ -705,7 +685,8 @@ def _exact_box_distance(gz, b, j, cr, ci, gtr, gti):  # pragma: no cover - compi
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
-    """The f-plane's second-difference allowance at sample j (ends and the arc's kink as ``_proved_intervals``), cached."""
+    """The f-plane's second-difference allowance at sample j (ends and the arc's kink as in
+    :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`), cached."""
     n = cfr.shape[0]
     if np.isnan(cache[j]):
         if j == n_arc:
@@ -718,10 +699,17 @@ def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc, trust_ratio, b, fcache):  # pragma: no cover - compiled
-    """Interval j is proved free of 0 in the polynomial plane or in the f-plane (``_proved_intervals``'s test)."""
+    """Interval j is proved free of 0 in the polynomial plane or in the f-plane (the test of
+    :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`)."""
     move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
     if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
         return True
+    return _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache):  # pragma: no cover - compiled
+    """Interval j is proved free of 0 in the f-plane (distances dz · |1/(s Z_c/P)|)."""
     move = np.hypot(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
     for k in range(gfr.shape[0]):
         move += np.hypot(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
@@ -855,8 +843,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_ar
                     move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
                     if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
                         continue
-                    if _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc,
-                                        trust_ratio, b, fcache):
+                    if _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache):
                         continue
                     if exact[j] and exact[j + 1]:
                         ok_b = False
