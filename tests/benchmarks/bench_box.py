@@ -49,14 +49,14 @@ def kernel_costs(corners, box, sid: str, n: int = 20_000) -> None:
     hi = np.array([p.upper for p in spec.parameters])
     theta = lo + (hi - lo) * np.random.default_rng(1).random((n, lo.size))
     basis, sp, z0, gz, gterms, n_arc = ev._box_path_kernel_terms(1)
-    _, a0, a, a_abs = ev._box_axis_terms(1)
-    _, a0f, af, af_abs = ev._box_axis_terms(ev.refine_factor)
+    _, a0, a, feat = ev._box_axis_terms(1)
+    _, a0f, af, featf = ev._box_axis_terms(ev.refine_factor)
     fine = ev._fine_terms()[0]
     runs = {
         "zero exclusion": lambda t: kernels.affine_box_stability.serial(t, basis.phi0, basis.phi, sp, z0, gz, *gterms,
                                                                         n_arc, TRUST_RATIO),
         "box margin": lambda t: kernels.affine_box_margin.serial(t, basis.phi0[ev.n_arc:], basis.phi[:, ev.n_arc:], a0,
-                                                                 a, a_abs, fine.phi0, fine.phi, a0f, af, af_abs,
+                                                                 a, feat, fine.phi0, fine.phi, a0f, af, featf,
                                                                  ev.refine_factor),
     }
     ev_c = corners.evaluator(sid)

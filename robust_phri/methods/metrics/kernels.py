@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
+           "affine_box_stability", "box_features", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
            "min_designs", "serial_twin", "threads_for", "zonotope_distances",
            "zonotope_support"]
 
@@ -488,93 +488,179 @@ def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compil
     return v
 
 
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _facing_vertex(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
-    """The mask of the vertex c − Σ sgn(c·g_k) g_k (the set's extreme point towards 0 along c).
-
-    When the point of the set nearest 0 is a vertex it is usually this one,
-    so its candidate is a cheap and often tight lower bound of the distance.
-    """
-    mask = 0
-    for k in range(n_gen):
-        if cr * gr[k] + ci * gi[k] > 0:
-            mask |= 1 << k
-    return mask
-
-
-#: Relative slack of :func:`_box_lower_bound`: a sample is skipped only when its
-#: bound exceeds the best distance by more than this (times the magnitudes
-#: involved), far above the rounding of either, so skipping never changes a bit.
+#: Relative slack of the box margin's lower bounds: a sample is skipped only when
+#: its bound exceeds the best distance by more than this, far above the rounding
+#: of either, so skipping never changes the minimum or where it is.
 _BOUND_SLACK = 1e-9
+#: Magnitudes (of centres, generators, |Z_c|²) inside which the squared forms of
+#: :func:`_feature_d2` neither overflow nor underflow; outside, the candidates'
+#: form (:func:`_zonotope_distance_at`) decides.
+_SAFE_BIG = 1e60
+_SAFE_SMALL = 1e-60
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _mag(x, y):  # pragma: no cover - compiled
+    """|x + i y|: √(x² + y²) where the squares are safe (within an ulp of hypot), hypot elsewhere."""
+    m2 = x * x + y * y
+    if m2 > 1e-280 and m2 < 1e280:
+        return np.sqrt(m2)
+    return np.hypot(x, y)
+
+
+def box_features(a):
+    """θ-independent parts of the exact distance to the zonotopes c + Σ_k t_k a_k (any centre c), per sample.
+
+    Parameters
+    ----------
+    a : complex128 (n_gen, n)
+        Generators (zero-padded) at n samples.
+
+    Returns
+    -------
+    vs : complex128 (2^n_gen, n)
+        Σ_k ±a_k, bit k of the row set: −a_k (the vertices less the centre).
+    a2inv : float64 (n_gen, n)
+        1/|a_k|² (0 for a zero generator).
+    sx : float64 (n_gen, n)
+        Σ_m |a_k × a_m| (the half-width of the set across a_k, times |a_k|).
+    regular : bool (n,)
+        The set is a proper polygon (two generators not parallel) of moderate
+        size: :func:`_feature_d2` applies.
+    """
+    a = np.asarray(a, dtype=complex)
+    n_gen, n = a.shape
+    vs = np.zeros((1 << n_gen, n), dtype=complex)
+    for mask in range(1 << n_gen):
+        for k in range(n_gen):
+            vs[mask] = vs[mask] - a[k] if (mask >> k) & 1 else vs[mask] + a[k]
+    mag2 = a.real**2 + a.imag**2
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        a2inv = np.where(mag2 > 0, 1.0 / mag2, 0.0)
+        cross = a.real[:, None] * a.imag[None, :] - a.imag[:, None] * a.real[None, :]  # a_k × a_m
+        sx = np.abs(cross).sum(axis=1)
+        mag = np.sqrt(mag2)
+        apart = np.abs(cross) > 1e-9 * mag[:, None] * mag[None, :]  # a_k and a_m not parallel
+        proper = apart.any(axis=(0, 1)) if n_gen > 1 else np.zeros(n, dtype=bool)
+        sized = np.all((mag2 == 0) | ((mag > _SAFE_SMALL) & (mag < _SAFE_BIG)), axis=0)
+    regular = proper & sized & np.isfinite(vs).all(axis=0)
+    return vs, a2inv, np.ascontiguousarray(sx), regular
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j):  # pragma: no cover - compiled
-    """(|c| − Σ|g_k|, its slack, Z_c) at sample j without a complex division (inf where Z_c = 0).
+def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover - compiled
+    """Squared distances from 0 to the zonotopes (cr + i ci)[t] + Σ_k s_k a_k[:, lo + t], |s_k| ≤ 1, into ``d2``.
 
-    c Z_c = Z_c + a0 and |g_k| = |a_k|/|Z_c|, hence (|Z_c + a0| − Σ|a_k|)/|Z_c|.
+    At regular samples (:func:`box_features`): 0 lies in a convex polygon
+    iff no edge normal separates it (the normals of a zonotope's edges are
+    those of its generators; ``outside``); outside, the nearest point lies
+    on an edge, so the distance is the least over the vertices c + Σ ±a_k
+    and over the segments between them along one a_k whose foot of the
+    perpendicular from 0 falls inside (segments inside the set are farther
+    than its boundary, so need not be told apart); inside, 0.  Loops over
+    the generators and vertices outside, over the samples inside and without
+    branches, so that they run as vector instructions.
     """
-    zc = phi0[j]
-    for k in range(theta.shape[1]):
-        zc += theta[i, k] * phi[k, j]
-    if zc == 0:
-        return np.inf, 0.0, zc
-    spread = 0.0
-    for k in range(a_abs.shape[0]):
-        spread += a_abs[k, j]
-    u = zc + a0[j]
-    m = np.sqrt(zc.real * zc.real + zc.imag * zc.imag)
-    if not m > 0:  # |Z_c|² underflows: no bound, the distance decides (as without bounds)
-        return -np.inf, 0.0, zc
-    mu = np.sqrt(u.real * u.real + u.imag * u.imag)
-    return (mu - spread) / m, _BOUND_SLACK * (mu + spread) / m, zc
+    n = cr.shape[0]
+    n_gen = a.shape[0]
+    for t in range(n):
+        d2[t] = np.inf
+        outside[t] = False
+    for k in range(n_gen):
+        for t in range(n):
+            g = a[k, lo + t]
+            sep = abs(g.real * ci[t] - g.imag * cr[t]) - sx[k, lo + t]
+            outside[t] = outside[t] | ((sep > 0) & (a2inv[k, lo + t] > 0))
+    for mask in range(1 << n_gen):
+        for t in range(n):
+            v = vs[mask, lo + t]
+            vr = cr[t] + v.real
+            vi = ci[t] + v.imag
+            d2[t] = min(d2[t], vr * vr + vi * vi)
+        for k in range(n_gen):
+            if (mask >> k) & 1:
+                continue
+            for t in range(n):
+                # the segment v − τ a_k, τ ∈ [0, 2]: its foot at τ = v·a_k/|a_k|²
+                v = vs[mask, lo + t]
+                vr = cr[t] + v.real
+                vi = ci[t] + v.imag
+                g = a[k, lo + t]
+                w = a2inv[k, lo + t]
+                dot = vr * g.real + vi * g.imag
+                x = g.real * vi - g.imag * vr
+                e = x * x * w
+                d2[t] = min(d2[t], e if (dot > 0) & (dot * w < 2.0) else np.inf)
+    for t in range(n):
+        d2[t] = d2[t] if outside[t] else 0.0
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _box_distance_at(a0, a, j, zc, gr, gi, bound, strict):  # pragma: no cover - compiled
-    """The zonotope distance at sample j (centre 1 + a0/Z_c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
+def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """The box margin's distances d[t] = dist(0, Z_c + a0 + Σ s_k a_k)/|Z_c| at samples lo + t < hi (inf where Z_c = 0).
 
-    ``strict``: only a bound above ``bound`` discards the sample (ties are kept).
+    The set of 1 + L over the box is (Z_c + a0 + Σ s_k a_k)/Z_c, so its
+    distance from 0 is that of the unscaled set, whose generators are
+    θ-independent (:func:`box_features`), over |Z_c|.  Where the squares
+    are not safe (:data:`_SAFE_BIG`), the candidates' form of the scaled set
+    (:func:`_box_distance_at`).  ``work``: scratch (float64 (4, n), bool (n,)).
     """
+    vs, a2inv, sx, regular = feat
+    fw, outside = work
+    n = hi - lo
+    cr = fw[0, :n]
+    ci = fw[1, :n]
+    m2 = fw[2, :n]
+    d2 = fw[3, :n]
+    p = theta.shape[1]
+    for t in range(n):
+        zc = phi0[lo + t]
+        for k in range(p):
+            zc += theta[i, k] * phi[k, lo + t]
+        m2[t] = zc.real * zc.real + zc.imag * zc.imag
+        cr[t] = zc.real + a0[lo + t].real
+        ci[t] = zc.imag + a0[lo + t].imag
+    _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside[:n])
+    for t in range(n):
+        d[t] = np.sqrt(d2[t]) / np.sqrt(m2[t])
+    n_gen = a.shape[0]
+    gr = np.empty(max(n_gen, 1))
+    gi = np.empty(max(n_gen, 1))
+    for t in range(n):
+        safe = (regular[lo + t] and m2[t] > _SAFE_SMALL * _SAFE_SMALL and m2[t] < _SAFE_BIG * _SAFE_BIG
+                and abs(cr[t]) < _SAFE_BIG and abs(ci[t]) < _SAFE_BIG and not (outside[t] and d2[t] < 1e-240))
+        if safe:
+            continue
+        zc = phi0[lo + t]
+        for k in range(p):
+            zc += theta[i, k] * phi[k, lo + t]
+        # Z_c = 0 (e.g. m_F = b_F = 0 on a grid): |1 + L| unbounded
+        d[t] = np.inf if zc == 0 else _box_distance_at(a0, a, lo + t, zc, gr, gi)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _box_distance_at(a0, a, j, zc, gr, gi):  # pragma: no cover - compiled
+    """The zonotope distance at sample j in the scaled frame (centre 1 + a0/Z_c, generators a_k/Z_c), by the candidates."""
     inv = 1.0 / zc
     c = 1.0 + a0[j] * inv
-    return _box_distance_from(a, j, c, inv, gr, gi, bound, strict)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _box_distance_from(a, j, c, inv, gr, gi, bound, strict):  # pragma: no cover - compiled
-    """The zonotope distance at sample j (centre c, generators a_k/Z_c), or inf once its edge-normal bound passes ``bound``.
-
-    ``strict``: only a bound above ``bound`` discards the sample (ties are kept).
-    """
     n_gen = a.shape[0]
     for k in range(n_gen):
         g = a[k, j] * inv
         gr[k] = g.real
         gi[k] = g.imag
-    nb = _normal_part(c.real, c.imag, gr, gi, n_gen)
-    if nb > bound or (not strict and nb == bound):
-        return np.inf
-    # every candidate is ≤ the distance: one above the bound discards the sample
-    hv = _vertex_candidate(c.real, c.imag, gr, gi, n_gen, _facing_vertex(c.real, c.imag, gr, gi, n_gen))
-    if hv > bound or (not strict and hv == bound):
-        return np.inf
-    return _vertex_part(c.real, c.imag, gr, gi, n_gen, nb)
+    return _zonotope_distance_at(c.real, c.imag, gr, gi, n_gen)
 
 
 @by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
-def affine_box_margin(theta, phi0, phi, a0, a, a_abs, phi0f, phif, a0f, af, af_abs, r):  # pragma: no cover - compiled
+def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf, r):  # pragma: no cover - compiled
     """Exact min over ω and over the robustness box of |1 + L(jω)| for an affine structure.
 
     As ``DesignEvaluator._box_margin``: the zonotope distance on the axis
     grid, then on the grid ``r`` times denser within ±r fine samples of the
-    sampled minimum (no parabola: the distance is only piecewise smooth).
-    The distance is computed first at the sample of the smallest lower
-    bound |c| − Σ|g_k|, then only at the samples whose bounds (that one,
-    then the edge normals') do not exceed the smallest distance so far;
-    ties go to the first sample, so the minimum and where it is are those of
-    the distance at every sample.
+    sampled minimum (the first, on ties; no parabola: the distance is only
+    piecewise smooth), each distance that of the unscaled set
+    (:func:`_box_window`) at every sample.
 
     Parameters
     ----------
@@ -582,10 +668,10 @@ def affine_box_margin(theta, phi0, phi, a0, a, a_abs, phi0f, phif, a0f, af, af_a
     phi0, phi : complex128 (n_axis,), (p, n_axis)
         Affine basis of Z_c on the axis grid.
     a0, a : complex128 (n_axis,), (n_gen, n_axis)
-        Centre and generators of P Z_eq over the box (``box_terms``).
-    a_abs : float64 (n_gen, n_axis)
-        |a| (computed once by the caller: on the fine grid it costs more than a design).
-    phi0f, phif, a0f, af, af_abs
+        Centre and generators of P Z_eq over the box (``box_terms``) [N s/m].
+    feat : tuple
+        :func:`box_features` of ``a`` (computed once by the caller).
+    phi0f, phif, a0f, af, featf
         The same on the fine axis grid.
     r : int
         Fine samples per coarse step.
@@ -597,60 +683,30 @@ def affine_box_margin(theta, phi0, phi, a0, a, a_abs, phi0f, phif, a0f, af, af_a
     n = theta.shape[0]
     n_axis = phi0.shape[0]
     n_f = phi0f.shape[0]
-    n_gen = a.shape[0]
+    m = max(n_axis, 2 * r + 1, 1)
     out = np.empty(n)
     for i in prange(n):
-        gr = np.empty(max(n_gen, 1))
-        gi = np.empty(max(n_gen, 1))
-        lb = np.empty(n_axis)
-        slack = np.empty(n_axis)
-        zcs = np.empty(n_axis, dtype=np.complex128)
-        j0 = 0
-        for j in range(n_axis):
-            lb[j], slack[j], zcs[j] = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j)
-            if lb[j] < lb[j0]:
-                j0 = j
+        work = (np.empty((4, m)), np.empty(m, dtype=np.bool_))
+        d = np.empty(m)
+        _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
         best = np.inf
         jb = 0
-        if n_axis > 0 and lb[j0] < np.inf:
-            best = _box_distance_at(a0, a, j0, zcs[j0], gr, gi, np.inf, True)
-            jb = j0
         for j in range(n_axis):
-            # NaN bounds (a NaN design) are not skipped: the distance decides, as without bounds
-            if j == j0 or lb[j] == np.inf or lb[j] - slack[j] > best * (1.0 + _BOUND_SLACK):
-                continue
-            d = _box_distance_at(a0, a, j, zcs[j], gr, gi, best, True)
-            if d < best or (d == best and j < jb):
-                best = d
+            if d[j] < best:
+                best = d[j]
                 jb = j
         # the fine window of ±r samples around the coarse minimum
-        out[i] = _box_window_min(theta, i, phi0f, phif, a0f, af, af_abs, max(jb * r - r, 0),
-                                 min(jb * r + r, n_f - 1), gr, gi, best)
+        lo = max(jb * r - r, 0)
+        hi = min(jb * r + r, n_f - 1) + 1
+        _box_window(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
+        for t in range(hi - lo):
+            best = min(best, d[t])
+        out[i] = best
     return out
 
 
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _box_window_min(theta, i, phi0, phi, a0, a, a_abs, lo, hi, gr, gi, best):  # pragma: no cover - compiled
-    """min(``best``, box distance at samples lo..hi); samples whose bounds exceed ``best`` are skipped."""
-    for j in range(lo, hi + 1):
-        lb, slack, zc = _box_lower_bound(theta, i, phi0, phi, a0, a_abs, j)
-        if lb == np.inf or lb - slack > best * (1.0 + _BOUND_SLACK):
-            continue
-        best = min(best, _box_distance_at(a0, a, j, zc, gr, gi, best, False))
-    return best
-
-
-@njit(cache=True, fastmath=False)
-def _sec_at(cr, ci, gr, gi, j):  # pragma: no cover - compiled
-    """|second difference| of the centre plus Σ over generators at inner sample j."""
-    v = np.hypot(cr[j + 1] - 2.0 * cr[j] + cr[j - 1], ci[j + 1] - 2.0 * ci[j] + ci[j - 1])
-    for k in range(gr.shape[0]):
-        v += np.hypot(gr[k, j + 1] - 2.0 * gr[k, j] + gr[k, j - 1], gi[k, j + 1] - 2.0 * gi[k, j] + gi[k, j - 1])
-    return v
-
-
 def box_generator_terms(gz):
-    """θ-independent parts of the zero exclusion's polynomial plane, per box: Σ|g_k|, Σ|Δg_k|, Σ|Δ²g_k|.
+    """θ-independent parts of the zero exclusion's polynomial plane, per box: Σ|g_k|, Σ|Δg_k|, Σ|Δ²g_k|, features.
 
     Parameters
     ----------
@@ -662,6 +718,8 @@ def box_generator_terms(gz):
     spread, move, sec : float64 (n_box, n_path), (n_box, n_path − 1), (n_box, n_path)
         The sums over generators of |g_k(s_j)|, of |g_k(s_{j+1}) − g_k(s_j)|
         and (at inner samples, 0 at the ends) of the second differences.
+    features : tuple
+        :func:`box_features` of each box's generators, stacked (a leading box axis).
     """
     n_box, _, n_path = gz.shape
     spread = np.abs(gz).sum(axis=1)
@@ -669,70 +727,26 @@ def box_generator_terms(gz):
     sec = np.zeros((n_box, n_path))
     if n_path > 2:
         sec[:, 1:-1] = np.abs(np.diff(gz, 2, axis=-1)).sum(axis=1)
-    return spread, move, sec
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _exact_box_distance(gz, b, j, cr, ci, gtr, gti):  # pragma: no cover - compiled
-    """The zonotope distance of the polynomial-plane set of box b at sample j (centre cr + i ci)."""
-    n_gen = gz.shape[1]
-    for k in range(n_gen):
-        g = gz[b, k, j]
-        gtr[k] = g.real
-        gti[k] = g.imag
-    return _zonotope_distance_at(cr, ci, gtr, gti, n_gen)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _f_sec(cfr, cfi, gfr, gfi, j, n_arc, cache):  # pragma: no cover - compiled
-    """The f-plane's second-difference allowance at sample j (ends and the arc's kink as in
-    :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`), cached."""
-    n = cfr.shape[0]
-    if np.isnan(cache[j]):
-        if j == n_arc:
-            cache[j] = min(_sec_at(cfr, cfi, gfr, gfi, min(max(n_arc - 1, 1), n - 2)),
-                           _sec_at(cfr, cfi, gfr, gfi, min(max(n_arc + 1, 1), n - 2)))
-        else:
-            cache[j] = _sec_at(cfr, cfi, gfr, gfi, min(max(j, 1), n - 2))
-    return cache[j]
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc, trust_ratio, b, fcache):  # pragma: no cover - compiled
-    """Interval j is proved free of 0 in the polynomial plane or in the f-plane (the test of
-    :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`)."""
-    move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
-    if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
-        return True
-    return _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache)
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache):  # pragma: no cover - compiled
-    """Interval j is proved free of 0 in the f-plane (distances dz · |1/(s Z_c/P)|)."""
-    move = np.hypot(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
-    for k in range(gfr.shape[0]):
-        move += np.hypot(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
-    allow = trust_ratio * max(_f_sec(cfr, cfi, gfr, gfi, j, n_arc, fcache),
-                              _f_sec(cfr, cfi, gfr, gfi, j + 1, n_arc, fcache))
-    return 0.5 * (dz[j] * ainv[j] + dz[j + 1] * ainv[j + 1] - move) > allow
+    per_box = [box_features(g) for g in gz]
+    features = tuple(np.ascontiguousarray(np.array([f[q] for f in per_box])) for q in range(4))
+    return spread, move, sec, features
 
 
 @by_batch(box=True)
 @njit(parallel=True, cache=True, fastmath=False)
-def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_arc, trust_ratio):  # pragma: no cover - compiled
+def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, features, n_arc, trust_ratio):  # pragma: no cover - compiled
     """Sampled zero exclusion of 1 + L over boxes along the contour, for an affine structure.
 
     ``BoxWorstCase._box_stability`` on one path (all boxes): per box the
     value sets in the polynomial plane, s Z_c/P + (m s² + b s + k), and in
     the f-plane (the same divided by s Z_c/P); an interval between samples
     is proved free of 0 in either plane as in :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`.
-    The distances start as the lower bound |c| − Σ|g_k| of the polynomial
-    plane (scaled by |1/(s Z_c/P)| in the f-plane): a test passed with a
-    lower bound is passed with the distance, so the exact distance is
-    computed only where the bound is ≤ 0 (a possible hit) or an interval
-    fails with it; a box is abandoned at its first interval that fails with
-    the exact distances.  One fused pass per design and box, hence its length.
+    The polynomial plane's distances at every sample (:func:`_features_d2`,
+    its generators are θ-independent) and its test of every interval run as
+    vector loops; the f-plane set is computed only where that test fails
+    (and at the end of the path), and a box is abandoned at its first
+    interval that fails in both planes.  One fused pass per design and box,
+    hence its length.
 
     Parameters
     ----------
@@ -745,7 +759,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_ar
         m̄ s² + b̄ s + k̄ per box [N/m].
     gz : complex128 (n_box, n_gen, n_path)
         Half-width generators per box, zero-padded [N/m].
-    spread, gmove, gsec : float64
+    spread, gmove, gsec, features
         :func:`box_generator_terms` of ``gz``.
     n_arc : int
         Index of the path sample j ε.
@@ -757,103 +771,139 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, n_ar
         0 in a sampled value set; 0 proved outside every value set (and
         every member settled near 1 + L = 1 at the end of the path).
     """
+    vsz, a2z, sxz, regz = features
     n = theta.shape[0]
     n_path = phi0.shape[0]
     n_box = z0.shape[0]
     n_gen = gz.shape[1]
+    p = theta.shape[1]
     hit = np.zeros(n, dtype=np.bool_)
     ok = np.zeros(n, dtype=np.bool_)
     for i in prange(n):
+        wr = np.empty(n_path)
+        wi = np.empty(n_path)
         czr = np.empty(n_path)
         czi = np.empty(n_path)
         cfr = np.empty(n_path)
         cfi = np.empty(n_path)
         gfr = np.empty((n_gen, n_path))
         gfi = np.empty((n_gen, n_path))
+        d2 = np.empty(n_path)
         dz = np.empty(n_path)
+        outside = np.empty(n_path, dtype=np.bool_)
+        proved = np.empty(max(n_path - 1, 0), dtype=np.bool_)
         ainv = np.empty(n_path)
-        exact = np.empty(n_path, dtype=np.bool_)
         secz = np.empty(n_path)
-        fcache = np.empty(n_path)
+        fsec = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
+        for j in range(n_path):
+            zc = phi0[j]
+            for k in range(p):
+                zc += theta[i, k] * phi[k, j]
+            w = zc * sp[j]
+            wr[j] = w.real
+            wi[j] = w.imag
         h_all = False
         ok_all = True
         for b in range(n_box):
+            g = gz[b]
+            for j in range(n_path):
+                czr[j] = wr[j] + z0[b, j].real
+                czi[j] = wi[j] + z0[b, j].imag
+            _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
             h_b = False
             for j in range(n_path):
-                zc = phi0[j]
-                for k in range(theta.shape[1]):
-                    zc += theta[i, k] * phi[k, j]
-                w = zc * sp[j]
-                c = w + z0[b, j]
-                inv = 1.0 / w
-                czr[j] = c.real
-                czi[j] = c.imag
-                cf = c * inv
-                cfr[j] = cf.real
-                cfi[j] = cf.imag
-                for k in range(n_gen):
-                    gf = gz[b, k, j] * inv
-                    gfr[k, j] = gf.real
-                    gfi[k, j] = gf.imag
-                ainv[j] = abs(inv)
-                lb = abs(c) - spread[b, j]
-                exact[j] = False
-                if lb > 0 and lb < np.inf:  # an infinite centre takes the exact path, as before
-                    dz[j] = lb
-                else:
-                    # the edge normals first: > 0 excludes 0 (a lower bound, no hit);
-                    # the vertices only where they do not
+                dz[j] = np.sqrt(d2[j])
+                if not (regz[b, j] and abs(czr[j]) < _SAFE_BIG and abs(czi[j]) < _SAFE_BIG
+                        and not (outside[j] and d2[j] < 1e-240)):
+                    # the candidates' form where the squares are not safe (and at s = ε, where all are real)
                     for k in range(n_gen):
-                        g = gz[b, k, j]
-                        gtr[k] = g.real
-                        gti[k] = g.imag
-                    dz[j] = _normal_part(c.real, c.imag, gtr, gti, n_gen)
-                    if not dz[j] > 0:
-                        dz[j] = _vertex_part(c.real, c.imag, gtr, gti, n_gen, dz[j])
-                        exact[j] = True
-                        if dz[j] <= 0:
-                            h_b = True
-                fcache[j] = np.nan
+                        gtr[k] = g[k, j].real
+                        gti[k] = g[k, j].imag
+                    dz[j] = _zonotope_distance_at(czr[j], czi[j], gtr, gti, n_gen)
+                h_b = h_b or dz[j] <= 0
             h_all = h_all or h_b
             if h_all:
                 break  # decided: some member of a box has a closed-loop pole on the contour
             if not ok_all:
                 continue  # only a hit in a later box can change the verdict
-            ok_b = True
-            if n_path > 0:
-                j = n_path - 1
-                s = np.hypot(cfr[j] - 1.0, cfi[j])
-                for k in range(n_gen):
-                    s += np.hypot(gfr[k, j], gfi[k, j])
-                ok_b = s < 0.5
+            ok_b = n_path != 2  # two samples: an interval without second differences
             if ok_b and n_path > 2:
                 for j in range(1, n_path - 1):
-                    secz[j] = np.hypot(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
-                                       czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
+                    secz[j] = _mag(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
+                                   czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
                 secz[0] = secz[1]
                 secz[n_path - 1] = secz[n_path - 2]
                 secz[n_arc] = min(secz[n_arc - 1], secz[n_arc + 1])
-            elif ok_b:
-                ok_b = n_path < 2
+            jf = n_path - 1  # the first interval the polynomial plane leaves unproved (none: n_path − 1)
             if ok_b:
                 for j in range(n_path - 1):
-                    # the polynomial plane's test inline (it decides nearly every interval)
-                    move = np.hypot(czr[j + 1] - czr[j], czi[j + 1] - czi[j]) + gmove[b, j]
-                    if 0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]):
+                    # the polynomial plane's test (it decides nearly every interval) as a vector loop;
+                    # where |Δc|² is not safe the scalar loop below repeats it with hypot
+                    dr = czr[j + 1] - czr[j]
+                    di = czi[j + 1] - czi[j]
+                    m2 = dr * dr + di * di
+                    move = np.sqrt(m2) + gmove[b, j]
+                    proved[j] = ((0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]))
+                                 & (m2 > 1e-280) & (m2 < 1e280))
+                for j in range(n_path - 1):
+                    if not proved[j]:
+                        proved[j] = (0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
+                                            - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1]))
+                        if not proved[j]:
+                            jf = j
+                            break
+            # the f-plane set from j_f − 2 on (its test reads the samples j − 1 … j + 2 and, next to the
+            # kink at j ε, j ε ± 2) and at the end of the path; inline: a call with array arguments
+            # costs more than a sample
+            for q in range(max(jf - 2, 0), n_path):
+                m2 = wr[q] * wr[q] + wi[q] * wi[q]
+                if m2 > 1e-280 and m2 < 1e280:
+                    ir = wr[q] / m2
+                    ii = -wi[q] / m2
+                else:
+                    inv = 1.0 / complex(wr[q], wi[q])
+                    ir = inv.real
+                    ii = inv.imag
+                cfr[q] = czr[q] * ir - czi[q] * ii
+                cfi[q] = czr[q] * ii + czi[q] * ir
+                for k in range(n_gen):
+                    gr = g[k, q].real
+                    gi = g[k, q].imag
+                    gfr[k, q] = gr * ir - gi * ii
+                    gfi[k, q] = gr * ii + gi * ir
+                ainv[q] = _mag(ir, ii)
+            if n_path > 0:
+                # beyond ω_max every member must have settled near 1 + L = 1
+                j = n_path - 1
+                st = _mag(cfr[j] - 1.0, cfi[j])
+                for k in range(n_gen):
+                    st += _mag(gfr[k, j], gfi[k, j])
+                ok_b = ok_b and st < 0.5
+            if ok_b and jf < n_path - 1:
+                for q in range(max(jf - 1, 1), n_path - 1):
+                    v = _mag(cfr[q + 1] - 2.0 * cfr[q] + cfr[q - 1], cfi[q + 1] - 2.0 * cfi[q] + cfi[q - 1])
+                    for k in range(n_gen):
+                        v += _mag(gfr[k, q + 1] - 2.0 * gfr[k, q] + gfr[k, q - 1],
+                                  gfi[k, q + 1] - 2.0 * gfi[k, q] + gfi[k, q - 1])
+                    fsec[q] = v
+                for j in range(jf, n_path - 1):
+                    if proved[j] or (j > jf and 0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
+                                                       - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1])):
                         continue
-                    if _f_plane_proved(j, dz, ainv, cfr, cfi, gfr, gfi, n_arc, trust_ratio, fcache):
-                        continue
-                    if exact[j] and exact[j + 1]:
-                        ok_b = False
-                        break
+                    move = _mag(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
+                    for k in range(n_gen):
+                        move += _mag(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
+                    allow = 0.0
                     for q in (j, j + 1):
-                        if not exact[q]:
-                            dz[q] = _exact_box_distance(gz, b, q, czr[q], czi[q], gtr, gti)
-                            exact[q] = True
-                    if not _interval_proved(j, dz, ainv, czr, czi, secz, gmove, cfr, cfi, gfr, gfi, n_arc,
-                                            trust_ratio, b, fcache):
+                        # ends and the arc's kink as in worst_case.zero_exclusion
+                        if q == n_arc:
+                            f = min(fsec[min(max(n_arc - 1, 1), n_path - 2)], fsec[min(max(n_arc + 1, 1), n_path - 2)])
+                        else:
+                            f = fsec[min(max(q, 1), n_path - 2)]
+                        allow = max(allow, f)
+                    if not 0.5 * (dz[j] * ainv[j] + dz[j + 1] * ainv[j + 1] - move) > trust_ratio * allow:
                         ok_b = False
                         break
             ok_all = ok_all and ok_b

@@ -19,7 +19,7 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability, box_generator_terms, zonotope_support
+from .kernels import affine_box_margin, affine_box_stability, box_features, box_generator_terms, zonotope_support
 
 __all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms",
            "zero_exclusion", "bounding_box",
@@ -239,12 +239,12 @@ class BoxWorstCase:
     BOX_BLOCK = 1_000_000
 
     def _box_axis_terms(self, factor: int):
-        """s, a0, a and |a| of the robustness box on the axis grid ``factor`` times denser (cached)."""
+        """s, a0, a and the :func:`~.kernels.box_features` of a, for the robustness box on the axis grid ``factor`` times denser (cached)."""
         key = ("axis", factor)
         if key not in self._box_cache:
             s = 1j * self.robustness_grid.denser(factor).omega() if factor > 1 else 1j * self.omega
             a0, a = box_terms(self.plant(s), s, self.robustness_box)
-            self._box_cache[key] = (s, a0, a, np.abs(a))
+            self._box_cache[key] = (s, a0, a, box_features(a))
         return self._box_cache[key]
 
     def _box_margin(self, theta: np.ndarray) -> np.ndarray:
@@ -257,14 +257,14 @@ class BoxWorstCase:
         between vertices and edges), and a vertex estimate through such a
         switch falls below the true minimum; every value returned is attained.
         """
-        s, a0, a, a_abs = self._box_axis_terms(1)
-        sf, a0f, af, af_abs = self._box_axis_terms(self.refine_factor)
+        s, a0, a, feat = self._box_axis_terms(1)
+        sf, a0f, af, featf = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
         if self._basis is not None:
             # compiled: the same samples and candidates, about 20x faster than the numpy blocks
             b, fb = self._basis, self._fine_terms()[0]
-            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, a_abs,
-                                     fb.phi0, fb.phi, a0f, af, af_abs, r)
+            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat,
+                                     fb.phi0, fb.phi, a0f, af, featf, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
@@ -367,7 +367,8 @@ class BoxWorstCase:
                 basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor)
                 if boxes is not None:
                     z0, gz = np.ascontiguousarray(z0[boxes]), np.ascontiguousarray(gz[boxes])
-                    gterms = tuple(np.ascontiguousarray(t[boxes]) for t in gterms)
+                    gterms = (*(np.ascontiguousarray(t[boxes]) for t in gterms[:3]),
+                              tuple(np.ascontiguousarray(t[boxes]) for t in gterms[3]))
                 hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
                                                            n_arc, TRUST_RATIO)
                 todo = todo[~hit[todo] & ~ok[todo]]
