@@ -603,33 +603,40 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
     distance from 0 is that of the unscaled set, whose generators are
     θ-independent (:func:`box_features`), over |Z_c|.  Where the squares
     are not safe (:data:`_SAFE_BIG`), the candidates' form of the scaled set
-    (:func:`_box_distance_at`).  ``work``: scratch (float64 (4, n), bool (n,)).
+    (:func:`_box_distance_at`).  ``work``: scratch (float64 (5, n), bool (n,), float64 (n_gen,) twice).
     """
     vs, a2inv, sx, regular = feat
-    fw, outside = work
+    fw, outside, gr, gi = work
     n = hi - lo
     cr = fw[0, :n]
     ci = fw[1, :n]
     m2 = fw[2, :n]
     d2 = fw[3, :n]
+    bad = fw[4, :n]
     p = theta.shape[1]
+    # Z_c, its parameters outermost: vector loops over the samples
     for t in range(n):
-        zc = phi0[lo + t]
-        for k in range(p):
-            zc += theta[i, k] * phi[k, lo + t]
-        m2[t] = zc.real * zc.real + zc.imag * zc.imag
-        cr[t] = zc.real + a0[lo + t].real
-        ci[t] = zc.imag + a0[lo + t].imag
+        cr[t] = phi0[lo + t].real
+        ci[t] = phi0[lo + t].imag
+    for k in range(p):
+        th = theta[i, k]
+        for t in range(n):
+            cr[t] += th * phi[k, lo + t].real
+            ci[t] += th * phi[k, lo + t].imag
+    for t in range(n):
+        m2[t] = cr[t] * cr[t] + ci[t] * ci[t]
+        cr[t] += a0[lo + t].real
+        ci[t] += a0[lo + t].imag
     _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside[:n])
+    n_bad = 0.0
     for t in range(n):
         d[t] = np.sqrt(d2[t]) / np.sqrt(m2[t])
-    n_gen = a.shape[0]
-    gr = np.empty(max(n_gen, 1))
-    gi = np.empty(max(n_gen, 1))
-    for t in range(n):
-        safe = (regular[lo + t] and m2[t] > _SAFE_SMALL * _SAFE_SMALL and m2[t] < _SAFE_BIG * _SAFE_BIG
-                and abs(cr[t]) < _SAFE_BIG and abs(ci[t]) < _SAFE_BIG and not (outside[t] and d2[t] < 1e-240))
-        if safe:
+        safe = (regular[lo + t] & (m2[t] > _SAFE_SMALL * _SAFE_SMALL) & (m2[t] < _SAFE_BIG * _SAFE_BIG)
+                & (abs(cr[t]) < _SAFE_BIG) & (abs(ci[t]) < _SAFE_BIG) & ((d2[t] >= 1e-240) | ~outside[t]))
+        bad[t] = 0.0 if safe else 1.0
+        n_bad += bad[t]
+    for t in range(n if n_bad > 0 else 0):
+        if bad[t] == 0.0:
             continue
         zc = phi0[lo + t]
         for k in range(p):
@@ -686,7 +693,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     m = max(n_axis, 2 * r + 1, 1)
     out = np.empty(n)
     for i in prange(n):
-        work = (np.empty((4, m)), np.empty(m, dtype=np.bool_))
+        work = (np.empty((5, m)), np.empty(m, dtype=np.bool_), np.empty(max(a.shape[0], 1)), np.empty(max(a.shape[0], 1)))
         d = np.empty(m)
         _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
         best = np.inf
@@ -797,13 +804,18 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         fsec = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
+        # w = s Z_c/P, the parameters outermost: vector loops over the samples
         for j in range(n_path):
-            zc = phi0[j]
-            for k in range(p):
-                zc += theta[i, k] * phi[k, j]
-            w = zc * sp[j]
-            wr[j] = w.real
-            wi[j] = w.imag
+            czr[j] = phi0[j].real
+            czi[j] = phi0[j].imag
+        for k in range(p):
+            th = theta[i, k]
+            for j in range(n_path):
+                czr[j] += th * phi[k, j].real
+                czi[j] += th * phi[k, j].imag
+        for j in range(n_path):
+            wr[j] = czr[j] * sp[j].real - czi[j] * sp[j].imag
+            wi[j] = czr[j] * sp[j].imag + czi[j] * sp[j].real
         h_all = False
         ok_all = True
         for b in range(n_box):
