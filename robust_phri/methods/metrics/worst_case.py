@@ -301,12 +301,13 @@ class BoxWorstCase:
             self._box_cache[key] = (path, path / self.plant(path), terms, n_arc)
         return self._box_cache[key]
 
-    def _box_path_kernel_terms(self, factor: int):
+    def _box_path_kernel_terms(self, factor: int, boxes=None):
         """The compiled zero exclusion's inputs on the path ``factor`` times denser (cached).
 
-        Affine basis of Z_c on the path, s/P, and per stability box the
-        midpoint polynomial (n_box, n_path) and the zero-padded generators
-        (n_box, n_gen, n_path).
+        Affine basis of Z_c on the path, s/P, and per stability box (those
+        of ``boxes``, a sequence of indices; default all) the midpoint
+        polynomial (n_box, n_path), the zero-padded generators (n_box, n_gen,
+        n_path) and their :func:`~.kernels.box_generator_terms`.
         """
         key = ("kernel", factor)
         if key not in self._box_cache:
@@ -316,6 +317,15 @@ class BoxWorstCase:
             for b, (_, g) in enumerate(terms):
                 gz[b, : g.shape[0]] = g
             self._box_cache[key] = (path, sp, z0, gz, box_generator_terms(gz), n_arc)
+        if boxes is not None:
+            key = ("kernel", factor, tuple(boxes))
+            if key not in self._box_cache:
+                # the boxes' rows, once: the ε-solver tests one group's box per call, a few designs each
+                path, sp, z0, gz, gterms, n_arc = self._box_cache[("kernel", factor)]
+                take = [int(b) for b in boxes]
+                rows = tuple(np.ascontiguousarray(t[take]) for t in (z0, gz, *gterms[:3]))
+                feats = tuple(np.ascontiguousarray(t[take]) for t in gterms[3])
+                self._box_cache[key] = (path, sp, rows[0], rows[1], (*rows[2:], feats), n_arc)
         path, sp, z0, gz, gterms, n_arc = self._box_cache[key]
         # the basis belongs to this evaluator's structure (``_box_cache`` is shared with
         # the affine-section evaluators of foac-free-alpha; ``_dense`` is not)
@@ -364,11 +374,7 @@ class BoxWorstCase:
             if not todo.size:
                 break
             if self._basis is not None:
-                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor)
-                if boxes is not None:
-                    z0, gz = np.ascontiguousarray(z0[boxes]), np.ascontiguousarray(gz[boxes])
-                    gterms = (*(np.ascontiguousarray(t[boxes]) for t in gterms[:3]),
-                              tuple(np.ascontiguousarray(t[boxes]) for t in gterms[3]))
+                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor, boxes)
                 hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
                                                            n_arc, TRUST_RATIO)
                 todo = todo[~hit[todo] & ~ok[todo]]
