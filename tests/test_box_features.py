@@ -1,0 +1,84 @@
+"""The box kernels' zonotope distance in the unscaled frame (issue 16) against the candidates' form.
+
+``kernels.box_features`` precomputes, per sample, what does not depend on
+the design (vertex offsets, 1/|a_k|², the widths across each generator, a
+flag for proper polygons of moderate size); ``kernels._features_d2`` then
+gives the squared distance of c + Σ s_k a_k from the vertices, the segments
+and an edge-normal containment test.  Both must give
+:func:`~robust_phri.methods.metrics.zonotope_distance` to rounding, also for
+parallel and zero generators, centres inside, on the boundary and far away;
+the samples flagged irregular are those the kernels hand to the candidates'
+form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robust_phri.methods.metrics import kernels, zonotope_distance
+
+
+def _features_distance(c, a):
+    """√ of ``_features_d2`` at every sample, NaN where ``box_features`` says irregular or the squares are unsafe."""
+    c = np.asarray(c, dtype=complex)
+    a = np.ascontiguousarray(a, dtype=complex)
+    vs, a2inv, sx, regular = kernels.box_features(a)
+    d2 = np.empty(c.size)
+    outside = np.empty(c.size, dtype=bool)
+    kernels._features_d2(np.ascontiguousarray(c.real), np.ascontiguousarray(c.imag), 0, a, vs, a2inv, sx, d2,
+                         outside)
+    d = np.sqrt(d2)
+    safe = regular & (np.abs(c.real) < kernels._SAFE_BIG) & (np.abs(c.imag) < kernels._SAFE_BIG)
+    safe &= ~(outside & (d2 < 1e-240))
+    return np.where(safe, d, np.nan), regular
+
+
+@pytest.mark.parametrize("n_gen", [2, 3])
+def test_features_distance_is_the_zonotope_distance(n_gen):
+    rng = np.random.default_rng(40 + n_gen)
+    n = 4000
+    a = rng.normal(size=(n_gen, n)) + 1j * rng.normal(size=(n_gen, n))
+    scale = 10.0 ** rng.uniform(-3, 3, n)
+    a *= scale
+    a[1, ::5] = a[0, ::5] * rng.normal(size=a[0, ::5].size)  # parallel pairs (m_eq and k_eq on the axis)
+    a[0, 3::7] = 0.0  # a box of zero width in one parameter
+    # centres inside, near the boundary and far out
+    c = (rng.normal(size=n) + 1j * rng.normal(size=n)) * scale * rng.choice([0.2, 1.0, 2.0, 30.0], n)
+    d, regular = _features_distance(c, a)
+    ref = zonotope_distance(c, a)
+    assert regular.mean() > 0.6  # the comparison is not vacuous
+    ok = np.isfinite(d)
+    np.testing.assert_allclose(d[ok], ref[ok], rtol=1e-12, atol=1e-14 * scale[ok].max())
+    assert (d[ok] == 0).sum() > 100 and (d[ok] > 0).sum() > 1000
+
+
+def test_features_irregular_samples_are_degenerate_sets():
+    """All generators parallel (the arc's end s = ε, where every term is real) or one alone: no polygon."""
+    a = np.array([[1.0, 2.0, 1.0 + 1j, 1e-70], [-3.0, 0.0, 2.0 + 2j, 1j]])
+    _, regular = _features_distance(np.ones(4), a)
+    assert regular.tolist() == [False, False, False, False]
+    _, regular = _features_distance(np.ones(1), np.array([[1.0 + 0.5j], [2j]]))
+    assert regular.tolist() == [True]
+
+
+def test_mag_is_hypot_to_an_ulp():
+    x = np.array([3.0, 1e-170, 1e200, 0.0, 1e-10, np.inf, np.nan, 5e-150])
+    y = np.array([4.0, 1e-171, 1e199, 0.0, 3e-11, 1.0, 1.0, 5e-150])
+    got = np.array([kernels._mag(u, v) for u, v in zip(x, y)])
+    np.testing.assert_allclose(got, np.hypot(x, y), rtol=2.3e-16)
+    assert got[5] == np.inf and np.isnan(got[6])
+
+
+def test_box_margin_of_adversarial_designs_is_the_candidates_form(paper):
+    """Designs whose |Z_c|² under- or overflows take the candidates' form at every sample: finite where it is."""
+    ev = paper.with_worst_case("box").evaluator("foac-0.4")
+    theta = np.array([[10.0, 40.0], [1e-300, 1e-300], [1e150, 1e150], [0.0, 0.0], [np.nan, 1.0], [-5.0, 40.0]])
+    got = ev._box_margin(theta)
+    assert got[0] > 0 and np.isfinite(got[0])
+    assert got[3] == np.inf  # Z_c = 0 on the whole grid: |1 + L| unbounded
+    assert np.isfinite(got[1]) and np.isfinite(got[2])
+    slow = ev.__class__.__new__(ev.__class__)
+    slow.__dict__.update(ev.__dict__)
+    slow._basis = None  # the numpy blocks: the candidates' form of the scaled sets
+    np.testing.assert_allclose(got[[0, 1, 2, 5]], slow._box_margin(theta[[0, 1, 2, 5]]), rtol=1e-12)
