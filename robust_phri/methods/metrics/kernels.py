@@ -497,6 +497,8 @@ _BOUND_SLACK = 1e-9
 #: form (:func:`_zonotope_distance_at`) decides.
 _SAFE_BIG = 1e60
 _SAFE_SMALL = 1e-60
+#: Designs per block of the box kernels' parallel loops (each block allocates its scratch once).
+_BLOCK = 16
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", inline="always")
@@ -692,23 +694,25 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     n_f = phi0f.shape[0]
     m = max(n_axis, 2 * r + 1, 1)
     out = np.empty(n)
-    for i in prange(n):
+    for blk in prange((n + _BLOCK - 1) // _BLOCK):
+        # scratch once per block of designs (an allocation costs about a tenth of a design)
         work = (np.empty((5, m)), np.empty(m, dtype=np.bool_), np.empty(max(a.shape[0], 1)), np.empty(max(a.shape[0], 1)))
         d = np.empty(m)
-        _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
-        best = np.inf
-        jb = 0
-        for j in range(n_axis):
-            if d[j] < best:
-                best = d[j]
-                jb = j
-        # the fine window of ±r samples around the coarse minimum
-        lo = max(jb * r - r, 0)
-        hi = min(jb * r + r, n_f - 1) + 1
-        _box_window(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
-        for t in range(hi - lo):
-            best = min(best, d[t])
-        out[i] = best
+        for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
+            _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
+            best = np.inf
+            jb = 0
+            for j in range(n_axis):
+                if d[j] < best:
+                    best = d[j]
+                    jb = j
+            # the fine window of ±r samples around the coarse minimum
+            lo = max(jb * r - r, 0)
+            hi = min(jb * r + r, n_f - 1) + 1
+            _box_window(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
+            for t in range(hi - lo):
+                best = min(best, d[t])
+            out[i] = best
     return out
 
 
@@ -786,7 +790,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
     p = theta.shape[1]
     hit = np.zeros(n, dtype=np.bool_)
     ok = np.zeros(n, dtype=np.bool_)
-    for i in prange(n):
+    for blk in prange((n + _BLOCK - 1) // _BLOCK):
+        # scratch once per block of designs (an allocation costs about a tenth of a design)
         wr = np.empty(n_path)
         wi = np.empty(n_path)
         czr = np.empty(n_path)
@@ -804,123 +809,124 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         fsec = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
-        # w = s Z_c/P, the parameters outermost: vector loops over the samples
-        for j in range(n_path):
-            czr[j] = phi0[j].real
-            czi[j] = phi0[j].imag
-        for k in range(p):
-            th = theta[i, k]
+        for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
+            # w = s Z_c/P, the parameters outermost: vector loops over the samples
             for j in range(n_path):
-                czr[j] += th * phi[k, j].real
-                czi[j] += th * phi[k, j].imag
-        for j in range(n_path):
-            wr[j] = czr[j] * sp[j].real - czi[j] * sp[j].imag
-            wi[j] = czr[j] * sp[j].imag + czi[j] * sp[j].real
-        h_all = False
-        ok_all = True
-        for b in range(n_box):
-            g = gz[b]
+                czr[j] = phi0[j].real
+                czi[j] = phi0[j].imag
+            for k in range(p):
+                th = theta[i, k]
+                for j in range(n_path):
+                    czr[j] += th * phi[k, j].real
+                    czi[j] += th * phi[k, j].imag
             for j in range(n_path):
-                czr[j] = wr[j] + z0[b, j].real
-                czi[j] = wi[j] + z0[b, j].imag
-            _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
-            h_b = False
-            for j in range(n_path):
-                dz[j] = np.sqrt(d2[j])
-                if not (regz[b, j] and abs(czr[j]) < _SAFE_BIG and abs(czi[j]) < _SAFE_BIG
-                        and not (outside[j] and d2[j] < 1e-240)):
-                    # the candidates' form where the squares are not safe (and at s = ε, where all are real)
-                    for k in range(n_gen):
-                        gtr[k] = g[k, j].real
-                        gti[k] = g[k, j].imag
-                    dz[j] = _zonotope_distance_at(czr[j], czi[j], gtr, gti, n_gen)
-                h_b = h_b or dz[j] <= 0
-            h_all = h_all or h_b
-            if h_all:
-                break  # decided: some member of a box has a closed-loop pole on the contour
-            if not ok_all:
-                continue  # only a hit in a later box can change the verdict
-            ok_b = n_path != 2  # two samples: an interval without second differences
-            if ok_b and n_path > 2:
-                for j in range(1, n_path - 1):
-                    secz[j] = _mag(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
-                                   czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
-                secz[0] = secz[1]
-                secz[n_path - 1] = secz[n_path - 2]
-                secz[n_arc] = min(secz[n_arc - 1], secz[n_arc + 1])
-            jf = n_path - 1  # the first interval the polynomial plane leaves unproved (none: n_path − 1)
-            if ok_b:
-                for j in range(n_path - 1):
-                    # the polynomial plane's test (it decides nearly every interval) as a vector loop;
-                    # where |Δc|² is not safe the scalar loop below repeats it with hypot
-                    dr = czr[j + 1] - czr[j]
-                    di = czi[j + 1] - czi[j]
-                    m2 = dr * dr + di * di
-                    move = np.sqrt(m2) + gmove[b, j]
-                    proved[j] = ((0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]))
-                                 & (m2 > 1e-280) & (m2 < 1e280))
-                for j in range(n_path - 1):
-                    if not proved[j]:
-                        proved[j] = (0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
-                                            - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1]))
+                wr[j] = czr[j] * sp[j].real - czi[j] * sp[j].imag
+                wi[j] = czr[j] * sp[j].imag + czi[j] * sp[j].real
+            h_all = False
+            ok_all = True
+            for b in range(n_box):
+                g = gz[b]
+                for j in range(n_path):
+                    czr[j] = wr[j] + z0[b, j].real
+                    czi[j] = wi[j] + z0[b, j].imag
+                _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
+                h_b = False
+                for j in range(n_path):
+                    dz[j] = np.sqrt(d2[j])
+                    if not (regz[b, j] and abs(czr[j]) < _SAFE_BIG and abs(czi[j]) < _SAFE_BIG
+                            and not (outside[j] and d2[j] < 1e-240)):
+                        # the candidates' form where the squares are not safe (and at s = ε, where all are real)
+                        for k in range(n_gen):
+                            gtr[k] = g[k, j].real
+                            gti[k] = g[k, j].imag
+                        dz[j] = _zonotope_distance_at(czr[j], czi[j], gtr, gti, n_gen)
+                    h_b = h_b or dz[j] <= 0
+                h_all = h_all or h_b
+                if h_all:
+                    break  # decided: some member of a box has a closed-loop pole on the contour
+                if not ok_all:
+                    continue  # only a hit in a later box can change the verdict
+                ok_b = n_path != 2  # two samples: an interval without second differences
+                if ok_b and n_path > 2:
+                    for j in range(1, n_path - 1):
+                        secz[j] = _mag(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
+                                       czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
+                    secz[0] = secz[1]
+                    secz[n_path - 1] = secz[n_path - 2]
+                    secz[n_arc] = min(secz[n_arc - 1], secz[n_arc + 1])
+                jf = n_path - 1  # the first interval the polynomial plane leaves unproved (none: n_path − 1)
+                if ok_b:
+                    for j in range(n_path - 1):
+                        # the polynomial plane's test (it decides nearly every interval) as a vector loop;
+                        # where |Δc|² is not safe the scalar loop below repeats it with hypot
+                        dr = czr[j + 1] - czr[j]
+                        di = czi[j + 1] - czi[j]
+                        m2 = dr * dr + di * di
+                        move = np.sqrt(m2) + gmove[b, j]
+                        proved[j] = ((0.5 * (dz[j] + dz[j + 1] - move) > trust_ratio * max(secz[j], secz[j + 1]))
+                                     & (m2 > 1e-280) & (m2 < 1e280))
+                    for j in range(n_path - 1):
                         if not proved[j]:
-                            jf = j
+                            proved[j] = (0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
+                                                - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1]))
+                            if not proved[j]:
+                                jf = j
+                                break
+                # the f-plane set from j_f − 2 on (its test reads the samples j − 1 … j + 2 and, next to the
+                # kink at j ε, j ε ± 2) and at the end of the path; inline: a call with array arguments
+                # costs more than a sample
+                for q in range(max(jf - 2, 0), n_path):
+                    m2 = wr[q] * wr[q] + wi[q] * wi[q]
+                    if m2 > 1e-280 and m2 < 1e280:
+                        ir = wr[q] / m2
+                        ii = -wi[q] / m2
+                    else:
+                        inv = 1.0 / complex(wr[q], wi[q])
+                        ir = inv.real
+                        ii = inv.imag
+                    cfr[q] = czr[q] * ir - czi[q] * ii
+                    cfi[q] = czr[q] * ii + czi[q] * ir
+                    for k in range(n_gen):
+                        gr = g[k, q].real
+                        gi = g[k, q].imag
+                        gfr[k, q] = gr * ir - gi * ii
+                        gfi[k, q] = gr * ii + gi * ir
+                    ainv[q] = _mag(ir, ii)
+                if n_path > 0:
+                    # beyond ω_max every member must have settled near 1 + L = 1
+                    j = n_path - 1
+                    st = _mag(cfr[j] - 1.0, cfi[j])
+                    for k in range(n_gen):
+                        st += _mag(gfr[k, j], gfi[k, j])
+                    ok_b = ok_b and st < 0.5
+                if ok_b and jf < n_path - 1:
+                    for q in range(max(jf - 1, 1), n_path - 1):
+                        v = _mag(cfr[q + 1] - 2.0 * cfr[q] + cfr[q - 1], cfi[q + 1] - 2.0 * cfi[q] + cfi[q - 1])
+                        for k in range(n_gen):
+                            v += _mag(gfr[k, q + 1] - 2.0 * gfr[k, q] + gfr[k, q - 1],
+                                      gfi[k, q + 1] - 2.0 * gfi[k, q] + gfi[k, q - 1])
+                        fsec[q] = v
+                    for j in range(jf, n_path - 1):
+                        if proved[j] or (j > jf and 0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
+                                                           - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1])):
+                            continue
+                        move = _mag(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
+                        for k in range(n_gen):
+                            move += _mag(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
+                        allow = 0.0
+                        for q in (j, j + 1):
+                            # ends and the arc's kink as in worst_case.zero_exclusion
+                            if q == n_arc:
+                                f = min(fsec[min(max(n_arc - 1, 1), n_path - 2)], fsec[min(max(n_arc + 1, 1), n_path - 2)])
+                            else:
+                                f = fsec[min(max(q, 1), n_path - 2)]
+                            allow = max(allow, f)
+                        if not 0.5 * (dz[j] * ainv[j] + dz[j + 1] * ainv[j + 1] - move) > trust_ratio * allow:
+                            ok_b = False
                             break
-            # the f-plane set from j_f − 2 on (its test reads the samples j − 1 … j + 2 and, next to the
-            # kink at j ε, j ε ± 2) and at the end of the path; inline: a call with array arguments
-            # costs more than a sample
-            for q in range(max(jf - 2, 0), n_path):
-                m2 = wr[q] * wr[q] + wi[q] * wi[q]
-                if m2 > 1e-280 and m2 < 1e280:
-                    ir = wr[q] / m2
-                    ii = -wi[q] / m2
-                else:
-                    inv = 1.0 / complex(wr[q], wi[q])
-                    ir = inv.real
-                    ii = inv.imag
-                cfr[q] = czr[q] * ir - czi[q] * ii
-                cfi[q] = czr[q] * ii + czi[q] * ir
-                for k in range(n_gen):
-                    gr = g[k, q].real
-                    gi = g[k, q].imag
-                    gfr[k, q] = gr * ir - gi * ii
-                    gfi[k, q] = gr * ii + gi * ir
-                ainv[q] = _mag(ir, ii)
-            if n_path > 0:
-                # beyond ω_max every member must have settled near 1 + L = 1
-                j = n_path - 1
-                st = _mag(cfr[j] - 1.0, cfi[j])
-                for k in range(n_gen):
-                    st += _mag(gfr[k, j], gfi[k, j])
-                ok_b = ok_b and st < 0.5
-            if ok_b and jf < n_path - 1:
-                for q in range(max(jf - 1, 1), n_path - 1):
-                    v = _mag(cfr[q + 1] - 2.0 * cfr[q] + cfr[q - 1], cfi[q + 1] - 2.0 * cfi[q] + cfi[q - 1])
-                    for k in range(n_gen):
-                        v += _mag(gfr[k, q + 1] - 2.0 * gfr[k, q] + gfr[k, q - 1],
-                                  gfi[k, q + 1] - 2.0 * gfi[k, q] + gfi[k, q - 1])
-                    fsec[q] = v
-                for j in range(jf, n_path - 1):
-                    if proved[j] or (j > jf and 0.5 * (dz[j] + dz[j + 1] - _mag(czr[j + 1] - czr[j], czi[j + 1] - czi[j])
-                                                       - gmove[b, j]) > trust_ratio * max(secz[j], secz[j + 1])):
-                        continue
-                    move = _mag(cfr[j + 1] - cfr[j], cfi[j + 1] - cfi[j])
-                    for k in range(n_gen):
-                        move += _mag(gfr[k, j + 1] - gfr[k, j], gfi[k, j + 1] - gfi[k, j])
-                    allow = 0.0
-                    for q in (j, j + 1):
-                        # ends and the arc's kink as in worst_case.zero_exclusion
-                        if q == n_arc:
-                            f = min(fsec[min(max(n_arc - 1, 1), n_path - 2)], fsec[min(max(n_arc + 1, 1), n_path - 2)])
-                        else:
-                            f = fsec[min(max(q, 1), n_path - 2)]
-                        allow = max(allow, f)
-                    if not 0.5 * (dz[j] * ainv[j] + dz[j + 1] * ainv[j + 1] - move) > trust_ratio * allow:
-                        ok_b = False
-                        break
-            ok_all = ok_all and ok_b
-        hit[i] = h_all
-        ok[i] = ok_all and not h_all
+                ok_all = ok_all and ok_b
+            hit[i] = h_all
+            ok[i] = ok_all and not h_all
     return hit, ok
 
 
