@@ -630,14 +630,14 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
         cr[t] += a0[lo + t].real
         ci[t] += a0[lo + t].imag
     _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside[:n])
-    n_bad = 0.0
+    any_bad = False  # a Boolean reduction, not a float sum: without fastmath only the former vectorises
     for t in range(n):
         d[t] = np.sqrt(d2[t]) / np.sqrt(m2[t])
         safe = (regular[lo + t] & (m2[t] > _SAFE_SMALL * _SAFE_SMALL) & (m2[t] < _SAFE_BIG * _SAFE_BIG)
                 & (abs(cr[t]) < _SAFE_BIG) & (abs(ci[t]) < _SAFE_BIG) & ((d2[t] >= 1e-240) | ~outside[t]))
         bad[t] = 0.0 if safe else 1.0
-        n_bad += bad[t]
-    for t in range(n if n_bad > 0 else 0):
+        any_bad |= not safe
+    for t in range(n if any_bad else 0):
         if bad[t] == 0.0:
             continue
         zc = phi0[lo + t]
@@ -803,6 +803,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         d2 = np.empty(n_path)
         dz = np.empty(n_path)
         outside = np.empty(n_path, dtype=np.bool_)
+        safe_z = np.empty(n_path, dtype=np.bool_)
         proved = np.empty(max(n_path - 1, 0), dtype=np.bool_)
         ainv = np.empty(n_path)
         secz = np.empty(n_path)
@@ -830,17 +831,23 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
                     czr[j] = wr[j] + z0[b, j].real
                     czi[j] = wi[j] + z0[b, j].imag
                 _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
-                h_b = False
+                any_bad = False
                 for j in range(n_path):
                     dz[j] = np.sqrt(d2[j])
-                    if not (regz[b, j] and abs(czr[j]) < _SAFE_BIG and abs(czi[j]) < _SAFE_BIG
-                            and not (outside[j] and d2[j] < 1e-240)):
+                    safe = (regz[b, j] & (abs(czr[j]) < _SAFE_BIG) & (abs(czi[j]) < _SAFE_BIG)
+                            & ((d2[j] >= 1e-240) | ~outside[j]))
+                    safe_z[j] = safe
+                    any_bad |= not safe
+                for j in range(n_path if any_bad else 0):
+                    if not safe_z[j]:
                         # the candidates' form where the squares are not safe (and at s = ε, where all are real)
                         for k in range(n_gen):
                             gtr[k] = g[k, j].real
                             gti[k] = g[k, j].imag
                         dz[j] = _zonotope_distance_at(czr[j], czi[j], gtr, gti, n_gen)
-                    h_b = h_b or dz[j] <= 0
+                h_b = False
+                for j in range(n_path):
+                    h_b |= dz[j] <= 0
                 h_all = h_all or h_b
                 if h_all:
                     break  # decided: some member of a box has a closed-loop pole on the contour
@@ -848,7 +855,14 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
                     continue  # only a hit in a later box can change the verdict
                 ok_b = n_path != 2  # two samples: an interval without second differences
                 if ok_b and n_path > 2:
+                    any_bad = False
                     for j in range(1, n_path - 1):
+                        dr = czr[j + 1] - 2.0 * czr[j] + czr[j - 1]
+                        di = czi[j + 1] - 2.0 * czi[j] + czi[j - 1]
+                        m2 = dr * dr + di * di
+                        secz[j] = np.sqrt(m2) + gsec[b, j]
+                        any_bad |= ((m2 < 1e-280) | (m2 > 1e280)) & (m2 != 0)  # NaN: as hypot, NaN
+                    for j in range(1, n_path - 1 if any_bad else 1):
                         secz[j] = _mag(czr[j + 1] - 2.0 * czr[j] + czr[j - 1],
                                        czi[j + 1] - 2.0 * czi[j] + czi[j - 1]) + gsec[b, j]
                     secz[0] = secz[1]
