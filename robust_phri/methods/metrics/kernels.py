@@ -549,6 +549,51 @@ def box_features(a):
     return vs, a2inv, np.ascontiguousarray(sx), regular
 
 
+def _features_kernel(n_gen):
+    """The compiled :func:`_features_d2` for ``n_gen`` generators.
+
+    ``n_gen`` is a constant of each compiled form, so that the loops over
+    the generators and vertices unroll inside the one loop over the samples
+    (branch-free, it runs as vector instructions); with a run-time count the
+    same loop is about three times slower.
+    """
+    n_vert = 1 << n_gen
+
+    @njit(cache=True, fastmath=False, error_model="numpy")
+    def features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover - compiled
+        for t in range(cr.shape[0]):
+            j = lo + t
+            x = cr[t]
+            y = ci[t]
+            out = False
+            for k in range(n_gen):
+                g = a[k, j]
+                sep = abs(g.real * y - g.imag * x) - sx[k, j]
+                out |= (sep > 0) & (a2inv[k, j] > 0)
+            best = np.inf
+            for mask in range(n_vert):
+                v = vs[mask, j]
+                vr = x + v.real
+                vi = y + v.imag
+                best = min(best, vr * vr + vi * vi)
+                for k in range(n_gen):
+                    if (mask >> k) & 1:
+                        continue
+                    # the segment v − τ a_k, τ ∈ [0, 2]: its foot at τ = v·a_k/|a_k|²
+                    g = a[k, j]
+                    w = a2inv[k, j]
+                    dot = vr * g.real + vi * g.imag
+                    cross = g.real * vi - g.imag * vr
+                    best = min(best, cross * cross * w if (dot > 0) & (dot * w < 2.0) else np.inf)
+            d2[t] = best if out else 0.0
+            outside[t] = out
+
+    return features_d2
+
+
+_features_g0, _features_g1, _features_g2, _features_g3 = (_features_kernel(n) for n in range(4))
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover - compiled
     """Squared distances from 0 to the zonotopes (cr + i ci)[t] + Σ_k s_k a_k[:, lo + t], |s_k| ≤ 1, into ``d2``.
@@ -559,42 +604,18 @@ def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover
     on an edge, so the distance is the least over the vertices c + Σ ±a_k
     and over the segments between them along one a_k whose foot of the
     perpendicular from 0 falls inside (segments inside the set are farther
-    than its boundary, so need not be told apart); inside, 0.  Loops over
-    the generators and vertices outside, over the samples inside and without
-    branches, so that they run as vector instructions.
+    than its boundary, so need not be told apart); inside, 0.  The box has
+    three parameters: up to three generators (:func:`_features_kernel`).
     """
-    n = cr.shape[0]
     n_gen = a.shape[0]
-    for t in range(n):
-        d2[t] = np.inf
-        outside[t] = False
-    for k in range(n_gen):
-        for t in range(n):
-            g = a[k, lo + t]
-            sep = abs(g.real * ci[t] - g.imag * cr[t]) - sx[k, lo + t]
-            outside[t] = outside[t] | ((sep > 0) & (a2inv[k, lo + t] > 0))
-    for mask in range(1 << n_gen):
-        for t in range(n):
-            v = vs[mask, lo + t]
-            vr = cr[t] + v.real
-            vi = ci[t] + v.imag
-            d2[t] = min(d2[t], vr * vr + vi * vi)
-        for k in range(n_gen):
-            if (mask >> k) & 1:
-                continue
-            for t in range(n):
-                # the segment v − τ a_k, τ ∈ [0, 2]: its foot at τ = v·a_k/|a_k|²
-                v = vs[mask, lo + t]
-                vr = cr[t] + v.real
-                vi = ci[t] + v.imag
-                g = a[k, lo + t]
-                w = a2inv[k, lo + t]
-                dot = vr * g.real + vi * g.imag
-                x = g.real * vi - g.imag * vr
-                e = x * x * w
-                d2[t] = min(d2[t], e if (dot > 0) & (dot * w < 2.0) else np.inf)
-    for t in range(n):
-        d2[t] = d2[t] if outside[t] else 0.0
+    if n_gen == 2:
+        _features_g2(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
+    elif n_gen == 3:
+        _features_g3(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
+    elif n_gen == 1:
+        _features_g1(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
+    else:
+        _features_g0(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
