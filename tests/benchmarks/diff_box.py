@@ -4,10 +4,10 @@ Run:  python tests/benchmarks/diff_box.py OUT.npz            (evaluate with the 
       python tests/benchmarks/diff_box.py --compare OLD.npz NEW.npz
 
 For every problem of ``problems/`` and every structure, ``worst_case = "box"``,
-evaluates 400 random in-bound designs and adversarial ones (negative, 0,
-1e-300 … 1e150, NaN in one or all parameters but α) in one batch (the compiled
-parallel path) and 24 of them one by one (the fused small-batch path), and
-stores every metric.  ``--compare`` prints the largest relative change of ρ
+evaluates 1100 random in-bound designs and adversarial ones (negative, 0,
+1e-300 … 1e150, NaN in one or all parameters but α) in one batch (the general
+path, its kernels parallel) and 24 of them one by one (the fused small-batch
+path), and stores every metric.  ``--compare`` prints the largest relative change of ρ
 (``min_return_difference``, where both are finite) and every row whose
 verdicts (``stable``, ``marginal``, ``rhp_poles``, ``stable_<group>``,
 ρ being NaN or infinite) or C differ, with its design.  Not collected by pytest.
@@ -24,7 +24,7 @@ import numpy as np
 ADVERSARIAL = (-1.0, 0.0, 1e-300, 1e-150, 1e-30, 1e30, 1e150, np.nan)
 
 
-def designs(structure, n: int = 400, seed: int = 11) -> np.ndarray:
+def designs(structure, n: int = 1100, seed: int = 11) -> np.ndarray:
     """Random in-bound designs, then the adversarial values in every parameter and in each one alone."""
     lo = np.array([p.lower for p in structure.parameters])
     hi = np.array([p.upper for p in structure.parameters])
