@@ -15,6 +15,11 @@ numba is used because this loop, about 2×10⁹ complex operations for the
 paper's grid, is an order of magnitude faster compiled and fused than as
 numpy temporaries.
 
+The box kernels (``affine_box_margin``, ``affine_box_stability``) compute
+the zonotope distance in the unscaled frame (:func:`_features_d2`): the same
+distance as the numpy path's candidates, with other rounding
+(``tests/test_box_features.py``).
+
 Each ``prange`` kernel is compiled twice, parallel and serial, and
 :func:`by_batch` picks one per call (:data:`PARALLEL_MIN_DESIGNS`): a
 parallel launch costs far more than the work of a small batch, above all

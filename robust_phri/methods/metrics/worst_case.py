@@ -73,6 +73,10 @@ def _support_compiled(center, generators):
     """(d, u_r, u_i) of ``_zonotope_support(..., direction=True)`` from the compiled loop, shaped as the sets."""
     c = np.asarray(center, dtype=complex)
     g = np.asarray(generators, dtype=complex)
+    if c.ndim == 1 and g.ndim == 2 and g.shape[1] == c.size:
+        # the ε-solver's rows, one set per sample: the real and imaginary views as they are (a
+        # strided signature of the kernel), no broadcasting or copies; its calls are a few hundred sets
+        return zonotope_support(c.real, c.imag, g.real, g.imag)
     shape = np.broadcast_shapes(c.shape, g.shape[1:])
     c = np.broadcast_to(c, shape).ravel()
     g = np.broadcast_to(g, (g.shape[0], *shape)).reshape(g.shape[0], c.size)
@@ -261,7 +265,7 @@ class BoxWorstCase:
         sf, a0f, af, featf = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
         if self._basis is not None:
-            # compiled: the same samples and candidates, about 20x faster than the numpy blocks
+            # compiled: the same samples, the distance in the unscaled frame (kernels.box_features)
             b, fb = self._basis, self._fine_terms()[0]
             return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat,
                                      fb.phi0, fb.phi, a0f, af, featf, r)
