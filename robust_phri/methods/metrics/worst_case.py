@@ -374,7 +374,12 @@ class BoxWorstCase:
         hit = np.zeros(n, dtype=bool)
         ok = np.zeros(n, dtype=bool)
         todo = np.arange(n)
-        for factor in (1, *self.dense_factors):
+        if self._basis is not None and n:
+            # the grid's path first on the whole batch (the ε-solver's few designs: no index arrays)
+            basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(1, boxes)
+            hit, ok = affine_box_stability(theta, basis.phi0, basis.phi, sp, z0, gz, *gterms, n_arc, TRUST_RATIO)
+            todo = np.flatnonzero(~hit & ~ok)
+        for factor in (1, *self.dense_factors) if self._basis is None else self.dense_factors:
             if not todo.size:
                 break
             if self._basis is not None:
@@ -402,6 +407,8 @@ class BoxWorstCase:
 
     def _box_stability_of(self, theta, designs, boxes=None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_box_stability` of the designs marked in ``designs`` (bool, shape (n_sets,)); False elsewhere."""
+        if designs.all():
+            return self._box_stability(theta, boxes)
         idx = np.flatnonzero(designs)
         hit = np.zeros(theta.shape[0], dtype=bool)
         ok = np.zeros(theta.shape[0], dtype=bool)
@@ -416,7 +423,6 @@ class BoxWorstCase:
         ``deep`` marks designs whose corners needed an indentation below ε: the
         zero exclusion samples the grid's contour only, so they stay undecided.
         """
-        idx = np.flatnonzero(stable)
-        ok = box_ok[idx] if deep is None else box_ok[idx] & ~deep[idx]
-        stable[idx] = ok
-        undecided[idx] = ~hit[idx] & ~ok
+        ok = box_ok if deep is None else box_ok & ~deep
+        np.copyto(undecided, ~hit & ~ok, where=stable)
+        stable &= ok
