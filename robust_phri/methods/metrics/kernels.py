@@ -49,10 +49,10 @@ __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending",
 #: (one design: 12.6 ms against 0.6 ms serial), while a batch of this size
 #: takes about 15 ms on one thread (``tests/benchmarks/bench_evaluator.py``).
 PARALLEL_MIN_DESIGNS = 1024
-#: The same for the box kernels.  Each design costs about what the contour pass
-#: costs (it was 30 times that before the unscaled-frame distance), and a batch
-#: of 225 designs in the ε-front took 8.7 ms parallel on a loaded 2-core machine
-#: against 1.1 ms serial (``tests/benchmarks/bench_box.py``).
+#: The same for the box kernels: each design costs about what the contour pass
+#: costs (it was 30 times that before the unscaled-frame distance), so a parallel
+#: launch pays off from the same batch size (the ε-front's batches of a few
+#: hundred designs waited several times their serial time on a loaded machine).
 PARALLEL_MIN_BOX_DESIGNS = 1024
 
 
