@@ -417,7 +417,10 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         return deep, eps_ext, near_any
 
     def _box_worst_case(self, theta, rho, stable, undecided, groups, deep, near_any) -> np.ndarray:
-        """ρ over the robustness box; the verdicts (``stable``, ``undecided``, ``groups``) over the stability boxes, in place."""
+        """ρ over the robustness box; the verdicts (``stable``, ``undecided``, ``groups``) over the stability boxes, in place.
+
+        ``deep``, ``near_any``: None when no design has either (the fused path's designs).
+        """
         # the corners are members of the box: the box margin is never above theirs
         rho = np.minimum(rho, self._box_margin(theta))
         if self.rob_trivial:
@@ -425,20 +428,19 @@ class DesignEvaluator(BoxWorstCase, ContourWindings):
         # zero exclusion: a family with one stable member (here: every corner) is
         # stable iff 0 is outside its value set on the whole contour
         # (and designs with a zero of Z_c next to the axis: the box's samples step over it)
-        overall_deep = deep[:, self.stab_idx].any(axis=1) | near_any
+        overall_deep = None if deep is None else deep[:, self.stab_idx].any(axis=1) | near_any
         if not self.stability_groups:
             self._box_verdict(stable, undecided, *self._box_stability_of(theta, stable), overall_deep)
             return rho
         # group b's box is stability_boxes[b] and the overall test takes them all: each box's
         # zero exclusion once, for the designs stable at the corners of its group or of all
-        n_b = len(self.stability_boxes)
-        hit = np.zeros((n_b, theta.shape[0]), dtype=bool)
-        box_ok = np.zeros((n_b, theta.shape[0]), dtype=bool)
+        any_hit = all_ok = None
         for b, ((idx, _), g) in enumerate(zip(self.stability_groups.values(), groups.values())):
-            hit[b], box_ok[b] = self._box_stability_of(theta, g[0] | stable, [b])
-            self._box_verdict(g[0], g[1], hit[b], box_ok[b], deep[:, idx].any(axis=1) | near_any)
-        any_hit = hit.any(axis=0)
-        self._box_verdict(stable, undecided, any_hit, box_ok.all(axis=0) & ~any_hit, overall_deep)
+            hit, box_ok = self._box_stability_of(theta, g[0] | stable, [b])
+            self._box_verdict(g[0], g[1], hit, box_ok, None if deep is None else deep[:, idx].any(axis=1) | near_any)
+            any_hit = hit if any_hit is None else any_hit | hit
+            all_ok = box_ok if all_ok is None else all_ok & box_ok
+        self._box_verdict(stable, undecided, any_hit, all_ok & ~any_hit, overall_deep)
         return rho
 
     #: Radii of the zeros of Z_c that the contour surely encloses, as multiples of

@@ -378,9 +378,7 @@ def _box_step(ev, theta, rho, stable, undecided, rhp, slow):
     """
     stable[:, slow] = False
     groups = {name: (stable[q], undecided[q], rhp[q]) for q, name in enumerate(ev.stability_groups, start=1)}
-    n = theta.shape[0]
-    return ev._box_worst_case(theta, rho, stable[0], undecided[0], groups, np.zeros((n, ev.corners.shape[0]), dtype=bool),
-                              np.zeros(n, dtype=bool))
+    return ev._box_worst_case(theta, rho, stable[0], undecided[0], groups, None, None)
 
 
 _EMPTY = np.zeros((0, 0))

@@ -371,14 +371,17 @@ class BoxWorstCase:
             0 proved outside every value set along the whole contour.
         """
         n = theta.shape[0]
-        hit = np.zeros(n, dtype=bool)
-        ok = np.zeros(n, dtype=bool)
-        todo = np.arange(n)
-        if self._basis is not None and n:
+        if self._basis is not None:
             # the grid's path first on the whole batch (the ε-solver's few designs: no index arrays)
             basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(1, boxes)
             hit, ok = affine_box_stability(theta, basis.phi0, basis.phi, sp, z0, gz, *gterms, n_arc, TRUST_RATIO)
+            if hit.all() | ok.all():
+                return hit, ok
             todo = np.flatnonzero(~hit & ~ok)
+        else:
+            hit = np.zeros(n, dtype=bool)
+            ok = np.zeros(n, dtype=bool)
+            todo = np.arange(n)
         for factor in (1, *self.dense_factors) if self._basis is None else self.dense_factors:
             if not todo.size:
                 break
