@@ -19,7 +19,7 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability, box_generator_terms, zonotope_support
+from .kernels import affine_box_margin, affine_box_stability, box_features, box_generator_terms, zonotope_support
 
 __all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms",
            "zero_exclusion", "bounding_box",
@@ -73,6 +73,10 @@ def _support_compiled(center, generators):
     """(d, u_r, u_i) of ``_zonotope_support(..., direction=True)`` from the compiled loop, shaped as the sets."""
     c = np.asarray(center, dtype=complex)
     g = np.asarray(generators, dtype=complex)
+    if c.ndim == 1 and g.ndim == 2 and g.shape[1] == c.size:
+        # the ε-solver's rows, one set per sample: the real and imaginary views as they are (a
+        # strided signature of the kernel), no broadcasting or copies; its calls are a few hundred sets
+        return zonotope_support(c.real, c.imag, g.real, g.imag)
     shape = np.broadcast_shapes(c.shape, g.shape[1:])
     c = np.broadcast_to(c, shape).ravel()
     g = np.broadcast_to(g, (g.shape[0], *shape)).reshape(g.shape[0], c.size)
@@ -239,12 +243,12 @@ class BoxWorstCase:
     BOX_BLOCK = 1_000_000
 
     def _box_axis_terms(self, factor: int):
-        """s, a0, a and |a| of the robustness box on the axis grid ``factor`` times denser (cached)."""
+        """s, a0, a and the :func:`~.kernels.box_features` of a, for the robustness box on the axis grid ``factor`` times denser (cached)."""
         key = ("axis", factor)
         if key not in self._box_cache:
             s = 1j * self.robustness_grid.denser(factor).omega() if factor > 1 else 1j * self.omega
             a0, a = box_terms(self.plant(s), s, self.robustness_box)
-            self._box_cache[key] = (s, a0, a, np.abs(a))
+            self._box_cache[key] = (s, a0, a, box_features(a))
         return self._box_cache[key]
 
     def _box_margin(self, theta: np.ndarray) -> np.ndarray:
@@ -257,14 +261,14 @@ class BoxWorstCase:
         between vertices and edges), and a vertex estimate through such a
         switch falls below the true minimum; every value returned is attained.
         """
-        s, a0, a, a_abs = self._box_axis_terms(1)
-        sf, a0f, af, af_abs = self._box_axis_terms(self.refine_factor)
+        s, a0, a, feat = self._box_axis_terms(1)
+        sf, a0f, af, featf = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
         if self._basis is not None:
-            # compiled: the same samples and candidates, about 20x faster than the numpy blocks
+            # compiled: the same samples, the distance in the unscaled frame (kernels.box_features)
             b, fb = self._basis, self._fine_terms()[0]
-            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, a_abs,
-                                     fb.phi0, fb.phi, a0f, af, af_abs, r)
+            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat,
+                                     fb.phi0, fb.phi, a0f, af, featf, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
@@ -301,12 +305,13 @@ class BoxWorstCase:
             self._box_cache[key] = (path, path / self.plant(path), terms, n_arc)
         return self._box_cache[key]
 
-    def _box_path_kernel_terms(self, factor: int):
+    def _box_path_kernel_terms(self, factor: int, boxes=None):
         """The compiled zero exclusion's inputs on the path ``factor`` times denser (cached).
 
-        Affine basis of Z_c on the path, s/P, and per stability box the
-        midpoint polynomial (n_box, n_path) and the zero-padded generators
-        (n_box, n_gen, n_path).
+        Affine basis of Z_c on the path, s/P, and per stability box (those
+        of ``boxes``, a sequence of indices; default all) the midpoint
+        polynomial (n_box, n_path), the zero-padded generators (n_box, n_gen,
+        n_path) and their :func:`~.kernels.box_generator_terms`.
         """
         key = ("kernel", factor)
         if key not in self._box_cache:
@@ -316,6 +321,15 @@ class BoxWorstCase:
             for b, (_, g) in enumerate(terms):
                 gz[b, : g.shape[0]] = g
             self._box_cache[key] = (path, sp, z0, gz, box_generator_terms(gz), n_arc)
+        if boxes is not None:
+            key = ("kernel", factor, tuple(boxes))
+            if key not in self._box_cache:
+                # the boxes' rows, once: the ε-solver tests one group's box per call, a few designs each
+                path, sp, z0, gz, gterms, n_arc = self._box_cache[("kernel", factor)]
+                take = [int(b) for b in boxes]
+                rows = tuple(np.ascontiguousarray(t[take]) for t in (z0, gz, *gterms[:3]))
+                feats = tuple(np.ascontiguousarray(t[take]) for t in gterms[3])
+                self._box_cache[key] = (path, sp, rows[0], rows[1], (*rows[2:], feats), n_arc)
         path, sp, z0, gz, gterms, n_arc = self._box_cache[key]
         # the basis belongs to this evaluator's structure (``_box_cache`` is shared with
         # the affine-section evaluators of foac-free-alpha; ``_dense`` is not)
@@ -357,17 +371,22 @@ class BoxWorstCase:
             0 proved outside every value set along the whole contour.
         """
         n = theta.shape[0]
-        hit = np.zeros(n, dtype=bool)
-        ok = np.zeros(n, dtype=bool)
-        todo = np.arange(n)
-        for factor in (1, *self.dense_factors):
+        if self._basis is not None:
+            # the grid's path first on the whole batch (the ε-solver's few designs: no index arrays)
+            basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(1, boxes)
+            hit, ok = affine_box_stability(theta, basis.phi0, basis.phi, sp, z0, gz, *gterms, n_arc, TRUST_RATIO)
+            if hit.all() | ok.all():
+                return hit, ok
+            todo = np.flatnonzero(~hit & ~ok)
+        else:
+            hit = np.zeros(n, dtype=bool)
+            ok = np.zeros(n, dtype=bool)
+            todo = np.arange(n)
+        for factor in (1, *self.dense_factors) if self._basis is None else self.dense_factors:
             if not todo.size:
                 break
             if self._basis is not None:
-                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor)
-                if boxes is not None:
-                    z0, gz = np.ascontiguousarray(z0[boxes]), np.ascontiguousarray(gz[boxes])
-                    gterms = tuple(np.ascontiguousarray(t[boxes]) for t in gterms)
+                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor, boxes)
                 hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
                                                            n_arc, TRUST_RATIO)
                 todo = todo[~hit[todo] & ~ok[todo]]
@@ -391,6 +410,8 @@ class BoxWorstCase:
 
     def _box_stability_of(self, theta, designs, boxes=None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_box_stability` of the designs marked in ``designs`` (bool, shape (n_sets,)); False elsewhere."""
+        if designs.all():
+            return self._box_stability(theta, boxes)
         idx = np.flatnonzero(designs)
         hit = np.zeros(theta.shape[0], dtype=bool)
         ok = np.zeros(theta.shape[0], dtype=bool)
@@ -405,7 +426,6 @@ class BoxWorstCase:
         ``deep`` marks designs whose corners needed an indentation below ε: the
         zero exclusion samples the grid's contour only, so they stay undecided.
         """
-        idx = np.flatnonzero(stable)
-        ok = box_ok[idx] if deep is None else box_ok[idx] & ~deep[idx]
-        stable[idx] = ok
-        undecided[idx] = ~hit[idx] & ~ok
+        ok = box_ok if deep is None else box_ok & ~deep
+        np.copyto(undecided, ~hit & ~ok, where=stable)
+        stable &= ok
