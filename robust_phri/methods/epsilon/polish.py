@@ -22,7 +22,9 @@ is smooth at the design, the KKT residual from central differences in u
 λ = 0 when ρ − ε > ``ACTIVE_TOL`` (constraint inactive), P zeroing the
 components held by an active bound (≤ 1e-7 at most levels of foac-0.4).
 Where ρ has a kink (two frequencies or corners active at once: the
-one-sided differences disagree; the upper part of the paper's fronts) a
+one-sided differences disagree at the step ``CERT_STEP`` and at 1e-4 too,
+so not the ripple of a minimum over sampled frequencies; the upper part of
+the paper's fronts) a
 smooth solver stalls and KKT with one gradient does not apply: the design is
 improved by a sampled trust-region search instead, and the certificate is the
 trust-region check, the largest relative decrease of C among verified
@@ -56,6 +58,12 @@ KKT_FALLBACK = 1e-4
 
 #: Central-difference step of the certificate, in u [-].
 CERT_STEP = 1e-6
+
+#: Steps of the certificate's kink test, in u [-]: ρ is a minimum over sampled
+#: frequencies, so its one-sided slopes also disagree at a small step where the
+#: sample holding the minimum changes (a ripple of ~1e-10, 1 % of a slope at
+#: 1e-6); a kink is where they disagree at every step.
+CERT_STEPS = (CERT_STEP, 1e-4)
 
 #: Radii of the trust-region check at a kink of ρ, in u [-].
 RADII = (1e-4, 1e-3)
@@ -132,23 +140,32 @@ def _stencil(ev, theta, scale, bounds, h):
     return r, du_p, du_m
 
 
+def _kink(rho, du_p, du_m) -> bool:
+    """One-sided slopes of ρ (stencil values ``rho``) that disagree by more than 0.1 % in some direction."""
+    n = du_p.size
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gr_p = np.where(du_p > 0, (rho[1 : n + 1] - rho[0]) / du_p, np.nan)
+        gr_m = np.where(du_m > 0, (rho[0] - rho[n + 1 :]) / du_m, np.nan)
+    both = np.isfinite(gr_p) & np.isfinite(gr_m)
+    return bool(np.any(np.abs(gr_p - gr_m)[both] > 1e-3 * (np.abs(gr_p[both]) + np.abs(gr_m[both]) + 1e-9)))
+
+
 def certify(solver, theta, epsilon: float) -> Certificate:
     """The :class:`Certificate` of design ``theta`` at level ``epsilon`` (one or two evaluator batches)."""
     theta = np.asarray(theta, dtype=float)
     bounds = np.asarray(solver.bounds, dtype=float)
     n = theta.size
     scale = _scale(theta, bounds)
-    r, du_p, du_m = _stencil(solver.ev, theta, scale, bounds, CERT_STEP)
-    if not np.all(r["stable"]) or np.any(du_p + du_m <= 0):
-        return _trust_region(solver, theta, epsilon, scale, bounds)
-    c, rho = np.asarray(r["transparency_cost"], float), np.asarray(r["vector_margin"], float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gr_p = np.where(du_p > 0, (rho[1 : n + 1] - rho[0]) / du_p, np.nan)
-        gr_m = np.where(du_m > 0, (rho[0] - rho[n + 1 :]) / du_m, np.nan)
-    both = np.isfinite(gr_p) & np.isfinite(gr_m)
-    active = rho[0] - epsilon <= ACTIVE_TOL
-    # a kink of ρ (two frequencies or corners active): the one-sided slopes disagree
-    if active and np.any(np.abs(gr_p - gr_m)[both] > 1e-3 * (np.abs(gr_p[both]) + np.abs(gr_m[both]) + 1e-9)):
+    for h in CERT_STEPS:
+        r, du_p, du_m = _stencil(solver.ev, theta, scale, bounds, h)
+        if not np.all(r["stable"]) or np.any(du_p + du_m <= 0):
+            return _trust_region(solver, theta, epsilon, scale, bounds)
+        c, rho = np.asarray(r["transparency_cost"], float), np.asarray(r["vector_margin"], float)
+        active = rho[0] - epsilon <= ACTIVE_TOL
+        if not (active and _kink(rho, du_p, du_m)):
+            break
+    else:
+        # (one-sided slopes that disagree at every step: a kink, not the sampling's ripple)
         return _trust_region(solver, theta, epsilon, scale, bounds)
     du = du_p + du_m
     g_c = (c[1 : n + 1] - c[n + 1 :]) / du
