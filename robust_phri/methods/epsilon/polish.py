@@ -23,7 +23,7 @@ is smooth at the design, the KKT residual from central differences in u
 components held by an active bound (≤ 1e-7 at most levels of foac-0.4).
 Where ρ has a kink (two frequencies or corners active at once: the
 one-sided differences disagree at the step ``CERT_STEP`` and at 1e-4 too,
-so not the ripple of a minimum over sampled frequencies; the upper part of
+there by more than the ripple of a minimum over sampled frequencies; the upper part of
 the paper's fronts) a
 smooth solver stalls and KKT with one gradient does not apply: the design is
 improved by a sampled trust-region search instead, and the certificate is the
@@ -60,10 +60,15 @@ KKT_FALLBACK = 1e-4
 CERT_STEP = 1e-6
 
 #: Steps of the certificate's kink test, in u [-]: ρ is a minimum over sampled
-#: frequencies, so its one-sided slopes also disagree at a small step where the
-#: sample holding the minimum changes (a ripple of ~1e-10, 1 % of a slope at
-#: 1e-6); a kink is where they disagree at every step.
+#: frequencies, so its one-sided slopes also disagree where the sample holding
+#: the minimum changes (free-α structures: a ripple of ~2e-10, 1 % of a slope at
+#: 1e-6); a kink is where they disagree at every step, at the last by more than
+#: ``RIPPLE`` / step too.
 CERT_STEPS = (CERT_STEP, 1e-4)
+
+#: Largest change of ρ taken for its sampling's ripple in the kink test [-]
+#: (40× the largest measured, 2.4e-10 on msd-free-alpha; affine structures: 1e-15).
+RIPPLE = 1e-8
 
 #: Radii of the trust-region check at a kink of ρ, in u [-].
 RADII = (1e-4, 1e-3)
@@ -140,14 +145,15 @@ def _stencil(ev, theta, scale, bounds, h):
     return r, du_p, du_m
 
 
-def _kink(rho, du_p, du_m) -> bool:
-    """One-sided slopes of ρ (stencil values ``rho``) that disagree by more than 0.1 % in some direction."""
+def _kink(rho, du_p, du_m, ripple: float) -> bool:
+    """One-sided slopes of ρ (stencil values ``rho``) that disagree by more than 0.1 % and ``ripple``/step somewhere."""
     n = du_p.size
     with np.errstate(divide="ignore", invalid="ignore"):
         gr_p = np.where(du_p > 0, (rho[1 : n + 1] - rho[0]) / du_p, np.nan)
         gr_m = np.where(du_m > 0, (rho[0] - rho[n + 1 :]) / du_m, np.nan)
+        tol = 1e-3 * (np.abs(gr_p) + np.abs(gr_m) + 1e-9) + ripple / np.minimum(du_p, du_m)
     both = np.isfinite(gr_p) & np.isfinite(gr_m)
-    return bool(np.any(np.abs(gr_p - gr_m)[both] > 1e-3 * (np.abs(gr_p[both]) + np.abs(gr_m[both]) + 1e-9)))
+    return bool(np.any(np.abs(gr_p - gr_m)[both] > tol[both]))
 
 
 def certify(solver, theta, epsilon: float) -> Certificate:
@@ -156,13 +162,13 @@ def certify(solver, theta, epsilon: float) -> Certificate:
     bounds = np.asarray(solver.bounds, dtype=float)
     n = theta.size
     scale = _scale(theta, bounds)
-    for h in CERT_STEPS:
+    for h, ripple in zip(CERT_STEPS, (0.0, RIPPLE)):
         r, du_p, du_m = _stencil(solver.ev, theta, scale, bounds, h)
         if not np.all(r["stable"]) or np.any(du_p + du_m <= 0):
             return _trust_region(solver, theta, epsilon, scale, bounds)
         c, rho = np.asarray(r["transparency_cost"], float), np.asarray(r["vector_margin"], float)
         active = rho[0] - epsilon <= ACTIVE_TOL
-        if not (active and _kink(rho, du_p, du_m)):
+        if not (active and _kink(rho, du_p, du_m, ripple)):
             break
     else:
         # (one-sided slopes that disagree at every step: a kink, not the sampling's ripple)
