@@ -16,6 +16,9 @@ on the levels ε = 0.90 … 0.30 (those up to the most robust design's ρ):
   warm-started from the previous level's result (the first from the
   ε-front's start design), forward differences on the evaluator (each point
   and its n neighbours in one batch), constraint ρ(θ) ≥ ε (−1 when unstable);
+  its note gives the time with the search for that start design (the
+  front's most robust design, timed on a fresh evaluator), which the front's
+  T includes;
 * ``ms-slsqp`` — the warm SLSQP plus SLSQP from uniformly random starts,
   cycling over the levels until ``budget`` · T is spent;
 * ``nsga2`` — pymoo's NSGA-II on (C, −ρ), stability as a constraint,
@@ -124,6 +127,18 @@ def run_warm_slsqp(problem, sid, levels, theta_start):
     return dt, c
 
 
+def time_start_search(problem, sid):
+    """Time of the ε-front's search for the most robust design, which warm SLSQP starts from (fresh evaluator)."""
+    from robust_phri.methods.epsilon.front import _start_points, most_robust_design
+    from robust_phri.methods.epsilon.threads import outer_thread_count
+
+    bounds = problem.structure(sid).bounds()
+    t = time.perf_counter()
+    with outer_thread_count():
+        most_robust_design(problem.evaluator(sid), bounds, n=_start_points(bounds.shape[0]))
+    return time.perf_counter() - t
+
+
 def run_ms_slsqp(problem, sid, levels, theta_start, c_warm, budget_s, seed=0):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
@@ -206,8 +221,9 @@ def compare(problem, sid, n_levels, budget):
     start = fr.loc[reach, list(problem.structure(sid).param_names)].to_numpy(float)
     theta0 = next(s for s in start if np.all(np.isfinite(s)))
     rows = {"eps-front": (t_eps, c_eps, "")}
+    t_start = time_start_search(problem, sid)
     t, c = run_warm_slsqp(problem, sid, lev, theta0)
-    rows["warm-slsqp"] = (t, c, "")
+    rows["warm-slsqp"] = (t, c, f"with the search for its start design ({t_start:.2f} s): {(t + t_start) / t_eps:.2f} T")
     t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, theta0, c, budget * t_eps)
     rows["ms-slsqp"] = (t + t2, c2, f"{n_runs} random starts")
     rows["nsga2"] = (*run_nsga2(problem, sid, lev, budget * t_eps), "")

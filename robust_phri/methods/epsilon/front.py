@@ -54,6 +54,22 @@ BOUNDARY_BAND = 1.25
 RHO_SLACK = 1e-4
 
 
+def _candidate_points(n_p: int) -> int:
+    """Points per axis of the restart candidates' grid: 41 for two parameters, the start grid's beyond (15³, 7⁴)."""
+    return 41 if n_p <= 2 else _start_points(n_p)
+
+
+def _grid_name(n: int, n_p: int) -> str:
+    """"15 x 15" for n = 15 points on n_p = 2 axes."""
+    return " x ".join([str(n)] * n_p)
+
+
+def _start_points(n_p: int) -> int:
+    """Points per axis of the start grid: 15 up to three parameters; beyond, as many points as 15³ (7⁴ for four)."""
+    # each zoom evaluates the whole grid, and 15⁴ designs took minutes
+    return 15 if n_p <= 3 else int(15 ** (3 / n_p))
+
+
 def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
 
@@ -204,7 +220,7 @@ class EpsilonFront:
     rho_min : float, optional
         Lowest default level [-].  Default: an estimate of the low end of
         the grid front, the smallest ρ of the lowest-C stable designs of the
-        coarse start grid and of the 41 × 41 candidate grid (the grid front
+        coarse start grid and of the candidate grid (see ``restarts``; the grid front
         itself reaches the stability boundary, where ρ → 0; e.g. IOAC of the
         paper: 0.044, the paper's grid front 0.002, the 15 × 15 start grid
         alone 0.364), below which the levels go on while the front still
@@ -217,7 +233,8 @@ class EpsilonFront:
         See :class:`EpsilonSolver`.
     restarts : bool
         Also descend, at each level, from the lowest-C stable design with
-        ρ ≥ ε of a 41 × 41 candidate grid (log-spaced over the bounds), and
+        ρ ≥ ε of a candidate grid (log-spaced over the bounds; 41 × 41, for
+        more parameters the start grid's 15³ or 7⁴), and
         keep the better verified result: C can have several local minima on
         ρ = ε (the front switches branch), and a warm start alone follows one.
         ``iterations`` and ``solve_time_s`` then include both descents.
@@ -317,11 +334,8 @@ class EpsilonFront:
         """(θ, ρ, coarse start grid or None) of the most robust design."""
         solver, sid = self.solver, self.structure_id
         if self.start is None:
-            # 15 per axis up to three parameters; beyond, as many points as 15³ (7⁴ for four):
-            # each zoom evaluates the whole grid, and 15⁴ designs took minutes
-            n = 15 if solver.n_p <= 3 else int(15 ** (3 / solver.n_p))
             with outer_thread_count():
-                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=n)
+                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p))
             if not np.isfinite(rho):
                 raise ValueError(f"structure {sid!r}: no stable design on the start grid")
             return theta, rho, coarse
@@ -348,14 +362,15 @@ class EpsilonFront:
         if levels is None and rho_min is None:
             if coarse is None:
                 with outer_thread_count():
-                    _, _, coarse = most_robust_design(solver.ev, solver.bounds, zooms=0)
+                    _, _, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p), zooms=0)
             ok = coarse["stable"]
             rho_min = float(coarse["vector_margin"][ok][np.argmin(coarse["transparency_cost"][ok])])
-            low_end = "the lowest-C stable design of the 15 x 15 start grid, an estimate of the grid front's low end"
+            low_end = (f"the lowest-C stable design of the {_grid_name(_start_points(solver.n_p), solver.n_p)} start "
+                       "grid, an estimate of the grid front's low end")
         solver.init_constraint_grid(theta_start)
         self.c_theta = self.c_rho = self.c_cost = None  # the restart candidates, when made
         if self.restarts or (low_end is not None and baseline is None):
-            rho_min, low_end = self._candidates(rho_min, low_end)
+            rho_min, low_end = self._candidates(rho_min, low_end, coarse)
         if levels is None:
             if rho_min > rho_start:
                 raise ValueError(f"rho_min = {rho_min:g} is above the largest rho of structure {self.structure_id!r}, "
@@ -379,25 +394,33 @@ class EpsilonFront:
         self.rates: list[tuple[int, float]] = []  # (level, ΔC contraction per CCP step)
         self.d_first = 0.0  # first-step decrease of C at the previous level
 
-    def _candidates(self, rho_min, low_end):
-        """The restart candidates: a 41 × 41 grid evaluated once; (rho_min, low_end), lowered when it reaches further."""
+    def _candidates(self, rho_min, low_end, coarse=None):
+        """The restart candidates, evaluated once; (rho_min, low_end), lowered when they reach further.
+
+        Two parameters: a 41 × 41 grid.  More: the start grid's points (15³,
+        7⁴: as many as 41² within a factor of two; 41³ took 70 % of a free-α
+        front and gave the same C within 2e-6 · max(1, |C|), msd and
+        msd-free-alpha the same within 1e-9), taken from ``coarse`` (the
+        start search's first grid, with its dense re-sampling) when given.
+        """
         solver = self.solver
-        # an evaluator of its own (sharing the solver's caches), without the
-        # dense re-sampling of undecided designs by default
-        ev = copy.copy(solver.ev)
-        ev.dense_factors = self.candidate_dense_factors
-        with outer_thread_count():
-            # 41 per axis up to three parameters; beyond, as many points as 41³ (16⁴ for four)
-            n = 41 if solver.n_p <= 3 else int(41 ** (3 / solver.n_p))
-            _, _, cand = most_robust_design(ev, solver.bounds, n=n, zooms=0)
+        if solver.n_p <= 2 or coarse is None:
+            # an evaluator of its own (sharing the solver's caches), without the
+            # dense re-sampling of undecided designs by default
+            ev = copy.copy(solver.ev)
+            ev.dense_factors = self.candidate_dense_factors
+            with outer_thread_count():
+                _, _, coarse = most_robust_design(ev, solver.bounds, n=_candidate_points(solver.n_p), zooms=0)
+        cand = coarse
         c_ok = cand["stable"]
         self.c_theta, self.c_rho, self.c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
         if low_end is not None and self.baseline is None and c_ok.any():
             # the denser candidate grid reaches further down the front's low-C end
             r_low = float(self.c_rho[np.argmin(self.c_cost)])
             if r_low < rho_min:
-                rho_min, low_end = r_low, ("the lowest-C stable design of the 41 x 41 candidate grid, an estimate of "
-                                           "the grid front's low end")
+                rho_min, low_end = r_low, (f"the lowest-C stable design of the "
+                                           f"{_grid_name(_candidate_points(solver.n_p), solver.n_p)} candidate grid, "
+                                           "an estimate of the grid front's low end")
         return rho_min, low_end
 
     # ------------------------------------------------------------ the loop
