@@ -29,11 +29,15 @@ on the levels ε = 0.90 … 0.30 (those up to the most robust design's ρ):
 
 Printed per structure and method: the time ratio to T, the per-level gap
 C_method − C_eps-front (median, worst; positive: the ε-front is cheaper),
-levels where the method beats the front by more than 1e-5 · max(1, |C|),
-levels it failed, and the hypervolume of the points (ε_k, C_k) at the
-common levels (moocore; reference: the lowest level, the largest C × 1.01)
-— sampled at the levels because a plain hypervolume rewards denser sets.
-Every design counted is verified by the evaluator (stable, ρ ≥ ε − 1e-6).
+levels where the method beats the front by more than 1e-5 · max(1, |C|)
+(``n_beat``), levels it failed, and the hypervolume of the points
+(ε_k, C_k) at the common levels (moocore; reference: the lowest level, the
+largest C × 1.01) — sampled at the levels because a plain hypervolume
+rewards denser sets.  Every design counted is verified by the evaluator:
+stable and at least as robust as the front's design at that level, or with
+ρ ≥ ε (both less 1e-8; :func:`needs`); ``n_beat_tol`` counts the levels
+beaten under the verification's plain tolerance ρ ≥ ε − 1e-6, where a
+peer's design may buy C with less ρ than the front's.
 Not collected by pytest.
 """
 
@@ -53,6 +57,8 @@ from robust_phri.methods.epsilon import epsilon_front
 
 ROOT = Path(__file__).resolve().parents[2]
 RHO_TOL = 1e-6
+#: A peer's design within this below its level (or the front's design's ρ) still counts (:func:`needs`) [-].
+PEER_SLACK = 1e-8
 
 
 class Functions:
@@ -90,13 +96,38 @@ def slsqp(fn, x0, eps, bounds_x, maxiter=100):
     return np.clip(out.x, bounds_x[:, 0], bounds_x[:, 1])
 
 
-def best_per_level(ev, theta, levels):
-    """The cheapest verified design's C with ρ ≥ ε per level (NaN: none) of designs ``theta``."""
-    r = ev.evaluate(np.atleast_2d(theta))
-    ok = r["stable"]
-    rho, c = np.where(ok, r["vector_margin"], -np.inf), np.where(ok, r["transparency_cost"], np.inf)
-    out = np.array([c[rho >= e - RHO_TOL].min(initial=np.inf) for e in levels])
+def best_of(r, need):
+    """Per rule and level the cheapest stable design's C with ρ ≥ need (NaN: none), shape (2, n_levels).
+
+    ``r``: evaluator results of the designs; ``need``: shape (2, n_levels),
+    row 0 the comparison's rule, row 1 the verification tolerance's (see
+    :func:`needs`).
+    """
+    ok = np.asarray(r["stable"], bool)
+    rho = np.where(ok, np.nan_to_num(np.asarray(r["vector_margin"], float), nan=-np.inf), -np.inf)
+    c = np.where(ok, np.asarray(r["transparency_cost"], float), np.inf)
+    out = np.array([[c[rho >= e].min(initial=np.inf) for e in row] for row in need])
     return np.where(np.isfinite(out), out, np.nan)
+
+
+def best_per_level(ev, theta, need):
+    """:func:`best_of` designs ``theta``."""
+    return best_of(ev.evaluate(np.atleast_2d(theta)), need)
+
+
+def needs(levels, rho_front):
+    """ρ a peer's design needs at each level: (at least as robust as the front's design, up to ε; ε − RHO_TOL).
+
+    The front's verification accepts ρ ≥ ε − RHO_TOL, and its designs use
+    some of that (foac-0.4 at ε = 0.31: ρ = ε − 1.6e-7); a peer's design
+    that uses more of it buys C at dC/dρ (there ≈ 44: ρ = ε − 4.9e-7 was
+    1.45e-5 cheaper), a different trade-off, not a better design.  So a
+    design beats the front only when it is also at least as robust as the
+    front's design, or has ρ ≥ ε (less PEER_SLACK, SLSQP's constraint
+    round-off); row 1 is the plain rule, printed as ``n_beat_tol``.
+    """
+    rho_front = np.where(np.isfinite(rho_front), rho_front, levels - RHO_TOL)
+    return np.vstack([np.minimum(levels, rho_front) - PEER_SLACK, levels - RHO_TOL])
 
 
 def run_eps(problem, sid, levels):
@@ -108,7 +139,7 @@ def run_eps(problem, sid, levels):
     return dt, fr["epsilon"].to_numpy(float), c.astype(float), fr
 
 
-def run_warm_slsqp(problem, sid, levels, theta_start):
+def run_warm_slsqp(problem, sid, levels, need, theta_start):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
     span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
@@ -123,7 +154,7 @@ def run_warm_slsqp(problem, sid, levels, theta_start):
         if r["stable"][0] and r["vector_margin"][0] >= e - RHO_TOL:
             x = xe
     dt = time.perf_counter() - t
-    c = np.array([best_per_level(ev, d, [e])[0] for d, e in zip(designs, levels)])
+    c = np.array([best_per_level(ev, d, need[:, [k]])[:, 0] for k, d in enumerate(designs)]).T
     return dt, c
 
 
@@ -139,7 +170,7 @@ def time_start_search(problem, sid):
     return time.perf_counter() - t
 
 
-def run_ms_slsqp(problem, sid, levels, theta_start, c_warm, budget_s, seed=0):
+def run_ms_slsqp(problem, sid, levels, need, c_warm, budget_s, seed=0):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
     span = np.maximum(np.abs(bounds[:, 1]), 1e-12)
@@ -151,14 +182,14 @@ def run_ms_slsqp(problem, sid, levels, theta_start, c_warm, budget_s, seed=0):
     while time.perf_counter() - t < budget_s:
         i = k % len(levels)
         x0 = rng.uniform(bx[:, 0], bx[:, 1])
-        c = best_per_level(ev, slsqp(fn, x0, levels[i], bx) * span, [levels[i]])[0]
-        if np.isfinite(c) and not c >= best[i]:
-            best[i] = c
+        c = best_per_level(ev, slsqp(fn, x0, levels[i], bx) * span, need[:, [i]])[:, 0]
+        better = np.isfinite(c) & ~(c >= best[:, i])
+        best[better, i] = c[better]
         k += 1
     return time.perf_counter() - t, best, k
 
 
-def run_nsga2(problem, sid, levels, budget_s, seed=0):
+def run_nsga2(problem, sid, need, budget_s, seed=0):
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.core.problem import Problem as PymooProblem
     from pymoo.optimize import minimize as pymoo_minimize
@@ -174,7 +205,9 @@ def run_nsga2(problem, sid, levels, budget_s, seed=0):
 
         def _evaluate(self, x, out, *args, **kwargs):
             r = ev.evaluate(x)
-            seen.append(np.asarray(x, float).copy())
+            # the results, not the designs: evaluating every design seen once more at the end cost more than
+            # the run itself for free-α designs (a batch over 1024 designs of distinct α takes the general path)
+            seen.append({k: np.asarray(r[k]).copy() for k in ("stable", "vector_margin", "transparency_cost")})
             stable = r["stable"]
             out["F"] = np.column_stack([np.where(stable, r["transparency_cost"], 1e3),
                                         np.where(stable, -np.nan_to_num(r["vector_margin"], nan=0.0), 0.0)])
@@ -184,10 +217,10 @@ def run_nsga2(problem, sid, levels, budget_s, seed=0):
     hms = time.strftime("%H:%M:%S", time.gmtime(max(budget_s, 1.0)))
     pymoo_minimize(Design(), NSGA2(pop_size=100), get_termination("time", hms), seed=seed, verbose=False)
     dt = time.perf_counter() - t
-    return dt, best_per_level(ev, np.vstack(seen), levels)
+    return dt, best_of({k: np.concatenate([v[k] for v in seen]) for k in seen[0]}, need)
 
 
-def run_grid(problem, sid, levels, budget_s):
+def run_grid(problem, sid, need, budget_s):
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
     n_p, n = bounds.shape[0], 8
@@ -196,7 +229,7 @@ def run_grid(problem, sid, levels, budget_s):
         axes = [np.geomspace(lo, up, n) if lo > 0 else np.linspace(lo, up, n) for lo, up in bounds]
         theta = np.column_stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")])
         t0 = time.perf_counter()
-        c = best_per_level(ev, theta, levels)
+        c = best_per_level(ev, theta, need)
         used = time.perf_counter() - t0
         if time.perf_counter() - t + used * 2 ** n_p > budget_s:
             return time.perf_counter() - t, c, theta.shape[0]
@@ -218,34 +251,38 @@ def compare(problem, sid, n_levels, budget):
     t_eps, lev, c_eps, fr = run_eps(problem, sid, levels)
     reach = np.isfinite(c_eps) | (fr["status"].to_numpy() != "unreachable")
     lev, c_eps = lev[reach], c_eps[reach]
+    need = needs(lev, np.where(np.isfinite(c_eps), fr.loc[reach, "vector_margin"].to_numpy(float), np.nan))
     start = fr.loc[reach, list(problem.structure(sid).param_names)].to_numpy(float)
     theta0 = next(s for s in start if np.all(np.isfinite(s)))
-    rows = {"eps-front": (t_eps, c_eps, "")}
+    rows = {"eps-front": (t_eps, np.vstack([c_eps, c_eps]), "")}
     t_start = time_start_search(problem, sid)
-    t, c = run_warm_slsqp(problem, sid, lev, theta0)
+    t, c = run_warm_slsqp(problem, sid, lev, need, theta0)
     rows["warm-slsqp"] = (t, c, f"with the search for its start design ({t_start:.2f} s): {(t + t_start) / t_eps:.2f} T")
-    t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, theta0, c, budget * t_eps)
+    t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, need, c, budget * t_eps)
     rows["ms-slsqp"] = (t + t2, c2, f"{n_runs} random starts")
-    rows["nsga2"] = (*run_nsga2(problem, sid, lev, budget * t_eps), "")
-    t, c, n = run_grid(problem, sid, lev, t_eps)
+    rows["nsga2"] = (*run_nsga2(problem, sid, need, budget * t_eps), "")
+    t, c, n = run_grid(problem, sid, need, t_eps)
     rows["grid"] = (t, c, f"{n} designs")
-    c_all = np.concatenate([v[1][np.isfinite(v[1])] for v in rows.values()])
+    c_all = np.concatenate([v[1][0][np.isfinite(v[1][0])] for v in rows.values()])
     ref = np.array([-lev.min(), 1.01 * c_all.max()])
     print(f"\n{sid}: {len(lev)} levels {lev.max():.3f}..{lev.min():.3f}, T(eps-front) = {t_eps:.2f} s, "
           f"budget {budget}x, load {os.getloadavg()[0]:.1f}")
-    print(f"  {'method':<11} {'time/T':>7} {'gap_median':>11} {'gap_worst':>10} {'n_beat':>6} {'failed':>6} "
-          f"{'HV':>10}  note")
+    print(f"  {'method':<11} {'time/T':>7} {'gap_median':>11} {'gap_worst':>10} {'n_beat':>6} {'n_beat_tol':>10} "
+          f"{'failed':>6} {'HV':>10}  note")
+    tol = 1e-5 * np.maximum(1.0, np.abs(c_eps))
     for name, (t, c, note) in rows.items():
-        gap = c - c_eps
+        gap, gap_tol = c[0] - c_eps, c[1] - c_eps
         both = np.isfinite(gap)
-        beat = int(np.sum(gap[both] < -1e-5 * np.maximum(1.0, np.abs(c_eps[both]))))
+        beat = int(np.sum(gap[both] < -tol[both]))
+        beat_tol = int(np.sum(gap_tol[np.isfinite(gap_tol)] < -tol[np.isfinite(gap_tol)]))
         med = float(np.median(gap[both])) if both.any() else np.nan
         worst = float(np.max(gap[both])) if both.any() else np.nan
-        print(f"  {name:<11} {t / t_eps:>7.2f} {med:>+11.2e} {worst:>+10.2e} {beat:>6} {int(np.sum(~np.isfinite(c))):>6} "
-              f"{hypervolume(lev, c, ref):>10.5f}  {note}")
-        if name != "eps-front" and beat:
-            k = np.flatnonzero(both & (gap < -1e-5 * np.maximum(1.0, np.abs(c_eps))))
-            print("      beats the front at eps = " + ", ".join(f"{lev[j]:.3f} ({gap[j]:+.1e})" for j in k))
+        print(f"  {name:<11} {t / t_eps:>7.2f} {med:>+11.2e} {worst:>+10.2e} {beat:>6} {beat_tol:>10} "
+              f"{int(np.sum(~np.isfinite(c[0]))):>6} {hypervolume(lev, c[0], ref):>10.5f}  {note}")
+        for label, g in (("beats the front", gap), ("beats the front within the tolerance only", gap_tol)):
+            k = np.flatnonzero(np.isfinite(g) & (g < -tol))
+            if name != "eps-front" and k.size and (label == "beats the front" or beat_tol > beat):
+                print(f"      {label} at eps = " + ", ".join(f"{lev[j]:.3f} ({g[j]:+.1e})" for j in k))
 
 
 def main(argv=None) -> None:
