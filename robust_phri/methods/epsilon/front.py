@@ -404,23 +404,23 @@ class EpsilonFront:
         start search's first grid, with its dense re-sampling) when given.
         """
         solver = self.solver
-        if solver.n_p <= 2 or coarse is None:
+        n = _candidate_points(solver.n_p)
+        cand = coarse if n == _start_points(solver.n_p) else None
+        if cand is None:
             # an evaluator of its own (sharing the solver's caches), without the
             # dense re-sampling of undecided designs by default
             ev = copy.copy(solver.ev)
             ev.dense_factors = self.candidate_dense_factors
             with outer_thread_count():
-                _, _, coarse = most_robust_design(ev, solver.bounds, n=_candidate_points(solver.n_p), zooms=0)
-        cand = coarse
+                _, _, cand = most_robust_design(ev, solver.bounds, n=n, zooms=0)
         c_ok = cand["stable"]
         self.c_theta, self.c_rho, self.c_cost = cand["theta"][c_ok], cand["vector_margin"][c_ok], cand["transparency_cost"][c_ok]
         if low_end is not None and self.baseline is None and c_ok.any():
             # the denser candidate grid reaches further down the front's low-C end
             r_low = float(self.c_rho[np.argmin(self.c_cost)])
             if r_low < rho_min:
-                rho_min, low_end = r_low, (f"the lowest-C stable design of the "
-                                           f"{_grid_name(_candidate_points(solver.n_p), solver.n_p)} candidate grid, "
-                                           "an estimate of the grid front's low end")
+                rho_min, low_end = r_low, (f"the lowest-C stable design of the {_grid_name(n, solver.n_p)} candidate "
+                                           "grid, an estimate of the grid front's low end")
         return rho_min, low_end
 
     # ------------------------------------------------------------ the loop

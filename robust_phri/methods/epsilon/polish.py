@@ -23,9 +23,8 @@ is smooth at the design, the KKT residual from central differences in u
 components held by an active bound (≤ 1e-7 at most levels of foac-0.4).
 Where ρ has a kink (two frequencies or corners active at once: the
 one-sided differences disagree at the step ``CERT_STEP`` and at 1e-4 too,
-there by more than the ripple of a minimum over sampled frequencies; the upper part of
-the paper's fronts) a
-smooth solver stalls and KKT with one gradient does not apply: the design is
+there by more than the ripple of a minimum over sampled frequencies; the
+upper part of the paper's fronts) a smooth solver stalls and KKT with one gradient does not apply: the design is
 improved by a sampled trust-region search instead, and the certificate is the
 trust-region check, the largest relative decrease of C among verified
 feasible designs sampled at radii 1e-4 and 1e-3 around it (0: none cheaper).
@@ -69,6 +68,9 @@ CERT_STEPS = (CERT_STEP, 1e-4)
 #: Largest change of ρ taken for its sampling's ripple in the kink test [-]
 #: (40× the largest measured, 2.4e-10 on msd-free-alpha; affine structures: 1e-15).
 RIPPLE = 1e-8
+
+#: (step, ripple) of each look of the kink test: the first as before the ripple was known.
+_KINK_LOOKS = tuple(zip(CERT_STEPS, (0.0, RIPPLE)))
 
 #: Radii of the trust-region check at a kink of ρ, in u [-].
 RADII = (1e-4, 1e-3)
@@ -162,7 +164,7 @@ def certify(solver, theta, epsilon: float) -> Certificate:
     bounds = np.asarray(solver.bounds, dtype=float)
     n = theta.size
     scale = _scale(theta, bounds)
-    for h, ripple in zip(CERT_STEPS, (0.0, RIPPLE)):
+    for h, ripple in _KINK_LOOKS:
         r, du_p, du_m = _stencil(solver.ev, theta, scale, bounds, h)
         if not np.all(r["stable"]) or np.any(du_p + du_m <= 0):
             return _trust_region(solver, theta, epsilon, scale, bounds)

@@ -496,10 +496,6 @@ def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compil
     return v
 
 
-#: Relative slack of the box margin's lower bounds: a sample is skipped only when
-#: its bound exceeds the best distance by more than this, far above the rounding
-#: of either, so skipping never changes the minimum or where it is.
-_BOUND_SLACK = 1e-9
 #: Magnitudes (of centres, generators, |Z_c|²) inside which the squared forms of
 #: :func:`_feature_d2` neither overflow nor underflow; outside, the candidates'
 #: form (:func:`_zonotope_distance_at`) decides.
