@@ -247,6 +247,14 @@ def hypervolume(levels, c, ref):
 
 
 def compare(problem, sid, n_levels, budget):
+    """Print the table of one structure; return its figures (see below) for a caller such as bench_issue16.
+
+    Returns a dict: ``T`` (the ε-front's time [s]), ``t_start`` (the start
+    search's time [s]), ``levels``, ``frame`` (the ε-front's frame) and
+    ``rows``: per method a dict of ``time_ratio``, ``gap_median``,
+    ``gap_worst``, ``n_beat``, ``n_beat_tol``, ``failed``, ``hv``, ``c``
+    (C per level under the comparison's rule) and ``note``.
+    """
     levels = np.linspace(0.90, 0.30, n_levels)
     t_eps, lev, c_eps, fr = run_eps(problem, sid, levels)
     reach = np.isfinite(c_eps) | (fr["status"].to_numpy() != "unreachable")
@@ -270,6 +278,7 @@ def compare(problem, sid, n_levels, budget):
     print(f"  {'method':<11} {'time/T':>7} {'gap_median':>11} {'gap_worst':>10} {'n_beat':>6} {'n_beat_tol':>10} "
           f"{'failed':>6} {'HV':>10}  note")
     tol = 1e-5 * np.maximum(1.0, np.abs(c_eps))
+    summary = {"T": t_eps, "t_start": t_start, "levels": lev, "frame": fr, "rows": {}}
     for name, (t, c, note) in rows.items():
         gap, gap_tol = c[0] - c_eps, c[1] - c_eps
         both = np.isfinite(gap)
@@ -277,12 +286,17 @@ def compare(problem, sid, n_levels, budget):
         beat_tol = int(np.sum(gap_tol[np.isfinite(gap_tol)] < -tol[np.isfinite(gap_tol)]))
         med = float(np.median(gap[both])) if both.any() else np.nan
         worst = float(np.max(gap[both])) if both.any() else np.nan
+        hv = hypervolume(lev, c[0], ref)
+        failed = int(np.sum(~np.isfinite(c[0])))
+        summary["rows"][name] = {"time_ratio": t / t_eps, "gap_median": med, "gap_worst": worst, "n_beat": beat,
+                                 "n_beat_tol": beat_tol, "failed": failed, "hv": hv, "c": c[0], "note": note}
         print(f"  {name:<11} {t / t_eps:>7.2f} {med:>+11.2e} {worst:>+10.2e} {beat:>6} {beat_tol:>10} "
-              f"{int(np.sum(~np.isfinite(c[0]))):>6} {hypervolume(lev, c[0], ref):>10.5f}  {note}")
+              f"{failed:>6} {hv:>10.5f}  {note}")
         for label, g in (("beats the front", gap), ("beats the front within the tolerance only", gap_tol)):
             k = np.flatnonzero(np.isfinite(g) & (g < -tol))
             if name != "eps-front" and k.size and (label == "beats the front" or beat_tol > beat):
                 print(f"      {label} at eps = " + ", ".join(f"{lev[j]:.3f} ({g[j]:+.1e})" for j in k))
+    return summary
 
 
 def main(argv=None) -> None:
