@@ -27,7 +27,7 @@ from ..metrics.names import LevelStatus
 from .backend import FEAS_TOL, ConicProblem, SubproblemError
 from .models import linear_term
 
-__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP"]
+__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP", "SCP_STILL"]
 
 #: Relative size of C differences between descents that reach the same local
 #: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
@@ -39,6 +39,11 @@ STOP_NOISE = 1e-4
 #: at most EARLY_STOP_CAP · tol · max(1, |C|) (see :func:`epsilon_front`'s
 #: ``early_stop``) [-].
 EARLY_STOP_CAP = 30.0
+
+#: An SCP step that moves no parameter by more than SCP_STILL of its range
+#: and changes C by at most ``tol`` · max(1, |C|) ends the descent, also when
+#: C rose (round-off): the subproblem's optimum is the anchor [-].
+SCP_STILL = 1e-4
 
 
 class SolverCrash(SubproblemError):
@@ -455,6 +460,12 @@ class DescentMixin:
         # would ratchet eps_it (and the level) down
         feasible = float(r_new.min(initial=np.inf)) >= eps_it
         if not (c_new <= c_old and feasible):
+            if feasible and c_new - c_old <= self.tol * max(1.0, abs(c_old)) and np.all(
+                    np.abs(new - theta) <= SCP_STILL * (up - lo)):
+                # the subproblem's optimum is the anchor, up to C's round-off:
+                # converged (shrinking the region only repeated that, 3-4
+                # subproblems at the end of most free-α descents)
+                return "stalled", new, r_new, c_new, radius
             radius = radius * 0.25
             return ("stalled" if np.all(radius <= 1e-10 * (up - lo)) else "rejected"), new, r_new, c_new, radius
         # a fixed parameter (lower == upper) has radius 0, which |Δ| = 0 always meets

@@ -70,14 +70,16 @@ def _start_points(n_p: int) -> int:
     return 15 if n_p <= 3 else int(15 ** (3 / n_p))
 
 
-def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
+def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5,
+                       enough: float = np.inf):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
 
     The first grid is log-spaced over each positive range (linear when the
     lower bound is ≤ 0), ``n`` points per parameter; each zoom re-grids
     ±2 cells around the best point, i.e. shrinks the window to 4/(n − 1) of
     the last (after 5 zooms of n = 15 the step is 2e-3 of the first grid's;
-    ρ of foac-0.4's start differs from 8 zooms' by 1e-6).
+    ρ of foac-0.4's start differs from 8 zooms' by 1e-6).  The zooms stop
+    once the best ρ reaches ``enough`` [-] (default: never).
 
     Returns
     -------
@@ -104,6 +106,8 @@ def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 
             best_t, best_r = theta[i], float(rho[i])
         if not np.isfinite(best_r):
             return np.full(bounds.shape[0], np.nan), math.nan, coarse
+        if best_r >= enough:
+            break
         idx = np.unravel_index(i, mesh[0].shape)
         axes = [np.linspace(a[max(k - 2, 0)], a[min(k + 2, a.size - 1)], n) for a, k in zip(axes, idx)]
     return np.asarray(best_t, dtype=float), best_r, coarse
@@ -335,7 +339,8 @@ class EpsilonFront:
         solver, sid = self.solver, self.structure_id
         if self.start is None:
             with outer_thread_count():
-                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p))
+                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p),
+                                                        enough=self._start_enough())
             if not np.isfinite(rho):
                 raise ValueError(f"structure {sid!r}: no stable design on the start grid")
             return theta, rho, coarse
@@ -344,6 +349,20 @@ class EpsilonFront:
         if not r["stable"][0]:
             raise ValueError(f"structure {sid!r}: the start design is not stable")
         return theta, float(r["vector_margin"][0]), None
+
+    def _start_enough(self) -> float:
+        """ρ at which the start search may stop zooming: the highest level asked for, with three or more parameters.
+
+        The zooms of the start grid (five more grids of 15³ designs: 5/6 of
+        the search, 0.5 s of a 3-s free-α front) only raise ρ of the first
+        anchor; a design of the first grid that already meets every level
+        given anchors the first level as well (no level is then unreachable
+        either way).  Default levels start at the most robust design's ρ,
+        and two-parameter grids are cheap: they zoom as always (inf).
+        """
+        if self.levels_given is None or self.solver.n_p <= 2 or not len(self.levels_given):
+            return np.inf
+        return float(np.max(np.asarray(self.levels_given, dtype=float)))
 
     def setup(self) -> None:
         """Start design, baseline, restart candidates and the levels (ε decreasing)."""
