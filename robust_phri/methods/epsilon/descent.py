@@ -27,7 +27,7 @@ from ..metrics.names import LevelStatus
 from .backend import FEAS_TOL, ConicProblem, SubproblemError
 from .models import linear_term
 
-__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP", "SCP_STILL"]
+__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP", "SCP_STILL", "SCP_HANDOVER", "SCP_SLOW"]
 
 #: Relative size of C differences between descents that reach the same local
 #: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
@@ -44,6 +44,12 @@ EARLY_STOP_CAP = 30.0
 #: and changes C by at most ``tol`` · max(1, |C|) ends the descent, also when
 #: C rose (round-off): the subproblem's optimum is the anchor [-].
 SCP_STILL = 1e-4
+
+#: With ``handover`` (the front's final polish follows), an SCP descent stops
+#: once a step lowers C by at most SCP_HANDOVER · max(1, |C|) and by at least
+#: SCP_SLOW times the step before (linear convergence; :meth:`DescentMixin._slow`) [-].
+SCP_HANDOVER = 1e-4
+SCP_SLOW = 0.3
 
 
 class SolverCrash(SubproblemError):
@@ -98,6 +104,8 @@ class Descent:
     maxed: bool = False
     abandoned: bool = False
     verified: dict = field(default_factory=dict)
+    #: stopped at slow linear convergence, for the polish to finish (:meth:`DescentMixin._slow`)
+    handed_over: bool = False
 
     def end(self, theta, maxed: bool = False) -> "Descent":
         """Itself, ended at ``theta``."""
@@ -395,6 +403,8 @@ class DescentMixin:
                     hist.append(c_new)
                     continue
             converged = abs(c_old - c_new) <= self.tol * max(1.0, abs(c_old))
+            if not converged and self.method == "scp" and self.handover and len(hist) >= 2:
+                converged = out.handed_over = self._slow(hist[-2] - hist[-1], c_old - c_new, c_old, r_new, eps_it)
             if (not converged and len(hist) == 1 and beat is None and rate_hint is not None
                     and self.method == "ccp"):
                 converged = self._early_stop(c_old, c_new, rate_hint)
@@ -473,6 +483,24 @@ class DescentMixin:
         if np.any(np.isclose(np.abs(new - theta)[free], radius[free], rtol=1e-3)):
             return "limited", new, r_new, c_new, radius * 2.0
         return "accepted", new, r_new, c_new, radius
+
+    def _slow(self, d_prev: float, d: float, c: float, r: np.ndarray, eps_it: float) -> bool:
+        """Whether an SCP descent hands over to the final polish: ΔC small and contracting only linearly.
+
+        Near a smooth level's optimum (one active frequency, a bound held)
+        SCP steps shrink by a factor of ~0.7 (the subproblem's cost model is
+        more curved along ρ = ε than C is): 10-30 steps from ΔC = 1e-4 · C to
+        ``tol``, where the polish's SLSQP on the evaluator converges in a few
+        batches.  Only when ΔC ≤ ``SCP_HANDOVER`` · max(1, |C|), ΔC ≥
+        ``SCP_SLOW`` · the previous ΔC and a single minimum of |1 + L| is
+        active at the new iterate ``r`` (ratios within 1e-5 of ``eps_it``):
+        at a kink of ρ SLSQP stalls and the polish's sampled search is slow
+        and coarse (foac-free-alpha at ε = 0.58, handed over at a kink,
+        ended 8.7e-5 · C above the converged descent).
+        """
+        if not (0.0 < d <= SCP_HANDOVER * max(1.0, abs(c)) and d >= SCP_SLOW * d_prev):
+            return False
+        return self.grid.active_minima(r, eps_it * (1.0 + 1e-5)) <= 1
 
     def _early_stop(self, c_old: float, c_new: float, rate_hint) -> bool:
         """Whether a level may stop after its first CCP step, from the neighbours' contraction ``rate_hint``.

@@ -332,6 +332,8 @@ class EpsilonFront:
         self.predict, self.early_stop, self.rate_age = predict, early_stop, rate_age
         self.candidate_dense_factors = tuple(candidate_dense_factors)
         self.solver = EpsilonSolver(problem, structure_id, method=method, **options)
+        # the polish finishes what a slowly converging SCP descent leaves (:meth:`DescentMixin._slow`)
+        self.solver.handover = self.polish
 
     # ------------------------------------------------------------ setup
     def _start(self):
@@ -489,10 +491,33 @@ class EpsilonFront:
     def polish_levels(self) -> None:
         """Polish every verified level, ε decreasing, also from the polished design above (:func:`polish_level`)."""
         above = None
-        for res in self.results:
-            polish_level(self.solver, res, starts=() if above is None else (above,))
+        for k, res in enumerate(self.results):
+            starts = () if above is None else (above,)
+            polish_level(self.solver, res, starts=starts)
+            if res.success and res.handed_over and res.certificate == "trust_region":
+                self.results[k] = res = self._converge(res, starts)
             if res.success:
                 above = res.theta
+
+    def _converge(self, res: LevelResult, starts) -> LevelResult:
+        """``res`` or, when cheaper, its level descended to ``tol`` from its design and polished again.
+
+        For a level whose SCP descent handed over to the polish
+        (:meth:`~.descent.DescentMixin._slow`) and whose design turned out to
+        sit at a kink of ρ: there the sampled trust-region check can miss the
+        thin cone of cheaper feasible designs (foac-free-alpha at ε = 0.58:
+        residual 0 at a design 8.7e-5 · C above the converged descent's).
+        """
+        solver = self.solver
+        solver.handover = False
+        try:
+            alt = solver.solve_level(float(res.epsilon), res.theta)
+        finally:
+            solver.handover = True
+        alt = _keep_better(res, alt)
+        if alt is not res:
+            polish_level(solver, alt, starts=(*starts, res.theta))
+        return alt
 
     def next(self, i: int) -> None:
         """Solve level ``i``: warm start, restart (now or deferred), baseline, carry-down; append its result."""

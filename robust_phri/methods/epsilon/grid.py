@@ -320,6 +320,15 @@ class ConstraintGrid:
             r[k:] *= self.kappa[self.point_row[k:]]
         return r
 
+    def active_minima(self, r: np.ndarray, level: float) -> int:
+        """Runs of neighbouring frequencies, over all rows, where the point ratios ``r`` are below ``level``.
+
+        One where a single minimum of |1 + L| holds the design (ρ smooth
+        there), more at a kink of ρ (two frequencies or corners active).
+        """
+        low = self.dense(r, np.inf)[:, self._con_col] < level  # (rows, frequencies in increasing order)
+        return int(np.count_nonzero(low[:, 0]) + np.count_nonzero(low[:, 1:] & ~low[:, :-1]))
+
     def dense(self, values: np.ndarray, fill: float) -> np.ndarray:
         """Per-point ``values`` as an array (n_rows, n_con) (box: (n_models, n_con)), ``fill`` where no point."""
         out = np.full((self.kappa.size if not self.box else self.n_models, self.omega_con.size), fill,

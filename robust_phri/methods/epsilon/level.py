@@ -88,6 +88,8 @@ class LevelResult:
     message: str = ""
     certificate: str = ""
     optimality_residual: float = math.nan
+    #: (internal) the last descent stopped at slow SCP convergence for the polish to finish
+    handed_over: bool = False
 
     @property
     def success(self) -> bool:
@@ -140,6 +142,10 @@ class LevelMixin:
         eps_solve = float(epsilon)
         last = None  # (ε asked for, verified ρ) of the last raise
         for attempt in range(self.max_refine + 1):
+            if attempt and self.method == "scp":
+                # (SCP converges linearly near the end: repeating the path from the anchor took
+                # 8-13 subproblems per refinement at the free-α front's low levels)
+                theta0 = self._resume(descent.path, theta0, eps_solve, epsilon)
             try:
                 descent = self.descend(
                     theta0, eps_solve, work, *((beat.transparency_cost, beat.theta) if beat is not None else (None, None)),
@@ -157,6 +163,7 @@ class LevelMixin:
             res.vector_margin = float(r["vector_margin"][0])
             res.stable = bool(r["stable"][0])
             res.refinements = attempt
+            res.handed_over = descent.handed_over
             if res.stable and res.vector_margin >= epsilon - self.rho_tol:
                 res.status = (LevelStatus.MAX_ITERATIONS if descent.maxed
                               else LevelStatus.REFINED if attempt else LevelStatus.OPTIMAL)
@@ -212,6 +219,25 @@ class LevelMixin:
             res.status, res.message = LevelStatus.SHORT, f"fails {', '.join(failed)}"
         res.iterations, res.solve_time_s = work.iterations, work.solve_time_s
         return res
+
+    def _resume(self, path, anchor, eps_target: float, epsilon: float, looks: int = 3):
+        """Anchor of a refinement's descent: the last iterate of ``path`` that the refined grid and the evaluator accept.
+
+        The latest of the last ``looks`` iterates (after ``path``'s first, the
+        anchor) with |1 + L| ≥ ``eps_target`` on the constraint grid, now
+        refined, and verified stable with ρ ≥ ε − ``rho_tol`` (one evaluator
+        call), meeting the further constraints; else ``anchor``.  Its C is at
+        most the anchor's (C falls along the path).
+        """
+        cands = [th for th in list(path[1:])[::-1][:looks]
+                 if float(self.grid.point_ratio(th).min(initial=np.inf)) >= eps_target]
+        if not cands:
+            return anchor
+        v = self.ev.evaluate(np.array(cands))
+        for k in np.flatnonzero(v["stable"] & (v["vector_margin"] >= epsilon - self.rho_tol)):
+            if self.meets_constraints(cands[k]):
+                return cands[k]
+        return anchor
 
     def _path_best(self, res: LevelResult, epsilon: float, theta0, descent_path) -> None:
         """Make ``res`` the lowest-C verified design with ρ ≥ ε − rho_tol on the descent's path, if it is not.

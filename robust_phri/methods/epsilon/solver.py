@@ -110,6 +110,8 @@ class EpsilonSolver(LevelMixin, DescentMixin):
         self.tol, self.rho_tol, self.max_iter, self.max_refine = tol, rho_tol, max_iter, max_refine
         self.stride, self.trust_radius, self.screen, self.track = stride, trust_radius, screen, track
         self.extrapolate = extrapolate
+        #: an SCP descent may stop at slow linear convergence (the front sets it when its polish follows)
+        self.handover = False
         if constraint not in ("soc", "disc"):
             raise ValueError(f"constraint must be 'soc' or 'disc', got {constraint!r}")
         self.constraint = constraint
