@@ -96,23 +96,48 @@ class Certificate:
 
 
 class _Functions:
-    """C(θ) and ρ(θ) − ε with forward-difference gradients in u, one evaluator batch per point (cached)."""
+    """C(θ) and ρ(θ) − ε with forward-difference gradients in u (cached per point).
+
+    A value alone (SLSQP's line search asks for many) costs one design; a
+    gradient the n_p neighbours more, with the point itself when its value is
+    not known yet, in one evaluator batch.  (A design's numbers do not depend
+    on the batch it is evaluated in.)
+    """
 
     def __init__(self, ev, theta0: np.ndarray, scale: np.ndarray, epsilon: float, h: float) -> None:
         self.ev, self.theta0, self.scale, self.epsilon, self.h = ev, theta0, scale, epsilon, h
-        self.cache: dict[bytes, tuple] = {}
+        self.values: dict[bytes, tuple] = {}
+        self.grads: dict[bytes, tuple] = {}
         self.n = theta0.size
 
-    def at(self, u: np.ndarray) -> tuple:
+    def _metrics(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = self.ev.evaluate(pts)
+        # an unstable design has no ρ: a clear violation for SLSQP
+        rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
+        return np.asarray(r["transparency_cost"], dtype=float), rho
+
+    def value(self, u: np.ndarray) -> tuple:
+        """(C, ρ − ε) at u."""
         key = np.asarray(u, dtype=float).tobytes()
-        if key not in self.cache:
-            pts = self.theta0 + self.scale * np.vstack([u, u + self.h * np.eye(self.n)])
-            r = self.ev.evaluate(pts)
-            # an unstable design has no ρ: a clear violation for SLSQP
-            rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
-            c = np.asarray(r["transparency_cost"], dtype=float)
-            self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
-        return self.cache[key]
+        if key not in self.values:
+            c, rho = self._metrics((self.theta0 + self.scale * u)[None, :])
+            self.values[key] = (c[0], rho[0])
+        return self.values[key]
+
+    def grad(self, u: np.ndarray) -> tuple:
+        """(∇C, ∇ρ) at u, forward differences of step ``h``."""
+        key = np.asarray(u, dtype=float).tobytes()
+        if key not in self.grads:
+            steps = u + self.h * np.eye(self.n)
+            if key in self.values:
+                c0, r0 = self.values[key]
+                c, rho = self._metrics(self.theta0 + self.scale * steps)
+            else:
+                c, rho = self._metrics(self.theta0 + self.scale * np.vstack([u, steps]))
+                c0, r0 = self.values[key] = (c[0], rho[0])
+                c, rho = c[1:], rho[1:]
+            self.grads[key] = ((c - c0) / self.h, (rho - r0) / self.h)
+        return self.grads[key]
 
 
 def _scale(theta: np.ndarray, bounds: np.ndarray) -> np.ndarray:
@@ -224,9 +249,9 @@ def _slsqp(solver, theta0, epsilon, bounds, max_iter):
     box = list(zip((bounds[:, 0] - theta0) / scale, (bounds[:, 1] - theta0) / scale))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        out = minimize(lambda u: fn.at(u)[0], np.zeros(theta0.size), jac=lambda u: fn.at(u)[1], method="SLSQP",
-                       bounds=box, constraints=[{"type": "ineq", "fun": lambda u: fn.at(u)[2],
-                                                 "jac": lambda u: fn.at(u)[3]}],
+        out = minimize(lambda u: fn.value(u)[0], np.zeros(theta0.size), jac=lambda u: fn.grad(u)[0], method="SLSQP",
+                       bounds=box, constraints=[{"type": "ineq", "fun": lambda u: fn.value(u)[1],
+                                                 "jac": lambda u: fn.grad(u)[1]}],
                        options={"ftol": 1e-12, "maxiter": max_iter})
     return np.clip(theta0 + scale * out.x, bounds[:, 0], bounds[:, 1])
 
