@@ -211,11 +211,26 @@ def certify(solver, theta, epsilon: float) -> Certificate:
     return Certificate("kkt", float(np.linalg.norm(res)) / max(1.0, abs(float(c[0]))))
 
 
+def _cheaper(solver, pts: np.ndarray, c0: float) -> np.ndarray:
+    """Indices of the designs ``pts`` that may cost less than ``c0``: C alone, without ρ, is cheap.
+
+    (By :meth:`EpsilonSolver.costs`, which for free-α designs may differ from
+    the evaluator's C in the last bits: a margin of 1e-12 · max(1, |c0|) keeps
+    every design the evaluator would find cheaper.)
+    """
+    return np.flatnonzero(solver.costs(pts) < c0 + 1e-12 * max(1.0, abs(c0)))
+
+
 def _trust_region(solver, theta, epsilon, scale, bounds, radii=RADII) -> Certificate:
-    """The trust-region check: the largest relative decrease of C among feasible samples at ``radii`` (one batch)."""
+    """The trust-region check: the largest relative decrease of C among feasible samples at ``radii`` (one batch).
+
+    Only the samples that may be cheaper are verified (:func:`_cheaper`): the others cannot decrease C.
+    """
     ring = _ring(theta.size)
     pts = np.vstack([theta] + [np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1]) for rad in radii])
-    r = solver.ev.evaluate(pts)
+    c_theta = float(solver.cost(theta))
+    keep = np.concatenate([[0], 1 + _cheaper(solver, pts[1:], c_theta)])
+    r = solver.ev.evaluate(pts[keep])
     c = np.asarray(r["transparency_cost"], float)
     ok = _feasible(r, epsilon, 0.0)
     ok[0] = False
@@ -231,6 +246,10 @@ def _pattern_search(solver, theta, c0, epsilon, bounds, max_iter: int = 60):
             break
         scale = _scale(theta, bounds)
         pts = np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1])
+        pts = pts[_cheaper(solver, pts, c0)]  # (the others cannot be taken)
+        if not pts.shape[0]:
+            rad /= 4.0
+            continue
         r = solver.ev.evaluate(pts)
         ok = _feasible(r, epsilon, 0.0) & (r["transparency_cost"] < c0)
         if ok.any():
