@@ -454,7 +454,8 @@ class DescentMixin:
         Verdict ``"accepted"`` (C fell and the true constraint holds on the
         grid), ``"limited"`` (accepted, but the step reached the trust region,
         which is doubled), ``"rejected"`` (the region is quartered) or
-        ``"stalled"`` (the region has shrunk to nothing).
+        ``"stalled"`` (the region has shrunk to nothing, or a feasible step
+        moved by at most ``SCP_STILL`` of each range with C within ``tol``).
         """
         lo, up = self.bounds[:, 0], self.bounds[:, 1]
         box_lo, box_up = np.maximum(lo, theta - radius), np.minimum(up, theta + radius)

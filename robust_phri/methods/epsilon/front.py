@@ -295,7 +295,9 @@ class EpsilonFront:
         level's design or the polished design of the level above, when
         cheaper; :func:`~.polish.polish_level`) and state its KKT residual
         (columns ``certificate``, ``optimality_residual``).  Kept only when verified and cheaper: a
-        polish never makes a level worse.
+        polish never makes a level worse.  With it, an SCP descent stops where it converges only
+        linearly at a smooth level and leaves the rest to the polish
+        (:meth:`~.descent.DescentMixin._slow`).
     boundary_starts : int
         A level whose design rides the stability boundary of a scenario other
         than the robustness one (less |1 + L| at its rows than they ask for)

@@ -73,6 +73,9 @@ class LevelResult:
         ``"kkt"``: the KKT residual of min C s.t. ρ ≥ ε; ``"trust_region"``:
         the largest relative decrease of C among verified feasible designs
         sampled around ``theta`` [-]; NaN when not polished.
+    handed_over : bool
+        (Internal) the last SCP descent stopped at slow convergence, for the
+        final polish to finish (:meth:`~.descent.DescentMixin._slow`).
     """
 
     epsilon: float
@@ -88,7 +91,6 @@ class LevelResult:
     message: str = ""
     certificate: str = ""
     optimality_residual: float = math.nan
-    #: (internal) the last descent stopped at slow SCP convergence for the polish to finish
     handed_over: bool = False
 
     @property
