@@ -70,14 +70,16 @@ def _start_points(n_p: int) -> int:
     return 15 if n_p <= 3 else int(15 ** (3 / n_p))
 
 
-def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5):
+def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 15, zooms: int = 5,
+                       enough: float = np.inf):
     """The stable design of largest ρ on a coarse grid, refined by zooming in.
 
     The first grid is log-spaced over each positive range (linear when the
     lower bound is ≤ 0), ``n`` points per parameter; each zoom re-grids
     ±2 cells around the best point, i.e. shrinks the window to 4/(n − 1) of
     the last (after 5 zooms of n = 15 the step is 2e-3 of the first grid's;
-    ρ of foac-0.4's start differs from 8 zooms' by 1e-6).
+    ρ of foac-0.4's start differs from 8 zooms' by 1e-6).  The zooms stop
+    once the best ρ reaches ``enough`` [-] (default: never).
 
     Returns
     -------
@@ -104,6 +106,8 @@ def most_robust_design(evaluator: DesignEvaluator, bounds: np.ndarray, n: int = 
             best_t, best_r = theta[i], float(rho[i])
         if not np.isfinite(best_r):
             return np.full(bounds.shape[0], np.nan), math.nan, coarse
+        if best_r >= enough:
+            break
         idx = np.unravel_index(i, mesh[0].shape)
         axes = [np.linspace(a[max(k - 2, 0)], a[min(k + 2, a.size - 1)], n) for a, k in zip(axes, idx)]
     return np.asarray(best_t, dtype=float), best_r, coarse
@@ -291,7 +295,9 @@ class EpsilonFront:
         level's design or the polished design of the level above, when
         cheaper; :func:`~.polish.polish_level`) and state its KKT residual
         (columns ``certificate``, ``optimality_residual``).  Kept only when verified and cheaper: a
-        polish never makes a level worse.
+        polish never makes a level worse.  With it, an SCP descent stops where it converges only
+        linearly at a smooth level and leaves the rest to the polish
+        (:meth:`~.descent.DescentMixin._slow`).
     boundary_starts : int
         A level whose design rides the stability boundary of a scenario other
         than the robustness one (less |1 + L| at its rows than they ask for)
@@ -328,6 +334,8 @@ class EpsilonFront:
         self.predict, self.early_stop, self.rate_age = predict, early_stop, rate_age
         self.candidate_dense_factors = tuple(candidate_dense_factors)
         self.solver = EpsilonSolver(problem, structure_id, method=method, **options)
+        # the polish finishes what a slowly converging SCP descent leaves (:meth:`DescentMixin._slow`)
+        self.solver.handover = self.polish
 
     # ------------------------------------------------------------ setup
     def _start(self):
@@ -335,7 +343,8 @@ class EpsilonFront:
         solver, sid = self.solver, self.structure_id
         if self.start is None:
             with outer_thread_count():
-                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p))
+                theta, rho, coarse = most_robust_design(solver.ev, solver.bounds, n=_start_points(solver.n_p),
+                                                        enough=self._start_enough())
             if not np.isfinite(rho):
                 raise ValueError(f"structure {sid!r}: no stable design on the start grid")
             return theta, rho, coarse
@@ -344,6 +353,20 @@ class EpsilonFront:
         if not r["stable"][0]:
             raise ValueError(f"structure {sid!r}: the start design is not stable")
         return theta, float(r["vector_margin"][0]), None
+
+    def _start_enough(self) -> float:
+        """ρ at which the start search may stop zooming: the highest level asked for, with three or more parameters.
+
+        The zooms of the start grid (five more grids of 15³ designs: 5/6 of
+        the search, 0.5 s of a 3-s free-α front) only raise ρ of the first
+        anchor; a design of the first grid that already meets every level
+        given anchors the first level as well (no level is then unreachable
+        either way).  Default levels start at the most robust design's ρ,
+        and two-parameter grids are cheap: they zoom as always (inf).
+        """
+        if self.levels_given is None or self.solver.n_p <= 2 or not len(self.levels_given):
+            return np.inf
+        return float(np.max(np.asarray(self.levels_given, dtype=float)))
 
     def setup(self) -> None:
         """Start design, baseline, restart candidates and the levels (ε decreasing)."""
@@ -470,10 +493,33 @@ class EpsilonFront:
     def polish_levels(self) -> None:
         """Polish every verified level, ε decreasing, also from the polished design above (:func:`polish_level`)."""
         above = None
-        for res in self.results:
-            polish_level(self.solver, res, starts=() if above is None else (above,))
+        for k, res in enumerate(self.results):
+            starts = () if above is None else (above,)
+            polish_level(self.solver, res, starts=starts)
+            if res.success and res.handed_over and res.certificate == "trust_region":
+                self.results[k] = res = self._converge(res, starts)
             if res.success:
                 above = res.theta
+
+    def _converge(self, res: LevelResult, starts) -> LevelResult:
+        """``res`` or, when cheaper, its level descended to ``tol`` from its design and polished again.
+
+        For a level whose SCP descent handed over to the polish
+        (:meth:`~.descent.DescentMixin._slow`) and whose design turned out to
+        sit at a kink of ρ: there the sampled trust-region check can miss the
+        thin cone of cheaper feasible designs (foac-free-alpha at ε = 0.58:
+        residual 0 at a design 8.7e-5 · C above the converged descent's).
+        """
+        solver = self.solver
+        solver.handover = False
+        try:
+            alt = solver.solve_level(float(res.epsilon), res.theta)
+        finally:
+            solver.handover = True
+        alt = _keep_better(res, alt)
+        if alt is not res:
+            polish_level(solver, alt, starts=(*starts, res.theta))
+        return alt
 
     def next(self, i: int) -> None:
         """Solve level ``i``: warm start, restart (now or deferred), baseline, carry-down; append its result."""

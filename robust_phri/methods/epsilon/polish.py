@@ -96,23 +96,48 @@ class Certificate:
 
 
 class _Functions:
-    """C(θ) and ρ(θ) − ε with forward-difference gradients in u, one evaluator batch per point (cached)."""
+    """C(θ) and ρ(θ) − ε with forward-difference gradients in u (cached per point).
+
+    A value alone (SLSQP's line search asks for many) costs one design; a
+    gradient the n_p neighbours more, with the point itself when its value is
+    not known yet, in one evaluator batch.  (A design's numbers do not depend
+    on the batch it is evaluated in.)
+    """
 
     def __init__(self, ev, theta0: np.ndarray, scale: np.ndarray, epsilon: float, h: float) -> None:
         self.ev, self.theta0, self.scale, self.epsilon, self.h = ev, theta0, scale, epsilon, h
-        self.cache: dict[bytes, tuple] = {}
+        self.values: dict[bytes, tuple] = {}
+        self.grads: dict[bytes, tuple] = {}
         self.n = theta0.size
 
-    def at(self, u: np.ndarray) -> tuple:
+    def _metrics(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = self.ev.evaluate(pts)
+        # an unstable design has no ρ: a clear violation for SLSQP
+        rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
+        return np.asarray(r["transparency_cost"], dtype=float), rho
+
+    def value(self, u: np.ndarray) -> tuple:
+        """(C, ρ − ε) at u."""
         key = np.asarray(u, dtype=float).tobytes()
-        if key not in self.cache:
-            pts = self.theta0 + self.scale * np.vstack([u, u + self.h * np.eye(self.n)])
-            r = self.ev.evaluate(pts)
-            # an unstable design has no ρ: a clear violation for SLSQP
-            rho = np.where(r["stable"], np.nan_to_num(r["vector_margin"], nan=-1.0), -1.0) - self.epsilon
-            c = np.asarray(r["transparency_cost"], dtype=float)
-            self.cache[key] = (c[0], (c[1:] - c[0]) / self.h, rho[0], (rho[1:] - rho[0]) / self.h)
-        return self.cache[key]
+        if key not in self.values:
+            c, rho = self._metrics((self.theta0 + self.scale * u)[None, :])
+            self.values[key] = (c[0], rho[0])
+        return self.values[key]
+
+    def grad(self, u: np.ndarray) -> tuple:
+        """(∇C, ∇ρ) at u, forward differences of step ``h``."""
+        key = np.asarray(u, dtype=float).tobytes()
+        if key not in self.grads:
+            steps = u + self.h * np.eye(self.n)
+            if key in self.values:
+                c0, r0 = self.values[key]
+                c, rho = self._metrics(self.theta0 + self.scale * steps)
+            else:
+                c, rho = self._metrics(self.theta0 + self.scale * np.vstack([u, steps]))
+                c0, r0 = self.values[key] = (c[0], rho[0])
+                c, rho = c[1:], rho[1:]
+            self.grads[key] = ((c - c0) / self.h, (rho - r0) / self.h)
+        return self.grads[key]
 
 
 def _scale(theta: np.ndarray, bounds: np.ndarray) -> np.ndarray:
@@ -186,11 +211,26 @@ def certify(solver, theta, epsilon: float) -> Certificate:
     return Certificate("kkt", float(np.linalg.norm(res)) / max(1.0, abs(float(c[0]))))
 
 
+def _cheaper(solver, pts: np.ndarray, c0: float) -> np.ndarray:
+    """Indices of the designs ``pts`` that may cost less than ``c0``: C alone, without ρ, is cheap.
+
+    (By :meth:`EpsilonSolver.costs`, which for free-α designs may differ from
+    the evaluator's C in the last bits: a margin of 1e-12 · max(1, |c0|) keeps
+    every design the evaluator would find cheaper.)
+    """
+    return np.flatnonzero(solver.costs(pts) < c0 + 1e-12 * max(1.0, abs(c0)))
+
+
 def _trust_region(solver, theta, epsilon, scale, bounds, radii=RADII) -> Certificate:
-    """The trust-region check: the largest relative decrease of C among feasible samples at ``radii`` (one batch)."""
+    """The trust-region check: the largest relative decrease of C among feasible samples at ``radii`` (one batch).
+
+    Only the samples that may be cheaper are verified (:func:`_cheaper`): the others cannot decrease C.
+    """
     ring = _ring(theta.size)
     pts = np.vstack([theta] + [np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1]) for rad in radii])
-    r = solver.ev.evaluate(pts)
+    c_theta = float(solver.cost(theta))
+    keep = np.concatenate([[0], 1 + _cheaper(solver, pts[1:], c_theta)])
+    r = solver.ev.evaluate(pts[keep])
     c = np.asarray(r["transparency_cost"], float)
     ok = _feasible(r, epsilon, 0.0)
     ok[0] = False
@@ -206,6 +246,10 @@ def _pattern_search(solver, theta, c0, epsilon, bounds, max_iter: int = 60):
             break
         scale = _scale(theta, bounds)
         pts = np.clip(theta + rad * ring * scale, bounds[:, 0], bounds[:, 1])
+        pts = pts[_cheaper(solver, pts, c0)]  # (the others cannot be taken)
+        if not pts.shape[0]:
+            rad /= 4.0
+            continue
         r = solver.ev.evaluate(pts)
         ok = _feasible(r, epsilon, 0.0) & (r["transparency_cost"] < c0)
         if ok.any():
@@ -224,9 +268,9 @@ def _slsqp(solver, theta0, epsilon, bounds, max_iter):
     box = list(zip((bounds[:, 0] - theta0) / scale, (bounds[:, 1] - theta0) / scale))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        out = minimize(lambda u: fn.at(u)[0], np.zeros(theta0.size), jac=lambda u: fn.at(u)[1], method="SLSQP",
-                       bounds=box, constraints=[{"type": "ineq", "fun": lambda u: fn.at(u)[2],
-                                                 "jac": lambda u: fn.at(u)[3]}],
+        out = minimize(lambda u: fn.value(u)[0], np.zeros(theta0.size), jac=lambda u: fn.grad(u)[0], method="SLSQP",
+                       bounds=box, constraints=[{"type": "ineq", "fun": lambda u: fn.value(u)[1],
+                                                 "jac": lambda u: fn.grad(u)[1]}],
                        options={"ftol": 1e-12, "maxiter": max_iter})
     return np.clip(theta0 + scale * out.x, bounds[:, 0], bounds[:, 1])
 
