@@ -13,12 +13,12 @@ on the levels ε = 0.90 … 0.30 (those up to the most robust design's ρ):
 
 * ``eps-front`` — :func:`robust_phri.methods.epsilon.epsilon_front` (polished; time T);
 * ``warm-slsqp`` — ``scipy.optimize.minimize(method="SLSQP")`` per level,
-  warm-started from the previous level's result (the first from the
-  ε-front's start design), forward differences on the evaluator (each point
-  and its n neighbours in one batch), constraint ρ(θ) ≥ ε (−1 when unstable);
-  its note gives the time with the search for that start design (the
-  front's most robust design, timed on a fresh evaluator), which the front's
-  T includes;
+  warm-started from the previous level's result (the first from the most
+  robust design, fully zoomed: :func:`time_start_search`), forward
+  differences on the evaluator (each point and its n neighbours in one
+  batch), constraint ρ(θ) ≥ ε (−1 when unstable); its note gives the time
+  with the search for that start design (timed on a fresh evaluator), as
+  the front's T includes its own;
 * ``ms-slsqp`` — the warm SLSQP plus SLSQP from uniformly random starts,
   cycling over the levels until ``budget`` · T is spent;
 * ``nsga2`` — pymoo's NSGA-II on (C, −ρ), stability as a constraint,
@@ -159,15 +159,21 @@ def run_warm_slsqp(problem, sid, levels, need, theta_start):
 
 
 def time_start_search(problem, sid):
-    """Time of the ε-front's search for the most robust design, which warm SLSQP starts from (fresh evaluator)."""
+    """(time [s], design): the most robust design warm SLSQP starts from, fully zoomed (fresh evaluator).
+
+    The ε-front's own start search (which its T includes) may stop zooming
+    once a design meets the highest level; warm SLSQP gets the fully zoomed
+    design, independent of the front's path (its time swings with a start
+    8e-8 away).
+    """
     from robust_phri.methods.epsilon.front import _start_points, most_robust_design
     from robust_phri.methods.epsilon.threads import outer_thread_count
 
     bounds = problem.structure(sid).bounds()
     t = time.perf_counter()
     with outer_thread_count():
-        most_robust_design(problem.evaluator(sid), bounds, n=_start_points(bounds.shape[0]))
-    return time.perf_counter() - t
+        theta, _, _ = most_robust_design(problem.evaluator(sid), bounds, n=_start_points(bounds.shape[0]))
+    return time.perf_counter() - t, theta
 
 
 def run_ms_slsqp(problem, sid, levels, need, c_warm, budget_s, seed=0):
@@ -260,10 +266,8 @@ def compare(problem, sid, n_levels, budget):
     reach = np.isfinite(c_eps) | (fr["status"].to_numpy() != "unreachable")
     lev, c_eps = lev[reach], c_eps[reach]
     need = needs(lev, np.where(np.isfinite(c_eps), fr.loc[reach, "vector_margin"].to_numpy(float), np.nan))
-    start = fr.loc[reach, list(problem.structure(sid).param_names)].to_numpy(float)
-    theta0 = next(s for s in start if np.all(np.isfinite(s)))
     rows = {"eps-front": (t_eps, np.vstack([c_eps, c_eps]), "")}
-    t_start = time_start_search(problem, sid)
+    t_start, theta0 = time_start_search(problem, sid)
     t, c = run_warm_slsqp(problem, sid, lev, need, theta0)
     rows["warm-slsqp"] = (t, c, f"with the search for its start design ({t_start:.2f} s): {(t + t_start) / t_eps:.2f} T")
     t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, need, c, budget * t_eps)
