@@ -427,6 +427,15 @@ def affine_offending(theta, phi0, phi, g, phi0_f, phi_f, g_f, q, level2):  # pra
     return dense[:nd], fine[:nf]
 
 
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _mag(x, y):  # pragma: no cover - compiled
+    """|x + i y|: √(x² + y²) where the squares are safe (within an ulp of hypot), hypot elsewhere."""
+    m2 = x * x + y * y
+    if m2 > 1e-280 and m2 < 1e280:
+        return np.sqrt(m2)
+    return np.hypot(x, y)
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _zonotope_distance_at(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     """:func:`robust_phri.methods.metrics.zonotope_distance` of one set: centre (cr, ci), generators gr/gi[:n_gen].
@@ -446,7 +455,7 @@ def _normal_part(cr, ci, gr, gi, n_gen):  # pragma: no cover - compiled
     """
     best = 0.0
     for k in range(n_gen):
-        norm = np.hypot(gr[k], gi[k])
+        norm = _mag(gr[k], gi[k])
         if not norm > 0:
             continue
         nr = -gi[k] / norm
@@ -485,7 +494,7 @@ def _vertex_candidate(cr, ci, gr, gi, n_gen, mask):  # pragma: no cover - compil
         else:
             vr = vr + gr[k]
             vi = vi + gi[k]
-    norm = np.hypot(vr, vi)
+    norm = _mag(vr, vi)
     if not norm > 0:
         return -np.inf
     ur = vr / norm
@@ -503,15 +512,6 @@ _SAFE_BIG = 1e60
 _SAFE_SMALL = 1e-60
 #: Designs per block of the box kernels' parallel loops (each block allocates its scratch once).
 _BLOCK = 16
-
-
-@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _mag(x, y):  # pragma: no cover - compiled
-    """|x + i y|: √(x² + y²) where the squares are safe (within an ulp of hypot), hypot elsewhere."""
-    m2 = x * x + y * y
-    if m2 > 1e-280 and m2 < 1e280:
-        return np.sqrt(m2)
-    return np.hypot(x, y)
 
 
 def box_features(a):
@@ -1009,7 +1009,7 @@ def zonotope_support(cr, ci, gr, gi):  # pragma: no cover - compiled
         br = 0.0
         bi = 0.0
         for k in range(n_gen):
-            norm = np.hypot(gr[k, i], gi[k, i])
+            norm = _mag(gr[k, i], gi[k, i])
             if not norm > 0:
                 continue
             nr = -gi[k, i] / norm
@@ -1033,7 +1033,7 @@ def zonotope_support(cr, ci, gr, gi):  # pragma: no cover - compiled
                 ti = ti + sgn * gi[k, i]
             vr = cr[i] + tr
             vi = ci[i] + ti
-            norm = np.hypot(vr, vi)
+            norm = _mag(vr, vi)
             if not norm > 0:
                 continue
             ur = vr / norm

@@ -132,7 +132,7 @@ def _zonotope_support(center, generators, direction: bool):
     with np.errstate(divide="ignore", invalid="ignore"):
         for k in range(n):
             # max(h(n_k), h(−n_k)) = |n_k·c| − Σ|n_k·g| with n_k ⊥ g_k
-            norm = np.hypot(gr[k], gi[k])
+            norm = _magnitude(gr[k], gi[k])
             nr, ni = -gi[k] / norm, gr[k] / norm
             dot = nr * cr + ni * ci
             v = np.abs(dot)
@@ -143,10 +143,16 @@ def _zonotope_support(center, generators, direction: bool):
         for signs in itertools.product((1.0, -1.0), repeat=n):
             vr = cr + sum(s * gr[k] for k, s in enumerate(signs))
             vi = ci + sum(s * gi[k] for k, s in enumerate(signs))
-            norm = np.hypot(vr, vi)
+            norm = _magnitude(vr, vi)
             v = h(vr / norm, vi / norm)
             keep(np.where(norm > 0, v, 0.0), vr / norm, vi / norm)
     return best, best_r, best_i
+
+
+def _magnitude(x, y):
+    """|x + i y| as the compiled forms' ``kernels._mag``: √(x² + y²) where the squares are safe, hypot elsewhere (same bits)."""
+    m2 = x * x + y * y
+    return np.where((m2 > 1e-280) & (m2 < 1e280), np.sqrt(m2), np.hypot(x, y))
 
 
 def box_terms(plant_response: np.ndarray, s: np.ndarray, box: ImpedanceBounds) -> tuple[np.ndarray, np.ndarray]:
