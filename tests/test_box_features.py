@@ -82,3 +82,19 @@ def test_box_margin_of_adversarial_designs_is_the_candidates_form(paper):
     slow.__dict__.update(ev.__dict__)
     slow._basis = None  # the numpy blocks: the candidates' form of the scaled sets
     np.testing.assert_allclose(got[[0, 1, 2, 5]], slow._box_margin(theta[[0, 1, 2, 5]]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e-150, 1e150, 1e200])
+def test_candidates_distance_is_scale_invariant_beyond_safe_squares(scale):
+    """The candidates' norms are √(x² + y²) only where the squares are safe, hypot elsewhere: d(λc, λg) = λ d(c, g)."""
+    from robust_phri.methods.metrics import zonotope_distance_compiled, zonotope_nearest
+
+    rng = np.random.default_rng(7)
+    c = rng.normal(size=300) + 1j * rng.normal(size=300)
+    g = (rng.normal(size=(3, 300)) + 1j * rng.normal(size=(3, 300))) * 0.4
+    ref = zonotope_distance(c, g)
+    assert (ref > 0).sum() > 50 and (ref == 0).sum() > 50
+    for f in (zonotope_distance, zonotope_distance_compiled):
+        np.testing.assert_allclose(f(c * scale, g * scale) / scale, ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(zonotope_nearest(c * scale, g * scale) / scale, zonotope_nearest(c, g),
+                               rtol=1e-13, atol=1e-15)

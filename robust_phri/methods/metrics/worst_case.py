@@ -151,7 +151,8 @@ def _zonotope_support(center, generators, direction: bool):
 
 def _magnitude(x, y):
     """|x + i y| as the compiled forms' ``kernels._mag``: √(x² + y²) where the squares are safe, hypot elsewhere (same bits)."""
-    m2 = x * x + y * y
+    with np.errstate(over="ignore", under="ignore"):  # the squares out of range take hypot
+        m2 = x * x + y * y
     return np.where((m2 > 1e-280) & (m2 < 1e280), np.sqrt(m2), np.hypot(x, y))
 
 
