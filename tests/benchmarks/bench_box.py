@@ -8,7 +8,9 @@ paper-resolution grid scan (target ≤ 2); ``--kernels`` first prints the CPU
 time per design of the two box kernels and of the whole corners evaluation,
 on one thread (20,000 random designs).  Each is timed after a warm-up run
 (compilation and caches outside the timing); only the ratios mean anything
-on a shared machine.
+on a shared machine.  Each ratio is printed twice: of the wall times (best of
+``--repeats``) and of the CPU times of this process (median; numba's threads
+included), which another process's load moves far less.
 """
 
 from __future__ import annotations
@@ -29,13 +31,15 @@ import robust_phri as rp  # noqa: E402
 PAPER = ROOT / "problems" / "aydin2020.toml"
 
 
-def timed(f, repeats: int = 1) -> float:
-    best = np.inf
+def timed(f, repeats: int = 1) -> tuple[float, float]:
+    """Best wall time and median CPU time (this process, all its threads) of ``repeats`` runs [s]."""
+    best, cpu = np.inf, []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f()
         best = min(best, time.perf_counter() - t0)
-    return best
+        cpu.append(time.process_time() - c0)
+    return best, float(np.median(cpu))
 
 
 def kernel_costs(corners, box, sid: str, n: int = 20_000) -> None:
@@ -92,18 +96,18 @@ def main() -> None:
     sid = args.structure
     for pb in (corners, box):
         rp.epsilon_front(pb, sid, levels=levels[:3])  # warm-up
-    t_c = timed(lambda: rp.epsilon_front(corners, sid, levels=levels), args.repeats)
-    t_b = timed(lambda: rp.epsilon_front(box, sid, levels=levels), args.repeats)
+    (t_c, c_c), (t_b, c_b) = (timed(lambda pb=pb: rp.epsilon_front(pb, sid, levels=levels), args.repeats)
+                              for pb in (corners, box))
     print(f"{sid}, {args.levels}-level epsilon-front (load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): "
-          f"box {t_b:.2f} s, corners {t_c:.2f} s, ratio {t_b / t_c:.2f} (target <= 1.5)")
+          f"box {t_b:.2f} s, corners {t_c:.2f} s, ratio {t_b / t_c:.2f} (target <= 1.5); "
+          f"CPU (median) box {c_b:.2f} s, corners {c_c:.2f} s, ratio {c_b / c_c:.2f}")
     if args.skip_scan:
         return
     for pb in (corners, box):
         rp.scan(pb, sid, chunk_size=1000)  # warm-up
-    t_c = timed(lambda: rp.scan(corners, sid))
-    t_b = timed(lambda: rp.scan(box, sid))
+    (t_c, c_c), (t_b, c_b) = (timed(lambda pb=pb: rp.scan(pb, sid)) for pb in (corners, box))
     print(f"{sid}, paper-resolution scan (load {os.getloadavg()[0]:.1f}): box {t_b:.2f} s, corners {t_c:.2f} s, "
-          f"ratio {t_b / t_c:.2f} (target <= 2)")
+          f"ratio {t_b / t_c:.2f} (target <= 2); CPU box {c_b:.2f} s, corners {c_c:.2f} s, ratio {c_b / c_c:.2f}")
 
 
 if __name__ == "__main__":
