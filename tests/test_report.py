@@ -25,6 +25,9 @@ def small_problem(tmp_path, levels: int = 6):
         st["b_F"]["step"] = 25.0
     d["report"]["epsilon_levels"] = levels
     d["report"]["boundary_scenarios"] = ["S3"]
+    # the paper's 13 optimal-order levels and compared orders (1, 0.4), but three swept and grid-check orders instead
+    # of the default 20 and 39: the section's whole time on this grid
+    d["report"]["optimal_order"].update(alphas=[0.4, 0.7, 1.0], grid_alphas=[0.4, 0.7, 1.0])
     # the published file beside the problem file: relative data paths resolve inside its folder
     (tmp_path / "aydin2020_published.toml").write_bytes((ROOT / "problems" / "aydin2020_published.toml").read_bytes())
     d["report"]["published"] = "aydin2020_published.toml"
@@ -194,6 +197,7 @@ def test_compare_cli(tmp_path, capsys):
     grid_mtime = (out / "ioac" / "grid.parquet").stat().st_mtime_ns
 
     # issue 19: a second compare of the same problem computes no scan and no ε-front, and gives the same report
+    import robust_phri.applications.report.build as build
     import robust_phri.applications.report.comparison as C
     import robust_phri.applications.study as S
     import robust_phri.methods.studies.baseline as B
@@ -204,6 +208,9 @@ def test_compare_cli(tmp_path, capsys):
     with pytest.MonkeyPatch.context() as mp:
         for mod, name in ((C, "_epsilon"), (S, "baseline"), (B, "baseline")):
             mp.setattr(mod, name, computed)
+        # the figures of the first compare are listed, not drawn again (half this test's time): that a reused
+        # comparison draws the same figures byte for byte is test_report_reuse's
+        mp.setattr(build, "draw_figures", lambda data, out, progress=None: data.all_figures())
         capsys.readouterr()
         assert main(["compare", str(pb), "--out", str(out), "--n-levels", "3", "--quiet"]) == 0
     err = capsys.readouterr().err

@@ -8,8 +8,11 @@ agree with the independent closed-loop check of tests/robot_reference.py in ever
   stability scenario; where the scan table has per-scenario columns ``stable_<scenario>``, each
   scenario's verdict is checked the same way.
 
-The paper problem and franka_contact.toml run on reduced copies (coarser grids, 20 ε levels, no
-published-values file or virtual experiment) written to tmp_path.
+Every problem runs on a reduced copy written to tmp_path (:func:`_coarsened`): the m_F and b_F grid steps doubled
+(the same ranges, a quarter of the designs), 6 ε levels instead of 20; the paper problem also with two structures,
+no published-values file or virtual experiment and a two-order, two-level optimal-order section.  Every stage of
+`run` still runs (scan, ε-fronts, boundaries, box vs corners, selections, figures), on each problem's own plant,
+scenarios and structures; the verdicts checked are those of the reduced outputs.
 """
 
 from __future__ import annotations
@@ -63,38 +66,56 @@ def _dump_toml(data: dict) -> str:
     return "".join(f'"{k}" = {_toml_value(v)}\n' for k, v in data.items())
 
 
+#: ε levels per structure of every reduced copy (the problem files ask for 20, the paper 100): the ε-fronts are
+#: most of a run's time; the levels still span each front's ρ range, and every ε-front design is checked
+EPSILON_LEVELS = 6
+
+
+def _coarsened(name: str, folder: Path, factor: float = 2.0, **report) -> dict:
+    """problems/<name>.toml with every m_F / b_F grid step times ``factor`` (a quarter of the designs, the same
+    ranges), :data:`EPSILON_LEVELS` ε levels and the ``report`` settings given; its data files copied beside it."""
+    d = tomllib.loads((PROBLEMS / f"{name}.toml").read_text())
+    d["problem"]["name"] = f"{name}_reduced"
+    for s in d["structures"].values():  # other parameters (k_F, a free alpha) keep their grids
+        for p in ("m_F", "b_F"):
+            s[p]["step"] *= factor
+    d.setdefault("report", {}).update(epsilon_levels=EPSILON_LEVELS, **report)
+    frd = d["plant"].get("frd")
+    if frd:  # a relative data path resolves in the copy's folder
+        (folder / frd).write_bytes((PROBLEMS / frd).read_bytes())
+    return d
+
+
+def _write(d: dict, folder: Path) -> Path:
+    path = folder / f"{d['problem']['name']}.toml"
+    path.write_text(_dump_toml(d))
+    return path
+
+
 def _paper_reduced(folder: Path) -> Path:
-    d = tomllib.loads((PROBLEMS / "aydin2020.toml").read_text())
-    d["problem"]["name"] = "aydin2020_reduced"
+    """The paper problem: ioac and foac-0.4 on a 50 x 50 grid, no published-values file, no virtual experiment,
+    an optimal-order section of two orders at two levels."""
+    d = _coarsened("aydin2020", folder)
     grid = {"m_F": {"lower": 0.2, "upper": 100.0, "step": 2.0}, "b_F": {"lower": 0.001, "upper": 500.0, "step": 10.0}}
     d["structures"] = {"ioac": {"type": "ioac", **grid}, "foac-0.4": {"type": "foac", "alpha": 0.4, **grid}}
     d.pop("simulation")
     d["report"].pop("published")
-    d["report"]["epsilon_levels"] = 20
-    path = folder / "aydin2020_reduced.toml"
-    path.write_text(_dump_toml(d))
-    return path
+    d["report"]["optimal_order"].update(levels=[0.5, 0.6], alphas=[0.4, 1.0], grid_alphas=[0.4, 1.0])
+    return _write(d, folder)
 
 
-def _franka_reduced(folder: Path) -> Path:
-    d = tomllib.loads((PROBLEMS / "franka_contact.toml").read_text())
-    d["problem"]["name"] = "franka_contact_reduced"
-    for s in d["structures"].values():  # 50 x 50 instead of 100 x 100
-        s["m_F"]["step"] *= 2
-        s["b_F"]["step"] *= 2
-    d.setdefault("report", {})["epsilon_levels"] = 20
-    path = folder / "franka_contact_reduced.toml"
-    path.write_text(_dump_toml(d))
-    return path
+def _reduced(name: str, factor: float = 2.0):
+    """A function writing the reduced copy of problems/<name>.toml into a folder."""
+    return lambda folder: _write(_coarsened(name, folder, factor), folder)
 
 
-#: name → (problem file or a function writing a reduced copy into a folder, FRD model or None)
+#: name → (a function writing a reduced copy into a folder, FRD model or None)
 CASES = {
-    "rehab_msd": (PROBLEMS / "rehab_msd.toml", None),
-    "exo_unstable": (PROBLEMS / "exo_unstable.toml", None),
-    "gantry_frd": (PROBLEMS / "gantry_frd.toml", "gantry"),
-    "cobot_resonance": (PROBLEMS / "cobot_resonance.toml", None),
-    "franka_contact": (_franka_reduced, None),
+    "rehab_msd": (_reduced("rehab_msd"), None),
+    "exo_unstable": (_reduced("exo_unstable"), None),
+    "gantry_frd": (_reduced("gantry_frd"), "gantry"),
+    "cobot_resonance": (_reduced("cobot_resonance"), None),
+    "franka_contact": (_reduced("franka_contact"), None),
     "aydin2020": (_paper_reduced, None),
 }
 _RUNS: dict = {}
@@ -105,7 +126,7 @@ def _run(name: str, tmp_path_factory):
     if name not in _RUNS:
         src, frd = CASES[name]
         folder = tmp_path_factory.mktemp(name)
-        path = src(folder) if callable(src) else src
+        path = src(folder)
         out = folder / "out"
         rc = main(["run", str(path), "--out", str(out), "--quiet"])
         model = _gantry_model().rational_model() if frd == "gantry" else None
