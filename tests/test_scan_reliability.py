@@ -250,16 +250,31 @@ def test_grid_without_stable_design_keeps_the_grid_and_exits_1(tmp_path, capsys)
 
 
 # ------------------------------------------------------------ Ctrl-C
-SLOW_MODULE = '''
+#: Chunks of the interrupted scan below that finish before the Ctrl-C; the later ones wait for it (see SLOW_MODULE).
+FREE_CHUNKS = 4
+#: Its chunk size [grid rows].
+CHUNK_SIZE = 5
+#: Bound of its exit after the SIGINT [s] (about 1 s; it waits for no running chunk: the workers are stopped).
+STOP_S = 60
+
+# The workers' chunk task: 0.2 s slower, and from chunk FREE_CHUNKS on held until the test has sent its SIGINT (the
+# file `interrupt_sent` beside the module, at most 60 s), so that the scan cannot finish before the signal reaches it.
+SLOW_MODULE = f'''
 import time
+from pathlib import Path
+
 import robust_phri.methods.scan.grid as scan_grid
 
 _real = scan_grid.evaluate_chunk
+SENT = Path(__file__).with_name("interrupt_sent")
 
 
-def slow_chunk(*args, **kw):
+def slow_chunk(problem, structure, start, stop, key=""):
     time.sleep(0.2)
-    return _real(*args, **kw)
+    deadline = time.monotonic() + 60.0
+    while start >= {FREE_CHUNKS * CHUNK_SIZE} and not SENT.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return _real(problem, structure, start, stop, key)
 '''
 
 
@@ -281,13 +296,20 @@ def test_ctrl_c_in_a_serial_scan_is_one_line(pb, tmp_path, monkeypatch, capsys):
 
 
 def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
-    """A terminal's Ctrl-C reaches the worker processes too: still one line, no traceback, exit 130."""
+    """A terminal's Ctrl-C reaches the worker processes too: still one line, no traceback, exit 130.
+
+    Race-free: the scan cannot end before the SIGINT is sent (its later chunks wait for it, so the scan also ends
+    only if the interrupt stops its workers), and the scan process starts with Python's own SIGINT handler, as a
+    terminal's foreground job, even when pytest runs with SIGINT ignored (a background job of a non-interactive
+    shell), which every child inherits (the CLI leaves an ignored SIGINT ignored: the scan finished, exit 0).
+    """
     workers = 2
     (tmp_path / "slowchunk.py").write_text(SLOW_MODULE)
     out = tmp_path / "out"
-    script = ("import sys, slowchunk, robust_phri.methods.scan.grid as scan_grid; scan_grid.evaluate_chunk = slowchunk.slow_chunk; "
+    script = ("import signal, sys, slowchunk, robust_phri.methods.scan.grid as scan_grid; "
+              "signal.signal(signal.SIGINT, signal.default_int_handler); scan_grid.evaluate_chunk = slowchunk.slow_chunk; "
               "from robust_phri.applications.cli import main; sys.exit(main(sys.argv[1:]))")
-    argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "5",
+    argv = ["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", str(CHUNK_SIZE),
             "--workers", str(workers), "--allow-oversubscribe"]
     proc = subprocess.Popen([sys.executable, "-c", script, *argv], stderr=subprocess.PIPE, text=True,
                             env=env_with(PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)])),
@@ -297,8 +319,15 @@ def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
         while len(list((out / "chunks").glob("chunk_*.parquet"))) < 2:
             assert proc.poll() is None and time.monotonic() < deadline, "scan ended before it could be interrupted"
             time.sleep(0.05)
+        assert proc.poll() is None, "scan ended before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)  # the whole process group, as a terminal's Ctrl-C
-        _, err = proc.communicate(timeout=TIMEOUT_S)
+        try:
+            _, err = proc.communicate(timeout=STOP_S)
+        except subprocess.TimeoutExpired:  # lost, or the workers not stopped: release the held chunks, then say so
+            (tmp_path / "interrupt_sent").touch()
+            _, err = proc.communicate(timeout=TIMEOUT_S)
+            pytest.fail(f"the scan did not end within {STOP_S} s of its SIGINT (once its held chunks were released: "
+                        f"exit {proc.returncode}, stderr {err!r})")
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -310,7 +339,8 @@ def test_ctrl_c_with_workers_is_one_line_and_resume_finishes(pb, tmp_path):
     # K counts the chunks the parent has collected; workers may have written more (under load, seen: 1 of 2)
     assert kept >= int(m[1])
     assert not (out / checkpoint.LOCK_NAME).exists() and not (out / "chunks" / checkpoint.LOCK_NAME).exists()
-    assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", "5",
+    assert int(m[1]) <= FREE_CHUNKS  # the held chunks were not finished
+    assert main(["scan", str(pb), "--structure", "ioac", "--out", str(out), "--quiet", "--chunk-size", str(CHUNK_SIZE),
                  "--resume"]) == 0
     assert_frame_equal(pd.read_parquet(out / "grid.parquet"), rp.scan(rp.load_problem(pb), "ioac"),
                        check_exact=True)

@@ -229,8 +229,8 @@ def _run_processes(task, data, args, ranges, todo, workers, key, finish) -> None
             finish(k, futures[k].result())
     except BaseException:
         # do not wait for the running chunks (minutes on a large grid): stop the workers
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # before shutdown, which forgets them
         pool.shutdown(wait=False, cancel_futures=True)
-        procs = list((getattr(pool, "_processes", None) or {}).values())
         for p in procs:
             p.terminate()
         for p in procs:
