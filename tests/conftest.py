@@ -15,6 +15,9 @@ from robust_phri import load_problem, parse_problem  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "problems" / "aydin2020.toml"
+#: What each ```python block of a page printed when tests/test_docs.py ran it, by the block's text: a test of a block's
+#: output (tests/test_readme.py) reads it here instead of running the block a second time (the quick start: seconds)
+BLOCK_OUTPUT: dict[str, str] = {}
 
 
 def paper_dict(structures: dict | None = None) -> dict:

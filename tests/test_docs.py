@@ -17,7 +17,7 @@ import tempfile
 
 import pytest
 
-from conftest import ROOT
+from conftest import BLOCK_OUTPUT, ROOT
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 IDS = [str(p.relative_to(ROOT)) for p in PAGES]
@@ -48,7 +48,7 @@ def test_python_examples_run(page, monkeypatch, tmp_path, capsys):
     ns: dict = {"__name__": f"doc_{page.stem}"}
     for i, body in enumerate(code):
         exec(compile(body, f"{page.name} (python block {i + 1})", "exec"), ns)
-    capsys.readouterr()
+        BLOCK_OUTPUT[body] = capsys.readouterr().out
 
 
 def _one_liners(page):

@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 
-from conftest import ROOT
+from conftest import BLOCK_OUTPUT, ROOT
 
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
@@ -37,8 +37,10 @@ def test_readme_commands_are_what_ci_runs():
 def test_readme_quickstart_prints_what_it_says(monkeypatch, capsys):
     block = _block("readme-quickstart")
     said = re.search(r"^print\(e\.stable.*#\s*(.+)$", block, re.M).group(1).strip()
-    _run(block, monkeypatch)
-    out = capsys.readouterr().out.splitlines()
+    if block not in BLOCK_OUTPUT:  # not yet run by tests/test_docs.py in this session
+        _run(block, monkeypatch)
+        BLOCK_OUTPUT[block] = capsys.readouterr().out
+    out = BLOCK_OUTPUT[block].splitlines()
     assert out[0] == said
     assert out[1].startswith("rho >= 0.6, minimise C") and "selected" in out[1]
 
