@@ -182,13 +182,16 @@ def runs(tmp_path_factory):
     """Old outputs (another grid), and two complete runs of the new problem."""
     tmp = tmp_path_factory.mktemp("kill")
     old_toml, new_toml = _coarse_toml(tmp, 10.0, 50.0, "old.toml"), _coarse_toml(tmp, 0.5, 5.0, "new.toml")
-    for toml, out in ((old_toml, tmp / "old"), (new_toml, tmp / "new_a"), (new_toml, tmp / "new_b")):
-        p = _run(toml, out)
-        t0 = time.perf_counter()
+    # the old run and the first new one side by side (two cores); the second alone: its wall time spreads the kills
+    pair = [_run(old_toml, tmp / "old"), _run(new_toml, tmp / "new_a")]
+    for p in pair:
         _, err = p.communicate(timeout=600)
         assert p.returncode == 0, err.decode()
-        dt = time.perf_counter() - t0
-    return tmp, new_toml, dt
+    t0 = time.perf_counter()
+    p = _run(new_toml, tmp / "new_b")
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err.decode()
+    return tmp, new_toml, time.perf_counter() - t0
 
 
 def test_two_runs_write_byte_identical_csvs(runs):
