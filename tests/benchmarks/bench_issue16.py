@@ -156,11 +156,12 @@ def peer_targets(out: Targets, n_levels: int, budget: float) -> dict:
                   int(reached.sum() - cert.sum()))
         if sid == "foac-free-alpha":
             warm = rows["warm-slsqp"]["time_ratio"]
+            # T / (0.5 · warm SLSQP's time) = 2 / (warm / T)
             out.add("foac-free-alpha: front time ≤ 0.5 × warm SLSQP's", f"T {s['T']:.2f} s, warm SLSQP {warm:.2f} T",
-                    0.5 / warm)
+                    2.0 / warm)
             with_start = warm + s["t_start"] / s["T"]
             out.add("  … counting SLSQP's start search (the front's T has it)", f"warm SLSQP {with_start:.2f} T",
-                    0.5 / with_start)
+                    2.0 / with_start)
             w = rows["warm-slsqp"]
             out.count("foac-free-alpha: no level worse than warm SLSQP's", f"n_beat {w['n_beat']}, "
                       f"gap median {w['gap_median']:+.1e}", w["n_beat"])

@@ -199,7 +199,7 @@ def run_nsga2(problem, sid, need, budget_s, seed=0):
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.core.problem import Problem as PymooProblem
     from pymoo.optimize import minimize as pymoo_minimize
-    from pymoo.termination import get_termination
+    from pymoo.termination.max_time import TimeBasedTermination
 
     spec = problem.structure(sid)
     ev, bounds = problem.evaluator(sid), spec.bounds()
@@ -220,8 +220,8 @@ def run_nsga2(problem, sid, need, budget_s, seed=0):
             out["G"] = np.where(stable, -1.0, 1.0)[:, None]
 
     t = time.perf_counter()
-    hms = time.strftime("%H:%M:%S", time.gmtime(max(budget_s, 1.0)))
-    pymoo_minimize(Design(), NSGA2(pop_size=100), get_termination("time", hms), seed=seed, verbose=False)
+    # seconds as a float: the "HH:MM:SS" form rounds a short budget up to a whole second (4.5 T for a 0.23 s front)
+    pymoo_minimize(Design(), NSGA2(pop_size=100), TimeBasedTermination(max_time=budget_s), seed=seed, verbose=False)
     dt = time.perf_counter() - t
     return dt, best_of({k: np.concatenate([v[k] for v in seen]) for k in seen[0]}, need)
 
@@ -270,7 +270,8 @@ def compare(problem, sid, n_levels, budget):
     t_start, theta0 = time_start_search(problem, sid)
     t, c = run_warm_slsqp(problem, sid, lev, need, theta0)
     rows["warm-slsqp"] = (t, c, f"with the search for its start design ({t_start:.2f} s): {(t + t_start) / t_eps:.2f} T")
-    t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, need, c, budget * t_eps)
+    # the warm run counts towards the budget: every peer gets budget · T in all
+    t2, c2, n_runs = run_ms_slsqp(problem, sid, lev, need, c, max(0.0, budget * t_eps - t))
     rows["ms-slsqp"] = (t + t2, c2, f"{n_runs} random starts")
     rows["nsga2"] = (*run_nsga2(problem, sid, need, budget * t_eps), "")
     t, c, n = run_grid(problem, sid, need, t_eps)
