@@ -42,11 +42,37 @@ from __future__ import annotations
 import numpy as np
 
 from ...model.loop import equivalent_impedance
-from ..metrics import box_terms, zonotope_distance_compiled, zonotope_nearest
-from ..metrics.kernels import affine_offending
+from ..metrics import box_terms
+from ..metrics.kernels import affine_offending, zonotope_support
 from .models import linear_term
 
 __all__ = ["ConstraintGrid", "local_minima"]
+
+
+def _split_sets(g: np.ndarray) -> tuple:
+    """(centre, real and imaginary parts of the generators, contiguous) of box rows ``g`` (centre first)."""
+    return g[0], np.ascontiguousarray(g[1:].real), np.ascontiguousarray(g[1:].imag)
+
+
+def _set_ratio(z: np.ndarray, g0: np.ndarray, gr: np.ndarray, gi: np.ndarray) -> np.ndarray:
+    """min over t ∈ [−1, 1]^n of |z + g0 + Σ_k t_k g_k| / |z| = min |1 + L| over the box, shape of ``z``.
+
+    ``z``: Z_c, shape (N,); ``g0``: the centres, (N,); ``gr``, ``gi``: the
+    generators' parts, (n_gen, N).  The distance of the unscaled zonotope
+    divided by |Z_c| (that of 1 + G/Z_c is the same up to rounding) spares
+    the complex quotients; the design-independent parts are split once.
+    """
+    return _support(z + g0, gr, gi)[0] / np.abs(z)
+
+
+def _support(c: np.ndarray, gr: np.ndarray, gi: np.ndarray) -> tuple:
+    """:func:`~robust_phri.methods.metrics.kernels.zonotope_support` of centres ``c`` (all parts contiguous: its compiled signature)."""
+    return zonotope_support(np.ascontiguousarray(c.real), np.ascontiguousarray(c.imag), gr, gi)
+
+
+def _clip_index(i: np.ndarray, n: int) -> np.ndarray:
+    """``i`` clipped to 0 … n − 1 (np.clip of integers costs thrice as much here)."""
+    return np.minimum(np.maximum(i, 0), n - 1)
 
 
 def local_minima(y: np.ndarray, level: float) -> np.ndarray:
@@ -122,6 +148,9 @@ class ConstraintGrid:
         self._model_blocks = None  # per model, (g dense, g fine) of its rows, contiguous, built on first use
         self.dense_basis = self.structure.affine_basis(1j * self.omega_dense) if self.structure.is_affine else None
         self.g_dense = self.g(1j * self.omega_dense)
+        #: box: per model, its sets on the dense grid split for the compiled distance (:func:`_split_sets`)
+        self._dense_sets = [_split_sets(b) for b in self._model_blocks_of(self.g_dense)] if self.box else None
+        self._fine_sets = None  # the same on the fine grid, built on first use
         self._clear()
 
     @property
@@ -209,6 +238,8 @@ class ConstraintGrid:
         #: per point, P Z_eq of its row at its frequency (box: the centre and generators, shape (1 + n_gen, n_points))
         self.point_g = np.empty((self.g_dense.shape[0] // self.n_models, 0) if self.box else 0, dtype=complex)
         self._key = np.empty(0, dtype=np.int64)
+        self._point_sets = None  # box: ``point_g`` split (:func:`_split_sets`), built on first use
+        self._support_memo = None  # box: (centres, result) of the last :meth:`_point_support`
         self._n_rob_points = 0
         # affine model c + B θ of Z_c on the constraint grid (CCP): it only
         # changes when the grid grows, so it is extended, never rebuilt
@@ -277,6 +308,7 @@ class ConstraintGrid:
         self.point_col = np.insert(self.point_col, pos, p_col[order])
         if self.box:
             self.point_g = np.insert(self.point_g, pos, np.tile(g, rows.size)[:, order], axis=1)
+            self._point_sets = self._support_memo = None
         else:
             self.point_g = np.insert(self.point_g, pos, g.ravel()[order])
         self._n_rob_points = int(np.searchsorted(self.point_row, self.n_rob))
@@ -313,7 +345,7 @@ class ConstraintGrid:
         z = self.z_con(theta)
         zp = z[self.point_col]
         if self.box:
-            return self.box_ratio(zp, self.point_g)
+            return self._point_support(zp)[0] / np.abs(zp)
         r = np.abs(zp + self.point_g) / np.abs(z)[self.point_col]
         if self.stab_rows.size:
             k = self._n_rob_points
@@ -349,7 +381,7 @@ class ConstraintGrid:
         else:
             z = self.structure.impedance(1j * self.omega_dense, theta)
         if self.box:
-            return self.box_rows(z, self.g_dense)
+            return np.stack([_set_ratio(z, *sets) for sets in self._dense_sets])
         return np.abs(1.0 + self.g_dense / z[None, :])
 
     def min_ratio_at(self, omega, theta) -> float:
@@ -373,14 +405,19 @@ class ConstraintGrid:
         ``g`` holds the centre and the generators of P Z_eq over the box
         (rows of :meth:`g_model`), broadcast against ``z`` along the last axes.
         """
-        # compiled: the same bits as ``zonotope_distance``, without its temporaries (the
-        # box front spent a fifth of its time there)
-        return zonotope_distance_compiled(1.0 + g[0] / z, g[1:] / z[None])
+        z = np.asarray(z, dtype=complex)
+        shape = np.broadcast_shapes(z.shape, g.shape[1:])
+        g = np.broadcast_to(g, (g.shape[0], *shape)).reshape(g.shape[0], -1)
+        return _set_ratio(np.broadcast_to(z, shape).ravel(), *_split_sets(g)).reshape(shape)
 
     def box_rows(self, z: np.ndarray, g: np.ndarray) -> np.ndarray:
         """:meth:`box_ratio` of every model's block of ``g``, shape (n_models, *z.shape)."""
+        return np.stack([self.box_ratio(z, b) for b in self._model_blocks_of(g)])
+
+    def _model_blocks_of(self, g: np.ndarray) -> list:
+        """Box: ``g`` (rows of :meth:`g`) cut into its models' blocks (centre and generators)."""
         k = g.shape[0] // self.n_models
-        return np.stack([self.box_ratio(z, g[m * k : (m + 1) * k]) for m in range(self.n_models)])
+        return [g[m * k : (m + 1) * k] for m in range(self.n_models)]
 
     def anchor_points(self, z0: np.ndarray) -> np.ndarray:
         """The values of P Z_eq whose constraints |Z_c + g| ≥ ε|Z_c| are linearised at Z_c = ``z0``, per point.
@@ -397,7 +434,26 @@ class ConstraintGrid:
         if not self.box:
             return self.point_g
         zp = z0[self.point_col]
-        return zonotope_nearest(zp + self.point_g[0], self.point_g[1:]) - zp
+        # zonotope_nearest's arithmetic
+        d, ur, ui = self._point_support(zp)
+        return d * (ur + 1j * ui) - zp
+
+    def _point_support(self, zp: np.ndarray) -> tuple:
+        """(d, u_r, u_i) of the zonotopes Z_c + G at the points (``zp``: Z_c per point), box mode.
+
+        The last call's result is kept: a quarter of the calls (an anchor's
+        tangents after its ratios, a restoration's first check) repeat it.
+        """
+        if self._point_sets is None:
+            self._point_sets = _split_sets(self.point_g)
+        g0, gr, gi = self._point_sets
+        c = zp + g0
+        memo = self._support_memo
+        if memo is not None and memo[0].shape == c.shape and np.array_equal(memo[0], c):
+            return memo[1]
+        out = _support(c, gr, gi)
+        self._support_memo = (c, out)
+        return out
 
     def anchor_g(self, z0: np.ndarray) -> np.ndarray:
         """:meth:`anchor_points` as an array (n_rows, n_con) (box: (n_models, n_con)), NaN where a row has no point."""
@@ -461,7 +517,7 @@ class ConstraintGrid:
         h = lw[1] - lw[0]
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(curv > 0, 0.5 * h * (y0 - y2) / curv, 0.0)
-        near = np.concatenate([cols, np.clip(cols - 1, 0, w.size - 1), np.clip(cols + 1, 0, w.size - 1)])
+        near = np.concatenate([cols, _clip_index(cols - 1, w.size), _clip_index(cols + 1, w.size)])
         q = self._fine_factor
         if self._omega_fine is not None and c.size:
             # the smallest fine-grid sample within one coarse step of each
@@ -469,10 +525,10 @@ class ConstraintGrid:
             # finds ρ, so that a design feasible on the constraint grid is
             # rarely short when verified
             wf = self._omega_fine
-            J = np.clip(c[:, None] * q + np.arange(-q, q + 1)[None, :], 0, wf.size - 1)
+            J = _clip_index(c[:, None] * q + np.arange(-q, q + 1)[None, :], wf.size)
             yf = self._fine_ratio2(theta, row_id[r][:, None], J)
             j = J[np.arange(J.shape[0]), np.argmin(yf, axis=1)]
-            vertex = wf[np.clip(np.concatenate([j - 1, j, j + 1]), 0, wf.size - 1)]
+            vertex = wf[_clip_index(np.concatenate([j - 1, j, j + 1]), wf.size)]
         else:
             # quantised so that the vertices of successive iterates mostly
             # coincide and the constraint grid grows slowly
@@ -490,7 +546,7 @@ class ConstraintGrid:
         for m in range(self.n_models):
             rows = low if self.n_models == 1 else low[[m] if self.box else self.model_rows[m]]
             cols = np.unique(np.nonzero(rows)[1])
-            J = np.clip(cols[:, None] * q + np.arange(-q, q + 1)[None, :], 0, self._omega_fine.size - 1)
+            J = _clip_index(cols[:, None] * q + np.arange(-q, q + 1)[None, :], self._omega_fine.size)
             out.append(self._omega_fine[np.unique(J)])
         return tuple(out)
 
@@ -521,7 +577,12 @@ class ConstraintGrid:
         else:
             z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
         if self.box:
-            r = self.box_rows(z, g[:, idx])
+            if self._fine_sets is None:
+                self._fine_sets = [_split_sets(b) for b in self._model_blocks_of(g)]
+            zf = z.ravel()
+            r = np.stack([_set_ratio(zf, g0[idx].ravel(), gr[:, idx].reshape(gr.shape[0], -1),
+                                     gi[:, idx].reshape(gi.shape[0], -1)).reshape(idx.shape)
+                          for g0, gr, gi in self._fine_sets])
             if self.n_models == 1:
                 return r[0] ** 2
             return r[np.broadcast_to(corner, idx.shape), np.arange(idx.shape[0])[:, None],
