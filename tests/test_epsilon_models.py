@@ -140,3 +140,21 @@ def test_box_mode_plant_set_points():
     assert_array_equal(g.point_ratio(theta0), dense[g.point_row, g.point_col])
     anchor = g.anchor_points(z)
     assert anchor.shape == (g.n_points,) and np.all(np.isfinite(anchor))
+
+
+@pytest.mark.parametrize("delays", [(), (0.019,)])
+def test_box_offending_frequencies_compiled_match_numpy(delays, monkeypatch):
+    """Box mode: the compiled minima search (box_offending) returns exactly the numpy path's frequencies."""
+    solver = EpsilonSolver(_problem(delays, worst_case="box"), SID)
+    g = solver.grid
+    assert g.box and g._compiled_offending
+    rng = np.random.default_rng(5)
+    lo, up = solver.bounds[:, 0], solver.bounds[:, 1]
+    thetas = [*(lo + rng.random((4, 2)) * (up - lo))]
+    fast = [g.offending_frequencies(t, level) for t in thetas for level in (np.inf, 0.5, 0.9)]
+    monkeypatch.setattr(type(g), "_compiled_offending", property(lambda self: False))
+    ref = [g.offending_frequencies(t, level) for t in thetas for level in (np.inf, 0.5, 0.9)]
+    for a, b in zip(fast, ref):
+        assert len(a) == len(b) == 1 + len(delays)
+        for x, y in zip(a, b):
+            assert_array_equal(x, y)

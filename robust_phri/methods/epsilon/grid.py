@@ -44,6 +44,7 @@ import numpy as np
 from ...model.loop import equivalent_impedance
 from ..metrics import box_terms
 from ..metrics.kernels import affine_offending, zonotope_support
+from .box_offending import box_offending
 from .models import linear_term
 
 __all__ = ["ConstraintGrid", "local_minima"]
@@ -481,8 +482,8 @@ class ConstraintGrid:
 
     @property
     def _compiled_offending(self) -> bool:
-        # (the compiled pass computes the corners' |1 + L|: the box takes the numpy path)
-        return self._omega_fine is not None and self.dense_basis is not None and not self.box
+        # the corners' pass or the box's (box_offending), on an aligned fine grid of an affine structure
+        return self._omega_fine is not None and self.dense_basis is not None
 
     def _offending(self, theta, epsilon: float, model=None, y=None) -> np.ndarray:
         """:meth:`offending_frequencies` of model ``model``'s rows (None: every row) [rad/s].
@@ -490,6 +491,12 @@ class ConstraintGrid:
         ``y``: |1 + L|² of every row on the dense grid, when already computed (numpy path).
         """
         w = self.omega_dense
+        if self._compiled_offending and self.box:
+            _, basis_f = self._fine_terms()
+            b, m = self.dense_basis, model or 0
+            near, vertex = box_offending(theta, b.phi0, b.phi, *self._dense_sets[m], basis_f.phi0, basis_f.phi,
+                                         *self._fine_box_sets()[m], self._fine_factor, float(epsilon) ** 2)
+            return np.unique(np.concatenate([w[near], self._omega_fine[vertex]]))
         if self._compiled_offending:
             g_f, basis_f = self._fine_terms()
             g_d = self.g_dense
@@ -566,6 +573,12 @@ class ConstraintGrid:
             self._fine_cache = (self.g(s), basis)
         return self._fine_cache
 
+    def _fine_box_sets(self) -> list:
+        """Box: per model, its sets on the fine grid split (:func:`_split_sets`), built on first use."""
+        if self._fine_sets is None:
+            self._fine_sets = [_split_sets(b) for b in self._model_blocks_of(self._fine_terms()[0])]
+        return self._fine_sets
+
     def _fine_ratio2(self, theta, corner, idx) -> np.ndarray:
         """|1 + L|² at fine-grid indices ``idx`` for constraint corners ``corner`` (broadcast)."""
         g, basis = self._fine_terms()
@@ -577,12 +590,10 @@ class ConstraintGrid:
         else:
             z = self.structure.impedance(1j * self._omega_fine[idx.ravel()], theta).reshape(idx.shape)
         if self.box:
-            if self._fine_sets is None:
-                self._fine_sets = [_split_sets(b) for b in self._model_blocks_of(g)]
             zf = z.ravel()
             r = np.stack([_set_ratio(zf, g0[idx].ravel(), gr[:, idx].reshape(gr.shape[0], -1),
                                      gi[:, idx].reshape(gi.shape[0], -1)).reshape(idx.shape)
-                          for g0, gr, gi in self._fine_sets])
+                          for g0, gr, gi in self._fine_box_sets()])
             if self.n_models == 1:
                 return r[0] ** 2
             return r[np.broadcast_to(corner, idx.shape), np.arange(idx.shape[0])[:, None],
