@@ -70,43 +70,35 @@ def box_offending(theta, phi0, phi, g0, gr, gi, phi0_f, phi_f, g0_f, gr_f, gi_f,
 
     Returns
     -------
-    dense : int64 (k,)
-        Each minimum's dense index and its two neighbours (clipped).
-    fine : int64 (m,)
-        For each minimum not at an end of the grid, the fine index of the
-        smallest fine sample within one dense step and its two neighbours.
+    dense, fine : int64 (k,), (m,)
+        As :func:`~robust_phri.methods.metrics.kernels.affine_offending`'s:
+        the minima's dense indices with their neighbours, and the fine
+        indices of the smallest fine samples around the inner ones.
     """
     n = phi0.shape[0]
     n_f = phi0_f.shape[0]
     y = _box_ratio2(theta, phi0, phi, g0, gr, gi, 0, n)
-    jbest = 0
-    for j in range(n):
-        if y[j] < y[jbest]:
-            jbest = j
-    dense = np.empty(3 * n, dtype=np.int64)
-    fine = np.empty(3 * n, dtype=np.int64)
-    nd = 0
+    hits = _minima(y, level2)
+    dense = np.empty(3 * hits.size, dtype=np.int64)
+    fine = np.empty(3 * hits.size, dtype=np.int64)
     nf = 0
+    for i, j in enumerate(hits):
+        dense[3 * i : 3 * i + 3] = (j, max(j - 1, 0), min(j + 1, n - 1))
+        if 0 < j < n - 1:
+            # an inner minimum's window j q − q … j q + q lies inside the fine grid
+            jb = j * q - q + np.argmin(_box_ratio2(theta, phi0_f, phi_f, g0_f, gr_f, gi_f, j * q - q, j * q + q + 1))
+            fine[nf : nf + 3] = (max(jb - 1, 0), jb, min(jb + 1, n_f - 1))
+            nf += 3
+    return dense, fine[:nf]
+
+
+@njit(cache=True, fastmath=False)
+def _minima(y, level2):  # pragma: no cover - compiled
+    """Indices of the global minimum of ``y`` and of its local minima below ``level2`` (ends: one neighbour), sorted."""
+    jbest = np.argmin(y)
+    n = y.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
     for j in range(n):
-        hit = j == jbest or (not np.isinf(level2) and y[j] < level2 and (j == 0 or y[j] <= y[j - 1])
-                             and (j == n - 1 or y[j] <= y[j + 1]))
-        if not hit:
-            continue
-        dense[nd] = j
-        dense[nd + 1] = max(j - 1, 0)
-        dense[nd + 2] = min(j + 1, n - 1)
-        nd += 3
-        if j == 0 or j == n - 1:
-            continue
-        # an inner minimum's window j q − q … j q + q lies inside the fine grid
-        yf = _box_ratio2(theta, phi0_f, phi_f, g0_f, gr_f, gi_f, j * q - q, j * q + q + 1)
-        jb = 0
-        for jj in range(yf.shape[0]):
-            if yf[jj] < yf[jb]:
-                jb = jj
-        jb += j * q - q
-        fine[nf] = max(jb - 1, 0)
-        fine[nf + 1] = jb
-        fine[nf + 2] = min(jb + 1, n_f - 1)
-        nf += 3
-    return dense[:nd], fine[:nf]
+        keep[j] = j == jbest or (level2 < np.inf and y[j] < level2 and (j == 0 or y[j] <= y[j - 1])
+                                 and (j == n - 1 or y[j] <= y[j + 1]))
+    return np.flatnonzero(keep)
