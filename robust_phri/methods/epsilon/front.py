@@ -511,11 +511,11 @@ class EpsilonFront:
         residual 0 at a design 8.7e-5 · C above the converged descent's).
         """
         solver = self.solver
-        solver.handover = False
+        handover, solver.handover = solver.handover, False
         try:
             alt = solver.solve_level(float(res.epsilon), res.theta)
         finally:
-            solver.handover = True
+            solver.handover = handover
         alt = _keep_better(res, alt)
         if alt is not res:
             polish_level(solver, alt, starts=(*starts, res.theta))

@@ -59,25 +59,27 @@ class LinearisedModel:
 
     def __init__(self, structure, s_cost: np.ndarray, grid) -> None:
         self.structure, self.s_cost, self.grid = structure, s_cost, grid
-        # the last (θ0, c, B) of each grid: an SCP step asks for the model at
-        # the same anchor two to four times (the screened step, each build,
-        # the correction's first check); s^α dominated those calls
-        self._last_cost = self._last_con = None
+        # the last (θ0, frequencies, c, B) per kind: an SCP step asks for the
+        # model at the same anchor two to four times (the screened step, each
+        # build, the correction's first check); s^α dominated those calls
+        self._last: dict[str, tuple] = {}
+
+    def _cached(self, kind: str, omega: np.ndarray, s_of, theta0):
+        """(c, B) at θ0 on ``omega``, recomputed when θ0 or the frequency array (by identity) changed."""
+        key = np.asarray(theta0, dtype=float).tobytes()
+        last = self._last.get(kind)
+        # (the grid replaces omega_con when it grows, never changes it in place)
+        if last is None or last[0] != key or last[1] is not omega:
+            last = self._last[kind] = (key, omega, *self.at(s_of(omega), theta0))
+        return last[2:]
 
     def cost(self, theta0):
         """(c, B) on the transparency-cost frequencies at θ0."""
-        key = np.asarray(theta0, dtype=float).tobytes()
-        if self._last_cost is None or self._last_cost[0] != key:
-            self._last_cost = (key, *self.at(self.s_cost, theta0))
-        return self._last_cost[1:]
+        return self._cached("cost", self.s_cost, lambda s: s, theta0)
 
     def constraint(self, theta0):
         """(c, B) on the constraint grid at θ0."""
-        key, omega = np.asarray(theta0, dtype=float).tobytes(), self.grid.omega_con
-        # (the grid replaces omega_con when it grows, never changes it in place)
-        if self._last_con is None or self._last_con[0] != key or self._last_con[1] is not omega:
-            self._last_con = (key, omega, *self.at(1j * omega, theta0))
-        return self._last_con[2:]
+        return self._cached("constraint", self.grid.omega_con, lambda w: 1j * w, theta0)
 
     def at(self, s: np.ndarray, theta0):
         """(c, B) at the complex frequencies ``s``, linearised at θ0."""
