@@ -27,7 +27,8 @@ from ..metrics.names import LevelStatus
 from .backend import FEAS_TOL, ConicProblem, SubproblemError
 from .models import linear_term
 
-__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP", "SCP_STILL", "SCP_HANDOVER", "SCP_SLOW"]
+__all__ = ["Descent", "Work", "SolverCrash", "DescentMixin", "STOP_NOISE", "EARLY_STOP_CAP", "SCP_STILL", "SCP_HANDOVER",
+           "SCP_SLOW", "BOX_SCREEN"]
 
 #: Relative size of C differences between descents that reach the same local
 #: minimum (CCP stopping noise, measured on the paper fronts: up to ~1e-4 ·
@@ -50,6 +51,16 @@ SCP_STILL = 1e-4
 #: SCP_SLOW times the step before (linear convergence; :meth:`DescentMixin._slow`) [-].
 SCP_HANDOVER = 1e-4
 SCP_SLOW = 0.3
+
+#: Box mode: a step's first subproblem holds only the points with
+#: |1 + L| < BOX_SCREEN · ε at the anchor (when below ``screen``); when its
+#: check finds a left-out point violated, every point below ``screen`` · ε
+#: joins the re-solve.  The box's worst-case |1 + L| is flat around its
+#: minima, so ``screen`` = 1.05 held ~3 times the rows a step needs: on the
+#: box fronts of foac-0.4, ioac and foac-0.7 at 61, 41 and 51 levels the
+#: subproblems had 239 rows instead of 323 on average, for 4 % more
+#: subproblems, 26 % less Clarabel time [-].
+BOX_SCREEN = 1.01
 
 
 class SolverCrash(SubproblemError):
@@ -138,9 +149,10 @@ class DescentMixin:
         so the returned θ is the solution of the full subproblem and the
         whole segment anchor → θ satisfies |1 + L| ≥ ε on the constraint grid
         (checking only the end point would let a step jump over an
-        instability).
+        instability).  Box mode starts from the points below ``BOX_SCREEN`` · ε.
         """
-        active = r0 < self.screen * eps_it
+        first = min(self.screen, BOX_SCREEN) if self.grid.box else self.screen
+        active = r0 < first * eps_it
         grid = self.grid
         col = grid.point_col
         cs, Bs = self.model.constraint(theta)
@@ -168,7 +180,7 @@ class DescentMixin:
             r_new = grid.point_ratio(new)
             if not viol.any():
                 return new, r_new
-            active |= viol | (r_new < self.screen * eps_it)
+            active |= viol | (r_new < self.screen * eps_it) | (r0 < self.screen * eps_it)
 
     def _restore(self, theta, eps_target, steps: int = 6):
         """Move ``theta`` back onto |1 + L| ≥ ``eps_target`` on the constraint grid (affine structures).

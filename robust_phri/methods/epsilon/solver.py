@@ -65,7 +65,8 @@ class EpsilonSolver(LevelMixin, DescentMixin):
     screen : float
         A constraint point enters a subproblem when its |1 + L| at the
         anchor is below ``screen`` · ε; the others are checked afterwards
-        and added if violated (so this only affects speed).
+        and added if violated (so this only affects speed).  Box mode first
+        tries the points below ``BOX_SCREEN`` · ε (:mod:`.descent`).
     extrapolate : bool
         Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
     track : float
