@@ -409,29 +409,6 @@ def test_fast_solve_falls_back_to_refined_solve(coarse, monkeypatch):
     np.testing.assert_allclose(x_refined[: solver.n_p], x_fast[: solver.n_p], atol=1e-5)
 
 
-def test_margin_cones_accept_feas_tol(coarse):
-    """Box mode: the tangent cones' residual is a shortfall of |1 + L| (held to FEAS_TOL, which a refined
-    re-solve did not beat either); every other cone keeps RESIDUAL_TOL (the corners' subproblems unchanged)."""
-    box = coarse.with_worst_case("box")
-    solver = EpsilonSolver(box, SID)
-    theta0, _, _ = most_robust_design(solver.ev, solver.bounds, n=7, zooms=2)
-    solver.init_constraint_grid(theta0)
-    prob = solver.build(theta0, 0.5, solver.bounds[:, 0], solver.bounds[:, 1]).conic()
-    K = solver.cost_scale.size
-    assert prob.soc_tol is not None and np.all(prob.soc_tol[:K] == backends.RESIDUAL_TOL)
-    assert backends.MARGIN_RESIDUAL_TOL == backends.FEAS_TOL and np.all(prob.soc_tol[K:] == backends.FEAS_TOL)
-    n_lin, x = prob.cones[0].dim, ClarabelBackend().solve(prob)
-    r = prob.b - prob.A @ x
-    slack = (r[n_lin:].reshape(-1, 3)[:, 0] - np.hypot(*r[n_lin:].reshape(-1, 3)[:, 1:].T))
-    for cone, miss in ((K, 0.6 * backends.FEAS_TOL), (K, 1.5 * backends.FEAS_TOL), (0, 0.6 * backends.FEAS_TOL)):
-        b = prob.b.copy()
-        b[n_lin + 3 * cone] -= slack[cone] + miss  # that cone's first row: violated by ``miss``
-        bad = backends.ConicProblem(prob.q, prob.A, b, prob.cones, soc_tol=prob.soc_tol)
-        assert backends.residual_ok(bad, x) == (cone == K and miss < backends.FEAS_TOL)
-    corners = solver.__class__(coarse, SID).build(theta0, 0.5, solver.bounds[:, 0], solver.bounds[:, 1]).conic()
-    assert corners.soc_tol is None  # the disc rows: no tangent cones
-
-
 def test_low_end_levels_never_fail(paper):
     """IOAC near the stability boundary (ε down to 0.002, the grid front's low end): the descent leaves the
     stable region between constraint samples; the level returns the lowest-C verified design on its path

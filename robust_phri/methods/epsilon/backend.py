@@ -31,8 +31,8 @@ import scipy.sparse as sp
 
 from ..metrics.names import LevelStatus
 
-__all__ = ["FEAS_TOL", "RESIDUAL_TOL", "MARGIN_RESIDUAL_TOL", "ConicProblem", "SubproblemError", "ClarabelBackend",
-           "CvxpyBackend", "resolve_backend"]
+__all__ = ["FEAS_TOL", "RESIDUAL_TOL", "ConicProblem", "SubproblemError", "ClarabelBackend", "CvxpyBackend",
+           "resolve_backend"]
 
 #: Allowed violation of |1 + L| ≥ ε at a constraint point by a returned
 #: subproblem solution (Clarabel's default feasibility tolerance is 1e-8) [-].
@@ -43,16 +43,6 @@ FEAS_TOL = 1e-7
 #: so that accepted steps stay within the subproblem's own tolerance); a
 #: larger one is solved again with refinement (about 1 in 10 subproblems).
 RESIDUAL_TOL = 0.3 * FEAS_TOL
-
-#: Largest violation accepted on a cone whose residual is itself a margin
-#: shortfall in |1 + L| (the box mode's tangent cones,
-#: :class:`~robust_phri.methods.epsilon.blocks.TangentBlock`, each divided
-#: by |Z_c(θ0)|): ``FEAS_TOL``, what a subproblem solution may violate
-#: |1 + L| ≥ ε by.  A refined re-solve did not get below it either: of the
-#: 35 subproblems of the 61-level box foac-0.4 front whose fast solution
-#: missed ``RESIDUAL_TOL`` there (by 3.3e-8 … 1.02e-7), 20 still missed it
-#: after refinement (by up to 6.1e-8), at 1.0 ms per re-solve.
-MARGIN_RESIDUAL_TOL = FEAS_TOL
 
 #: Relative duality-gap tolerance of both backends: C is only needed to a
 #: relative 1e-6 (the CCP stopping rule); 1e-7 saves a few interior-point
@@ -91,8 +81,6 @@ class ConicProblem:
     cones: list
     #: what the problem is for (``"descent"``, ``"correction"``), for recording backends
     role: str = "descent"
-    #: per second-order cone, the violation :func:`residual_ok` accepts (None: ``RESIDUAL_TOL`` for every cone)
-    soc_tol: np.ndarray | None = None
 
     def conic(self) -> "ConicProblem":
         """Itself (the interface of :class:`~robust_phri.methods.epsilon.blocks.Subproblem`)."""
@@ -146,7 +134,7 @@ def _fast_settings() -> clarabel.DefaultSettings:
 
 
 def residual_ok(problem: ConicProblem, x: np.ndarray) -> bool:
-    """b − A x in the cones (nonnegative and second-order) to within ``RESIDUAL_TOL`` (a cone's ``soc_tol``)."""
+    """b − A x in the cones (nonnegative and second-order) to within ``RESIDUAL_TOL``."""
     r = problem.b - problem.A @ x
     tol = RESIDUAL_TOL
     cones = problem.cones
@@ -154,11 +142,8 @@ def residual_ok(problem: ConicProblem, x: np.ndarray) -> bool:
     if n_lin >= 0 and r.size - n_lin == 3 * (len(cones) - 1):
         # the layout of the ε-subproblems: nonnegative rows, then SOC(3) blocks
         soc = r[n_lin:].reshape(-1, 3)
-        soc_tol = tol if problem.soc_tol is None else problem.soc_tol
         return bool(r[:n_lin].min(initial=np.inf) >= -tol
-                    and np.all(soc[:, 0] - np.hypot(soc[:, 1], soc[:, 2]) >= -soc_tol))
-    if problem.soc_tol is not None:  # only the ε-subproblems' layout has per-cone tolerances
-        return False
+                    and np.all(soc[:, 0] - np.hypot(soc[:, 1], soc[:, 2]) >= -tol))
     k = 0
     for cone in cones:
         d = cone.dim

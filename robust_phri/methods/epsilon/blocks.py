@@ -25,7 +25,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .backend import MARGIN_RESIDUAL_TOL, RESIDUAL_TOL, ConicProblem
+from .backend import ConicProblem
 
 __all__ = ["LinearBlock", "SocBlock", "BoxBlock", "CostBlock", "DiscBlock", "TangentBlock", "NormBound",
            "Anchor", "EpsilonConstraint", "Subproblem"]
@@ -59,8 +59,6 @@ class SocBlock:
     b: np.ndarray
     #: the first row of cone k also holds −t_k (the cost's epigraph variable)
     epigraph = False
-    #: violation of a cone accepted from a fast solve (:func:`~robust_phri.methods.epsilon.backend.residual_ok`)
-    residual_tol = RESIDUAL_TOL
 
     def __len__(self) -> int:
         return int(self.b.shape[0])
@@ -145,11 +143,7 @@ class TangentBlock(SocBlock):
 
     ``uh`` = conj(u)/|u| with u = Z_c(θ0) + g; ``c``, ``B``, ``g``, ``w`` as
     in :class:`DiscBlock`; ``eps`` the level (per row, or one number).
-    Each cone's residual is the shortfall of |1 + L| ≥ ε at its point (the
-    cone divided by |Z_c(θ0)|), held to ``FEAS_TOL`` like the margin itself.
     """
-
-    residual_tol = MARGIN_RESIDUAL_TOL
 
     def __init__(self, uh, c, B, g, eps, w) -> None:
         self.c, self.B, self.uh, self.gw, self.eps = c, B, uh, g * w, eps
@@ -277,9 +271,6 @@ class Subproblem:
                 t_rows = row + d * np.arange(len(blk))
             cones += [clarabel.SecondOrderConeT(d)] * len(blk)
             row += d * len(blk)
-        soc_tol = None
-        if any(blk.residual_tol != RESIDUAL_TOL for blk in soc):
-            soc_tol = np.concatenate([np.full(len(blk), blk.residual_tol) for blk in soc])
         K = self.cost_scale.size
         # n_p dense columns, then one −1 per t_k column (int32 indices: scipy
         # would otherwise check and convert them)
@@ -289,7 +280,7 @@ class Subproblem:
         indptr = np.concatenate([np.arange(n_p + 1, dtype=np.int32) * n_rows,
                                  n_p * n_rows + np.arange(1, K + 1, dtype=np.int32)])
         A = sp.csc_matrix((data, indices, indptr), shape=(n_rows, n_p + K))
-        self._conic = ConicProblem(self.q, A, b, cones, self.role, soc_tol)
+        self._conic = ConicProblem(self.q, A, b, cones, self.role)
         return self._conic
 
     def cvxpy(self):
