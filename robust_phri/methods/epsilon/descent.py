@@ -56,10 +56,11 @@ SCP_SLOW = 0.3
 #: |1 + L| < BOX_SCREEN · ε at the anchor (when below ``screen``); when its
 #: check finds a left-out point violated, every point below ``screen`` · ε
 #: joins the re-solve.  The box's worst-case |1 + L| is flat around its
-#: minima, so ``screen`` = 1.05 held ~3 times the rows a step needs: on the
+#: minima, so ``screen`` = 1.05 held many points no step reaches: on the
 #: box fronts of foac-0.4, ioac and foac-0.7 at 61, 41 and 51 levels the
-#: subproblems had 239 rows instead of 323 on average, for 4 % more
-#: subproblems, 26 % less Clarabel time [-].
+#: subproblems had 243 rows instead of 315 on average, for 8 % more
+#: subproblems (re-solves), 12 % less Clarabel time and 9 % less CPU time in
+#: all (``tests/benchmarks/bench_box.py`` measures the front) [-].
 BOX_SCREEN = 1.01
 
 
