@@ -53,14 +53,15 @@ SCP_HANDOVER = 1e-4
 SCP_SLOW = 0.3
 
 #: Box mode: a step's first subproblem holds only the points with
-#: |1 + L| < BOX_SCREEN · ε at the anchor (when below ``screen``); when its
-#: check finds a left-out point violated, every point below ``screen`` · ε
-#: joins the re-solve.  The box's worst-case |1 + L| is flat around its
-#: minima, so ``screen`` = 1.05 held many points no step reaches: on the
-#: box fronts of foac-0.4, ioac and foac-0.7 at 61, 41 and 51 levels the
-#: subproblems had 243 rows instead of 315 on average, for 8 % more
-#: subproblems (re-solves), 12 % less Clarabel time and 9 % less CPU time in
-#: all (``tests/benchmarks/bench_box.py`` measures the front) [-].
+#: |1 + L| < BOX_SCREEN · max(ε, the anchor's smallest |1 + L|) at the
+#: anchor (when below ``screen`` · ε); when its check finds a left-out point
+#: violated, every point below ``screen`` · ε joins the re-solve.  The box's
+#: worst-case |1 + L| is flat around its minima, so ``screen`` = 1.05 held
+#: many points no step reaches: on the box fronts of foac-0.4, ioac and
+#: foac-0.7 at 61, 41 and 51 levels the subproblems had 223 rows instead of
+#: 315 on average, for 1 % fewer subproblems, 23 % less Clarabel time and
+#: 23 % fewer evaluator calls (``tests/benchmarks/bench_box.py`` times the
+#: front) [-].
 BOX_SCREEN = 1.01
 
 
@@ -150,10 +151,13 @@ class DescentMixin:
         so the returned θ is the solution of the full subproblem and the
         whole segment anchor → θ satisfies |1 + L| ≥ ε on the constraint grid
         (checking only the end point would let a step jump over an
-        instability).  Box mode starts from the points below ``BOX_SCREEN`` · ε.
+        instability).  Box mode starts from fewer points (``BOX_SCREEN``).
         """
-        first = min(self.screen, BOX_SCREEN) if self.grid.box else self.screen
-        active = r0 < first * eps_it
+        first = self.screen * eps_it
+        if self.grid.box:
+            # an anchor off the level has its first contacts near its own minimum ratio
+            first = min(first, BOX_SCREEN * max(eps_it, float(r0.min(initial=np.inf))))
+        active = r0 < first
         grid = self.grid
         col = grid.point_col
         cs, Bs = self.model.constraint(theta)
