@@ -409,6 +409,32 @@ def test_fast_solve_falls_back_to_refined_solve(coarse, monkeypatch):
     np.testing.assert_allclose(x_refined[: solver.n_p], x_fast[: solver.n_p], atol=1e-5)
 
 
+def test_tangent_cones_solved_with_smaller_regularization(coarse, monkeypatch):
+    """Box mode's subproblems (tangent margin cones) go to Clarabel with TANGENT_REGULARIZATION, fast and
+    refined; the corners' disc rows with Clarabel's default (their fronts unchanged)."""
+    seen, refine = [], [False]
+    real_solver, real_ok = backends.clarabel.DefaultSolver, backends.residual_ok
+
+    def spy(P, q, A, b, cones, settings):
+        seen.append((settings.static_regularization_constant, settings.iterative_refinement_enable))
+        return real_solver(P, q, A, b, cones, settings)
+
+    monkeypatch.setattr(backends.clarabel, "DefaultSolver", spy)
+    monkeypatch.setattr(backends, "residual_ok", lambda p, x: real_ok(p, x) and not refine[0])
+    default = backends.clarabel.DefaultSettings().static_regularization_constant
+    for problem, reg in ((coarse.with_worst_case("box"), backends.TANGENT_REGULARIZATION), (coarse, None)):
+        solver = EpsilonSolver(problem, SID)
+        theta0, _, _ = most_robust_design(solver.ev, solver.bounds, n=7, zooms=2)
+        solver.init_constraint_grid(theta0)
+        prob = solver.build(theta0, 0.5, solver.bounds[:, 0], solver.bounds[:, 1]).conic()
+        assert prob.static_regularization == reg
+        used = default if reg is None else reg
+        for refine[0], calls in ((False, [(used, False)]), (True, [(used, False), (used, True)])):
+            seen.clear()
+            x = ClarabelBackend().solve(prob)
+            assert seen == calls and real_ok(prob, x)
+
+
 def test_low_end_levels_never_fail(paper):
     """IOAC near the stability boundary (ε down to 0.002, the grid front's low end): the descent leaves the
     stable region between constraint samples; the level returns the lowest-C verified design on its path

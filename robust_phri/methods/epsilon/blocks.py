@@ -25,7 +25,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .backend import ConicProblem
+from .backend import TANGENT_REGULARIZATION, ConicProblem
 
 __all__ = ["LinearBlock", "SocBlock", "BoxBlock", "CostBlock", "DiscBlock", "TangentBlock", "NormBound",
            "Anchor", "EpsilonConstraint", "Subproblem"]
@@ -280,7 +280,9 @@ class Subproblem:
         indptr = np.concatenate([np.arange(n_p + 1, dtype=np.int32) * n_rows,
                                  n_p * n_rows + np.arange(1, K + 1, dtype=np.int32)])
         A = sp.csc_matrix((data, indices, indptr), shape=(n_rows, n_p + K))
-        self._conic = ConicProblem(self.q, A, b, cones, self.role)
+        # nearly parallel tangent cones of neighbouring points: a smaller regularisation (backend)
+        reg = TANGENT_REGULARIZATION if any(isinstance(blk, TangentBlock) for blk in soc) else None
+        self._conic = ConicProblem(self.q, A, b, cones, self.role, reg)
         return self._conic
 
     def cvxpy(self):
