@@ -433,6 +433,16 @@ def test_tangent_cones_solved_with_smaller_regularization(coarse, monkeypatch):
             seen.clear()
             x = ClarabelBackend().solve(prob)
             assert seen == calls and real_ok(prob, x)
+    # a solver that fails with the smaller regularisation: Clarabel's default has the last word
+    monkeypatch.setattr(backends.clarabel, "DefaultSolver", lambda P, q, A, b, cones, settings: (
+        spy(P, q, A, b, cones, settings) if settings.static_regularization_constant == default
+        else type("Failed", (), {"solve": lambda self: type("Sol", (), {"status": "NumericalError"})()})()))
+    seen.clear()
+    box = EpsilonSolver(coarse.with_worst_case("box"), SID)
+    theta0, _, _ = most_robust_design(box.ev, box.bounds, n=7, zooms=2)
+    box.init_constraint_grid(theta0)
+    x = ClarabelBackend().solve(box.build(theta0, 0.5, box.bounds[:, 0], box.bounds[:, 1]))
+    assert seen == [(default, True)] and np.all(np.isfinite(x))
 
 
 def test_low_end_levels_never_fail(paper):

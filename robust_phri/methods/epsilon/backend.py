@@ -206,6 +206,9 @@ class ClarabelBackend:
             if residual_ok(p, x):
                 return x
         sol = clarabel.DefaultSolver(_zero_p(n), p.q, p.A, p.b, p.cones, _settings(reg)).solve()
+        if reg is not None and sol.status not in _OK and sol.status not in _INFEASIBLE:
+            # (not seen on the box fronts, where 1e-9 solved every subproblem) Clarabel's own has the last word
+            sol = clarabel.DefaultSolver(_zero_p(n), p.q, p.A, p.b, p.cones, _settings()).solve()
         if sol.status in _OK:
             return np.asarray(sol.x, dtype=float)
         if sol.status in _INFEASIBLE:
