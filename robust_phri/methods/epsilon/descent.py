@@ -58,11 +58,11 @@ SCP_SLOW = 0.3
 #: violated, every point below ``screen`` · ε joins the re-solve.  The box's
 #: worst-case |1 + L| is flat around its minima, so ``screen`` = 1.05 held
 #: many points no step reaches: on the box fronts of foac-0.4, ioac and
-#: foac-0.7 at 61, 41 and 51 levels the subproblems had 223 rows instead of
-#: 315 on average, for 1 % fewer subproblems, 23 % less Clarabel time and
-#: 23 % fewer evaluator calls (``tests/benchmarks/bench_box.py`` times the
-#: front) [-].
-BOX_SCREEN = 1.01
+#: foac-0.7 at 61, 41 and 51 levels the subproblems had 191 rows instead of
+#: 314 on average, for 2.5 % more subproblems and 34 % less Clarabel time
+#: (1.01: 221 rows, 6 % more, 27 % less); ``tests/benchmarks/bench_box.py``
+#: times the front [-].
+BOX_SCREEN = 1.005
 
 
 class SolverCrash(SubproblemError):
