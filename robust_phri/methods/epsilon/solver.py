@@ -66,7 +66,8 @@ class EpsilonSolver(LevelMixin, DescentMixin):
         A constraint point enters a subproblem when its |1 + L| at the
         anchor is below ``screen`` · ε; the others are checked afterwards
         and added if violated (so this only affects speed).  Box mode first
-        tries the points below ``BOX_SCREEN`` · ε (:mod:`.descent`).
+        tries the points below ``BOX_SCREEN`` · max(ε, the anchor's smallest
+        |1 + L|) (:mod:`.descent`).
     extrapolate : bool
         Safeguarded extrapolation of CCP steps (see ``_extrapolate``).
     track : float
