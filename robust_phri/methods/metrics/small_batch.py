@@ -23,12 +23,15 @@ from numba import njit
 from ...model.lowfreq import _indentation_rows
 from ...model.stability import TRUST_RATIO
 from . import names
-from .kernels import affine_contour_metrics, affine_refine_minima, serial_twin
+from .kernels import affine_box_margin, affine_box_stability, affine_contour_metrics, affine_refine_minima, serial_twin
 
-__all__ = ["evaluate_small", "evaluate_sections_small", "contour_part", "window_refine", "verdict_part"]
+__all__ = ["evaluate_small", "evaluate_sections_small", "contour_part", "window_refine", "verdict_part", "box_part",
+           "box_verdicts"]
 
 _contour = affine_contour_metrics.serial
 _refine = affine_refine_minima.serial
+_box_margin = affine_box_margin.serial
+_box_stability = affine_box_stability.serial
 _indentation = serial_twin(_indentation_rows)
 
 
@@ -375,10 +378,104 @@ def _box_step(ev, theta, rho, stable, undecided, rhp, slow):
     The designs handed to the general path (``slow``) are left out of the
     zero exclusion; the others have neither a deep indentation nor a zero
     of Z_c next to the axis, as the general path's box step then assumes.
+    :meth:`~.worst_case.BoxWorstCase._box_worst_case`'s steps in two
+    compiled calls (:func:`box_part`, :func:`box_verdicts`), the dense
+    paths' zero exclusion between them for the few designs the grid's path
+    leaves undecided; the same bits.
     """
     stable[:, slow] = False
-    groups = {name: (stable[q], undecided[q], rhp[q]) for q, name in enumerate(ev.stability_groups, start=1)}
-    return ev._box_worst_case(theta, rho, stable[0], undecided[0], groups, None, None)
+    margin, stab, tests, boxes = ev._box_small_terms()
+    rho, hits, oks, tested, dense = box_part(theta, rho, stable, ev.rob_trivial, margin, stab, tests)
+    if dense:
+        for q, bx in enumerate(boxes):
+            ev._box_stability_dense(theta, np.flatnonzero(tested[q] & ~hits[q] & ~oks[q]), hits[q], oks[q], bx)
+    box_verdicts(stable, undecided, hits, oks)
+    return rho
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def box_part(theta, rho, stable, rob_trivial, margin, stab, tests):  # pragma: no cover - compiled
+    """ρ over the robustness box and the zero exclusion on the grid's path, as ``BoxWorstCase._box_worst_case``.
+
+    Parameters
+    ----------
+    theta : float64 (n, p)
+    rho : float64 (n,)
+        ρ at the corners [-].
+    stable : bool (n_g, n)
+        The corners' verdicts: overall, then per stability group.
+    rob_trivial : bool
+        ρ is capped at 1 (the evaluator's ``rob_trivial``).
+    margin, stab, tests
+        :meth:`~.worst_case.BoxWorstCase._box_small_terms`: the box margin's
+        arguments, the zero exclusion's common ones and per test (every
+        box; or each group's box) its boxes' rows.
+
+    Returns
+    -------
+    rho : float64 (n,)
+        min(ρ, the box margin) (and 1).
+    hits, oks, tested : bool (n_t, n)
+        Per test the zero exclusion's results of the designs it takes
+        (stable overall, or in the test's group), False elsewhere.
+    dense : bool
+        Some tested design is undecided on the grid's path.
+    """
+    phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf, r = margin
+    out = np.minimum(rho, _box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf, r))
+    if rob_trivial:
+        out = np.minimum(out, 1.0)
+    b_phi0, b_phi, sp, n_arc, trust_ratio = stab
+    n = theta.shape[0]
+    n_t = len(tests)
+    hits = np.zeros((n_t, n), dtype=np.bool_)
+    oks = np.zeros((n_t, n), dtype=np.bool_)
+    tested = np.zeros((n_t, n), dtype=np.bool_)
+    dense = False
+    for q in range(n_t):
+        z0, gz, spread, gmove, gsec, features = tests[q]
+        for i in range(n):
+            # one test of every box: the designs stable overall; group q's box: also those stable in the group
+            tested[q, i] = stable[0, i] or (stable.shape[0] > 1 and stable[q + 1, i])
+        idx = np.flatnonzero(tested[q])
+        if idx.size == 0:
+            continue
+        h, o = _box_stability(theta[idx], b_phi0, b_phi, sp, z0, gz, spread, gmove, gsec, features, n_arc,
+                              trust_ratio)
+        for k in range(idx.size):
+            hits[q, idx[k]] = h[k]
+            oks[q, idx[k]] = o[k]
+            dense |= not h[k] and not o[k]
+    return out, hits, oks, tested, dense
+
+
+@njit(cache=True, fastmath=False)
+def box_verdicts(stable, undecided, hits, oks):  # pragma: no cover - compiled
+    """The verdicts from the zero exclusion, in place, as ``BoxWorstCase._box_verdict`` (no deep indentation).
+
+    Rows of ``stable``, ``undecided``: overall, then per group; of
+    ``hits``, ``oks``: per test (:func:`box_part`).  Without groups the one
+    test decides the overall verdict; with groups test q decides group q,
+    and the overall verdict takes every test (a hit in any, proved in all).
+    """
+    n_g, n = stable.shape
+    for i in range(n):
+        if n_g == 1:
+            any_hit = hits[0, i]
+            all_ok = oks[0, i]
+        else:
+            any_hit = False
+            all_ok = True
+            for q in range(n_g - 1):
+                if stable[q + 1, i]:
+                    undecided[q + 1, i] = not hits[q, i] and not oks[q, i]
+                stable[q + 1, i] = stable[q + 1, i] and oks[q, i]
+                any_hit = any_hit or hits[q, i]
+                all_ok = all_ok and oks[q, i]
+            all_ok = all_ok and not any_hit
+        if stable[0, i]:
+            undecided[0, i] = not any_hit and not all_ok
+        stable[0, i] = stable[0, i] and all_ok
 
 
 _EMPTY = np.zeros((0, 0))

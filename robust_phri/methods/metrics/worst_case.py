@@ -382,22 +382,15 @@ class BoxWorstCase:
             # the grid's path first on the whole batch (the ε-solver's few designs: no index arrays)
             basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(1, boxes)
             hit, ok = affine_box_stability(theta, basis.phi0, basis.phi, sp, z0, gz, *gterms, n_arc, TRUST_RATIO)
-            if hit.all() | ok.all():
-                return hit, ok
-            todo = np.flatnonzero(~hit & ~ok)
-        else:
-            hit = np.zeros(n, dtype=bool)
-            ok = np.zeros(n, dtype=bool)
-            todo = np.arange(n)
-        for factor in (1, *self.dense_factors) if self._basis is None else self.dense_factors:
+            if not (hit.all() | ok.all()):
+                self._box_stability_dense(theta, np.flatnonzero(~hit & ~ok), hit, ok, boxes)
+            return hit, ok
+        hit = np.zeros(n, dtype=bool)
+        ok = np.zeros(n, dtype=bool)
+        todo = np.arange(n)
+        for factor in (1, *self.dense_factors):
             if not todo.size:
                 break
-            if self._basis is not None:
-                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor, boxes)
-                hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
-                                                           n_arc, TRUST_RATIO)
-                todo = todo[~hit[todo] & ~ok[todo]]
-                continue
             path, sp, terms, n_arc = self._box_path_terms(factor)
             if boxes is not None:
                 terms = [terms[b] for b in boxes]
@@ -414,6 +407,40 @@ class BoxWorstCase:
                 ok[sel] = ok_all & ~h_all
             todo = todo[~hit[todo] & ~ok[todo]]
         return hit, ok
+
+    def _box_stability_dense(self, theta, todo, hit, ok, boxes=None) -> None:
+        """The compiled zero exclusion of the designs ``todo`` (indices, undecided on the grid's path) on the dense paths, into ``hit``, ``ok``."""
+        for factor in self.dense_factors:
+            if not todo.size:
+                break
+            basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(factor, boxes)
+            hit[todo], ok[todo] = affine_box_stability(theta[todo], basis.phi0, basis.phi, sp, z0, gz, *gterms,
+                                                       n_arc, TRUST_RATIO)
+            todo = todo[~hit[todo] & ~ok[todo]]
+
+    def _box_small_terms(self):
+        """The arguments of :func:`~.small_batch.box_part` past θ, ρ and the verdicts, for an affine structure (cached).
+
+        ``(margin, stability, tests, boxes)``: those of the compiled box
+        margin and zero exclusion on the grid's path (less the boxes' rows),
+        per test the boxes' rows (one test of every box; with stability
+        groups one per group's box), and the tests' ``boxes`` argument of
+        :meth:`_box_stability_dense`.
+        """
+        if "small" not in self._dense:
+            _, a0, a, feat = self._box_axis_terms(1)
+            _, a0f, af, featf = self._box_axis_terms(self.refine_factor)
+            b, fb = self._basis, self._fine_terms()[0]
+            margin = (b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat, fb.phi0, fb.phi, a0f, af, featf,
+                      self.refine_factor)
+            boxes = [None] if not self.stability_groups else [[q] for q in range(len(self.stability_boxes))]
+            tests = []
+            for bx in boxes:
+                basis, sp, z0, gz, gterms, n_arc = self._box_path_kernel_terms(1, bx)
+                tests.append((z0, gz, *gterms))
+            stability = (basis.phi0, basis.phi, sp, n_arc, TRUST_RATIO)
+            self._dense["small"] = (margin, stability, tuple(tests), boxes)
+        return self._dense["small"]
 
     def _box_stability_of(self, theta, designs, boxes=None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_box_stability` of the designs marked in ``designs`` (bool, shape (n_sets,)); False elsewhere."""
