@@ -160,3 +160,34 @@ def test_fused_path_in_box_mode_gives_the_general_paths_bits(monkeypatch, path, 
     for t, one in zip(theta[:4], single):
         _assert_same(one, general.evaluate(t[None]))
     assert batch["stable"].any() and (~batch["stable"] & ~batch["marginal"]).any()
+
+
+@pytest.mark.parametrize("scen", [None, ("S1", "S2")], ids=["one-box", "groups"])
+def test_fused_box_step_takes_the_dense_paths_as_the_general_path(monkeypatch, scen):
+    # designs the grid's path leaves undecided in the zero exclusion: the fused step's dense stage between
+    # its two compiled calls (small_batch.box_part, box_verdicts) gives the general path's bits
+    from robust_phri.methods.metrics import kernels
+    from robust_phri.model.stability import TRUST_RATIO
+
+    pb = _problem("problems/aydin2020.toml").with_worst_case("box")
+    fused = pb.evaluator("foac-0.4", stability_scenarios=scen)
+    spec = pb.structure("foac-0.4")
+    lo = np.array([p.lower for p in spec.parameters])
+    up = np.array([p.upper for p in spec.parameters])
+    theta = lo + (up - lo) * np.random.default_rng(5).random((4000, lo.size))
+    basis, sp, z0, gz, gterms, n_arc = fused._box_path_kernel_terms(1)
+    hit, ok = kernels.affine_box_stability(theta, basis.phi0, basis.phi, sp, z0, gz, *gterms, n_arc, TRUST_RATIO)
+    theta = np.vstack([theta[~hit & ~ok][:12], theta[:4]])
+    dense = []
+    stage = type(fused)._box_stability_dense
+    monkeypatch.setattr(type(fused), "_box_stability_dense",
+                        lambda self, th, todo, *a: dense.append(todo.size) or stage(self, th, todo, *a))
+    batch = fused.evaluate(theta)
+    single = [fused.evaluate(t[None]) for t in theta[:6]]
+    assert sum(dense) > 0
+    monkeypatch.setattr(DesignEvaluator, "FUSED", False)
+    general = pb.evaluator("foac-0.4", stability_scenarios=scen)
+    _assert_same(batch, general.evaluate(theta))
+    for t, one in zip(theta[:6], single):
+        _assert_same(one, general.evaluate(t[None]))
+    assert batch["stable"].any()

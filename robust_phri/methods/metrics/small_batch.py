@@ -383,7 +383,8 @@ def _box_step(ev, theta, rho, stable, undecided, rhp, slow):
     paths' zero exclusion between them for the few designs the grid's path
     leaves undecided; the same bits.
     """
-    stable[:, slow] = False
+    if slow.any():
+        stable[:, slow] = False
     margin, stab, tests, boxes = ev._box_small_terms()
     rho, hits, oks, tested, dense = box_part(theta, rho, stable, ev.rob_trivial, margin, stab, tests)
     if dense:
