@@ -98,3 +98,43 @@ def test_candidates_distance_is_scale_invariant_beyond_safe_squares(scale):
         np.testing.assert_allclose(f(c * scale, g * scale) / scale, ref, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(zonotope_nearest(c * scale, g * scale) / scale, zonotope_nearest(c, g),
                                rtol=1e-13, atol=1e-15)
+
+
+def _margin_windows(ev, theta, a0, a, feat, phi0, phi):
+    """Both forms of the box margin's distances on the whole grid, per design: (rectangle or None, general)."""
+    n = phi0.shape[0]
+    work = (np.empty((5, n)), np.empty(n, dtype=bool), np.empty(a.shape[0]), np.empty(a.shape[0]))
+    rect, general = [], []
+    for i in range(theta.shape[0]):
+        d = np.empty(n)
+        rect.append(d.copy() if kernels._rect_window(theta, i, phi0, phi, a0, feat, 0, n, d, work) else None)
+        kernels._zonotope_window(theta, i, phi0, phi, a0, a, feat, 0, n, d, work)
+        general.append(d.copy())
+    return rect, general
+
+
+def test_margin_rectangle_form_is_the_zonotope_distance():
+    """On the imaginary axis the robustness box's set is a rectangle: its distance is the general form's to rounding."""
+    import robust_phri as rp
+
+    pb = rp.load_problem("problems/aydin2020.toml").with_worst_case("box")
+    ev = pb.evaluator("foac-0.4")
+    _, a0, a, feat = ev._box_axis_terms(1)
+    assert feat[-1].all()  # every sample of the axis grid is a rectangle
+    rng = np.random.default_rng(7)
+    theta = np.array([[p.lower for p in pb.structure("foac-0.4").parameters]]) + rng.random((40, 2)) * 60.0
+    theta[:3] = [[0.0, 0.0], [1e-300, 1e-300], [1e200, 1.0]]  # Z_c = 0, |Z_c|² underflowing, overflowing
+    b = ev._basis
+    rect, general = _margin_windows(ev, theta, a0, a, feat, b.phi0[ev.n_arc:], b.phi[:, ev.n_arc:])
+    assert all(r is None for r in rect[:3])  # the general form decides the degenerate designs
+    assert all(r is not None for r in rect[3:])
+    for r, g in zip(rect[3:], general[3:]):
+        np.testing.assert_allclose(r, g, rtol=1e-13, atol=0)
+
+
+def test_margin_rectangle_form_declines_other_sets():
+    """Generators neither parallel nor perpendicular (off the axis): no rectangle, the general form."""
+    a = np.array([[1.0 + 0.0j, 2.0], [1.0 + 1.0j, 0.0 + 3.0j]])
+    feat = kernels.margin_features(a)
+    assert feat[-1].tolist() == [False, True]
+    assert feat[6][1] == 3.0 and feat[7][1] == 2.0  # half-widths along the largest generator and across it

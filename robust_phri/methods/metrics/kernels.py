@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability", "box_features", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
+           "affine_box_stability", "box_features", "margin_features", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
            "min_designs", "serial_twin", "threads_for", "zonotope_distances",
            "zonotope_support"]
 
@@ -553,6 +553,35 @@ def box_features(a):
     return vs, a2inv, np.ascontiguousarray(sx), regular
 
 
+def margin_features(a):
+    """:func:`box_features` of the box margin's generators ``a`` (n_gen, n), then their rectangle form.
+
+    On the imaginary axis each generator of P Z_eq is P times a real
+    (Δb/2) or an imaginary (s Δm/2, Δk/(2s)) number: every one is parallel
+    or perpendicular to u = P/|P|, and the set is the rectangle c + [−w₁, w₁] u
+    + [−w₂, w₂] i u.  Returns ``(*box_features(a), ur, ui, w1, w2, rect)``:
+    u as the direction of the largest generator, the half-widths Σ|a_k·u|
+    and Σ|a_k × u|, and where the generators are within 1e-13 (of Σ|a_k|)
+    of that form and of moderate size (:func:`_rect_window`).
+    """
+    a = np.asarray(a, dtype=complex)
+    feat = box_features(a)
+    n = a.shape[1]
+    mag = np.abs(a)
+    big = a[np.argmax(mag, axis=0), np.arange(n)] if a.shape[0] else np.zeros(n, dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = big / np.abs(big)
+        along = a.real * u.real + a.imag * u.imag
+        across = a.imag * u.real - a.real * u.imag
+        w1 = np.abs(along).sum(axis=0)
+        w2 = np.abs(across).sum(axis=0)
+        off = np.minimum(np.abs(along), np.abs(across)).sum(axis=0)
+        total = mag.sum(axis=0)
+        rect = (off <= 1e-13 * total) & (total > _SAFE_SMALL) & (total < _SAFE_BIG) & np.isfinite(u)
+    u = np.where(rect, u, 1.0)
+    return (*feat, np.ascontiguousarray(u.real), np.ascontiguousarray(u.imag), w1, w2, rect)
+
+
 def _features_kernel(n_gen):
     """The compiled :func:`_features_d2` for ``n_gen`` generators.
 
@@ -624,6 +653,55 @@ def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """The box margin's distances d[t] at samples lo + t < hi: :func:`_rect_window`, else :func:`_zonotope_window`."""
+    if not _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):
+        _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """The box margin's distances d[t] of :func:`_zonotope_window` where every sample's set is a rectangle; False: not applied.
+
+    The set c + Σ s_k a_k, c = Z_c + a0, is the rectangle of
+    :func:`margin_features` (on the imaginary axis, to rounding), whose
+    distance from 0 is √(max(|c·u| − w₁, 0)² + max(|c × u| − w₂, 0)²):
+    about a sixth of the work of the general zonotope's vertices and
+    edges, the same distance to about 1e-16 of |c| + Σ|a_k|.  Only when
+    every sample is a rectangle, of moderate size and not tiny distance
+    (False otherwise: the caller takes the general form).
+    """
+    ur, ui, w1, w2, rect = feat[4], feat[5], feat[6], feat[7], feat[8]
+    fw = work[0]
+    n = hi - lo
+    cr = fw[0, :n]
+    ci = fw[1, :n]
+    p = theta.shape[1]
+    for t in range(n):
+        cr[t] = phi0[lo + t].real
+        ci[t] = phi0[lo + t].imag
+    for k in range(p):
+        th = theta[i, k]
+        for t in range(n):
+            cr[t] += th * phi[k, lo + t].real
+            ci[t] += th * phi[k, lo + t].imag
+    bad = False  # a Boolean reduction: it vectorises without fastmath
+    for t in range(n):
+        j = lo + t
+        m2 = cr[t] * cr[t] + ci[t] * ci[t]
+        x = cr[t] + a0[j].real
+        y = ci[t] + a0[j].imag
+        e1 = max(abs(x * ur[j] + y * ui[j]) - w1[j], 0.0)
+        e2 = max(abs(y * ur[j] - x * ui[j]) - w2[j], 0.0)
+        d2 = e1 * e1 + e2 * e2
+        d[t] = np.sqrt(d2) / np.sqrt(m2)
+        ok = (rect[j] & (m2 > _SAFE_SMALL * _SAFE_SMALL) & (m2 < _SAFE_BIG * _SAFE_BIG) & (abs(x) < _SAFE_BIG)
+              & (abs(y) < _SAFE_BIG) & ((d2 >= 1e-240) | (d2 == 0.0)))
+        bad |= not ok
+    return not bad
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
     """The box margin's distances d[t] = dist(0, Z_c + a0 + Σ s_k a_k)/|Z_c| at samples lo + t < hi (inf where Z_c = 0).
 
     The set of 1 + L over the box is (Z_c + a0 + Σ s_k a_k)/Z_c, so its
@@ -632,7 +710,7 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
     are not safe (:data:`_SAFE_BIG`), the candidates' form of the scaled set
     (:func:`_box_distance_at`).  ``work``: scratch (float64 (5, n), bool (n,), float64 (n_gen,) twice).
     """
-    vs, a2inv, sx, regular = feat
+    vs, a2inv, sx, regular = feat[0], feat[1], feat[2], feat[3]
     fw, outside, gr, gi = work
     n = hi - lo
     cr = fw[0, :n]
@@ -704,7 +782,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     a0, a : complex128 (n_axis,), (n_gen, n_axis)
         Centre and generators of P Z_eq over the box (``box_terms``) [N s/m].
     feat : tuple
-        :func:`box_features` of ``a`` (computed once by the caller).
+        :func:`margin_features` of ``a`` (computed once by the caller).
     phi0f, phif, a0f, af, featf
         The same on the fine axis grid.
     r : int

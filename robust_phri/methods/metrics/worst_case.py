@@ -19,7 +19,7 @@ import numpy as np
 
 from ...model.impedance import ImpedanceBounds
 from ...model.stability import TRUST_RATIO, contour_path
-from .kernels import affine_box_margin, affine_box_stability, box_features, box_generator_terms, zonotope_support
+from .kernels import affine_box_margin, affine_box_stability, box_generator_terms, margin_features, zonotope_support
 
 __all__ = ["WORST_CASES", "zonotope_distance", "zonotope_distance_compiled", "zonotope_nearest", "box_terms",
            "zero_exclusion", "bounding_box",
@@ -250,12 +250,12 @@ class BoxWorstCase:
     BOX_BLOCK = 1_000_000
 
     def _box_axis_terms(self, factor: int):
-        """s, a0, a and the :func:`~.kernels.box_features` of a, for the robustness box on the axis grid ``factor`` times denser (cached)."""
+        """s, a0, a and the :func:`~.kernels.margin_features` of a, for the robustness box on the axis grid ``factor`` times denser (cached)."""
         key = ("axis", factor)
         if key not in self._box_cache:
             s = 1j * self.robustness_grid.denser(factor).omega() if factor > 1 else 1j * self.omega
             a0, a = box_terms(self.plant(s), s, self.robustness_box)
-            self._box_cache[key] = (s, a0, a, box_features(a))
+            self._box_cache[key] = (s, a0, a, margin_features(a))
         return self._box_cache[key]
 
     def _box_margin(self, theta: np.ndarray) -> np.ndarray:
