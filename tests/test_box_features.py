@@ -138,3 +138,26 @@ def test_margin_rectangle_form_declines_other_sets():
     feat = kernels.margin_features(a)
     assert feat[-1].tolist() == [False, True]
     assert feat[6][1] == 3.0 and feat[7][1] == 2.0  # half-widths along the largest generator and across it
+
+
+def test_zero_exclusion_rectangle_form_gives_the_general_forms_verdicts():
+    """The zero exclusion's rectangles on the axis (polynomial plane) against the general form everywhere."""
+    import robust_phri as rp
+    from robust_phri.model.stability import TRUST_RATIO
+
+    pb = rp.load_problem("problems/aydin2020.toml").with_worst_case("box")
+    ev = pb.evaluator("foac-0.4")
+    basis, sp, z0, gz, (spread, move, sec, feats), n_arc = ev._box_path_kernel_terms(1)
+    assert feats[9][0] == n_arc  # the rectangles begin where the indentation meets the axis
+    general = (*feats[:9], np.full_like(feats[9], sp.size))
+    spec = pb.structure("foac-0.4")
+    lo = np.array([p.lower for p in spec.parameters])
+    up = np.array([p.upper for p in spec.parameters])
+    theta = lo + (up - lo) * np.random.default_rng(9).random((3000, lo.size))
+    theta[:2] = [[0.0, 0.0], [-0.7, 4.6e-4]]
+    args = (basis.phi0, basis.phi, sp, z0, gz)
+    got = kernels.affine_box_stability(theta, *args, spread, move, sec, feats, n_arc, TRUST_RATIO)
+    ref = kernels.affine_box_stability(theta, *args, spread, move, sec, general, n_arc, TRUST_RATIO)
+    for g, r in zip(got, ref):
+        np.testing.assert_array_equal(g, r)
+    assert got[0].any() and got[1].any() and (~got[0] & ~got[1]).any()  # hits, proofs and undecided

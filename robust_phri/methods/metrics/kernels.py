@@ -625,6 +625,8 @@ def _features_kernel(n_gen):
 
 
 _features_g0, _features_g1, _features_g2, _features_g3 = (_features_kernel(n) for n in range(4))
+#: Below this fraction of |c|₁ + w₁ + w₂ a rectangle's distance is left to the general form (cancellation).
+_RECT_NEAR = 1e-3
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -666,9 +668,10 @@ def _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):  # pragma: no 
     :func:`margin_features` (on the imaginary axis, to rounding), whose
     distance from 0 is √(max(|c·u| − w₁, 0)² + max(|c × u| − w₂, 0)²):
     about a sixth of the work of the general zonotope's vertices and
-    edges, the same distance to about 1e-16 of |c| + Σ|a_k|.  Only when
-    every sample is a rectangle, of moderate size and not tiny distance
-    (False otherwise: the caller takes the general form).
+    edges, the same distance to about 1e-16 of |c| + Σ|a_k| (hence within
+    about 1e-13 of it where it exceeds :data:`_RECT_NEAR` (|c|₁ + w₁ + w₂),
+    :func:`_rect_near`).  Only when every sample is a rectangle of moderate
+    size (False otherwise: the caller takes the general form).
     """
     ur, ui, w1, w2, rect = feat[4], feat[5], feat[6], feat[7], feat[8]
     fw = work[0]
@@ -692,12 +695,30 @@ def _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):  # pragma: no 
         y = ci[t] + a0[j].imag
         e1 = max(abs(x * ur[j] + y * ui[j]) - w1[j], 0.0)
         e2 = max(abs(y * ur[j] - x * ui[j]) - w2[j], 0.0)
-        d2 = e1 * e1 + e2 * e2
-        d[t] = np.sqrt(d2) / np.sqrt(m2)
+        d[t] = np.sqrt(e1 * e1 + e2 * e2) / np.sqrt(m2)
         ok = (rect[j] & (m2 > _SAFE_SMALL * _SAFE_SMALL) & (m2 < _SAFE_BIG * _SAFE_BIG) & (abs(x) < _SAFE_BIG)
-              & (abs(y) < _SAFE_BIG) & ((d2 >= 1e-240) | (d2 == 0.0)))
+              & (abs(y) < _SAFE_BIG))
         bad |= not ok
     return not bad
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _rect_near(theta, i, phi0, phi, a0, feat, j):  # pragma: no cover - compiled
+    """The rectangle's distance at sample j is below :data:`_RECT_NEAR` (|c|₁ + w₁ + w₂) (or in the set): cancellation.
+
+    There both forms lose digits, so the box margin takes the general form
+    where its minimum is near the set (:func:`affine_box_margin`).
+    """
+    ur, ui, w1, w2 = feat[4], feat[5], feat[6], feat[7]
+    zc = phi0[j]
+    for k in range(theta.shape[1]):
+        zc += theta[i, k] * phi[k, j]
+    x = zc.real + a0[j].real
+    y = zc.imag + a0[j].imag
+    e1 = max(abs(x * ur[j] + y * ui[j]) - w1[j], 0.0)
+    e2 = max(abs(y * ur[j] - x * ui[j]) - w2[j], 0.0)
+    scale = abs(x) + abs(y) + w1[j] + w2[j]
+    return not e1 * e1 + e2 * e2 > _RECT_NEAR * _RECT_NEAR * scale * scale
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -748,6 +769,35 @@ def _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # prag
             zc += theta[i, k] * phi[k, lo + t]
         # Z_c = 0 (e.g. m_F = b_F = 0 on a grid): |1 + L| unbounded
         d[t] = np.inf if zc == 0 else _box_distance_at(a0, a, lo + t, zc, gr, gi)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _window_min(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """(min, first argmin) of the box margin's distances at samples lo … hi − 1 (inf, lo if none is below inf).
+
+    By the rectangle's form where it applies and its minimum is not near
+    the set (:func:`_rect_near`), else by the general zonotope's.
+    """
+    rect = _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work)
+    for attempt in range(2):
+        best = np.inf
+        jb = 0
+        for t in range(hi - lo):
+            if d[t] < best:
+                best = d[t]
+                jb = t
+        if not rect or attempt == 1 or not _rect_near(theta, i, phi0, phi, a0, feat, lo + jb):
+            break
+        rect = False
+    if not rect:
+        _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
+        best = np.inf
+        jb = 0
+        for t in range(hi - lo):
+            if d[t] < best:
+                best = d[t]
+                jb = t
+    return best, lo + jb
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -802,20 +852,12 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
         work = (np.empty((5, m)), np.empty(m, dtype=np.bool_), np.empty(max(a.shape[0], 1)), np.empty(max(a.shape[0], 1)))
         d = np.empty(m)
         for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
-            _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
-            best = np.inf
-            jb = 0
-            for j in range(n_axis):
-                if d[j] < best:
-                    best = d[j]
-                    jb = j
+            best, jb = _window_min(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
             # the fine window of ±r samples around the coarse minimum
             lo = max(jb * r - r, 0)
             hi = min(jb * r + r, n_f - 1) + 1
-            _box_window(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
-            for t in range(hi - lo):
-                best = min(best, d[t])
-            out[i] = best
+            fine, _ = _window_min(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
+            out[i] = min(best, fine)
     return out
 
 
@@ -833,7 +875,9 @@ def box_generator_terms(gz):
         The sums over generators of |g_k(s_j)|, of |g_k(s_{j+1}) − g_k(s_j)|
         and (at inner samples, 0 at the ends) of the second differences.
     features : tuple
-        :func:`box_features` of each box's generators, stacked (a leading box axis).
+        :func:`margin_features` of each box's generators, stacked (a leading box
+        axis), then per box the first sample from which every set is a
+        rectangle (int64 (n_box,), n_path if none).
     """
     n_box, _, n_path = gz.shape
     spread = np.abs(gz).sum(axis=1)
@@ -841,9 +885,12 @@ def box_generator_terms(gz):
     sec = np.zeros((n_box, n_path))
     if n_path > 2:
         sec[:, 1:-1] = np.abs(np.diff(gz, 2, axis=-1)).sum(axis=1)
-    per_box = [box_features(g) for g in gz]
-    features = tuple(np.ascontiguousarray(np.array([f[q] for f in per_box])) for q in range(4))
-    return spread, move, sec, features
+    per_box = [margin_features(g) for g in gz]
+    features = tuple(np.ascontiguousarray(np.array([f[q] for f in per_box])) for q in range(9))
+    # per box the first sample from which every set is a rectangle (the imaginary axis; n_path: none)
+    tail = np.flip(np.logical_and.accumulate(np.flip(features[8], axis=1), axis=1), axis=1)
+    first = np.where(tail.any(axis=1), n_path - tail.sum(axis=1), n_path).astype(np.int64)
+    return spread, move, sec, (*features, first)
 
 
 @by_batch(box=True)
@@ -856,7 +903,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
     the f-plane (the same divided by s Z_c/P); an interval between samples
     is proved free of 0 in either plane as in :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`.
     The polynomial plane's distances at every sample (:func:`_features_d2`,
-    its generators are θ-independent) and its test of every interval run as
+    its generators are θ-independent; on the imaginary axis the rectangle's
+    closed form of :func:`_rect_window`) and its test of every interval run as
     vector loops; the f-plane set is computed only where that test fails
     (and at the end of the path), and a box is abandoned at its first
     interval that fails in both planes.  One fused pass per design and box,
@@ -885,7 +933,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         0 in a sampled value set; 0 proved outside every value set (and
         every member settled near 1 + L = 1 at the end of the path).
     """
-    vsz, a2z, sxz, regz = features
+    vsz, a2z, sxz, regz = features[0], features[1], features[2], features[3]
+    urz, uiz, w1z, w2z, rfirst = features[4], features[5], features[6], features[7], features[9]
     n = theta.shape[0]
     n_path = phi0.shape[0]
     n_box = z0.shape[0]
@@ -913,6 +962,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         fsec = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
+        rect_at = np.empty(n_path, dtype=np.bool_)
         for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
             # w = s Z_c/P, the parameters outermost: vector loops over the samples
             for j in range(n_path):
@@ -933,12 +983,32 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
                 for j in range(n_path):
                     czr[j] = wr[j] + z0[b, j].real
                     czi[j] = wi[j] + z0[b, j].imag
-                _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
+                # the general zonotope's vertices and edges up to the axis, there the rectangle
+                # (as the box margin's _rect_window: s² Δm/2 and Δk/2 real, s Δb/2 imaginary)
+                r0 = rfirst[b]
+                _features_d2(czr[:r0], czi[:r0], 0, g, vsz[b], a2z[b], sxz[b], d2[:r0], outside[:r0])
+                any_near = False
+                for j in range(r0, n_path):
+                    x = czr[j]
+                    y = czi[j]
+                    e1 = max(abs(x * urz[b, j] + y * uiz[b, j]) - w1z[b, j], 0.0)
+                    e2 = max(abs(y * urz[b, j] - x * uiz[b, j]) - w2z[b, j], 0.0)
+                    d2[j] = e1 * e1 + e2 * e2
+                    outside[j] = (e1 > 0) | (e2 > 0)
+                    scale = abs(x) + abs(y) + w1z[b, j] + w2z[b, j]
+                    close = not d2[j] > _RECT_NEAR * _RECT_NEAR * scale * scale
+                    rect_at[j] = not close
+                    any_near |= close
+                for j in range(r0, n_path if any_near else r0):
+                    if not rect_at[j]:
+                        # near (or in) the set: the general form at that sample (its bits; the hits its)
+                        _features_d2(czr[j:j + 1], czi[j:j + 1], j, g, vsz[b], a2z[b], sxz[b], d2[j:j + 1],
+                                     outside[j:j + 1])
                 any_bad = False
                 for j in range(n_path):
                     dz[j] = np.sqrt(d2[j])
-                    safe = (regz[b, j] & (abs(czr[j]) < _SAFE_BIG) & (abs(czi[j]) < _SAFE_BIG)
-                            & ((d2[j] >= 1e-240) | ~outside[j]))
+                    safe = ((regz[b, j] | ((j >= r0) and rect_at[j])) & (abs(czr[j]) < _SAFE_BIG)
+                            & (abs(czi[j]) < _SAFE_BIG) & ((d2[j] >= 1e-240) | ~outside[j]))
                     safe_z[j] = safe
                     any_bad |= not safe
                 for j in range(n_path if any_bad else 0):
