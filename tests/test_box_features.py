@@ -149,7 +149,7 @@ def test_zero_exclusion_rectangle_form_gives_the_general_forms_verdicts():
     ev = pb.evaluator("foac-0.4")
     basis, sp, z0, gz, (spread, move, sec, feats), n_arc = ev._box_path_kernel_terms(1)
     assert feats[9][0] == n_arc  # the rectangles begin where the indentation meets the axis
-    general = (*feats[:9], np.full_like(feats[9], sp.size))
+    general = (*feats[:9], np.full_like(feats[9], sp.size), feats[10])
     spec = pb.structure("foac-0.4")
     lo = np.array([p.lower for p in spec.parameters])
     up = np.array([p.upper for p in spec.parameters])

@@ -877,7 +877,9 @@ def box_generator_terms(gz):
     features : tuple
         :func:`margin_features` of each box's generators, stacked (a leading box
         axis), then per box the first sample from which every set is a
-        rectangle (int64 (n_box,), n_path if none).
+        rectangle (int64 (n_box,), n_path if none) and the squared distance
+        (:data:`_RECT_NEAR` (w₁ + w₂))² below which the zero exclusion takes
+        the general form (n_box, n_path).
     """
     n_box, _, n_path = gz.shape
     spread = np.abs(gz).sum(axis=1)
@@ -890,7 +892,9 @@ def box_generator_terms(gz):
     # per box the first sample from which every set is a rectangle (the imaginary axis; n_path: none)
     tail = np.flip(np.logical_and.accumulate(np.flip(features[8], axis=1), axis=1), axis=1)
     first = np.where(tail.any(axis=1), n_path - tail.sum(axis=1), n_path).astype(np.int64)
-    return spread, move, sec, (*features, first)
+    # below this squared distance a rectangle's is left to the general form (_RECT_NEAR of w₁ + w₂)
+    near2 = (_RECT_NEAR * (features[6] + features[7])) ** 2
+    return spread, move, sec, (*features, first, near2)
 
 
 @by_batch(box=True)
@@ -934,7 +938,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         every member settled near 1 + L = 1 at the end of the path).
     """
     vsz, a2z, sxz, regz = features[0], features[1], features[2], features[3]
-    urz, uiz, w1z, w2z, rfirst = features[4], features[5], features[6], features[7], features[9]
+    urz, uiz, w1z, w2z, rfirst, near2 = features[4], features[5], features[6], features[7], features[9], features[10]
     n = theta.shape[0]
     n_path = phi0.shape[0]
     n_box = z0.shape[0]
@@ -995,8 +999,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
                     e2 = max(abs(y * urz[b, j] - x * uiz[b, j]) - w2z[b, j], 0.0)
                     d2[j] = e1 * e1 + e2 * e2
                     outside[j] = (e1 > 0) | (e2 > 0)
-                    scale = abs(x) + abs(y) + w1z[b, j] + w2z[b, j]
-                    close = not d2[j] > _RECT_NEAR * _RECT_NEAR * scale * scale
+                    # near (or in) the set the distance loses digits to cancellation (|c| is then about w₁ + w₂)
+                    close = not d2[j] > near2[b, j]
                     rect_at[j] = not close
                     any_near |= close
                 for j in range(r0, n_path if any_near else r0):
