@@ -653,11 +653,17 @@ def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover
         _features_g0(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
 
 
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
-    """The box margin's distances d[t] at samples lo + t < hi: :func:`_rect_window`, else :func:`_zonotope_window`."""
-    if not _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):
-        _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _zc_parts(theta, i, phi0, phi, lo, cr, ci):  # pragma: no cover - compiled
+    """Z_c of design i at samples lo … lo + n − 1 (n = cr.size) into (cr, ci), its parameters outermost: vector loops."""
+    for t in range(cr.shape[0]):
+        cr[t] = phi0[lo + t].real
+        ci[t] = phi0[lo + t].imag
+    for k in range(theta.shape[1]):
+        th = theta[i, k]
+        for t in range(cr.shape[0]):
+            cr[t] += th * phi[k, lo + t].real
+            ci[t] += th * phi[k, lo + t].imag
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -678,15 +684,7 @@ def _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):  # pragma: no 
     n = hi - lo
     cr = fw[0, :n]
     ci = fw[1, :n]
-    p = theta.shape[1]
-    for t in range(n):
-        cr[t] = phi0[lo + t].real
-        ci[t] = phi0[lo + t].imag
-    for k in range(p):
-        th = theta[i, k]
-        for t in range(n):
-            cr[t] += th * phi[k, lo + t].real
-            ci[t] += th * phi[k, lo + t].imag
+    _zc_parts(theta, i, phi0, phi, lo, cr, ci)
     bad = False  # a Boolean reduction: it vectorises without fastmath
     for t in range(n):
         j = lo + t
@@ -739,16 +737,7 @@ def _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # prag
     m2 = fw[2, :n]
     d2 = fw[3, :n]
     bad = fw[4, :n]
-    p = theta.shape[1]
-    # Z_c, its parameters outermost: vector loops over the samples
-    for t in range(n):
-        cr[t] = phi0[lo + t].real
-        ci[t] = phi0[lo + t].imag
-    for k in range(p):
-        th = theta[i, k]
-        for t in range(n):
-            cr[t] += th * phi[k, lo + t].real
-            ci[t] += th * phi[k, lo + t].imag
+    _zc_parts(theta, i, phi0, phi, lo, cr, ci)
     for t in range(n):
         m2[t] = cr[t] * cr[t] + ci[t] * ci[t]
         cr[t] += a0[lo + t].real
@@ -765,7 +754,7 @@ def _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # prag
         if bad[t] == 0.0:
             continue
         zc = phi0[lo + t]
-        for k in range(p):
+        for k in range(theta.shape[1]):
             zc += theta[i, k] * phi[k, lo + t]
         # Z_c = 0 (e.g. m_F = b_F = 0 on a grid): |1 + L| unbounded
         d[t] = np.inf if zc == 0 else _box_distance_at(a0, a, lo + t, zc, gr, gi)
@@ -778,26 +767,25 @@ def _window_min(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
     By the rectangle's form where it applies and its minimum is not near
     the set (:func:`_rect_near`), else by the general zonotope's.
     """
-    rect = _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work)
-    for attempt in range(2):
-        best = np.inf
-        jb = 0
-        for t in range(hi - lo):
-            if d[t] < best:
-                best = d[t]
-                jb = t
-        if not rect or attempt == 1 or not _rect_near(theta, i, phi0, phi, a0, feat, lo + jb):
-            break
-        rect = False
-    if not rect:
-        _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
-        best = np.inf
-        jb = 0
-        for t in range(hi - lo):
-            if d[t] < best:
-                best = d[t]
-                jb = t
+    if _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):
+        best, jb = _first_min(d, hi - lo)
+        if not _rect_near(theta, i, phi0, phi, a0, feat, lo + jb):
+            return best, lo + jb
+    _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
+    best, jb = _first_min(d, hi - lo)
     return best, lo + jb
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _first_min(d, n):  # pragma: no cover - compiled
+    """(min, first argmin) of d[:n] ((inf, 0) if none is below inf)."""
+    best = np.inf
+    jb = 0
+    for t in range(n):
+        if d[t] < best:
+            best = d[t]
+            jb = t
+    return best, jb
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -822,7 +810,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     grid, then on the grid ``r`` times denser within ±r fine samples of the
     sampled minimum (the first, on ties; no parabola: the distance is only
     piecewise smooth), each distance that of the unscaled set
-    (:func:`_box_window`) at every sample.
+    (:func:`_window_min`) at every sample.
 
     Parameters
     ----------
