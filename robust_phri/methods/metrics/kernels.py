@@ -16,8 +16,9 @@ paper's grid, is an order of magnitude faster compiled and fused than as
 numpy temporaries.
 
 The box kernels (``affine_box_margin``, ``affine_box_stability``) compute
-the zonotope distance in the unscaled frame (:func:`_features_d2`): the same
-distance as the numpy path's candidates, with other rounding
+the zonotope distance in the unscaled frame (:func:`_features_d2`), on the
+imaginary axis that of a rectangle in closed form (:func:`_rect_window`):
+the same distance as the numpy path's candidates, with other rounding
 (``tests/test_box_features.py``).
 
 Each ``prange`` kernel is compiled twice, parallel and serial, and

@@ -272,7 +272,7 @@ class BoxWorstCase:
         sf, a0f, af, featf = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
         if self._basis is not None:
-            # compiled: the same samples, the distance in the unscaled frame (kernels.box_features)
+            # compiled: the same samples, the distance in the unscaled frame (kernels.margin_features)
             b, fb = self._basis, self._fine_terms()[0]
             return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat,
                                      fb.phi0, fb.phi, a0f, af, featf, r)
