@@ -16,8 +16,9 @@ paper's grid, is an order of magnitude faster compiled and fused than as
 numpy temporaries.
 
 The box kernels (``affine_box_margin``, ``affine_box_stability``) compute
-the zonotope distance in the unscaled frame (:func:`_features_d2`): the same
-distance as the numpy path's candidates, with other rounding
+the zonotope distance in the unscaled frame (:func:`_features_d2`), on the
+imaginary axis that of a rectangle in closed form (:func:`_rect_window`):
+the same distance as the numpy path's candidates, with other rounding
 (``tests/test_box_features.py``).
 
 Each ``prange`` kernel is compiled twice, parallel and serial, and
@@ -39,7 +40,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["affine_contour_metrics", "affine_refine_minima", "affine_offending", "affine_box_margin",
-           "affine_box_stability", "box_features", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
+           "affine_box_stability", "box_features", "margin_features", "box_generator_terms", "PARALLEL_MIN_DESIGNS", "PARALLEL_MIN_BOX_DESIGNS", "by_batch",
            "min_designs", "serial_twin", "threads_for", "zonotope_distances",
            "zonotope_support"]
 
@@ -553,6 +554,35 @@ def box_features(a):
     return vs, a2inv, np.ascontiguousarray(sx), regular
 
 
+def margin_features(a):
+    """:func:`box_features` of the box margin's generators ``a`` (n_gen, n), then their rectangle form.
+
+    On the imaginary axis each generator of P Z_eq is P times a real
+    (Δb/2) or an imaginary (s Δm/2, Δk/(2s)) number: every one is parallel
+    or perpendicular to u = P/|P|, and the set is the rectangle c + [−w₁, w₁] u
+    + [−w₂, w₂] i u.  Returns ``(*box_features(a), ur, ui, w1, w2, rect)``:
+    u as the direction of the largest generator, the half-widths Σ|a_k·u|
+    and Σ|a_k × u|, and where the generators are within 1e-13 (of Σ|a_k|)
+    of that form and of moderate size (:func:`_rect_window`).
+    """
+    a = np.asarray(a, dtype=complex)
+    feat = box_features(a)
+    n = a.shape[1]
+    mag = np.abs(a)
+    big = a[np.argmax(mag, axis=0), np.arange(n)] if a.shape[0] else np.zeros(n, dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = big / np.abs(big)
+        along = a.real * u.real + a.imag * u.imag
+        across = a.imag * u.real - a.real * u.imag
+        w1 = np.abs(along).sum(axis=0)
+        w2 = np.abs(across).sum(axis=0)
+        off = np.minimum(np.abs(along), np.abs(across)).sum(axis=0)
+        total = mag.sum(axis=0)
+        rect = (off <= 1e-13 * total) & (total > _SAFE_SMALL) & (total < _SAFE_BIG) & np.isfinite(u)
+    u = np.where(rect, u, 1.0)
+    return (*feat, np.ascontiguousarray(u.real), np.ascontiguousarray(u.imag), w1, w2, rect)
+
+
 def _features_kernel(n_gen):
     """The compiled :func:`_features_d2` for ``n_gen`` generators.
 
@@ -596,6 +626,8 @@ def _features_kernel(n_gen):
 
 
 _features_g0, _features_g1, _features_g2, _features_g3 = (_features_kernel(n) for n in range(4))
+#: Below this fraction of |c|₁ + w₁ + w₂ a rectangle's distance is left to the general form (cancellation).
+_RECT_NEAR = 1e-3
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -622,8 +654,74 @@ def _features_d2(cr, ci, lo, a, vs, a2inv, sx, d2, outside):  # pragma: no cover
         _features_g0(cr, ci, lo, a, vs, a2inv, sx, d2, outside)
 
 
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _zc_parts(theta, i, phi0, phi, lo, cr, ci):  # pragma: no cover - compiled
+    """Z_c of design i at samples lo … lo + n − 1 (n = cr.size) into (cr, ci), its parameters outermost: vector loops."""
+    for t in range(cr.shape[0]):
+        cr[t] = phi0[lo + t].real
+        ci[t] = phi0[lo + t].imag
+    for k in range(theta.shape[1]):
+        th = theta[i, k]
+        for t in range(cr.shape[0]):
+            cr[t] += th * phi[k, lo + t].real
+            ci[t] += th * phi[k, lo + t].imag
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
+def _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """The box margin's distances d[t] of :func:`_zonotope_window` where every sample's set is a rectangle; False: not applied.
+
+    The set c + Σ s_k a_k, c = Z_c + a0, is the rectangle of
+    :func:`margin_features` (on the imaginary axis, to rounding), whose
+    distance from 0 is √(max(|c·u| − w₁, 0)² + max(|c × u| − w₂, 0)²):
+    about a sixth of the work of the general zonotope's vertices and
+    edges, the same distance to about 1e-16 of |c| + Σ|a_k| (hence within
+    about 1e-13 of it where it exceeds :data:`_RECT_NEAR` (|c|₁ + w₁ + w₂),
+    :func:`_rect_near`).  Only when every sample is a rectangle of moderate
+    size (False otherwise: the caller takes the general form).
+    """
+    ur, ui, w1, w2, rect = feat[4], feat[5], feat[6], feat[7], feat[8]
+    fw = work[0]
+    n = hi - lo
+    cr = fw[0, :n]
+    ci = fw[1, :n]
+    _zc_parts(theta, i, phi0, phi, lo, cr, ci)
+    bad = False  # a Boolean reduction: it vectorises without fastmath
+    for t in range(n):
+        j = lo + t
+        m2 = cr[t] * cr[t] + ci[t] * ci[t]
+        x = cr[t] + a0[j].real
+        y = ci[t] + a0[j].imag
+        e1 = max(abs(x * ur[j] + y * ui[j]) - w1[j], 0.0)
+        e2 = max(abs(y * ur[j] - x * ui[j]) - w2[j], 0.0)
+        d[t] = np.sqrt(e1 * e1 + e2 * e2) / np.sqrt(m2)
+        ok = (rect[j] & (m2 > _SAFE_SMALL * _SAFE_SMALL) & (m2 < _SAFE_BIG * _SAFE_BIG) & (abs(x) < _SAFE_BIG)
+              & (abs(y) < _SAFE_BIG))
+        bad |= not ok
+    return not bad
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _rect_near(theta, i, phi0, phi, a0, feat, j):  # pragma: no cover - compiled
+    """The rectangle's distance at sample j is below :data:`_RECT_NEAR` (|c|₁ + w₁ + w₂) (or in the set): cancellation.
+
+    There both forms lose digits, so the box margin takes the general form
+    where its minimum is near the set (:func:`affine_box_margin`).
+    """
+    ur, ui, w1, w2 = feat[4], feat[5], feat[6], feat[7]
+    zc = phi0[j]
+    for k in range(theta.shape[1]):
+        zc += theta[i, k] * phi[k, j]
+    x = zc.real + a0[j].real
+    y = zc.imag + a0[j].imag
+    e1 = max(abs(x * ur[j] + y * ui[j]) - w1[j], 0.0)
+    e2 = max(abs(y * ur[j] - x * ui[j]) - w2[j], 0.0)
+    scale = abs(x) + abs(y) + w1[j] + w2[j]
+    return not e1 * e1 + e2 * e2 > _RECT_NEAR * _RECT_NEAR * scale * scale
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
     """The box margin's distances d[t] = dist(0, Z_c + a0 + Σ s_k a_k)/|Z_c| at samples lo + t < hi (inf where Z_c = 0).
 
     The set of 1 + L over the box is (Z_c + a0 + Σ s_k a_k)/Z_c, so its
@@ -632,7 +730,7 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
     are not safe (:data:`_SAFE_BIG`), the candidates' form of the scaled set
     (:func:`_box_distance_at`).  ``work``: scratch (float64 (5, n), bool (n,), float64 (n_gen,) twice).
     """
-    vs, a2inv, sx, regular = feat
+    vs, a2inv, sx, regular = feat[0], feat[1], feat[2], feat[3]
     fw, outside, gr, gi = work
     n = hi - lo
     cr = fw[0, :n]
@@ -640,16 +738,7 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
     m2 = fw[2, :n]
     d2 = fw[3, :n]
     bad = fw[4, :n]
-    p = theta.shape[1]
-    # Z_c, its parameters outermost: vector loops over the samples
-    for t in range(n):
-        cr[t] = phi0[lo + t].real
-        ci[t] = phi0[lo + t].imag
-    for k in range(p):
-        th = theta[i, k]
-        for t in range(n):
-            cr[t] += th * phi[k, lo + t].real
-            ci[t] += th * phi[k, lo + t].imag
+    _zc_parts(theta, i, phi0, phi, lo, cr, ci)
     for t in range(n):
         m2[t] = cr[t] * cr[t] + ci[t] * ci[t]
         cr[t] += a0[lo + t].real
@@ -666,10 +755,38 @@ def _box_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: n
         if bad[t] == 0.0:
             continue
         zc = phi0[lo + t]
-        for k in range(p):
+        for k in range(theta.shape[1]):
             zc += theta[i, k] * phi[k, lo + t]
         # Z_c = 0 (e.g. m_F = b_F = 0 on a grid): |1 + L| unbounded
         d[t] = np.inf if zc == 0 else _box_distance_at(a0, a, lo + t, zc, gr, gi)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _window_min(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work):  # pragma: no cover - compiled
+    """(min, first argmin) of the box margin's distances at samples lo … hi − 1 (inf, lo if none is below inf).
+
+    By the rectangle's form where it applies and its minimum is not near
+    the set (:func:`_rect_near`), else by the general zonotope's.
+    """
+    if _rect_window(theta, i, phi0, phi, a0, feat, lo, hi, d, work):
+        best, jb = _first_min(d, hi - lo)
+        if not _rect_near(theta, i, phi0, phi, a0, feat, lo + jb):
+            return best, lo + jb
+    _zonotope_window(theta, i, phi0, phi, a0, a, feat, lo, hi, d, work)
+    best, jb = _first_min(d, hi - lo)
+    return best, lo + jb
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _first_min(d, n):  # pragma: no cover - compiled
+    """(min, first argmin) of d[:n] ((inf, 0) if none is below inf)."""
+    best = np.inf
+    jb = 0
+    for t in range(n):
+        if d[t] < best:
+            best = d[t]
+            jb = t
+    return best, jb
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -694,7 +811,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     grid, then on the grid ``r`` times denser within ±r fine samples of the
     sampled minimum (the first, on ties; no parabola: the distance is only
     piecewise smooth), each distance that of the unscaled set
-    (:func:`_box_window`) at every sample.
+    (:func:`_window_min`) at every sample.
 
     Parameters
     ----------
@@ -704,7 +821,7 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
     a0, a : complex128 (n_axis,), (n_gen, n_axis)
         Centre and generators of P Z_eq over the box (``box_terms``) [N s/m].
     feat : tuple
-        :func:`box_features` of ``a`` (computed once by the caller).
+        :func:`margin_features` of ``a`` (computed once by the caller).
     phi0f, phif, a0f, af, featf
         The same on the fine axis grid.
     r : int
@@ -724,20 +841,12 @@ def affine_box_margin(theta, phi0, phi, a0, a, feat, phi0f, phif, a0f, af, featf
         work = (np.empty((5, m)), np.empty(m, dtype=np.bool_), np.empty(max(a.shape[0], 1)), np.empty(max(a.shape[0], 1)))
         d = np.empty(m)
         for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
-            _box_window(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
-            best = np.inf
-            jb = 0
-            for j in range(n_axis):
-                if d[j] < best:
-                    best = d[j]
-                    jb = j
+            best, jb = _window_min(theta, i, phi0, phi, a0, a, feat, 0, n_axis, d, work)
             # the fine window of ±r samples around the coarse minimum
             lo = max(jb * r - r, 0)
             hi = min(jb * r + r, n_f - 1) + 1
-            _box_window(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
-            for t in range(hi - lo):
-                best = min(best, d[t])
-            out[i] = best
+            fine, _ = _window_min(theta, i, phi0f, phif, a0f, af, featf, lo, hi, d, work)
+            out[i] = min(best, fine)
     return out
 
 
@@ -755,7 +864,11 @@ def box_generator_terms(gz):
         The sums over generators of |g_k(s_j)|, of |g_k(s_{j+1}) − g_k(s_j)|
         and (at inner samples, 0 at the ends) of the second differences.
     features : tuple
-        :func:`box_features` of each box's generators, stacked (a leading box axis).
+        :func:`margin_features` of each box's generators, stacked (a leading box
+        axis), then per box the first sample from which every set is a
+        rectangle (int64 (n_box,), n_path if none) and the squared distance
+        (:data:`_RECT_NEAR` (w₁ + w₂))² below which the zero exclusion takes
+        the general form (n_box, n_path).
     """
     n_box, _, n_path = gz.shape
     spread = np.abs(gz).sum(axis=1)
@@ -763,9 +876,14 @@ def box_generator_terms(gz):
     sec = np.zeros((n_box, n_path))
     if n_path > 2:
         sec[:, 1:-1] = np.abs(np.diff(gz, 2, axis=-1)).sum(axis=1)
-    per_box = [box_features(g) for g in gz]
-    features = tuple(np.ascontiguousarray(np.array([f[q] for f in per_box])) for q in range(4))
-    return spread, move, sec, features
+    per_box = [margin_features(g) for g in gz]
+    features = tuple(np.ascontiguousarray(np.array([f[q] for f in per_box])) for q in range(9))
+    # per box the first sample from which every set is a rectangle (the imaginary axis; n_path: none)
+    tail = np.flip(np.logical_and.accumulate(np.flip(features[8], axis=1), axis=1), axis=1)
+    first = np.where(tail.any(axis=1), n_path - tail.sum(axis=1), n_path).astype(np.int64)
+    # below this squared distance a rectangle's is left to the general form (_RECT_NEAR of w₁ + w₂)
+    near2 = (_RECT_NEAR * (features[6] + features[7])) ** 2
+    return spread, move, sec, (*features, first, near2)
 
 
 @by_batch(box=True)
@@ -778,7 +896,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
     the f-plane (the same divided by s Z_c/P); an interval between samples
     is proved free of 0 in either plane as in :func:`~robust_phri.methods.metrics.worst_case.zero_exclusion`.
     The polynomial plane's distances at every sample (:func:`_features_d2`,
-    its generators are θ-independent) and its test of every interval run as
+    its generators are θ-independent; on the imaginary axis the rectangle's
+    closed form of :func:`_rect_window`) and its test of every interval run as
     vector loops; the f-plane set is computed only where that test fails
     (and at the end of the path), and a box is abandoned at its first
     interval that fails in both planes.  One fused pass per design and box,
@@ -807,7 +926,8 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         0 in a sampled value set; 0 proved outside every value set (and
         every member settled near 1 + L = 1 at the end of the path).
     """
-    vsz, a2z, sxz, regz = features
+    vsz, a2z, sxz, regz = features[0], features[1], features[2], features[3]
+    urz, uiz, w1z, w2z, rfirst, near2 = features[4], features[5], features[6], features[7], features[9], features[10]
     n = theta.shape[0]
     n_path = phi0.shape[0]
     n_box = z0.shape[0]
@@ -835,6 +955,7 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
         fsec = np.empty(n_path)
         gtr = np.empty(max(n_gen, 1))
         gti = np.empty(max(n_gen, 1))
+        rect_at = np.empty(n_path, dtype=np.bool_)
         for i in range(blk * _BLOCK, min(blk * _BLOCK + _BLOCK, n)):
             # w = s Z_c/P, the parameters outermost: vector loops over the samples
             for j in range(n_path):
@@ -855,12 +976,32 @@ def affine_box_stability(theta, phi0, phi, sp, z0, gz, spread, gmove, gsec, feat
                 for j in range(n_path):
                     czr[j] = wr[j] + z0[b, j].real
                     czi[j] = wi[j] + z0[b, j].imag
-                _features_d2(czr, czi, 0, g, vsz[b], a2z[b], sxz[b], d2, outside)
+                # the general zonotope's vertices and edges up to the axis, there the rectangle
+                # (as the box margin's _rect_window: s² Δm/2 and Δk/2 real, s Δb/2 imaginary)
+                r0 = rfirst[b]
+                _features_d2(czr[:r0], czi[:r0], 0, g, vsz[b], a2z[b], sxz[b], d2[:r0], outside[:r0])
+                any_near = False
+                for j in range(r0, n_path):
+                    x = czr[j]
+                    y = czi[j]
+                    e1 = max(abs(x * urz[b, j] + y * uiz[b, j]) - w1z[b, j], 0.0)
+                    e2 = max(abs(y * urz[b, j] - x * uiz[b, j]) - w2z[b, j], 0.0)
+                    d2[j] = e1 * e1 + e2 * e2
+                    outside[j] = (e1 > 0) | (e2 > 0)
+                    # near (or in) the set the distance loses digits to cancellation (|c| is then about w₁ + w₂)
+                    close = not d2[j] > near2[b, j]
+                    rect_at[j] = not close
+                    any_near |= close
+                for j in range(r0, n_path if any_near else r0):
+                    if not rect_at[j]:
+                        # near (or in) the set: the general form at that sample (its bits; the hits its)
+                        _features_d2(czr[j:j + 1], czi[j:j + 1], j, g, vsz[b], a2z[b], sxz[b], d2[j:j + 1],
+                                     outside[j:j + 1])
                 any_bad = False
                 for j in range(n_path):
                     dz[j] = np.sqrt(d2[j])
-                    safe = (regz[b, j] & (abs(czr[j]) < _SAFE_BIG) & (abs(czi[j]) < _SAFE_BIG)
-                            & ((d2[j] >= 1e-240) | ~outside[j]))
+                    safe = ((regz[b, j] | ((j >= r0) and rect_at[j])) & (abs(czr[j]) < _SAFE_BIG)
+                            & (abs(czi[j]) < _SAFE_BIG) & ((d2[j] >= 1e-240) | ~outside[j]))
                     safe_z[j] = safe
                     any_bad |= not safe
                 for j in range(n_path if any_bad else 0):
