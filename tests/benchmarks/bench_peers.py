@@ -131,6 +131,9 @@ def needs(levels, rho_front):
 
 
 def run_eps(problem, sid, levels):
+    # two levels first, untimed: numba's compilation (a fresh install has no cache) and the
+    # evaluator's lazily built grids stay out of T, as every other benchmark here keeps them out
+    epsilon_front(problem, sid, levels=levels[:2])
     t = time.perf_counter()
     fr = epsilon_front(problem, sid, levels=levels).to_frame()
     dt = time.perf_counter() - t
