@@ -6,7 +6,8 @@ Prints the time of the ε-front (levels 0.30…0.90) with ``worst_case = "box"``
 and with the corners, and their ratio (target ≤ 1.5), then the same for the
 paper-resolution grid scan (target ≤ 2); ``--kernels`` first prints the CPU
 time per design of the two box kernels and of the whole corners evaluation,
-on one thread (20,000 random designs).  Each is timed after a warm-up run
+on one thread (20,000 random designs), and of ``evaluate`` called with one
+design at a time, box and corners (2,000 calls).  Each is timed after a warm-up run
 (compilation and caches outside the timing); only the ratios mean anything
 on a shared machine.  Each ratio is printed twice: of the wall times (best of
 ``--repeats``) and of the CPU times of this process (median; numba's threads
@@ -78,6 +79,17 @@ def kernel_costs(corners, box, sid: str, n: int = 20_000) -> None:
             f(theta)
             best = min(best, time.process_time() - t0)
         print(f"{sid}, {name}: {best / n * 1e6:.1f} us per design (CPU, one thread)")
+    # the documented API one design per call, as the ε-front's polish and start search call it
+    for label, pb in (("box", box), ("corners", corners)):
+        e = pb.evaluator(sid)
+        e.evaluate(theta[:1])
+        best = np.inf
+        for _ in range(3):
+            t0 = time.process_time()
+            for k in range(2000):
+                e.evaluate(theta[k : k + 1])
+            best = min(best, time.process_time() - t0)
+        print(f"{sid}, evaluate, one design per call, {label}: {best / 2000 * 1e6:.1f} us per call (CPU)")
 
 
 def main() -> None:
