@@ -9,6 +9,7 @@ log-spaced grid, refined around each corner's smallest coarse sample only.
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +21,17 @@ from robust_phri.methods.metrics.evaluator import DesignEvaluator
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
 
-@pytest.mark.xfail(strict=True, reason="a resonance dip between coarse samples, away from the coarse minimum, is "
-                   "not refined: rho 0.73984 against 0.73200 at 123.5 rad/s (1.07 % too high)")
-def test_rho_sees_a_narrow_resonance_dip():
-    """cobot_resonance foac-0.5: ρ must not exceed |1 + L| at any frequency of the corners (to 1e-6)."""
-    pb = rp.load_problem(PROBLEMS / "cobot_resonance.toml")
+def _cobot(points_per_decade=None):
+    path = PROBLEMS / "cobot_resonance.toml"
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    if points_per_decade is not None:
+        data["robustness"]["points_per_decade"] = points_per_decade
+    return rp.parse_problem(data, source=str(path))
+
+
+def _rho_and_direct(pb):
+    """ρ of the cobot design and min |1 + L| over the robustness corners on 200,000 samples of 115–135 rad/s."""
     ev = pb.evaluator("foac-0.5")
     theta = np.array([[24.07261940120532, 124.2546363653855]])
     rho = float(ev.evaluate(theta)["min_return_difference"][0])
@@ -33,7 +40,22 @@ def test_rho_sees_a_narrow_resonance_dip():
     p = ev.plant(s)
     # the robustness box "pinch" at k_eq = 800 N/m: its four (m_eq, b_eq) corners
     direct = min(np.abs(1 + p * (m * s + b + 800.0 / s) / zc).min() for m in (0.0, 1.0) for b in (0.0, 8.0))
+    return rho, float(direct)
+
+
+@pytest.mark.xfail(strict=True, reason="a resonance dip between coarse samples, away from the coarse minimum, is "
+                   "not refined: rho 0.73984 against 0.73200 at 123.5 rad/s (1.07 % too high)")
+def test_rho_sees_a_narrow_resonance_dip():
+    """cobot_resonance foac-0.5 (50 points per decade): ρ must not exceed |1 + L| at any frequency (to 1e-6)."""
+    rho, direct = _rho_and_direct(_cobot())
     assert rho <= direct + 1e-6
+
+
+def test_denser_robustness_grid_sees_the_resonance_dip():
+    """With 100 points per decade (docs/problem-files.md: about 3/ζ) the same design's ρ is the dip's 0.73200."""
+    rho, direct = _rho_and_direct(_cobot(100))
+    assert rho <= direct + 1e-6
+    np.testing.assert_allclose(rho, 0.73200, atol=5e-6)
 
 
 @pytest.mark.xfail(strict=True, reason="the compiled refinement's parabola vertex undershoots on an FRD plant's "
