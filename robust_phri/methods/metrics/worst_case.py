@@ -268,14 +268,12 @@ class BoxWorstCase:
         between vertices and edges), and a vertex estimate through such a
         switch falls below the true minimum; every value returned is attained.
         """
+        if self._basis is not None:
+            # compiled: the same samples, the distance in the unscaled frame (kernels.margin_features)
+            return affine_box_margin(theta, *self._box_margin_args())
         s, a0, a, feat = self._box_axis_terms(1)
         sf, a0f, af, featf = self._box_axis_terms(self.refine_factor)
         r = self.refine_factor
-        if self._basis is not None:
-            # compiled: the same samples, the distance in the unscaled frame (kernels.margin_features)
-            b, fb = self._basis, self._fine_terms()[0]
-            return affine_box_margin(theta, b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat,
-                                     fb.phi0, fb.phi, a0f, af, featf, r)
         n_f = sf.size
         out = np.empty(theta.shape[0])
         block = max(1, self.BOX_BLOCK // max(s.size, 2 * r + 1))
@@ -408,6 +406,14 @@ class BoxWorstCase:
             todo = todo[~hit[todo] & ~ok[todo]]
         return hit, ok
 
+    def _box_margin_args(self) -> tuple:
+        """The arguments of :func:`~.kernels.affine_box_margin` past θ (an affine structure): axis and fine grids' terms."""
+        _, a0, a, feat = self._box_axis_terms(1)
+        _, a0f, af, featf = self._box_axis_terms(self.refine_factor)
+        b, fb = self._basis, self._fine_terms()[0]
+        return (b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat, fb.phi0, fb.phi, a0f, af, featf,
+                self.refine_factor)
+
     def _box_stability_dense(self, theta, todo, hit, ok, boxes=None) -> None:
         """The compiled zero exclusion of the designs ``todo`` (indices, undecided on the grid's path) on the dense paths, into ``hit``, ``ok``."""
         for factor in self.dense_factors:
@@ -427,12 +433,9 @@ class BoxWorstCase:
         groups one per group's box), and the tests' ``boxes`` argument of
         :meth:`_box_stability_dense`.
         """
+        # in ``_dense`` (per structure), not ``_box_cache`` (shared with section evaluators): it holds the basis
         if "small" not in self._dense:
-            _, a0, a, feat = self._box_axis_terms(1)
-            _, a0f, af, featf = self._box_axis_terms(self.refine_factor)
-            b, fb = self._basis, self._fine_terms()[0]
-            margin = (b.phi0[self.n_arc :], b.phi[:, self.n_arc :], a0, a, feat, fb.phi0, fb.phi, a0f, af, featf,
-                      self.refine_factor)
+            margin = self._box_margin_args()
             boxes = [None] if not self.stability_groups else [[q] for q in range(len(self.stability_boxes))]
             tests = []
             for bx in boxes:
